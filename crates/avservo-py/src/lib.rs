@@ -1,0 +1,294 @@
+//! PyO3 binding of the avservo core: argument conversion only, no control logic.
+
+use avservo::config::{ArmConfig, CameraConfig, Config};
+use avservo::simulate::{SimError, Trajectory};
+use avservo::{arm, camera, regressor as reg, sdu as sdu_mod, AvError, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};
+use nalgebra::{Matrix2, Vector2};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+create_exception!(_core, ConfigError, PyValueError, "Invalid configuration or argument; the message names the field and its valid range.");
+
+fn cfg_err(e: AvError) -> PyErr {
+    ConfigError::new_err(e.to_string())
+}
+
+/// Runs `f`, turning a Rust panic into a RuntimeError so that none reaches Python.
+fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => {
+            let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+            Err(PyRuntimeError::new_err(format!("internal error in avservo core: {msg}")))
+        }
+    }
+}
+
+fn parse(config_json: &str) -> PyResult<Config> {
+    Config::from_json(config_json).map_err(cfg_err)
+}
+
+fn mat2<'py>(py: Python<'py>, m: &Matrix2<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((2, 2), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+fn vec1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v)
+}
+
+fn read2x2(a: &PyReadonlyArray2<'_, f64>, field: &str) -> PyResult<Matrix2<f64>> {
+    let v = a.as_array();
+    if v.shape() != [2, 2] {
+        return Err(cfg_err(AvError::Shape { field: field.into(), expected: "shape (2, 2)".into(), got: format!("{:?}", v.shape()) }));
+    }
+    Ok(Matrix2::new(v[(0, 0)], v[(0, 1)], v[(1, 0)], v[(1, 1)]))
+}
+
+fn read2(a: &PyReadonlyArray1<'_, f64>, field: &str) -> PyResult<Vector2<f64>> {
+    let v = a.as_array();
+    if v.len() != 2 {
+        return Err(cfg_err(AvError::Shape { field: field.into(), expected: "shape (2,)".into(), got: format!("({},)", v.len()) }));
+    }
+    Ok(Vector2::new(v[0], v[1]))
+}
+
+/// Trajectory (complete or partial) as a dict of numpy arrays.
+fn trajectory_dict<'py>(py: Python<'py>, tr: &Trajectory) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let n = tr.t.len();
+    d.set_item("t", vec1(py, &tr.t))?;
+    let sig: Vec<f64> = tr.signals.iter().flat_map(|r| r.iter().copied()).collect();
+    d.set_item("signals", Array2::from_shape_vec((n, N_SIGNALS), sig).expect("shape").into_pyarray(py))?;
+    let st: Vec<f64> = tr.states.iter().flat_map(|r| r.iter().copied()).collect();
+    d.set_item("states", Array2::from_shape_vec((n, N_STATE), st).expect("shape").into_pyarray(py))?;
+    let s = PyDict::new(py);
+    s.set_item("n_accepted", tr.stats.n_accepted)?;
+    s.set_item("n_rejected", tr.stats.n_rejected)?;
+    s.set_item("n_rhs", tr.stats.n_rhs)?;
+    s.set_item("h_min", tr.stats.h_min)?;
+    s.set_item("h_max", tr.stats.h_max)?;
+    d.set_item("stats", s)?;
+    d.set_item("K_p", mat2(py, &tr.setup.k_p))?;
+    d.set_item("y_c0", vec1(py, tr.setup.y_c0.as_slice()))?;
+    d.set_item("sgn_d", vec1(py, tr.setup.sgn_d.as_slice()))?;
+    d.set_item("a", vec1(py, tr.setup.a.as_slice()))?;
+    d.set_item("x0", vec1(py, tr.setup.x0.as_slice()))?;
+    Ok(d)
+}
+
+/// Result dict: the trajectory plus "error": None, or {"reason", "t"} when the run stopped early.
+fn outcome<'py>(py: Python<'py>, r: Result<Trajectory, SimError>) -> PyResult<Bound<'py, PyDict>> {
+    match r {
+        Ok(tr) => {
+            let d = trajectory_dict(py, &tr)?;
+            d.set_item("error", py.None())?;
+            Ok(d)
+        }
+        Err(SimError::Config(e)) => Err(cfg_err(e)),
+        Err(SimError::Diverged { reason, t, partial }) => {
+            let d = trajectory_dict(py, &partial)?;
+            let e = PyDict::new(py);
+            e.set_item("reason", reason.to_string())?;
+            e.set_item("t", t)?;
+            d.set_item("error", e)?;
+            Ok(d)
+        }
+    }
+}
+
+/// simulate(config_json, progress=None) -> dict. progress(fraction) is called about 200 times.
+#[pyfunction]
+#[pyo3(signature = (config_json, progress=None))]
+fn simulate<'py>(py: Python<'py>, config_json: &str, progress: Option<Py<PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+    guard(|| {
+        let cfg = parse(config_json)?;
+        let mut cb_err: Option<PyErr> = None;
+        let res = py.detach(|| {
+            let mut last = -1.0f64;
+            let mut cb = |frac: f64| -> bool {
+                if frac - last < 0.005 && frac < 1.0 {
+                    return true;
+                }
+                last = frac;
+                Python::attach(|py| {
+                    if let Err(e) = py.check_signals() {
+                        cb_err = Some(e);
+                        return false;
+                    }
+                    if let Some(p) = &progress {
+                        if let Err(e) = p.call1(py, (frac.min(1.0),)) {
+                            cb_err = Some(e);
+                            return false;
+                        }
+                    }
+                    true
+                })
+            };
+            avservo::simulate(&cfg, &mut cb)
+        });
+        if let Some(e) = cb_err {
+            return Err(e);
+        }
+        outcome(py, res)
+    })
+}
+
+/// simulate_many(config_jsons, workers=None) -> list of dicts (input order); a bad config gives
+/// {"config_error": message} in its slot.
+#[pyfunction]
+#[pyo3(signature = (config_jsons, workers=None))]
+fn simulate_many<'py>(py: Python<'py>, config_jsons: Vec<String>, workers: Option<usize>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    guard(|| {
+        let parsed: Vec<Result<Config, AvError>> = config_jsons.iter().map(|s| Config::from_json(s)).collect();
+        let good: Vec<Config> = parsed.iter().filter_map(|r| r.as_ref().ok().cloned()).collect();
+        let results = py.detach(|| avservo::simulate_many(&good, workers)).map_err(cfg_err)?;
+        let mut it = results.into_iter();
+        let mut out = Vec::with_capacity(parsed.len());
+        for p in parsed {
+            match p {
+                Ok(_) => out.push(outcome(py, it.next().expect("one result per config"))?),
+                Err(e) => {
+                    let d = PyDict::new(py);
+                    d.set_item("config_error", e.to_string())?;
+                    out.push(d);
+                }
+            }
+        }
+        Ok(out)
+    })
+}
+
+#[pyfunction]
+fn preset_json(name: &str) -> PyResult<String> {
+    Config::preset(name).map(|c| c.to_json()).map_err(cfg_err)
+}
+
+#[pyfunction]
+fn presets() -> Vec<&'static str> {
+    avservo::config::PRESETS.to_vec()
+}
+
+/// Check a config document without running it.
+#[pyfunction]
+fn validate(config_json: &str) -> PyResult<()> {
+    parse(config_json).map(|_| ())
+}
+
+#[pyfunction]
+fn signal_layout() -> Vec<(&'static str, usize)> {
+    SIGNAL_LAYOUT.to_vec()
+}
+
+#[pyfunction]
+fn state_layout() -> Vec<(&'static str, usize, usize)> {
+    STATE_LAYOUT.to_vec()
+}
+
+#[pyfunction]
+#[allow(non_snake_case)]
+fn camera_matrix<'py>(py: Python<'py>, f: f64, Z: f64, alpha_1: f64, alpha_2: f64, phi: f64) -> Bound<'py, PyArray2<f64>> {
+    mat2(py, &camera::camera_matrix(&CameraConfig { f, z: Z, alpha_1, alpha_2, phi, y_c0: None }))
+}
+
+#[pyfunction]
+#[allow(non_snake_case, clippy::too_many_arguments)]
+fn arm_parameters<'py>(py: Python<'py>, m1: f64, m2: f64, l1: f64, l2: f64, lc1: f64, lc2: f64, I1: f64, I2: f64, g: f64) -> Bound<'py, PyArray1<f64>> {
+    let a = arm::arm_parameters(&ArmConfig { m1, m2, l1, l2, lc1, lc2, i1: I1, i2: I2, g });
+    vec1(py, a.as_slice())
+}
+
+/// (M, C, g, J, Jdot) at (q, qdot) for a = (a1..a5) and link lengths.
+#[pyfunction]
+fn arm_matrices<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    l1: f64,
+    l2: f64,
+    q: PyReadonlyArray1<'py, f64>,
+    qdot: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let av = a.as_array();
+    if av.len() != 5 {
+        return Err(cfg_err(AvError::Shape { field: "a".into(), expected: "shape (5,)".into(), got: format!("({},)", av.len()) }));
+    }
+    let arm = arm::Arm { l1, l2, a: nalgebra::Vector5::from_iterator(av.iter().copied()) };
+    let (q, qd) = (read2(&q, "q")?, read2(&qdot, "qdot")?);
+    Ok((
+        mat2(py, &arm.inertia(&q)),
+        mat2(py, &arm.coriolis(&q, &qd)),
+        vec1(py, arm.gravity(&q).as_slice()),
+        mat2(py, &arm.jacobian(&q)),
+        mat2(py, &arm.jacobian_dot(&q, &qd)),
+    ))
+}
+
+#[pyfunction]
+fn regressor<'py>(
+    py: Python<'py>,
+    q: PyReadonlyArray1<'py, f64>,
+    qdot: PyReadonlyArray1<'py, f64>,
+    qdot_r: PyReadonlyArray1<'py, f64>,
+    qddot_r: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let y = reg::regressor(&read2(&q, "q")?, &read2(&qdot, "qdot")?, &read2(&qdot_r, "qdot_r")?, &read2(&qddot_r, "qddot_r")?);
+    Ok(Array2::from_shape_fn((2, 5), |(i, j)| y[(i, j)]).into_pyarray(py))
+}
+
+/// sdu(K, rel_tol) -> (S, D, U, minors, sgn_d)
+#[pyfunction]
+#[pyo3(signature = (k, rel_tol=1e-12))]
+#[allow(clippy::type_complexity)]
+fn sdu<'py>(
+    py: Python<'py>,
+    k: PyReadonlyArray2<'py, f64>,
+    rel_tol: f64,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    let f = sdu_mod::sdu(&read2x2(&k, "K")?, rel_tol).map_err(cfg_err)?;
+    Ok((mat2(py, &f.s), vec1(py, f.d.as_slice()), mat2(py, &f.u), vec1(py, f.minors.as_slice()), vec1(py, f.sgn_d.as_slice())))
+}
+
+/// spr_certificate(S, lambda_c) -> (P, Q, residual, hf_margin, s_min_eig)
+#[pyfunction]
+fn spr_certificate<'py>(
+    py: Python<'py>,
+    s: PyReadonlyArray2<'py, f64>,
+    lambda_c: f64,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, f64, f64, f64)> {
+    if !(lambda_c.is_finite() && lambda_c > 0.0) {
+        return Err(cfg_err(AvError::range("lambda_c", lambda_c, "finite and > 0")));
+    }
+    let c = sdu_mod::spr_certificate(&read2x2(&s, "S")?, lambda_c).map_err(cfg_err)?;
+    Ok((mat2(py, &c.p), mat2(py, &c.q), c.residual, c.hf_margin, c.s_min_eig))
+}
+
+/// theta_star(K_p, u) -> (theta_1 (3,), theta_2 (2,))
+#[pyfunction]
+fn theta_star<'py>(py: Python<'py>, k_p: PyReadonlyArray2<'py, f64>, u: f64) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    let (t1, t2) = sdu_mod::theta_star(&read2x2(&k_p, "K_p")?, u).map_err(cfg_err)?;
+    Ok((vec1(py, &t1), vec1(py, &t2)))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("ConfigError", m.py().get_type::<ConfigError>())?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
+    m.add_function(wrap_pyfunction!(preset_json, m)?)?;
+    m.add_function(wrap_pyfunction!(presets, m)?)?;
+    m.add_function(wrap_pyfunction!(validate, m)?)?;
+    m.add_function(wrap_pyfunction!(signal_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(state_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(camera_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(arm_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(arm_matrices, m)?)?;
+    m.add_function(wrap_pyfunction!(regressor, m)?)?;
+    m.add_function(wrap_pyfunction!(sdu, m)?)?;
+    m.add_function(wrap_pyfunction!(spr_certificate, m)?)?;
+    m.add_function(wrap_pyfunction!(theta_star, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! Planar two-link arm, eq. (3) in joint space and (46)-(47), with the Sec. 6 parameters a1..a5.
+//!
+//!   M(q) qddot + C(q, qdot) qdot + g(q) = tau
+//!   M11 = a1 + 2 a2 cos q2, M12 = M21 = a3 + a2 cos q2, M22 = a3
+//!   h = a2 sin q2, C11 = -h qdot2, C12 = -h (qdot1 + qdot2), C21 = h qdot1, C22 = 0
+//!   g1 = a4 sin q1 + a5 sin(q1 + q2), g2 = a5 sin(q1 + q2)
+
+use crate::config::ArmConfig;
+use nalgebra::{Matrix2, Vector2, Vector5};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arm {
+    pub l1: f64,
+    pub l2: f64,
+    /// a = (a1, ..., a5)
+    pub a: Vector5<f64>,
+}
+
+/// a1..a5 of Sec. 6.
+pub fn arm_parameters(c: &ArmConfig) -> Vector5<f64> {
+    let a1 = c.i1 + c.m1 * c.lc1 * c.lc1 + c.i2 + c.m2 * c.lc2 * c.lc2 + c.m2 * c.l1 * c.l1;
+    let a2 = c.m2 * c.l1 * c.lc2;
+    let a3 = c.i2 + c.m2 * c.lc2 * c.lc2;
+    let a4 = c.g * (c.m1 * c.lc1 + c.m2 * c.l1);
+    let a5 = c.g * c.m2 * c.lc2;
+    Vector5::new(a1, a2, a3, a4, a5)
+}
+
+impl Arm {
+    pub fn new(c: &ArmConfig) -> Self {
+        Arm { l1: c.l1, l2: c.l2, a: arm_parameters(c) }
+    }
+
+    /// y = k(q), eq. (46)-(47).
+    #[inline]
+    pub fn forward_kinematics(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        let q12 = q[0] + q[1];
+        Vector2::new(
+            self.l1 * q[0].cos() + self.l2 * q12.cos(),
+            self.l1 * q[0].sin() + self.l2 * q12.sin(),
+        )
+    }
+
+    /// J = dk/dq.
+    #[inline]
+    pub fn jacobian(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        let (s1, c1) = q[0].sin_cos();
+        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        Matrix2::new(
+            -self.l1 * s1 - self.l2 * s12, -self.l2 * s12,
+            self.l1 * c1 + self.l2 * c12, self.l2 * c12,
+        )
+    }
+
+    /// Jdot = dJ/dt along (q, qdot).
+    #[inline]
+    pub fn jacobian_dot(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        let (s1, c1) = q[0].sin_cos();
+        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        let w1 = qdot[0];
+        let w12 = qdot[0] + qdot[1];
+        Matrix2::new(
+            -self.l1 * c1 * w1 - self.l2 * c12 * w12, -self.l2 * c12 * w12,
+            -self.l1 * s1 * w1 - self.l2 * s12 * w12, -self.l2 * s12 * w12,
+        )
+    }
+
+    #[inline]
+    pub fn inertia(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        let a = &self.a;
+        let c2 = q[1].cos();
+        let m12 = a[2] + a[1] * c2;
+        Matrix2::new(a[0] + 2.0 * a[1] * c2, m12, m12, a[2])
+    }
+
+    #[inline]
+    pub fn coriolis(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        let h = self.a[1] * q[1].sin();
+        Matrix2::new(-h * qdot[1], -h * (qdot[0] + qdot[1]), h * qdot[0], 0.0)
+    }
+
+    #[inline]
+    pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        let s12 = (q[0] + q[1]).sin();
+        Vector2::new(self.a[3] * q[0].sin() + self.a[4] * s12, self.a[4] * s12)
+    }
+
+    /// Forward dynamics: qddot = M^{-1} (tau - C qdot - g).
+    #[inline]
+    pub fn forward_dynamics(&self, q: &Vector2<f64>, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+        let rhs = tau - self.coriolis(q, qdot) * qdot - self.gravity(q);
+        solve2(&self.inertia(q), &rhs)
+    }
+}
+
+/// x = A^{-1} b for a 2x2 matrix by Cramer's rule (caller guarantees det != 0).
+#[inline]
+pub fn solve2(m: &Matrix2<f64>, b: &Vector2<f64>) -> Vector2<f64> {
+    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+    Vector2::new(
+        (m[(1, 1)] * b[0] - m[(0, 1)] * b[1]) / det,
+        (m[(0, 0)] * b[1] - m[(1, 0)] * b[0]) / det,
+    )
+}

@@ -1,0 +1,267 @@
+//! The continuous closed loop of Fig. 1 in the Sec. 6 joint-space form, as one ODE.
+//! Evaluation order and initial states: docs/choices.md.
+
+use crate::arm::Arm;
+use crate::camera::{camera_matrix, Camera};
+use crate::cascade::Cascade;
+use crate::config::{Config, FilterInit};
+use crate::error::{AvError, Divergence};
+use crate::integrate::OdeSystem;
+use crate::reference::{reference_model, Reference};
+use crate::sdu::sdu;
+use crate::slotine_li::SlotineLi;
+use crate::visual_servo::{VisualServo, VsState};
+use nalgebra::{Matrix2, SVector, Vector2, Vector3, Vector5};
+
+/// Named layout of the closed-loop state: (name, offset, length).
+pub mod idx {
+    pub const Q: usize = 0;
+    pub const QDOT: usize = 2;
+    pub const A_HAT: usize = 4;
+    pub const X_R: usize = 9;
+    pub const ZETA_Y: usize = 11;
+    pub const ZETA_V: usize = 13;
+    pub const OMEGA_F: usize = 15;
+    pub const THETA_1: usize = 17;
+    pub const THETA_2: usize = 20;
+    pub const Y_CD: usize = 22;
+    pub const YDOT_CD: usize = 24;
+    pub const N: usize = 26;
+}
+pub const N_STATE: usize = idx::N;
+pub type State = SVector<f64, N_STATE>;
+
+pub const STATE_LAYOUT: [(&str, usize, usize); 11] = [
+    ("q", idx::Q, 2),
+    ("qdot", idx::QDOT, 2),
+    ("a_hat", idx::A_HAT, 5),
+    ("x_r", idx::X_R, 2),
+    ("zeta_y", idx::ZETA_Y, 2),
+    ("zeta_v", idx::ZETA_V, 2),
+    ("omega_f", idx::OMEGA_F, 2),
+    ("theta_1", idx::THETA_1, 3),
+    ("theta_2", idx::THETA_2, 2),
+    ("y_cd", idx::Y_CD, 2),
+    ("ydot_cd", idx::YDOT_CD, 2),
+];
+
+/// Recorded output signals, one row per output time: (name, width).
+pub const SIGNAL_LAYOUT: [(&str, usize); 16] = [
+    ("q", 2),
+    ("qdot", 2),
+    ("y", 2),
+    ("y_c", 2),
+    ("y_cd", 2),
+    ("e_c", 2),
+    ("r", 2),
+    ("tau", 2),
+    ("v", 2),
+    ("sigma", 2),
+    ("theta_1", 3),
+    ("theta_2", 2),
+    ("a_hat", 5),
+    ("V_r", 1),
+    ("x_r", 2),
+    ("omega_f", 2),
+];
+pub const N_SIGNALS: usize = 35;
+
+#[inline]
+fn v2(x: &State, i: usize) -> Vector2<f64> {
+    Vector2::new(x[i], x[i + 1])
+}
+#[inline]
+fn put(dx: &mut State, i: usize, v: &[f64]) {
+    dx.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClosedLoop {
+    pub arm: Arm,
+    pub camera: Camera,
+    pub slotine_li: SlotineLi,
+    pub cascade: Cascade,
+    pub visual_servo: VisualServo,
+    pub reference: Reference,
+    pub singular_tol: f64,
+}
+
+/// Everything the loop computes at one (t, x).
+#[derive(Debug, Clone, Copy)]
+pub struct Eval {
+    pub dx: State,
+    pub y: Vector2<f64>,
+    pub y_c: Vector2<f64>,
+    pub e_c: Vector2<f64>,
+    pub r: Vector2<f64>,
+    pub tau: Vector2<f64>,
+    pub v: Vector2<f64>,
+    pub sigma: Vector2<f64>,
+    pub m: Matrix2<f64>,
+}
+
+impl ClosedLoop {
+    /// Builds the loop from a validated config, resolving y_c0 and sgn(d).
+    pub fn new(cfg: &Config) -> Result<ClosedLoop, AvError> {
+        cfg.validate()?;
+        let arm = Arm::new(&cfg.arm);
+        let k_p = camera_matrix(&cfg.camera);
+        if k_p.determinant().abs() <= 1e-12 * k_p.norm_squared() {
+            return Err(AvError::Singular { what: "camera.K_p".into(), det: k_p.determinant() });
+        }
+        let q0 = Vector2::from(cfg.initial.q);
+        let s0 = (q0[1]).sin();
+        if s0.abs() < cfg.solver.singular_tol {
+            return Err(AvError::range("initial.q[1]", q0[1], &format!("away from 0 and pi (|sin q2| >= solver.singular_tol = {})", cfg.solver.singular_tol)));
+        }
+        let y_c0 = match cfg.camera.y_c0 {
+            Some(v) => Vector2::from(v),
+            None => Vector2::from(cfg.initial.y_cd) - k_p * arm.forward_kinematics(&q0),
+        };
+        let sgn_d = match cfg.control.sgn_d {
+            Some(s) => Vector2::from(s),
+            None => sdu(&k_p, 1e-12)?.sgn_d,
+        };
+        let k = &cfg.control;
+        Ok(ClosedLoop {
+            arm,
+            camera: Camera::new(k_p, y_c0),
+            slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a) },
+            cascade: Cascade { lambda: k.lambda, reading: k.cascade },
+            visual_servo: VisualServo {
+                lambda_c: k.lambda_c,
+                lambda_0: k.lambda_0,
+                gamma: Vector2::new(k.gamma_1, k.gamma_2),
+                sgn_d,
+            },
+            reference: Reference::new(&cfg.reference),
+            singular_tol: cfg.solver.singular_tol,
+        })
+    }
+
+    /// Initial state x(0) from the config (docs/choices.md).
+    pub fn initial_state(&self, cfg: &Config) -> State {
+        let i = &cfg.initial;
+        let mut x = State::zeros();
+        put(&mut x, idx::Q, &i.q);
+        put(&mut x, idx::QDOT, &i.qdot);
+        let a_hat = match i.a_hat {
+            Some(a) => Vector5::from(a),
+            None => i.a_hat_ratio * self.arm.a,
+        };
+        put(&mut x, idx::A_HAT, a_hat.as_slice());
+        put(&mut x, idx::THETA_1, &i.theta_1);
+        put(&mut x, idx::THETA_2, &i.theta_2);
+        put(&mut x, idx::Y_CD, &i.y_cd);
+        put(&mut x, idx::YDOT_CD, &i.ydot_cd);
+        if i.filters == FilterInit::SteadyState {
+            let q = Vector2::from(i.q);
+            let j = self.arm.jacobian(&q);
+            let y_c = self.camera.project(&self.arm.forward_kinematics(&q));
+            let vs = &self.visual_servo;
+            let zeta_y = y_c / vs.lambda_0;
+            let omega = vs.omega(&zeta_y, &y_c, &self.reference.eval(0.0));
+            put(&mut x, idx::X_R, (j * Vector2::from(i.qdot)).as_slice());
+            put(&mut x, idx::ZETA_Y, zeta_y.as_slice());
+            put(&mut x, idx::OMEGA_F, (omega / vs.lambda_c).as_slice());
+        }
+        x
+    }
+
+    /// The closed-loop right-hand side and its intermediate signals.
+    #[inline]
+    pub fn eval(&self, t: f64, x: &State) -> Eval {
+        let q = v2(x, idx::Q);
+        let qdot = v2(x, idx::QDOT);
+        let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
+        let x_r = v2(x, idx::X_R);
+        let y_cd = v2(x, idx::Y_CD);
+        let ydot_cd = v2(x, idx::YDOT_CD);
+        let vs_state = VsState {
+            zeta_y: v2(x, idx::ZETA_Y),
+            zeta_v: v2(x, idx::ZETA_V),
+            omega_f: v2(x, idx::OMEGA_F),
+            theta_1: Vector3::new(x[idx::THETA_1], x[idx::THETA_1 + 1], x[idx::THETA_1 + 2]),
+            theta_2: v2(x, idx::THETA_2),
+        };
+        // 1. kinematics and camera, (1)-(2), (46)-(47)
+        let y = self.arm.forward_kinematics(&q);
+        let j = self.arm.jacobian(&q);
+        let j_dot = self.arm.jacobian_dot(&q, &qdot);
+        let y_c = self.camera.project(&y);
+        // 2. reference and reference model (18)
+        let r = self.reference.eval(t);
+        let yddot_cd = reference_model(self.visual_servo.lambda_c, &y_cd, &ydot_cd, &r);
+        let e_c = y_c - y_cd;
+        // 3. visual servo (24)-(43)
+        let vs = self.visual_servo.evaluate(&vs_state, &y_c, &r, &e_c);
+        // 4. cascade (14), (16)
+        let cas = self.cascade.evaluate(&x_r, &vs.v, &qdot, &j, &j_dot);
+        // 5. Slotine-Li (9)-(10)
+        let sl = self.slotine_li.law(&q, &qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat);
+        // 6. arm (3)
+        let m = self.arm.inertia(&q);
+        let rhs = sl.tau - self.arm.coriolis(&q, &qdot) * qdot - self.arm.gravity(&q);
+        let qddot = crate::arm::solve2(&m, &rhs);
+
+        let mut dx = State::zeros();
+        put(&mut dx, idx::Q, qdot.as_slice());
+        put(&mut dx, idx::QDOT, qddot.as_slice());
+        put(&mut dx, idx::A_HAT, sl.da_hat.as_slice());
+        put(&mut dx, idx::X_R, cas.dx_r.as_slice());
+        put(&mut dx, idx::ZETA_Y, vs.d.zeta_y.as_slice());
+        put(&mut dx, idx::ZETA_V, vs.d.zeta_v.as_slice());
+        put(&mut dx, idx::OMEGA_F, vs.d.omega_f.as_slice());
+        put(&mut dx, idx::THETA_1, vs.d.theta_1.as_slice());
+        put(&mut dx, idx::THETA_2, vs.d.theta_2.as_slice());
+        put(&mut dx, idx::Y_CD, ydot_cd.as_slice());
+        put(&mut dx, idx::YDOT_CD, yddot_cd.as_slice());
+        Eval { dx, y, y_c, e_c, r, tau: sl.tau, v: vs.v, sigma: cas.sigma, m }
+    }
+
+    /// One output row in SIGNAL_LAYOUT order.
+    pub fn signals(&self, t: f64, x: &State, row: &mut [f64; N_SIGNALS]) {
+        let e = self.eval(t, x);
+        let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
+        let v_r = self.slotine_li.lyapunov(&e.sigma, &e.m, &a_hat, &self.arm.a);
+        let xs = x.as_slice();
+        let mut k = 0;
+        let mut push = |s: &[f64]| {
+            row[k..k + s.len()].copy_from_slice(s);
+            k += s.len();
+        };
+        push(&xs[idx::Q..idx::Q + 4]);
+        push(e.y.as_slice());
+        push(e.y_c.as_slice());
+        push(&xs[idx::Y_CD..idx::Y_CD + 2]);
+        push(e.e_c.as_slice());
+        push(e.r.as_slice());
+        push(e.tau.as_slice());
+        push(e.v.as_slice());
+        push(e.sigma.as_slice());
+        push(&xs[idx::THETA_1..idx::THETA_1 + 5]);
+        push(a_hat.as_slice());
+        push(&[v_r]);
+        push(&xs[idx::X_R..idx::X_R + 2]);
+        push(&xs[idx::OMEGA_F..idx::OMEGA_F + 2]);
+        debug_assert_eq!(k, N_SIGNALS);
+    }
+}
+
+impl OdeSystem<N_STATE> for ClosedLoop {
+    #[inline]
+    fn rhs(&self, t: f64, x: &State, dx: &mut State) {
+        *dx = self.eval(t, x).dx;
+    }
+
+    fn check(&self, _t: f64, x: &State) -> Option<Divergence> {
+        if x.iter().any(|v| !v.is_finite()) {
+            return Some(Divergence::NonFinite);
+        }
+        let s2 = x[idx::Q + 1].sin();
+        if s2.abs() < self.singular_tol {
+            return Some(Divergence::SingularJacobian { sin_q2: s2 });
+        }
+        None
+    }
+}

@@ -1,0 +1,367 @@
+//! The simulation config, its JSON form, and every range check (in one place: [`Config::validate`]).
+//!
+//! Field names and units follow `docs/api.md` and `docs/notation.md`.
+
+use crate::error::AvError;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// focal length f [m]
+    pub f: f64,
+    /// depth Z [m]
+    #[serde(rename = "Z")]
+    pub z: f64,
+    /// scale factors [px/m]
+    pub alpha_1: f64,
+    pub alpha_2: f64,
+    /// camera rotation phi [rad], in (-pi/2, pi/2)
+    pub phi: f64,
+    /// image offset y_c0 [px]; None: y_cd(0) - K_p k(q(0))
+    pub y_c0: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    pub m1: f64,
+    pub m2: f64,
+    pub l1: f64,
+    pub l2: f64,
+    pub lc1: f64,
+    pub lc2: f64,
+    #[serde(rename = "I1")]
+    pub i1: f64,
+    #[serde(rename = "I2")]
+    pub i2: f64,
+    pub g: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CascadeReading {
+    /// x_r = J qdot_r, dx_r/dt = v + lambda J sigma (eq. (14)-(15) with Cartesian sigma = J sigma)
+    Consistent,
+    /// dx_r/dt = v + lambda sigma, joint sigma as printed in Sec. 6
+    Literal,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    #[serde(rename = "K_D")]
+    pub k_d: [f64; 2],
+    #[serde(rename = "lambda_")]
+    pub lambda: f64,
+    #[serde(rename = "Gamma")]
+    pub gamma_a: [f64; 5],
+    pub lambda_c: f64,
+    pub lambda_0: f64,
+    pub gamma_1: f64,
+    pub gamma_2: f64,
+    /// sgn(d_i) of eq. (41); None: from K_p's leading principal minors
+    pub sgn_d: Option<[f64; 2]>,
+    pub cascade: CascadeReading,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SinusoidTerm {
+    pub amplitude: [f64; 2],
+    pub omega: f64,
+    pub phase: [f64; 2],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReferenceConfig {
+    /// eq. (48)-(49)
+    Paper { w_r: f64, c1: f64, c2: f64, c3: f64, c4: f64, c5: f64 },
+    Constant { value: [f64; 2] },
+    Sinusoids { offset: [f64; 2], terms: Vec<SinusoidTerm> },
+    Sampled { t: Vec<f64>, values: Vec<[f64; 2]> },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterInit {
+    /// the paper's "nulls"
+    Zero,
+    /// each filter at the equilibrium of its input at t = 0 (docs/choices.md)
+    SteadyState,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialConfig {
+    pub q: [f64; 2],
+    pub qdot: [f64; 2],
+    pub y_cd: [f64; 2],
+    pub ydot_cd: [f64; 2],
+    pub theta_1: [f64; 3],
+    pub theta_2: [f64; 2],
+    pub a_hat: Option<[f64; 5]>,
+    pub a_hat_ratio: f64,
+    pub filters: FilterInit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    Dopri5,
+    Rk4,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    pub method: Method,
+    pub duration: f64,
+    pub rtol: f64,
+    pub atol: f64,
+    pub dt: f64,
+    pub output_dt: f64,
+    pub t_eval: Option<Vec<f64>>,
+    pub max_steps: usize,
+    pub singular_tol: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub camera: CameraConfig,
+    pub arm: ArmConfig,
+    pub control: ControlConfig,
+    pub reference: ReferenceConfig,
+    pub initial: InitialConfig,
+    pub solver: SolverConfig,
+}
+
+fn finite(field: &str, x: f64) -> Result<(), AvError> {
+    if x.is_finite() { Ok(()) } else { Err(AvError::range(field, x, "finite")) }
+}
+fn positive(field: &str, x: f64) -> Result<(), AvError> {
+    if x.is_finite() && x > 0.0 { Ok(()) } else { Err(AvError::range(field, x, "finite and > 0")) }
+}
+fn nonneg(field: &str, x: f64) -> Result<(), AvError> {
+    if x.is_finite() && x >= 0.0 { Ok(()) } else { Err(AvError::range(field, x, "finite and >= 0")) }
+}
+fn all(field: &str, xs: &[f64], check: fn(&str, f64) -> Result<(), AvError>) -> Result<(), AvError> {
+    for (i, &x) in xs.iter().enumerate() {
+        check(&format!("{field}[{i}]"), x)?;
+    }
+    Ok(())
+}
+fn sign(field: &str, xs: &[f64; 2]) -> Result<(), AvError> {
+    for (i, &x) in xs.iter().enumerate() {
+        if x != 1.0 && x != -1.0 {
+            return Err(AvError::range(&format!("{field}[{i}]"), x, "+1 or -1"));
+        }
+    }
+    Ok(())
+}
+
+impl Config {
+    pub fn from_json(s: &str) -> Result<Config, AvError> {
+        let c: Config = serde_json::from_str(s).map_err(|e| AvError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("config serializes")
+    }
+
+    /// All range checks of the project.
+    pub fn validate(&self) -> Result<(), AvError> {
+        let c = &self.camera;
+        positive("camera.f", c.f)?;
+        finite("camera.Z", c.z)?;
+        if c.z == 0.0 {
+            return Err(AvError::range("camera.Z", c.z, "finite and nonzero"));
+        }
+        positive("camera.alpha_1", c.alpha_1)?;
+        positive("camera.alpha_2", c.alpha_2)?;
+        finite("camera.phi", c.phi)?;
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        if !(c.phi > -half_pi && c.phi < half_pi) {
+            return Err(AvError::range("camera.phi", c.phi, "in (-pi/2, pi/2)"));
+        }
+        if let Some(y0) = &c.y_c0 {
+            all("camera.y_c0", y0, finite)?;
+        }
+        let a = &self.arm;
+        positive("arm.m1", a.m1)?;
+        positive("arm.m2", a.m2)?;
+        positive("arm.l1", a.l1)?;
+        positive("arm.l2", a.l2)?;
+        nonneg("arm.lc1", a.lc1)?;
+        nonneg("arm.lc2", a.lc2)?;
+        nonneg("arm.I1", a.i1)?;
+        nonneg("arm.I2", a.i2)?;
+        nonneg("arm.g", a.g)?;
+        if a.i2 + a.m2 * a.lc2 * a.lc2 <= 0.0 {
+            return Err(AvError::range("arm.I2", a.i2, "> 0 when arm.lc2 = 0 (M must be positive definite)"));
+        }
+        let k = &self.control;
+        all("control.K_D", &k.k_d, positive)?;
+        positive("control.lambda_", k.lambda)?;
+        all("control.Gamma", &k.gamma_a, positive)?;
+        positive("control.lambda_c", k.lambda_c)?;
+        positive("control.lambda_0", k.lambda_0)?;
+        nonneg("control.gamma_1", k.gamma_1)?;
+        nonneg("control.gamma_2", k.gamma_2)?;
+        if let Some(s) = &k.sgn_d {
+            sign("control.sgn_d", s)?;
+        }
+        self.validate_reference()?;
+        let i = &self.initial;
+        all("initial.q", &i.q, finite)?;
+        all("initial.qdot", &i.qdot, finite)?;
+        all("initial.y_cd", &i.y_cd, finite)?;
+        all("initial.ydot_cd", &i.ydot_cd, finite)?;
+        all("initial.theta_1", &i.theta_1, finite)?;
+        all("initial.theta_2", &i.theta_2, finite)?;
+        if let Some(ah) = &i.a_hat {
+            all("initial.a_hat", ah, finite)?;
+        }
+        finite("initial.a_hat_ratio", i.a_hat_ratio)?;
+        let s = &self.solver;
+        positive("solver.duration", s.duration)?;
+        positive("solver.rtol", s.rtol)?;
+        positive("solver.atol", s.atol)?;
+        positive("solver.dt", s.dt)?;
+        if s.method == Method::Rk4 && s.dt > s.duration {
+            return Err(AvError::range("solver.dt", s.dt, &format!("<= solver.duration = {}", s.duration)));
+        }
+        positive("solver.output_dt", s.output_dt)?;
+        if s.max_steps == 0 {
+            return Err(AvError::range("solver.max_steps", 0, ">= 1"));
+        }
+        nonneg("solver.singular_tol", s.singular_tol)?;
+        if s.singular_tol >= 1.0 {
+            return Err(AvError::range("solver.singular_tol", s.singular_tol, "in [0, 1)"));
+        }
+        if let Some(te) = &s.t_eval {
+            if te.is_empty() {
+                return Err(AvError::Shape { field: "solver.t_eval".into(), expected: "at least 1 time".into(), got: "0".into() });
+            }
+            for (j, &t) in te.iter().enumerate() {
+                if !(t.is_finite() && t >= 0.0 && t <= s.duration) {
+                    return Err(AvError::range(&format!("solver.t_eval[{j}]"), t, &format!("in [0, solver.duration = {}]", s.duration)));
+                }
+                if j > 0 && t <= te[j - 1] {
+                    return Err(AvError::range(&format!("solver.t_eval[{j}]"), t, "strictly increasing"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_reference(&self) -> Result<(), AvError> {
+        match &self.reference {
+            ReferenceConfig::Paper { w_r, c1, c2, c3, c4, c5 } => {
+                nonneg("reference.w_r", *w_r)?;
+                for (n, v) in [("c1", c1), ("c2", c2), ("c3", c3), ("c4", c4), ("c5", c5)] {
+                    finite(&format!("reference.{n}"), *v)?;
+                }
+            }
+            ReferenceConfig::Constant { value } => all("reference.value", value, finite)?,
+            ReferenceConfig::Sinusoids { offset, terms } => {
+                all("reference.offset", offset, finite)?;
+                for (j, term) in terms.iter().enumerate() {
+                    all(&format!("reference.terms[{j}].amplitude"), &term.amplitude, finite)?;
+                    finite(&format!("reference.terms[{j}].omega"), term.omega)?;
+                    all(&format!("reference.terms[{j}].phase"), &term.phase, finite)?;
+                }
+            }
+            ReferenceConfig::Sampled { t, values } => {
+                if t.len() != values.len() {
+                    return Err(AvError::Shape {
+                        field: "reference.values".into(),
+                        expected: format!("{} rows (one per reference.t)", t.len()),
+                        got: format!("{} rows", values.len()),
+                    });
+                }
+                if t.is_empty() {
+                    return Err(AvError::Shape { field: "reference.t".into(), expected: "at least 1 sample".into(), got: "0".into() });
+                }
+                for (j, &tj) in t.iter().enumerate() {
+                    finite(&format!("reference.t[{j}]"), tj)?;
+                    if j > 0 && tj <= t[j - 1] {
+                        return Err(AvError::range(&format!("reference.t[{j}]"), tj, "strictly increasing"));
+                    }
+                    all(&format!("reference.values[{j}]"), &values[j], finite)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Names of the built-in presets.
+pub const PRESETS: [&str; 2] = ["paper", "default"];
+
+impl Config {
+    /// Section 6 of the paper, literally: gamma_1 = gamma_2 = 10 and all other initial states null.
+    /// Values the paper does not give (y_c0, solver settings) are our choices; see `avservo.provenance`.
+    pub fn paper() -> Config {
+        Config {
+            camera: CameraConfig { f: 0.008, z: -0.632, alpha_1: 72727.0, alpha_2: 72727.0, phi: 1.0, y_c0: None },
+            arm: ArmConfig { m1: 23.902, m2: 3.88, l1: 0.45, l2: 0.55, lc1: 0.091, lc2: 0.048, i1: 1.266, i2: 0.093, g: 9.8 },
+            control: ControlConfig {
+                k_d: [200.0, 20.0],
+                lambda: 10.0,
+                gamma_a: [20.0; 5],
+                lambda_c: 10.0,
+                lambda_0: 10.0,
+                gamma_1: 10.0,
+                gamma_2: 10.0,
+                sgn_d: None,
+                cascade: CascadeReading::Consistent,
+            },
+            reference: ReferenceConfig::Paper { w_r: 1.0, c1: 50.0, c2: 300.0, c3: 200.0, c4: 50.0, c5: 1.6 },
+            initial: InitialConfig {
+                q: [-std::f64::consts::PI / 20.0, std::f64::consts::FRAC_PI_2],
+                qdot: [0.0, 0.0],
+                y_cd: [400.3, 355.7],
+                ydot_cd: [0.0, 0.0],
+                theta_1: [1e-3, 0.0, 0.0],
+                theta_2: [0.0, -1e-3],
+                a_hat: None,
+                a_hat_ratio: 0.9,
+                filters: FilterInit::Zero,
+            },
+            solver: SolverConfig {
+                method: Method::Dopri5,
+                duration: 100.0,
+                rtol: 1e-8,
+                atol: 1e-8,
+                dt: 1e-4,
+                output_dt: 0.01,
+                t_eval: None,
+                max_steps: 20_000_000,
+                singular_tol: 1e-3,
+            },
+        }
+    }
+
+    /// The paper's values with a tractable adaptation gain and the steady-state filter start
+    /// (pitfalls items 3 and 4; the reproduction report shows the evidence).
+    pub fn default_preset() -> Config {
+        let mut c = Config::paper();
+        c.control.gamma_1 = 1e-6;
+        c.control.gamma_2 = 1e-6;
+        c.initial.filters = FilterInit::SteadyState;
+        c
+    }
+
+    pub fn preset(name: &str) -> Result<Config, AvError> {
+        match name {
+            "paper" => Ok(Config::paper()),
+            "default" => Ok(Config::default_preset()),
+            _ => Err(AvError::Parse(format!("unknown preset {name:?}; valid presets: {}", PRESETS.join(", ")))),
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! The crate's one error type.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in avservo. Config errors name the field and its valid range.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum AvError {
+    /// A value outside its valid range (or not finite).
+    #[error("{field} = {value}: must be {range}")]
+    OutOfRange { field: String, value: String, range: String },
+    /// Arrays of mismatched or wrong shape.
+    #[error("{field}: expected {expected}, got {got}")]
+    Shape { field: String, expected: String, got: String },
+    /// Malformed config document (unknown key, unknown preset, wrong type).
+    #[error("invalid config: {0}")]
+    Parse(String),
+    /// K_p has a (near) zero leading principal minor: no SDU factorization exists.
+    #[error("no SDU factorization: leading principal minor {index} of K_p is {value:.3e} (must be nonzero)")]
+    NoSdu { index: usize, value: f64 },
+    /// A matrix that must be invertible is (near) singular.
+    #[error("{what} is singular (det = {det:.3e})")]
+    Singular { what: String, det: f64 },
+}
+
+impl AvError {
+    pub fn range(field: &str, value: impl std::fmt::Display, range: &str) -> Self {
+        AvError::OutOfRange { field: field.into(), value: value.to_string(), range: range.into() }
+    }
+}
+
+/// Why an integration stopped early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Divergence {
+    NonFinite,
+    StepSizeCollapse { h: f64 },
+    SingularJacobian { sin_q2: f64 },
+    MaxSteps { steps: usize },
+    Interrupted,
+}
+
+impl std::fmt::Display for Divergence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Divergence::NonFinite => write!(f, "state became non-finite"),
+            Divergence::StepSizeCollapse { h } => write!(f, "step size collapsed to {h:.3e} s"),
+            Divergence::SingularJacobian { sin_q2 } => {
+                write!(f, "arm Jacobian near singular (|sin q2| = {:.3e}, assumption A2)", sin_q2.abs())
+            }
+            Divergence::MaxSteps { steps } => write!(f, "step budget of {steps} steps exhausted"),
+            Divergence::Interrupted => write!(f, "interrupted"),
+        }
+    }
+}

@@ -1,0 +1,30 @@
+"""avservo: adaptive visual servoing of robot manipulators without measuring the image velocity.
+
+Quick start::
+
+    import avservo
+    res = avservo.simulate(avservo.preset("default"))
+    res.e_c, res.tau, res.theta_1, res.V_r
+"""
+
+from .api import SIGNAL_NAMES, DivergenceError, Result, simulate, simulate_many
+from .config import (
+    PRESETS,
+    Config,
+    ConfigError,
+    dump_config,
+    load_config,
+    preset,
+    provenance,
+    with_overrides,
+)
+from .theory import SDU, SPR, arm_matrices, arm_parameters, camera_matrix, regressor, sdu, spr_certificate, theta_star
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Config", "ConfigError", "DivergenceError", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",
+    "arm_matrices", "arm_parameters", "camera_matrix", "dump_config", "load_config", "preset",
+    "provenance", "regressor", "sdu", "simulate", "simulate_many", "spr_certificate", "theta_star",
+    "with_overrides",
+]

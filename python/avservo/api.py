@@ -1,0 +1,153 @@
+"""simulate(), simulate_many() and the Result they return."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from . import _core
+from .config import Config, ConfigError
+
+SIGNAL_LAYOUT: tuple[tuple[str, int], ...] = tuple(_core.signal_layout())
+STATE_LAYOUT: tuple[tuple[str, int, int], ...] = tuple(_core.state_layout())
+SIGNAL_NAMES: tuple[str, ...] = tuple(n for n, _ in SIGNAL_LAYOUT)
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """A closed-loop run: every signal by name as numpy arrays, plus the config that produced it.
+
+    Signals (rows = output times ``t``): q, qdot [rad, rad/s], y [m], y_c, y_cd, e_c, r [px],
+    tau [N m], v [m/s^2], sigma [rad/s], theta_1 (3), theta_2 (2), a_hat (5), V_r (eq. (11)),
+    x_r [m/s], omega_f [px].
+    """
+
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    states: dict[str, np.ndarray]
+    config: Config
+    stats: dict
+    K_p: np.ndarray
+    y_c0: np.ndarray
+    sgn_d: np.ndarray
+    a: np.ndarray
+    x0: np.ndarray
+    completed: bool = True
+    error: Optional[str] = None
+    _extra: dict = field(default_factory=dict, repr=False)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"unknown signal {name!r}; signals: t, {', '.join(self.signals)}") from None
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        sig = object.__getattribute__(self, "signals")
+        if name in sig:
+            return sig[name]
+        raise AttributeError(name)
+
+    def __dir__(self):
+        return list(super().__dir__()) + list(self.signals)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return ("t",) + tuple(self.signals)
+
+
+class DivergenceError(RuntimeError):
+    """The run stopped early (non-finite state, step-size collapse, singular Jacobian, step budget).
+    ``partial`` holds the Result up to the last output time reached."""
+
+    def __init__(self, reason: str, t: float, partial: Result):
+        super().__init__(f"simulation stopped at t = {t:.6g} s: {reason} ({len(partial.t)} output samples kept in .partial)")
+        self.reason = reason
+        self.t = t
+        self.partial = partial
+
+
+def _unpack(d: dict, cfg: Config, wall: float) -> Result:
+    sig = d["signals"]
+    signals: dict[str, np.ndarray] = {}
+    k = 0
+    for name, w in SIGNAL_LAYOUT:
+        col = sig[:, k : k + w]
+        signals[name] = col[:, 0] if name == "V_r" else col
+        k += w
+    states = {name: d["states"][:, o : o + w] for name, o, w in STATE_LAYOUT}
+    stats = dict(d["stats"], method=cfg.solver.method, wall_time_s=wall)
+    err = d.get("error")
+    return Result(
+        t=d["t"], signals=signals, states=states, config=cfg, stats=stats, K_p=d["K_p"], y_c0=d["y_c0"],
+        sgn_d=d["sgn_d"], a=d["a"], x0=d["x0"], completed=err is None,
+        error=None if err is None else f"t = {err['t']:.6g} s: {err['reason']}",
+    )
+
+
+def _outcome(d: dict, cfg: Config, wall: float) -> Result:
+    res = _unpack(d, cfg, wall)
+    if d.get("error") is not None:
+        raise DivergenceError(d["error"]["reason"], d["error"]["t"], res)
+    return res
+
+
+def _as_config(cfg: Config | dict) -> Config:
+    if isinstance(cfg, Config):
+        return cfg
+    if isinstance(cfg, dict):
+        from .config import _validated
+
+        return _validated(cfg)
+    raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
+
+
+def simulate(config: Config | dict, progress: Optional[Callable[[float], object]] = None) -> Result:
+    """Integrate the closed loop of ``config``.
+
+    progress(fraction) is called as the run advances. Raises ConfigError (a ValueError) for a
+    bad config and DivergenceError (a RuntimeError, with ``.partial``) if the run stops early.
+    """
+    cfg = _as_config(config)
+    t0 = time.perf_counter()
+    d = _core.simulate(cfg.to_json(), progress)
+    return _outcome(d, cfg, time.perf_counter() - t0)
+
+
+def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = None) -> list:
+    """Run many configs in parallel in the core (GIL released). Returns one entry per config, in
+    input order: a Result, or the exception (ConfigError / DivergenceError) of that run."""
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"workers = {workers!r}: must be an integer >= 1 or None")
+    cfgs: list = []
+    for c in configs:
+        try:
+            cfgs.append(_as_config(c))
+        except ConfigError as e:
+            cfgs.append(e)
+    good = [c for c in cfgs if isinstance(c, Config)]
+    t0 = time.perf_counter()
+    raw = iter(_core.simulate_many([c.to_json() for c in good], workers))
+    wall = time.perf_counter() - t0
+    out: list = []
+    for c in cfgs:
+        if isinstance(c, ConfigError):
+            out.append(c)
+            continue
+        d = next(raw)
+        if "config_error" in d:
+            out.append(ConfigError(d["config_error"]))
+            continue
+        try:
+            out.append(_outcome(d, c, wall / max(len(good), 1)))
+        except DivergenceError as e:
+            out.append(e)
+    return out
+
+

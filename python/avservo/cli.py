@@ -1,0 +1,382 @@
+"""Command line: `avservo reproduce` (argparse glue around simulate, sweep, figures, report)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+FORMATS = ("png", "svg", "pdf")
+DEFAULT_OUT = "avservo-out"
+
+
+class UsageError(Exception):
+    """A bad option or config value: one line on stderr, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports errors on one line (no usage dump) with exit code 2."""
+
+    def error(self, message: str):  # noqa: D401
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _positive_seconds(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not a number; expected seconds > 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{s} is out of range; expected a finite number of seconds > 0")
+    return v
+
+
+def _workers(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer; expected >= 1") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} is out of range; expected >= 1")
+    return v
+
+
+def _preset_names() -> tuple[str, ...]:
+    try:
+        import avservo
+        return tuple(avservo.PRESETS)
+    except Exception:  # noqa: BLE001 - help must work even if the extension is broken
+        return ("paper", "default")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="avservo", description=(
+        "Adaptive visual servoing of a planar two-link arm without image velocity "
+        "(Rust core, Python front end). Run 'avservo reproduce' to reproduce Section 6 of the paper."))
+    try:
+        from importlib.metadata import version
+        ver = version("avservo")
+    except Exception:  # noqa: BLE001
+        ver = "unknown"
+    p.add_argument("--version", action="version", version=f"avservo {ver}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    presets = _preset_names()
+    r = sub.add_parser(
+        "reproduce", help="simulate the paper's experiment and write figures, data, config and a report",
+        description=(
+            "Simulate the closed loop of Section 6, run the studies that settle the paper's ambiguities "
+            "(gamma sweep, filter start, gamma = 10 probe, cascade reading, sign of d_i), and write into DIR: "
+            "figures, signals (CSV and .npz), metrics.json, the config used (config.toml; pass it back with "
+            "--config to repeat the run exactly), report.md and a self-contained report.html."),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    r.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                   help="output directory; must not exist or be empty unless --force is given")
+    r.add_argument("--force", action="store_true", help="write into DIR even if it already contains files "
+                   "(files of the same name are overwritten, others are left alone)")
+    src = r.add_mutually_exclusive_group()
+    src.add_argument("--preset", metavar="NAME", choices=presets, default=None,
+                     help=f"start from a named preset, one of: {', '.join(presets)}. 'paper' is Section 6 literally "
+                     "(gamma = 10, filters start at zero; numerically intractable), 'default' is the paper with our "
+                     "choices where it is silent or intractable [default: default]")
+    src.add_argument("--config", metavar="FILE.toml", default=None,
+                     help="read the full configuration from a TOML file (e.g. the config.toml of an earlier run); "
+                     "cannot be combined with --preset")
+    r.add_argument("--duration", metavar="S", type=_positive_seconds, default=None,
+                   help="simulated time of the main run in seconds (> 0); overrides solver.duration of the preset "
+                   "or config file")
+    r.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
+                   help=f"figure file format, one of: {', '.join(FORMATS)} (report.html always embeds the figures)")
+    r.add_argument("--quick", action="store_true",
+                   help="shorten the studies to a few simulated seconds (smoke tests; numbers are not meaningful)")
+    r.add_argument("--no-studies", action="store_true", help="skip the studies; the report covers the main run only")
+    r.add_argument("--workers", metavar="N", type=_workers, default=None,
+                   help="parallel workers for the studies (default: one per CPU core)")
+    r.set_defaults(func=cmd_reproduce)
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, usage errors (already printed)
+        return int(e.code or 0) if not isinstance(e.code, str) else 2
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args, argv)
+    except UsageError as e:
+        print(f"avservo {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"avservo {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+# ---------------------------------------------------------------- helpers
+
+def _one_line(e: BaseException) -> str:
+    try:
+        from pydantic import ValidationError
+    except Exception:  # noqa: BLE001
+        ValidationError = ()  # type: ignore[assignment]
+    if ValidationError and isinstance(e, ValidationError):
+        errs = e.errors()
+        parts = []
+        for er in errs[:3]:
+            loc = ".".join(str(x) for x in er.get("loc", ()))
+            parts.append(f"{loc}: {er.get('msg')} (got {er.get('input')!r})")
+        more = f" (+{len(errs) - 3} more)" if len(errs) > 3 else ""
+        return "; ".join(parts) + more
+    msg = " ".join(str(e).split())
+    return msg or type(e).__name__
+
+
+def _load_config(args) -> tuple[Any, str, str]:
+    """The config to run, a description of its source, and the preset it is compared against."""
+    import avservo
+    try:
+        if args.config:
+            path = Path(args.config)
+            if not path.is_file():
+                raise FileNotFoundError(f"config file '{path}' not found")
+            cfg = avservo.load_config(str(path))
+            source, base = f"file `{path}`", "default"
+        else:
+            name = args.preset or "default"
+            cfg = avservo.preset(name)
+            source, base = f"preset `{name}`", name
+        if args.duration is not None:
+            cfg = avservo.with_overrides(cfg, {"solver": {"duration": args.duration}})
+            source += f", `--duration {args.duration:g}`"
+    except FileNotFoundError as e:
+        raise UsageError(_one_line(e)) from None
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"config file '{args.config}' is not valid TOML: {_one_line(e)}") from None
+    except ValueError as e:  # avservo.ConfigError, pydantic ValidationError, unknown preset
+        where = f"config file '{args.config}': " if args.config else ""
+        raise UsageError(where + _one_line(e)) from None
+    return cfg, source, base
+
+
+def _prepare_out(path: Path, force: bool) -> Path:
+    if path.exists():
+        if not path.is_dir():
+            raise UsageError(f"--out '{path}' exists and is not a directory")
+        if any(path.iterdir()) and not force:
+            raise UsageError(f"output directory '{path}' already exists and is not empty; "
+                             "use --force to overwrite, or choose another --out")
+    return path
+
+
+class _ProgressCallback:
+    """simulate(progress=...) callback driving a rich progress bar (throttled)."""
+
+    def __init__(self, progress, task):
+        self.p, self.task, self.last = progress, task, -1.0
+
+    def __call__(self, frac: float):
+        f = float(frac)
+        if f - self.last >= 0.002 or f >= 1.0:
+            self.last = f
+            self.p.update(self.task, completed=min(max(f, 0.0), 1.0) * 1000)
+
+
+# ---------------------------------------------------------------- reproduce
+
+def cmd_reproduce(args, argv: Sequence[str]) -> int:
+    t_start = time.perf_counter()
+    cfg, source, base_name = _load_config(args)
+    out = _prepare_out(Path(args.out), args.force)
+
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    import avservo
+    from . import figures as F
+    from . import metrics as M
+    from . import report as R
+    from . import sweep as S
+
+    console = Console(highlight=False)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(exist_ok=True)
+
+    # ---- main run
+    main_failed: Optional[str] = None
+    T = float(cfg.solver.duration)
+    t0 = time.perf_counter()
+    with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                  TimeElapsedColumn(), console=console, transient=False) as prog:
+        task = prog.add_task(f"{T:g} s", total=1000)
+        try:
+            res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task))
+        except avservo.DivergenceError as e:
+            res = getattr(e, "partial", None)
+            main_failed = str(getattr(e, "reason", e))
+            if res is None or len(res.t) < 2:
+                print(f"avservo reproduce: error: main run failed at t = {getattr(e, 't', float('nan')):g} s: "
+                      f"{main_failed}", file=sys.stderr)
+                return 1
+        prog.update(task, completed=1000 if main_failed is None else prog.tasks[0].completed)
+    wall_main = time.perf_counter() - t0
+    sig = {k: np.asarray(v) for k, v in res.signals.items()}
+    K_p = np.asarray(res.K_p, dtype=float)
+    sd = avservo.sdu(K_p)
+    u_sdu = float(np.asarray(sd.U)[0, 1])
+    window = min(10.0, 0.5 * float(sig["t"][-1])) if float(sig["t"][-1]) < 20.0 else 10.0
+    met = M.summarize(sig, K_p=K_p, u_sdu=u_sdu, window=window)
+    bounds = M.signal_bounds(sig, window)
+    spr = avservo.spr_certificate(np.asarray(sd.S), float(cfg.control.lambda_c))
+    sdu_info = {"K_p": K_p.tolist(), "minors": np.asarray(sd.minors).tolist(), "sgn_d": np.asarray(sd.sgn_d).tolist(),
+                "S": np.asarray(sd.S).tolist(), "D": np.asarray(sd.D).tolist(), "U": np.asarray(sd.U).tolist(),
+                "spr_min_eig": float(spr.min_hermitian_eig), "sgn_used": np.asarray(res.sgn_d).tolist()}
+    y_c0 = np.asarray(res.y_c0, dtype=float)
+    arm = cfg.arm
+    ws = M.workspace_check(sig["y_cd"], y_c0, K_p, arm.l1, arm.l2)
+    ws_alt = M.workspace_check(sig["y_cd"], np.zeros(2), K_p, arm.l1, arm.l2)
+    e0_alt = float(np.linalg.norm(K_p @ sig["y"][0] - sig["y_cd"][0]))
+
+    # ---- studies
+    studies = None
+    outs: dict = {}
+    wall_studies = 0.0
+    plan = S.StudyPlan.quick_plan() if args.quick else S.StudyPlan.full()
+    if not args.no_studies:
+        n = len(S.build_configs(cfg, plan))
+        with console.status(f"[bold]running {n} study runs in parallel[/] (gamma sweep, filters, gamma = 10 probe, "
+                            "cascade, sign)"):
+            outs, wall_studies = S.run_studies(cfg, plan, workers=args.workers)
+        studies = S.analyse(outs, plan, K_p=K_p, u_sdu=u_sdu, main_stats=dict(res.stats), main_duration=T)
+        console.print(f"studies: {n} runs in {wall_studies:.1f} s")
+
+    # ---- data
+    files: list[tuple[str, str]] = []
+    (out / "config.toml").write_text(avservo.dump_config(cfg), encoding="utf-8")
+    files.append(("config.toml", "the configuration used; `avservo reproduce --config config.toml` repeats the run"))
+    np.savez(out / "signals.npz", **sig, K_p=K_p, y_c0=y_c0, sgn_d=np.asarray(res.sgn_d), a=np.asarray(res.a),
+             sdu_U=np.asarray(sd.U))
+    files.append(("signals.npz", "all signals of the main run (numpy), plus K_p, y_c0, sgn_d, a, sdu_U"))
+    names, data = M.flatten_columns(sig)
+    np.savetxt(out / "signals.csv", data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    files.append(("signals.csv", "the same signals as CSV, one column per component"))
+
+    # ---- figures
+    fmt = args.format
+    figs: dict[str, Any] = {}
+    captions = dict(F.FIG_TITLES)
+    made = {
+        "fig2_tracking_error": F.fig_tracking_error(sig),
+        "fig3_image_trajectory": F.fig_image_trajectory(sig),
+        "fig4_torques": F.fig_torques(sig),
+        "fig5_theta": F.fig_theta(sig, K_p, u_sdu),
+        "fig6_a_hat": F.fig_a_hat(sig, np.asarray(res.a)),
+        "fig7_lyapunov": F.fig_lyapunov(sig),
+    }
+    if studies:
+        p = studies["plan"]
+        gm = float(cfg.control.gamma_1)
+        made["gamma_sweep"] = F.fig_gamma_sweep(studies["gamma_sweep"], chosen=gm, window=p["window"])
+        captions["gamma_sweep"] = (f"gamma sweep ({p['sweep_duration']:g} s per run): rms |e_c| in the last "
+                                   f"{p['window']:g} s, peak |e_c|, and the time after which |e_c| stays below 1 px")
+        made["filters"] = F.fig_filters(outs["filters/zero"].result, outs["filters/steady_state"].result,
+                                        p["filters_horizon"])
+        captions["filters"] = "initial filter states: \"zero\" (paper's nulls) against \"steady_state\""
+        made["cascade"] = F.fig_compare(outs["cascade/consistent"].result, outs["cascade/literal"].result,
+                                        'cascade = "consistent"', 'cascade = "literal"',
+                                        "Joint-space cascade: consistent against literal reading")
+        captions["cascade"] = "joint-space cascade readings, |e_c| on a log scale"
+        made["sign"] = F.fig_compare(outs["sign/derived"].result, outs["sign/table1"].result,
+                                     f"sgn(d) = {tuple(int(x) for x in sd.sgn_d)} (from K_p)",
+                                     "sgn(d) = (+1, +1) (Table 1 as printed)", "Sign of d_i in the adaptation law")
+        captions["sign"] = "sign of d_i: derived from K_p's leading minors against Table 1 as printed"
+    for stem, fig in made.items():
+        path = F.save(fig, out / "figures" / stem, fmt)
+        rel = f"figures/{path.name}"
+        if fmt == "pdf":
+            data_b, mime = F.png_bytes(fig), "image/png"
+        else:
+            data_b, mime = path.read_bytes(), ("image/png" if fmt == "png" else "image/svg+xml")
+        figs[stem] = R.Figure(rel, captions.get(stem, stem), data_b, mime)
+        files.append((rel, captions.get(stem, "")))
+
+    # ---- metrics.json
+    metrics_doc = {"main": met, "bounds": bounds, "stats": dict(res.stats), "main_failed": main_failed,
+                   "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
+                   "studies": studies,
+                   "wall_time_s": {"main": wall_main, "studies": wall_studies}}
+    files.append(("metrics.json", "every number of the report (main run, bounds, studies)"))
+    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)")]
+
+    # ---- report
+    try:
+        from importlib.metadata import version
+        ver = version("avservo")
+    except Exception:  # noqa: BLE001
+        ver = getattr(avservo, "__version__", "unknown")
+    prov_paper = avservo.provenance("paper")
+    prov_base = avservo.provenance(base_name)
+    params = R.parameter_rows(cfg, base_name, prov_base, prov_paper, avservo.preset(base_name), avservo.preset("paper"))
+    wall_total = time.perf_counter() - t_start
+    inp = R.ReportInputs(
+        command="avservo " + shlex.join(argv), version=ver, cfg_source=source, cfg=cfg, main_failed=main_failed,
+        main_t_reached=float(sig["t"][-1]), metrics=met, bounds=bounds, stats=dict(res.stats), sdu=sdu_info,
+        workspace=ws, workspace_alt=ws_alt, y_c0=y_c0.tolist(), y_c0_alt_e0=e0_alt, params=params, figures=figs,
+        files=files, studies=studies, wall={"main": wall_main, "studies": wall_studies if studies else None,
+                                            "total": wall_total},
+        gamma_used=(float(cfg.control.gamma_1), float(cfg.control.gamma_2)),
+        filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade))
+    R.write(R.build(inp), out)
+    metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
+    (out / "metrics.json").write_text(json.dumps(M.json_safe(metrics_doc), indent=1), encoding="utf-8")
+
+    _print_summary(console, met, studies, out, time.perf_counter() - t_start, main_failed, cfg)
+    return 1 if main_failed else 0
+
+
+def _print_summary(console, met, studies, out: Path, wall: float, main_failed, cfg) -> None:
+    from rich.table import Table
+
+    from .report import g, tsec
+    T = met["t_end_s"]
+    tb = Table(title="avservo reproduce: key metrics (main run)", show_header=True, header_style="bold")
+    tb.add_column("metric")
+    tb.add_column("value", justify="right")
+    tb.add_row(f"rms |e_c|, last {g(met['window_s'])} s", f"{g(met['rms_e_c_last_px'])} px")
+    tb.add_row("max |e_c| (whole run)", f"{g(met['max_e_c_px'])} px")
+    for thr, v in met["time_below_px"].items():
+        tb.add_row(f"|e_c| stays < {thr} px after", tsec(v, T))
+    tb.add_row("peak |tau_1|, |tau_2|", f"{g(met['peak_tau_Nm'][0])}, {g(met['peak_tau_Nm'][1])} N m")
+    th = met["theta"]
+    tb.add_row("|theta_2 - theta_2*|", f"{g(th['err_theta_2'])} m/px")
+    tb.add_row("|theta_1 - theta_1*(u closest)|", f"{g(th['err_theta_1_closest'])} m/px")
+    tb.add_row("V_r range", f"[{g(met['V_r']['min'])}, {g(met['V_r']['max'])}]")
+    tb.add_row("gamma_1, gamma_2 used", f"{g(cfg.control.gamma_1)}, {g(cfg.control.gamma_2)}")
+    if studies:
+        sw = studies["gamma_sweep"]
+        ok = [r for r in sw if r["completed"] and r.get("rms_e_c_last_px") is not None]
+        if ok:
+            best = min(ok, key=lambda r: r["rms_e_c_last_px"])
+            tb.add_row("gamma sweep: best rms (last window)", f"{g(best['rms_e_c_last_px'])} px at gamma = {g(best['gamma'])}")
+        stopped = [g(r["gamma"]) for r in sw if not r["completed"]]
+        tb.add_row("gamma sweep: stopped early", ", ".join(stopped) or "none")
+        pr = studies["gamma10_probe"]["dopri5"]
+        tb.add_row("gamma = 10 probe", (f"stopped at t = {g(pr['t_reached_s'])} s" if not pr["completed"] else "completed")
+                   + f", {g(pr['rhs_per_sim_s'])} RHS/sim. s")
+    tb.add_row("wall time", f"{wall:.1f} s")
+    console.print(tb)
+    if main_failed:
+        console.print(f"[bold red]main run stopped early:[/] {main_failed}")
+    console.print(f"wrote {out}/ (report.html, report.md, figures/, signals.npz, signals.csv, metrics.json, config.toml)")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

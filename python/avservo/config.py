@@ -1,0 +1,313 @@
+"""Typed, validated simulation configs and the built-in presets.
+
+Structure and types are checked here (pydantic, unknown keys refused); every numeric range is
+checked once, in the Rust core (``Config::validate``), and reported with the field's path.
+Preset values live in the core too, so Rust and Python share one source.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal, Optional, Union
+
+import numpy as np
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+
+from . import _core
+from ._core import ConfigError
+
+Pair = tuple[float, float]
+Triple = tuple[float, float, float]
+Five = tuple[float, float, float, float, float]
+
+
+def _auto(v: Any) -> Any:
+    """'auto' (the TOML spelling of None) means: derive the value."""
+    if isinstance(v, str) and v == "auto":
+        return None
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return v
+
+
+def _listify(v: Any) -> Any:
+    return v.tolist() if isinstance(v, np.ndarray) else v
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class Camera(_Section):
+    """Eq. (1)-(2). f [m], Z [m], alpha [px/m], phi [rad], y_c0 [px] (None: start on y_cd(0))."""
+
+    f: float
+    Z: float
+    alpha_1: float
+    alpha_2: float
+    phi: float
+    y_c0: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+
+
+class Arm(_Section):
+    """Planar two-link arm of Sec. 6: masses [kg], lengths [m], inertias [kg m^2], g [m/s^2]."""
+
+    m1: float
+    m2: float
+    l1: float
+    l2: float
+    lc1: float
+    lc2: float
+    I1: float
+    I2: float
+    g: float
+
+
+class Control(_Section):
+    """Gains: K_D diag, lambda_ (cascade and Slotine-Li), Gamma diag, lambda_c, lambda_0, gamma_i."""
+
+    K_D: Pair
+    lambda_: float
+    Gamma: Five
+    lambda_c: float
+    lambda_0: float
+    gamma_1: float
+    gamma_2: float
+    sgn_d: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+    cascade: Literal["consistent", "literal"] = "consistent"
+
+
+class PaperReference(_Section):
+    """Eq. (48)-(49)."""
+
+    kind: Literal["paper"] = "paper"
+    w_r: float
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    c5: float
+
+
+class ConstantReference(_Section):
+    kind: Literal["constant"] = "constant"
+    value: Annotated[Pair, BeforeValidator(_listify)]
+
+
+class SinusoidTerm(_Section):
+    amplitude: Pair
+    omega: float
+    phase: Pair
+
+
+class SinusoidsReference(_Section):
+    """r_i = offset_i + sum_k amplitude_ki sin(omega_k t + phase_ki)."""
+
+    kind: Literal["sinusoids"] = "sinusoids"
+    offset: Pair
+    terms: list[SinusoidTerm]
+
+
+class SampledReference(_Section):
+    """Linear interpolation of (t, values), held constant outside [t_0, t_end]."""
+
+    kind: Literal["sampled"] = "sampled"
+    t: Annotated[list[float], BeforeValidator(_listify)]
+    values: Annotated[list[Pair], BeforeValidator(_listify)]
+
+
+Reference = Annotated[
+    Union[PaperReference, ConstantReference, SinusoidsReference, SampledReference],
+    Field(discriminator="kind"),
+]
+
+
+class Initial(_Section):
+    """Initial states; filters 'zero' (paper's nulls) or 'steady_state' (docs/choices.md)."""
+
+    q: Pair
+    qdot: Pair
+    y_cd: Pair
+    ydot_cd: Pair
+    theta_1: Triple
+    theta_2: Pair
+    a_hat: Annotated[Optional[Five], BeforeValidator(_auto)] = None
+    a_hat_ratio: float
+    filters: Literal["zero", "steady_state"]
+
+
+class Solver(_Section):
+    """dopri5 (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or at t_eval [s]."""
+
+    method: Literal["dopri5", "rk4"]
+    duration: float
+    rtol: float
+    atol: float
+    dt: float
+    output_dt: float
+    t_eval: Annotated[Optional[list[float]], BeforeValidator(_auto)] = None
+    max_steps: int = Field(ge=1)
+    singular_tol: float
+
+
+class Config(_Section):
+    """A complete closed-loop simulation config. Build it with :func:`preset`."""
+
+    camera: Camera
+    arm: Arm
+    control: Control
+    reference: Reference
+    initial: Initial
+    solver: Solver
+
+    def to_json(self) -> str:
+        return self.model_dump_json()
+
+    def check(self) -> "Config":
+        """Run the core's range checks; raises ConfigError naming the field."""
+        _core.validate(self.to_json())
+        return self
+
+
+PRESETS: tuple[str, ...] = tuple(_core.presets())
+
+
+def _merge(base: dict, over: dict, path: str = "") -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        here = f"{path}{k}"
+        if k not in out:
+            raise ConfigError(f"unknown config key {here!r}; valid keys here: {', '.join(sorted(out))}")
+        if isinstance(v, dict) and isinstance(out[k], dict):
+            if k == "reference" and "kind" in v and v["kind"] != out[k].get("kind"):
+                out[k] = copy.deepcopy(v)  # another kind of reference: replace, do not merge
+            else:
+                out[k] = _merge(out[k], v, here + ".")
+        else:
+            out[k] = v
+    return out
+
+
+def _validated(d: dict) -> Config:
+    try:
+        cfg = Config.model_validate(d)
+    except ValidationError as e:
+        err = e.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in {"paper", "constant", "sinusoids", "sampled"}))
+        raise ConfigError(f"{loc}: {err['msg']} (got {err.get('input')!r})") from None
+    return cfg.check()
+
+
+def preset(name: str = "default", overrides: Optional[dict] = None) -> Config:
+    """A built-in preset ('paper': Sec. 6 literally; 'default': paper + tractable choices),
+    optionally with nested overrides, e.g. ``{"control": {"gamma_1": 1e-5}}``."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}")
+    base = json.loads(_core.preset_json(name))
+    return _validated(_merge(base, overrides or {}))
+
+
+def with_overrides(cfg: Config, overrides: dict) -> Config:
+    """A copy of ``cfg`` with nested overrides applied and validated."""
+    return _validated(_merge(cfg.model_dump(), overrides))
+
+
+def _toml_ready(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _toml_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_toml_ready(v) for v in x]
+    return "auto" if x is None else x
+
+
+def dump_config(cfg: Config) -> str:
+    """The complete config as TOML (None written as "auto"); load_config reads it back exactly."""
+    import tomli_w
+
+    return tomli_w.dumps(_toml_ready(cfg.model_dump()))
+
+
+def load_config(path: str | Path) -> Config:
+    """A TOML config. Missing keys come from the preset named by a top-level ``preset`` key
+    (default 'default'), so a file may hold only what differs."""
+    import tomllib
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"config file not found: {p}")
+    try:
+        d = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: invalid TOML: {e}") from None
+    base = d.pop("preset", "default")
+    return preset(base, d)
+
+
+# Where each value comes from: ("paper", where) | ("unspecified", our choice) | ("choice", why).
+_PAPER = ("paper", "Sec. 6")
+_PROVENANCE: dict[str, tuple[str, str]] = {
+    **{f"camera.{k}": _PAPER for k in ("f", "Z", "alpha_1", "alpha_2", "phi")},
+    "camera.y_c0": ("unspecified", "auto: y_c0 = y_cd(0) - K_p k(q(0)), the arm starts on the desired image point (pitfalls 2)"),
+    **{f"arm.{k}": ("paper", "Sec. 6, Kelly (1996)") for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
+    "control.K_D": _PAPER,
+    "control.lambda_": _PAPER,
+    "control.Gamma": ("paper", "Sec. 6: Gamma = 20 I"),
+    "control.lambda_c": _PAPER,
+    "control.lambda_0": _PAPER,
+    "control.gamma_1": _PAPER,
+    "control.gamma_2": _PAPER,
+    "control.sgn_d": ("unspecified", "auto: signs of d_i from K_p's leading principal minors; Table 1 omits sgn(d_i) (pitfalls 1)"),
+    "control.cascade": ("unspecified", "consistent: x_r = J qdot_r, dx_r/dt = v + lambda J sigma (pitfalls 5)"),
+    **{f"reference.{k}": ("paper", "eq. (48)-(49), Sec. 6") for k in ("kind", "w_r", "c1", "c2", "c3", "c4", "c5")},
+    "initial.q": _PAPER,
+    "initial.qdot": ("paper", "Sec. 6: 'all other initial states are nulls'"),
+    "initial.y_cd": _PAPER,
+    "initial.ydot_cd": ("paper", "Sec. 6: 'all other initial states are nulls'"),
+    "initial.theta_1": _PAPER,
+    "initial.theta_2": _PAPER,
+    "initial.a_hat": ("paper", "Sec. 6: a_hat(0) = 0.9 a"),
+    "initial.a_hat_ratio": ("paper", "Sec. 6: a_hat(0) = 0.9 a"),
+    "initial.filters": ("paper", "Sec. 6: 'all other initial states are nulls'"),
+    "solver.method": ("unspecified", "the paper names no integrator; Dormand-Prince 5(4), as scipy's RK45"),
+    "solver.duration": ("unspecified", "the paper gives no horizon; 100 s shows convergence"),
+    "solver.rtol": ("unspecified", "our choice"),
+    "solver.atol": ("unspecified", "our choice"),
+    "solver.dt": ("unspecified", "RK4 step, our choice"),
+    "solver.output_dt": ("unspecified", "our choice"),
+    "solver.t_eval": ("unspecified", "our choice"),
+    "solver.max_steps": ("unspecified", "step budget, our choice"),
+    "solver.singular_tol": ("unspecified", "stop when |sin q2| < tol, assumption (A2)"),
+}
+_DEFAULT_CHOICES = {
+    "control.gamma_1": ("choice", "paper: 10; 10 is numerically intractable in pixel units, 1e-6, the best rms e_c over 90-100 s in the gamma sweep of the report (pitfalls 4)"),
+    "control.gamma_2": ("choice", "paper: 10; 10 is numerically intractable in pixel units, 1e-6, the best rms e_c over 90-100 s in the gamma sweep of the report (pitfalls 4)"),
+    "initial.filters": ("choice", "paper: nulls; steady state removes the huge first command (pitfalls 3)"),
+}
+
+
+def provenance(preset_name: str = "default") -> dict[str, tuple[str, str]]:
+    """Source of every config field for a preset: 'paper', 'unspecified' (our reading) or 'choice'."""
+    if preset_name not in PRESETS:
+        raise ConfigError(f"unknown preset {preset_name!r}; valid presets: {', '.join(PRESETS)}")
+    out = dict(_PROVENANCE)
+    if preset_name == "default":
+        out.update(_DEFAULT_CHOICES)
+    return out
+
+
+def flatten(cfg: Config) -> dict[str, Any]:
+    """{"camera.f": 0.008, ...} for tables."""
+    out: dict[str, Any] = {}
+    for sec, vals in cfg.model_dump().items():
+        for k, v in vals.items():
+            out[f"{sec}.{k}"] = v
+    return out
+
+
+__all__ = [
+    "Config", "Camera", "Arm", "Control", "Initial", "Solver", "PaperReference", "ConstantReference",
+    "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
+    "dump_config", "load_config", "provenance", "flatten", "ConfigError",
+]

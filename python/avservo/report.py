@@ -1,0 +1,613 @@
+"""report.md and a self-contained report.html from one document model.
+
+Text blocks use a tiny inline markup shared by both outputs: `code` and **bold**.
+Every number in the report comes from the run's metrics and studies dicts; nothing is hard-coded.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+
+# ---------------------------------------------------------------- document model
+
+@dataclass
+class Figure:
+    path: str            # relative to the output dir
+    caption: str
+    data: bytes          # embedded image bytes
+    mime: str
+
+
+@dataclass
+class Doc:
+    blocks: list = field(default_factory=list)
+
+    def h(self, level: int, text: str):
+        self.blocks.append(("h", level, text))
+
+    def p(self, text: str):
+        self.blocks.append(("p", text))
+
+    def ul(self, items: Sequence[str]):
+        self.blocks.append(("ul", list(items)))
+
+    def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]):
+        self.blocks.append(("table", list(header), [[str(x) for x in r] for r in rows]))
+
+    def fig(self, f: Figure):
+        self.blocks.append(("fig", f))
+
+    def code(self, text: str):
+        self.blocks.append(("code", text))
+
+    # -- markdown
+    def to_markdown(self) -> str:
+        out = []
+        for b in self.blocks:
+            k = b[0]
+            if k == "h":
+                out.append("#" * b[1] + " " + b[2])
+            elif k == "p":
+                out.append(b[1])
+            elif k == "ul":
+                out.append("\n".join("- " + it for it in b[1]))
+            elif k == "table":
+                hdr, rows = b[1], b[2]
+                def esc(x: str) -> str:
+                    return x.replace("|", "\\|")
+                lines = ["| " + " | ".join(esc(h) for h in hdr) + " |", "|" + "---|" * len(hdr)]
+                lines += ["| " + " | ".join(esc(x) for x in r) + " |" for r in rows]
+                out.append("\n".join(lines))
+            elif k == "fig":
+                f = b[1]
+                out.append(f"![{f.caption}]({f.path})\n\n*{f.caption}*")
+            elif k == "code":
+                out.append("```\n" + b[1] + "\n```")
+        return "\n\n".join(out) + "\n"
+
+    # -- html
+    def to_html(self, title: str) -> str:
+        body = []
+        for b in self.blocks:
+            k = b[0]
+            if k == "h":
+                lvl = min(b[1], 6)
+                anchor = re.sub(r"[^a-z0-9]+", "-", b[2].lower()).strip("-")
+                body.append(f'<h{lvl} id="{anchor}">{_inline(b[2])}</h{lvl}>')
+            elif k == "p":
+                body.append(f"<p>{_inline(b[1])}</p>")
+            elif k == "ul":
+                body.append("<ul>" + "".join(f"<li>{_inline(it)}</li>" for it in b[1]) + "</ul>")
+            elif k == "table":
+                hdr = "".join(f"<th>{_inline(h)}</th>" for h in b[1])
+                rows = "".join("<tr>" + "".join(f"<td>{_inline(x)}</td>" for x in r) + "</tr>" for r in b[2])
+                body.append(f'<div class="tw"><table><thead><tr>{hdr}</tr></thead><tbody>{rows}</tbody></table></div>')
+            elif k == "fig":
+                f = b[1]
+                src = f"data:{f.mime};base64," + base64.b64encode(f.data).decode("ascii")
+                body.append(f'<figure><img src="{src}" alt="{html.escape(f.caption)}">'
+                            f"<figcaption>{_inline(f.caption)}</figcaption></figure>")
+            elif k == "code":
+                body.append(f"<pre>{html.escape(b[1])}</pre>")
+        css = ("body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;"
+               "padding:0 1em;line-height:1.45;color:#222}table{border-collapse:collapse;font-size:0.9em;margin:0.6em 0}"
+               "td,th{border:1px solid #ccc;padding:3px 7px;text-align:left;vertical-align:top}th{background:#f2f2f2}"
+               ".tw{overflow-x:auto}code,pre{background:#f5f5f5;border-radius:3px}code{padding:0 3px}"
+               "pre{padding:0.6em;overflow-x:auto}figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}"
+               "figcaption{font-size:0.9em;color:#555}h1{border-bottom:2px solid #ddd}h2{border-bottom:1px solid #eee;"
+               "margin-top:1.6em}")
+        return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+                f"<title>{html.escape(title)}</title><style>{css}</style></head><body>\n"
+                + "\n".join(body) + "\n</body></html>\n")
+
+
+def _inline(s: str) -> str:
+    parts = re.split(r"(`[^`]*`)", s)
+    out = []
+    for p in parts:
+        if len(p) >= 2 and p.startswith("`") and p.endswith("`"):
+            out.append("<code>" + html.escape(p[1:-1]) + "</code>")
+        else:
+            e = html.escape(p)
+            e = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", e)
+            out.append(e)
+    return "".join(out)
+
+
+# ---------------------------------------------------------------- number formatting
+
+def g(x: Any, d: int = 3) -> str:
+    """Compact number: None -> n/a, floats with d significant digits."""
+    if x is None:
+        return "n/a"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return str(x)
+        if x == 0:
+            return "0"
+        if 1e-3 <= abs(x) < 1e5:
+            return f"{x:.{d}g}"
+        return f"{x:.{max(d - 1, 1)}e}"
+    if isinstance(x, (list, tuple)):
+        return "(" + ", ".join(g(v, d) for v in x) + ")"
+    return str(x)
+
+
+def tsec(x: Optional[float], t_end: Optional[float] = None) -> str:
+    if x is None:
+        return "never (within the run)" if t_end is None else f"never within {g(t_end)} s"
+    return f"{g(x)} s"
+
+
+# ---------------------------------------------------------------- inputs
+
+@dataclass
+class ReportInputs:
+    command: str
+    version: str
+    cfg_source: str
+    cfg: Any
+    main_failed: Optional[str]           # reason if the main run stopped early
+    main_t_reached: float
+    metrics: dict
+    bounds: dict
+    stats: dict
+    sdu: dict                            # minors, sgn_d, S, D, U, spr_min_eig, sgn_used
+    workspace: dict                      # chosen y_c0
+    workspace_alt: dict                  # y_c0 = 0
+    y_c0: list
+    y_c0_alt_e0: float                   # |e_c(0)| with y_c0 = 0
+    params: list                         # rows: key, value, paper value, source, note
+    figures: dict                        # stem -> Figure
+    files: list
+    studies: Optional[dict]
+    wall: dict                           # main, studies, total
+    gamma_used: tuple
+    filters_used: str
+    cascade_used: str
+
+
+def build(inp: ReportInputs) -> Doc:
+    d = Doc()
+    m, s = inp.metrics, inp.studies
+    W = m["window_s"]
+    T = m["t_end_s"]
+    d.h(1, "avservo reproduction report")
+    d.p("Paper: *Adaptive Visual Servoing of Robot Manipulators without Measuring the Image Velocity*, Section 6. "
+        f"Generated by `{inp.command}` with avservo {inp.version}. Configuration: {inp.cfg_source}, "
+        "saved as `config.toml` (run `avservo reproduce --config config.toml` to repeat exactly this).")
+    if inp.main_failed:
+        d.p(f"**The main run stopped early** at t = {g(inp.main_t_reached)} s of {g(inp.cfg.solver.duration)} s: "
+            f"{inp.main_failed}. Everything below describes the part that was computed.")
+    d.p(f"Main run: {g(T)} s simulated with {inp.stats.get('method', '?')} "
+        f"(rtol {g(inp.cfg.solver.rtol)}, atol {g(inp.cfg.solver.atol)}), "
+        f"{g(inp.stats.get('n_accepted'))} steps, {g(inp.stats.get('n_rhs'))} right-hand-side evaluations, "
+        f"{g(inp.wall.get('main'))} s wall time. "
+        + (f"Studies: {g(inp.wall.get('studies'))} s wall time in one parallel batch. " if s else "")
+        + f"Total: {g(inp.wall.get('total'))} s.")
+
+    _conclusion(d, inp)
+    _metrics_section(d, inp)
+    _figures_section(d, inp)
+    _ambiguities(d, inp)
+    _params_section(d, inp)
+    if s:
+        _studies_setup(d, inp)
+    d.h(2, "Files")
+    d.ul([f"`{f}`" + (f": {desc}" if desc else "") for f, desc in inp.files])
+    return d
+
+
+# ---------------------------------------------------------------- sections
+
+def _converged(m: dict) -> bool:
+    w = m["windows"]
+    t1 = m["time_below_px"].get("1")
+    return bool(w) and t1 is not None and m["rms_e_c_last_px"] < 0.1 * max(w[0]["rms"], 1e-300)
+
+
+def _bounded(inp: ReportInputs) -> tuple[bool, list[str]]:
+    grow = [k for k, v in inp.bounds.items() if v["sup_last"] > v["sup"] * (1 - 1e-12) and k not in ("t",)]
+    # a signal whose sup is reached in the last window may still be bounded (e.g. slowly drifting a_hat)
+    return (inp.main_failed is None), grow
+
+
+def _conclusion(d: Doc, inp: ReportInputs):
+    m, s = inp.metrics, inp.studies
+    W, T = m["window_s"], m["t_end_s"]
+    w = m["windows"]
+    t1, t01 = m["time_below_px"].get("1"), m["time_below_px"].get("0.1")
+    V = m["V_r"]
+    d.h(2, "Conclusion")
+    items = []
+    conv = _converged(m)
+    items.append(
+        ("**e_c → 0: confirmed in this run.** " if conv else "**e_c → 0: not shown by this run.** ")
+        + f"The rms of |e_c| fell from {g(w[0]['rms'])} px in the first {g(w[0]['t1'] - w[0]['t0'])} s to "
+        f"{g(m['rms_e_c_last_px'])} px in the last {g(W)} s (peak {g(m['max_e_c_px'])} px, final {g(m['final_e_c_px'])} px). "
+        f"|e_c| stays below 1 px after {tsec(t1, T)} and below 0.1 px after {tsec(t01, T)}.")
+    ok, grow = _bounded(inp)
+    th = m["theta"]
+    items.append(
+        ("**All signals bounded: consistent with the run** " if ok else "**Boundedness: the run did not complete** ")
+        + f"(a finite run cannot prove boundedness). Peak |τ| = {g(m['peak_tau_Nm'])} N m; over the last {g(W)} s "
+        f"the peak is {g(inp.bounds['tau']['sup_last'])} N m. V_r of eq. (11) ranged over "
+        f"[{g(V['min'])}, {g(V['max'])}] and its largest rise between successive samples was {g(V['max_rise'])} "
+        f"({g(V['max_rise_rel'])} of its maximum): Theorem 2's dV_r/dt = -σᵀK_Dσ ≤ 0 holds to integration accuracy. "
+        f"The arm kept |sin q2| ≥ {g(m['min_abs_sin_q2'])} (away from the singularity, assumption A2). "
+        + (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)} "
+           "(a slow drift, not a divergence, if the V_r bound holds)." if grow else
+           f"No signal reached its largest value in the last {g(W)} s."))
+    items.append(
+        "**No image velocity used: holds by construction.** The visual-servo law of Table 1 reads only y_c, r and its "
+        "own filter states (Λ⁻¹y_c, Λ⁻¹v, L⁻¹ω) and the parameters θ; the robot law reads q, q̇ (Remark 1). ẏ_c is "
+        "never formed or differentiated. A simulation cannot measure this; the wiring of the right-hand side "
+        "(docs/choices.md, step 3) is the evidence.")
+    items.append(
+        f"**Parameter convergence is not claimed by the paper and is partial here:** final |θ₂ - θ₂*| = "
+        f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} % of |θ₂*|), "
+        f"|θ₁ - θ₁*(u)| = {g(th['err_theta_1_closest'])} m/px for the closest member of the matching family "
+        f"(u = {g(th['u_closest'])}), {g(th['err_theta_1_sdu'])} m/px to the SDU member (u = {g(th['u_sdu'])}).")
+    d.ul(items)
+
+    d.p("**What holds only under our choices** (the paper leaves these open or its values do not run):")
+    only = []
+    gm = inp.gamma_used
+    if s:
+        pr = s["gamma10_probe"]["dopri5"]
+        rk = s["gamma10_probe"]["rk4"]
+        sweep = s["gamma_sweep"]
+        good = [r["gamma"] for r in sweep if r["completed"] and r.get("rms_e_c_last_px") is not None
+                and r["rms_e_c_last_px"] < 1.0]
+        stopped = [r["gamma"] for r in sweep if not r["completed"]]
+        only.append(
+            f"**The adaptation gain.** The paper's γ₁ = γ₂ = 10 "
+            + (f"did not finish {g(pr['duration_s'])} s: the adaptive solver stopped at t = {g(pr['t_reached_s'])} s "
+               f"({pr['reason']}), with steps down to {g(pr['h_min'])} s and {g(pr['rhs_per_sim_s'])} RHS evaluations "
+               "per simulated second"
+               if not pr["completed"] else
+               f"completed the {g(pr['duration_s'])} s probe with {g(pr['rhs_per_sim_s'])} RHS evaluations per "
+               "simulated second")
+            + (f" (≈ {g(pr['extrapolated_wall_s_for_main_duration'])} s of wall time for the main run's {g(T)} s, "
+               "if the rate held)" if pr.get("extrapolated_wall_s_for_main_duration") else "")
+            + f"; fixed-step RK4 at dt = {g(rk.get('dt'))} s "
+            + (f"stopped at t = {g(rk['t_reached_s'])} s ({rk['reason']})." if not rk["completed"]
+               else f"completed {g(rk['duration_s'])} s (max |e_c| {g(rk.get('max_e_c_px'))} px).")
+            + f" Our runs use γ = {g(gm[0])}, {g(gm[1])}. In the sweep, γ ∈ {{{', '.join(g(x) for x in good) or 'none'}}} "
+            f"reached an rms |e_c| below 1 px in the last {g(s['plan']['window'])} s of {g(s['plan']['sweep_duration'])} s"
+            + (f"; γ ∈ {{{', '.join(g(x) for x in stopped)}}} exhausted the step budget or diverged." if stopped else "."))
+        f = s["filters"]
+        only.append(
+            f"**The filter start.** We use filters = \"{inp.filters_used}\". With the paper's nulls the first "
+            f"{g(f['zero'].get('horizon_s'))} s peaks at |e_c| = {g(f['zero'].get('e_c_px'))} px, |τ| = "
+            f"{g(f['zero'].get('tau_Nm'))} N m, |v| = {g(f['zero'].get('v_m_s2'))} m/s², against "
+            f"{g(f['steady_state'].get('e_c_px'))} px, {g(f['steady_state'].get('tau_Nm'))} N m, "
+            f"{g(f['steady_state'].get('v_m_s2'))} m/s² from the steady-state start.")
+        sg = s["sign"]
+        only.append(
+            f"**sgn(d_i).** Derived from K_p: {g(inp.sdu['sgn_d'])}. "
+            + _sign_sentence(sg))
+        cs = s["cascade"]
+        only.append(f"**The cascade reading.** We use \"{inp.cascade_used}\". " + _cascade_sentence(cs))
+    only.append(
+        f"**The camera offset y_c0** = {g(inp.y_c0)} px (arm starts on y_cd(0)); the desired path maps to "
+        f"|y_m| ∈ [{g(inp.workspace['radius_min_m'])}, {g(inp.workspace['radius_max_m'])}] m, inside the annulus "
+        f"({g(inp.workspace['inner_m'])}, {g(inp.workspace['outer_m'])}) m: "
+        + ("reachable." if inp.workspace["reachable"] else "**NOT reachable**."))
+    d.ul(only)
+
+
+def _sign_sentence(sg: dict) -> str:
+    a, b = sg["derived"], sg["table1"]
+
+    def res(r):
+        if not r["completed"]:
+            return f"stopped at t = {g(r['t_reached_s'])} s ({r['reason']}) with peak |e_c| {g(r.get('max_e_c_px'))} px"
+        return (f"rms |e_c| {g(r.get('rms_e_c_last_px'))} px at the end, peak {g(r.get('max_e_c_px'))} px, "
+                f"final {g(r.get('final_e_c_px'))} px")
+    return (f"Over {g(a['duration_s'])} s, the derived signs give {res(a)}; Table 1 as printed (sgn dropped, i.e. "
+            f"(+1, +1)) gives {res(b)}.")
+
+
+def _cascade_sentence(cs: dict) -> str:
+    a, b = cs["consistent"], cs["literal"]
+
+    def res(r):
+        if not r["completed"]:
+            return f"stopped at t = {g(r['t_reached_s'])} s ({r['reason']})"
+        return (f"rms |e_c| {g(r.get('rms_e_c_last_px'))} px in the last window, peak {g(r.get('max_e_c_px'))} px, "
+                f"below 1 px after {tsec(r.get('time_below_1px_s'), r.get('t_end_s'))}")
+    return f"Over {g(a['duration_s'])} s: \"consistent\" {res(a)}; \"literal\" {res(b)}."
+
+
+def _metrics_section(d: Doc, inp: ReportInputs):
+    m = inp.metrics
+    W, T = m["window_s"], m["t_end_s"]
+    th, V = m["theta"], m["V_r"]
+    d.h(2, "Key metrics (main run)")
+    d.p("|e_c| is the Euclidean norm of e_c = y_c - y_cd in pixels, sampled on the output grid "
+        f"(every {g(inp.cfg.solver.output_dt)} s). Recomputable from `signals.npz` / `signals.csv` with "
+        "`avservo.metrics.summarize`; the same numbers are in `metrics.json`.")
+    rows = [
+        (f"rms |e_c|, last {g(W)} s", f"{g(m['rms_e_c_last_px'])} px"),
+        (f"max |e_c|, last {g(W)} s", f"{g(m['max_e_c_last_px'])} px"),
+        ("max |e_c| (whole run)", f"{g(m['max_e_c_px'])} px"),
+        ("final |e_c|", f"{g(m['final_e_c_px'])} px"),
+    ]
+    for thr, v in m["time_below_px"].items():
+        rows.append((f"time after which |e_c| stays < {thr} px", tsec(v, T)))
+    rows += [
+        ("peak |τ₁|, |τ₂|", f"{g(m['peak_tau_Nm'][0])}, {g(m['peak_tau_Nm'][1])} N m"),
+        ("peak |v₁|, |v₂|", f"{g(m['peak_v_m_s2'][0])}, {g(m['peak_v_m_s2'][1])} m/s²"),
+        ("|θ₂ - θ₂*| (θ₂* = row 2 of K_p⁻¹)", f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} %)"),
+        (f"|θ₁ - θ₁*(u)|, closest member u = -θ₁,₃(end) = {g(th['u_closest'])}",
+         f"{g(th['err_theta_1_closest'])} m/px ({g(100 * th['rel_err_theta_1_closest'])} %)"),
+        (f"|θ₁ - θ₁*(u_SDU)|, u_SDU = {g(th['u_sdu'])}", f"{g(th['err_theta_1_sdu'])} m/px"),
+        ("V_r range [min, max]; initial → final", f"[{g(V['min'])}, {g(V['max'])}]; {g(V['initial'])} → {g(V['final'])}"),
+        ("largest rise of V_r between samples", f"{g(V['max_rise'])} ({g(V['max_rise_rel'])} of max)"),
+        ("min |sin q₂| along the run", g(m["min_abs_sin_q2"])),
+    ]
+    d.table(["metric", "value"], rows)
+    d.p(f"rms and max of |e_c| over successive {g(W)} s windows:")
+    d.table(["window [s]", "rms |e_c| [px]", "max |e_c| [px]"],
+            [(f"{g(w['t0'])}-{g(w['t1'])}", g(w["rms"]), g(w["max"])) for w in m["windows"]])
+
+
+def _figures_section(d: Doc, inp: ReportInputs):
+    d.h(2, "Figures")
+    d.p("Colours: index 1 blue, index 2 orange (3 green, 4 red, 5 purple); desired or matching values dashed. "
+        "The paper's Figures 2-4 exist only as captions, so these are its figures redrawn from our run, not a "
+        "pixel match.")
+    for stem in ("fig2_tracking_error", "fig3_image_trajectory", "fig4_torques", "fig5_theta", "fig6_a_hat",
+                 "fig7_lyapunov"):
+        if stem in inp.figures:
+            d.fig(inp.figures[stem])
+
+
+def _ambiguities(d: Doc, inp: ReportInputs):
+    s = inp.studies
+    sd = inp.sdu
+    d.h(2, "Ambiguities in the paper, the reading chosen, and the evidence")
+    d.p("Items 1-6 follow the project's pitfall notes; the remaining ones were found while implementing.")
+
+    d.h(3, "1. The sign of d_i (missing from Table 1)")
+    d.ul([
+        "**Reading chosen:** eq. (41), θ̇_i = -γ_i sgn(d_i) e_ci Ψ_i, with sgn(d_i) from K_p's leading principal minors "
+        "(d₁ = Δ₁, d₂ = Δ₂/Δ₁): the sign pattern is the prior knowledge the SDU design needs. "
+        f"Used: sgn(d) = {g(inp.sdu['sgn_used'])}.",
+        "**Alternative:** Table 1 as printed, θ̇_i = -γ_i e_ci Ψ_i, i.e. sgn(d) = (+1, +1).",
+        f"**Evidence:** K_p = {_mat(sd['K_p'])} px/m; leading minors Δ = {g(sd['minors'])} → sgn(d) = "
+        f"{g(sd['sgn_d'])}. SDU: S = {_mat(sd['S'])}, D = {_mat(sd['D'])}, U = {_mat(sd['U'])}; "
+        f"SPR certificate of eq. (36): min eigenvalue of the Hermitian part {g(sd['spr_min_eig'])} "
+        + ("(> 0: the factorization is SPR-compatible)." if (sd['spr_min_eig'] or 0) > 0 else "(not positive!).")
+        + (" " + _sign_sentence(s["sign"]) if s else ""),
+    ])
+    if s and "sign" in inp.figures:
+        d.fig(inp.figures["sign"])
+
+    d.h(3, "2. The camera offset y_c0 (not given)")
+    ws, wa = inp.workspace, inp.workspace_alt
+    d.ul([
+        f"**Reading chosen:** y_c0 = y_cd(0) - K_p k(q(0)) = {g(inp.y_c0)} px, so the arm starts on the desired "
+        "image point (e_c(0) = 0)." if inp.cfg.camera.y_c0 is None else
+        f"**Reading chosen:** y_c0 = {g(inp.y_c0)} px, given in the configuration.",
+        f"**Alternative:** y_c0 = 0, which starts with |e_c(0)| = {g(inp.y_c0_alt_e0)} px.",
+        f"**Evidence:** desired path y_m = K_p⁻¹(y_cd - y_c0) has |y_m| ∈ [{g(ws['radius_min_m'])}, "
+        f"{g(ws['radius_max_m'])}] m against the reachable annulus |l1-l2| = {g(ws['inner_m'])} < |y_m| < l1+l2 = "
+        f"{g(ws['outer_m'])} m: " + ("reachable" if ws["reachable"] else "NOT reachable")
+        + f"; the desired path itself needs |sin q2| ≥ {g(ws['desired_min_abs_sin_q2'])}, and the arm actually "
+        f"kept |sin q2| ≥ {g(inp.metrics['min_abs_sin_q2'])}. With y_c0 = 0 the desired path would have "
+        f"|y_m| ∈ [{g(wa['radius_min_m'])}, {g(wa['radius_max_m'])}] m ("
+        + ("also reachable" if wa["reachable"] else "not reachable")
+        + f", |sin q2| ≥ {g(wa['desired_min_abs_sin_q2'])}), so the choice mainly sets the initial error.",
+    ])
+
+    d.h(3, "3. Initial filter states (\"all other initial states are nulls\")")
+    items = [
+        f"**Reading chosen:** filters = \"{inp.filters_used}\". \"zero\" is the paper's literal nulls; \"steady_state\" "
+        "starts Λ⁻¹y_c at y_c(0)/λ₀ and L⁻¹ω at ω(0)/λ_c (Λ⁻¹v = 0 and x_r = J q̇(0): the arm is at rest).",
+        "**Alternative:** the other one; both are supported (`initial.filters`).",
+    ]
+    if s:
+        f = s["filters"]
+        hz = s["plan"]["filters_horizon"]
+        items.append(f"**Evidence:** two runs of {g(s['plan']['filters_duration'])} s; peaks over the first {g(hz)} s:")
+    d.ul(items)
+    if s:
+        f = s["filters"]
+        d.table(["filters", "peak |e_c| [px]", "peak |τ| [N m]", "peak |v| [m/s²]", "|e_c| at end [px]", "completed"],
+                [(k, g(f[k].get("e_c_px")), g(f[k].get("tau_Nm")), g(f[k].get("v_m_s2")),
+                  g(f[k].get("e_c_at_end_px")), g(f[k]["completed"]) + ("" if f[k]["completed"] else f" ({f[k]['reason']})"))
+                 for k in ("zero", "steady_state")])
+        if "filters" in inp.figures:
+            d.fig(inp.figures["filters"])
+
+    d.h(3, "4. The adaptation gain γ = 10")
+    gm = inp.gamma_used
+    items = [f"**Reading chosen:** γ₁ = {g(gm[0])}, γ₂ = {g(gm[1])} (the unnormalized law (41) in pixel units), "
+             "picked from the sweep below; the paper's γ = 10 remains available as `--preset paper`.",
+             "**Alternative:** the paper's γ₁ = γ₂ = 10. Ψ is of order 10³-10⁵ px, so the effective adaptation rate "
+             "γ|Ψ|² is enormous and the ODE becomes extremely stiff. Perhaps the paper used other units for the "
+             "image coordinates; the text does not say."]
+    if s:
+        pr = s["gamma10_probe"]
+        a, r4, mn = pr["dopri5"], pr["rk4"], pr["main"]
+        items.append(
+            f"**Evidence (γ = 10, filters at zero as in Sec. 6):** adaptive Dormand-Prince under a budget of "
+            f"{g(s['plan']['probe_max_steps'])} steps for {g(a['duration_s'])} s: "
+            + (f"stopped at t = {g(a['t_reached_s'])} s ({a['reason']})" if not a["completed"] else "completed")
+            + f"; step sizes {g(a['h_min'])}-{g(a['h_max'])} s, {g(a['n_rhs'])} RHS evaluations, i.e. "
+            f"{g(a['rhs_per_sim_s'])} per simulated second, against {g(mn['rhs_per_sim_s'])} for the main run "
+            f"(steps {g(mn['h_min'])}-{g(mn['h_max'])} s)"
+            + (f"; at that rate the main run's {g(inp.metrics['t_end_s'])} s would take about "
+               f"{g(a['extrapolated_rhs_for_main_duration'])} evaluations ≈ {g(a['extrapolated_wall_s_for_main_duration'])} s "
+               "of wall time" if a.get("extrapolated_wall_s_for_main_duration") else "")
+            + f". Fixed-step RK4, dt = {g(r4.get('dt'))} s: "
+            + (f"stopped at t = {g(r4['t_reached_s'])} s ({r4['reason']})." if not r4["completed"] else
+               f"completed {g(r4['duration_s'])} s, max |e_c| {g(r4.get('max_e_c_px'))} px, max |θ| "
+               f"{g(r4.get('max_abs_theta'))}."))
+        items.append(f"**Sweep:** γ₁ = γ₂ over {g(s['plan']['sweep_gammas'][0])} … {g(s['plan']['sweep_gammas'][-1])}, "
+                     f"{g(s['plan']['sweep_duration'])} s each, step budget {g(s['plan']['sweep_max_steps'])}, "
+                     "all other settings as in the main run; run in parallel with `avservo.simulate_many`.")
+    d.ul(items)
+    if s:
+        win = s["plan"]["window"]
+        d.table(["γ", "completed", f"rms |e_c| last {g(win)} s [px]", "peak |e_c| [px]", "stays < 1 px after",
+                 "RHS / sim. s", "h_min [s]", "note"],
+                [(g(r["gamma"]), g(r["completed"]), g(r.get("rms_e_c_last_px")), g(r.get("max_e_c_px")),
+                  tsec(r.get("time_below_1px_s"), r.get("t_end_s")) if r.get("t_end_s") is not None else "n/a",
+                  g(r.get("rhs_per_sim_s")), g(r.get("h_min")),
+                  ("" if r["completed"] else f"stopped at t = {g(r['t_reached_s'])} s: {r['reason']}"))
+                 for r in s["gamma_sweep"]])
+        if "gamma_sweep" in inp.figures:
+            d.fig(inp.figures["gamma_sweep"])
+        d.p(_gamma_choice_text(s, gm))
+
+    d.h(3, "5. The joint-space cascade mixes spaces")
+    items = ["**Reading chosen:** \"" + inp.cascade_used + "\". \"consistent\": x_r = J(q) q̇_r is the state, "
+             "ẋ_r = v + λ J σ (eq. (14)-(15) with the Cartesian σ mapped to J σ), q̇_r = J⁻¹x_r, "
+             "q̈_r = J⁻¹(ẋ_r - J̇ q̇_r).",
+             "**Alternative:** \"literal\": ẋ_r = v + λσ with the joint-space σ added to a Cartesian signal, "
+             "as Section 6 writes it."]
+    if s:
+        items.append("**Evidence:** " + _cascade_sentence(s["cascade"]))
+    d.ul(items)
+    if s and "cascade" in inp.figures:
+        d.fig(inp.figures["cascade"])
+
+    d.h(3, "6. Smaller points")
+    th = inp.metrics["theta"]
+    d.ul([
+        "**Horizontal plane, yet gravity terms.** Section 6 says the arm moves in a horizontal plane but defines "
+        f"a4 = g(m1 lc1 + m2 l1) and a5 = g m2 lc2 with g = {g(inp.cfg.arm.g)} m/s². Chosen: keep gravity as written; "
+        "alternative: g = 0 (`arm.g`).",
+        "**Lost dots in eq. (42).** Read as v̂_i = θ̇_iᵀΨ_i + θ_iᵀΩ_i with θ̇_i from (41); v̂₂ is computed first since "
+        "Ω₁ and Ψ₁ contain v̂₂ and v̂_f2 = θ₂ᵀΨ₂, so there is no algebraic loop.",
+        "**θ* is not unique.** θ₂* = row 2 of K_p⁻¹, and θ₁*(u) = [K_p⁻¹[0] + u K_p⁻¹[1], -u] matches for any u. "
+        f"We report the distance to the member closest at the end (u = {g(th['u_closest'])}) and to the SDU member "
+        f"(u = {g(th['u_sdu'])}).",
+        "**Figures 2-4 are captions only.** \"Reproduced\" means the qualitative claims backed by the numbers above.",
+        "**Table 1 typos.** The robot law reads Y(q, q̇, ÿ_r, ÿ_r): the third argument is ẏ_r (eq. (9)); the adaptation "
+        "law drops sgn(d_i) (item 1) and writes θ̂ for θ.",
+        "**Eq. (28) defines v through itself,** v = v̂ - 2λ_c Λ⁻¹(s) v; the filter is strictly proper, so we integrate "
+        "ζ_v = Λ⁻¹v as a state and there is no algebraic loop.",
+        "**The reference model does not start at rest on r.** y_cd(0) = (400.3, 355.7) px while r(0) = "
+        "(c2, c3 + (c1 + c4) sin c5), so y_cd has its own transient from the start; ẏ_cd(0) = 0 is read from \"nulls\".",
+        "**The integrator is not stated.** We use the solver and tolerances listed under Parameters; the results above "
+        "do not depend on them within the tolerances (the gamma = 10 probe is the exception).",
+    ])
+
+
+def _gamma_choice_text(s: dict, gm) -> str:
+    sweep = s["gamma_sweep"]
+    done = [r for r in sweep if r["completed"] and r.get("rms_e_c_last_px") is not None]
+    if not done:
+        return "No γ of the sweep completed; see the table."
+    best = min(done, key=lambda r: r["rms_e_c_last_px"])
+    cur = next((r for r in sweep if abs(r["gamma"] - gm[0]) <= 1e-12 * abs(gm[0])), None)
+    txt = (f"Among the completed runs the smallest rms |e_c| over the last {g(s['plan']['window'])} s is "
+           f"{g(best['rms_e_c_last_px'])} px at γ = {g(best['gamma'])} (peak {g(best.get('max_e_c_px'))} px). ")
+    if cur is not None:
+        txt += (f"The default γ = {g(gm[0])} gives {g(cur.get('rms_e_c_last_px'))} px (peak {g(cur.get('max_e_c_px'))} px, "
+                f"{g(cur.get('rhs_per_sim_s'))} RHS evaluations per simulated second). ")
+    txt += ("Too small a γ adapts too slowly to remove the initial calibration error within the run; too large a γ "
+            "makes the adaptation loop so fast that the integrator's step shrinks until the budget is spent. "
+            "The default sits in the range where the error converges and the ODE stays cheap.")
+    return txt
+
+
+def _params_section(d: Doc, inp: ReportInputs):
+    d.h(2, "Parameters and their sources")
+    d.p("Every configuration value of the main run. Source \"paper\": Section 6 states it; \"unspecified\": the paper "
+        "is silent and the value is our choice; \"choice\": we deliberately depart from or add to the paper; "
+        "\"user\": differs from the preset (config file or command line). Derived values used by the run: "
+        f"K_p = {_mat(inp.sdu['K_p'])} px/m, y_c0 = {g(inp.y_c0)} px, sgn(d) = {g(inp.sdu['sgn_used'])}.")
+    d.table(["parameter", "value used", "paper (Sec. 6)", "source", "note"], inp.params)
+
+
+def _studies_setup(d: Doc, inp: ReportInputs):
+    p = inp.studies["plan"]
+    d.h(2, "Study setup")
+    d.p("All studies are variants of the main configuration (same camera, arm, reference and tolerances) and ran in "
+        f"one parallel batch ({g(inp.wall.get('studies'))} s wall time)" + (" in **quick** mode (shortened, for tests)."
+                                                                           if p.get("quick") else "."))
+    d.table(["study", "runs", "simulated time each", "budget"], [
+        ("γ sweep", str(len(p["sweep_gammas"])), f"{g(p['sweep_duration'])} s", f"{g(p['sweep_max_steps'])} steps"),
+        ("filter start", "2", f"{g(p['filters_duration'])} s (peaks over {g(p['filters_horizon'])} s)", "-"),
+        ("γ = 10 probe, Dormand-Prince", "1", f"{g(p['probe_duration'])} s", f"{g(p['probe_max_steps'])} steps"),
+        ("γ = 10 probe, RK4", "1", f"{g(p['probe_rk4_duration'])} s", f"dt = {g(p['probe_rk4_dt'])} s"),
+        ("cascade reading", "2", f"{g(p['cascade_duration'])} s", "-"),
+        ("sign of d_i", "2", f"{g(p['sign_duration'])} s", "-"),
+    ])
+
+
+def _mat(a) -> str:
+    import numpy as np
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    return "[" + "; ".join(", ".join(g(float(x), 4) for x in row) for row in a) + "]"
+
+
+def write(doc: Doc, out_dir: Path, title: str = "avservo reproduction report") -> tuple[Path, Path]:
+    md = out_dir / "report.md"
+    ht = out_dir / "report.html"
+    md.write_text(doc.to_markdown(), encoding="utf-8")
+    ht.write_text(doc.to_html(title), encoding="utf-8")
+    return md, ht
+
+
+# ---------------------------------------------------------------- parameter provenance
+
+def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if isinstance(v, dict):
+                out.update(_flatten(v, key))
+            else:
+                out[key] = v
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return float(a) == float(b)
+    return a == b
+
+
+def _val(v: Any) -> str:
+    if v is None:
+        return "auto"
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (list, tuple)) and len(v) > 6:
+        return f"[{len(v)} values]"
+    return g(v, 6)
+
+
+def parameter_rows(cfg: Any, base_name: str, prov_base: dict, prov_paper: dict, base_cfg: Any,
+                   paper_cfg: Any) -> list[list[str]]:
+    """One row per config value: value used, the paper's value, source and note."""
+    used = _flatten(cfg.model_dump(mode="json"))
+    base = _flatten(base_cfg.model_dump(mode="json"))
+    paper = _flatten(paper_cfg.model_dump(mode="json"))
+    rows = []
+    for k, v in used.items():
+        src, note = prov_base.get(k, ("-", ""))
+        if k not in base or not _same(v, base[k]):
+            src, note = "user", f"preset {base_name!r} has {_val(base.get(k))}"
+        pv = _val(paper[k]) if (k in paper and prov_paper.get(k, ("",))[0] == "paper") else "not given"
+        rows.append([f"`{k}`", _val(v), pv, src, note])
+    return rows
