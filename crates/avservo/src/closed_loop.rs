@@ -7,26 +7,31 @@ use crate::cascade::Cascade;
 use crate::config::{Config, FilterInit};
 use crate::error::{AvError, Divergence};
 use crate::integrate::OdeSystem;
-use crate::reference::{reference_model, Reference};
+use crate::arm::solve2;
+use crate::controller::{cidx, Controller, CtrlState, N_CTRL};
+use crate::reference::Reference;
 use crate::sdu::sdu;
 use crate::slotine_li::SlotineLi;
-use crate::visual_servo::{VisualServo, VsState};
-use nalgebra::{Matrix2, SVector, Vector2, Vector3, Vector5};
+use crate::visual_servo::VisualServo;
+use nalgebra::{Matrix2, SVector, Vector2, Vector5};
 
 /// Named layout of the closed-loop state: (name, offset, length).
+/// The arm's (q, qdot) followed by the controller state (crate::controller::cidx).
 pub mod idx {
+    use super::cidx;
     pub const Q: usize = 0;
     pub const QDOT: usize = 2;
-    pub const A_HAT: usize = 4;
-    pub const X_R: usize = 9;
-    pub const ZETA_Y: usize = 11;
-    pub const ZETA_V: usize = 13;
-    pub const OMEGA_F: usize = 15;
-    pub const THETA_1: usize = 17;
-    pub const THETA_2: usize = 20;
-    pub const Y_CD: usize = 22;
-    pub const YDOT_CD: usize = 24;
-    pub const N: usize = 26;
+    const C: usize = 4;
+    pub const A_HAT: usize = C + cidx::A_HAT;
+    pub const X_R: usize = C + cidx::X_R;
+    pub const ZETA_Y: usize = C + cidx::ZETA_Y;
+    pub const ZETA_V: usize = C + cidx::ZETA_V;
+    pub const OMEGA_F: usize = C + cidx::OMEGA_F;
+    pub const THETA_1: usize = C + cidx::THETA_1;
+    pub const THETA_2: usize = C + cidx::THETA_2;
+    pub const Y_CD: usize = C + cidx::Y_CD;
+    pub const YDOT_CD: usize = C + cidx::YDOT_CD;
+    pub const N: usize = C + super::N_CTRL;
 }
 pub const N_STATE: usize = idx::N;
 pub type State = SVector<f64, N_STATE>;
@@ -77,12 +82,10 @@ fn put(dx: &mut State, i: usize, v: &[f64]) {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClosedLoop {
+    /// the true arm (dynamics with the true a)
     pub arm: Arm,
     pub camera: Camera,
-    pub slotine_li: SlotineLi,
-    pub cascade: Cascade,
-    pub visual_servo: VisualServo,
-    pub reference: Reference,
+    pub controller: Controller,
     pub singular_tol: f64,
 }
 
@@ -123,9 +126,8 @@ impl ClosedLoop {
             None => sdu(&k_p, 1e-12)?.sgn_d,
         };
         let k = &cfg.control;
-        Ok(ClosedLoop {
-            arm,
-            camera: Camera::new(k_p, y_c0),
+        let controller = Controller {
+            kinematics: Arm { a: Vector5::zeros(), ..arm },
             slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a) },
             cascade: Cascade { lambda: k.lambda, reading: k.cascade },
             visual_servo: VisualServo {
@@ -135,8 +137,8 @@ impl ClosedLoop {
                 sgn_d,
             },
             reference: Reference::new(&cfg.reference),
-            singular_tol: cfg.solver.singular_tol,
-        })
+        };
+        Ok(ClosedLoop { arm, camera: Camera::new(k_p, y_c0), controller, singular_tol: cfg.solver.singular_tol })
     }
 
     /// Initial state x(0) from the config (docs/choices.md).
@@ -158,9 +160,9 @@ impl ClosedLoop {
             let q = Vector2::from(i.q);
             let j = self.arm.jacobian(&q);
             let y_c = self.camera.project(&self.arm.forward_kinematics(&q));
-            let vs = &self.visual_servo;
+            let vs = &self.controller.visual_servo;
             let zeta_y = y_c / vs.lambda_0;
-            let omega = vs.omega(&zeta_y, &y_c, &self.reference.eval(0.0));
+            let omega = vs.omega(&zeta_y, &y_c, &self.controller.reference.eval(0.0));
             put(&mut x, idx::X_R, (j * Vector2::from(i.qdot)).as_slice());
             put(&mut x, idx::ZETA_Y, zeta_y.as_slice());
             put(&mut x, idx::OMEGA_F, (omega / vs.lambda_c).as_slice());
@@ -173,57 +175,28 @@ impl ClosedLoop {
     pub fn eval(&self, t: f64, x: &State) -> Eval {
         let q = v2(x, idx::Q);
         let qdot = v2(x, idx::QDOT);
-        let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
-        let x_r = v2(x, idx::X_R);
-        let y_cd = v2(x, idx::Y_CD);
-        let ydot_cd = v2(x, idx::YDOT_CD);
-        let vs_state = VsState {
-            zeta_y: v2(x, idx::ZETA_Y),
-            zeta_v: v2(x, idx::ZETA_V),
-            omega_f: v2(x, idx::OMEGA_F),
-            theta_1: Vector3::new(x[idx::THETA_1], x[idx::THETA_1 + 1], x[idx::THETA_1 + 2]),
-            theta_2: v2(x, idx::THETA_2),
-        };
-        // 1. kinematics and camera, (1)-(2), (46)-(47)
+        let xc = CtrlState::from_column_slice(&x.as_slice()[idx::A_HAT..]);
+        // kinematics and camera, (1)-(2), (46)-(47)
         let y = self.arm.forward_kinematics(&q);
-        let j = self.arm.jacobian(&q);
-        let j_dot = self.arm.jacobian_dot(&q, &qdot);
         let y_c = self.camera.project(&y);
-        // 2. reference and reference model (18)
-        let r = self.reference.eval(t);
-        let yddot_cd = reference_model(self.visual_servo.lambda_c, &y_cd, &ydot_cd, &r);
-        let e_c = y_c - y_cd;
-        // 3. visual servo (24)-(43)
-        let vs = self.visual_servo.evaluate(&vs_state, &y_c, &r, &e_c);
-        // 4. cascade (14), (16)
-        let cas = self.cascade.evaluate(&x_r, &vs.v, &qdot, &j, &j_dot);
-        // 5. Slotine-Li (9)-(10)
-        let sl = self.slotine_li.law(&q, &qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat);
-        // 6. arm (3)
+        // controller: visual servo, cascade, Slotine-Li
+        let c = self.controller.evaluate(t, &xc, &q, &qdot, &y_c);
+        // arm (3)
         let m = self.arm.inertia(&q);
-        let rhs = sl.tau - self.arm.coriolis(&q, &qdot) * qdot - self.arm.gravity(&q);
-        let qddot = crate::arm::solve2(&m, &rhs);
-
+        let rhs = c.tau - self.arm.coriolis(&q, &qdot) * qdot - self.arm.gravity(&q);
+        let qddot = solve2(&m, &rhs);
         let mut dx = State::zeros();
         put(&mut dx, idx::Q, qdot.as_slice());
         put(&mut dx, idx::QDOT, qddot.as_slice());
-        put(&mut dx, idx::A_HAT, sl.da_hat.as_slice());
-        put(&mut dx, idx::X_R, cas.dx_r.as_slice());
-        put(&mut dx, idx::ZETA_Y, vs.d.zeta_y.as_slice());
-        put(&mut dx, idx::ZETA_V, vs.d.zeta_v.as_slice());
-        put(&mut dx, idx::OMEGA_F, vs.d.omega_f.as_slice());
-        put(&mut dx, idx::THETA_1, vs.d.theta_1.as_slice());
-        put(&mut dx, idx::THETA_2, vs.d.theta_2.as_slice());
-        put(&mut dx, idx::Y_CD, ydot_cd.as_slice());
-        put(&mut dx, idx::YDOT_CD, yddot_cd.as_slice());
-        Eval { dx, y, y_c, e_c, r, tau: sl.tau, v: vs.v, sigma: cas.sigma, m }
+        put(&mut dx, idx::A_HAT, c.d.as_slice());
+        Eval { dx, y, y_c, e_c: c.e_c, r: c.r, tau: c.tau, v: c.v, sigma: c.sigma, m }
     }
 
     /// One output row in SIGNAL_LAYOUT order.
     pub fn signals(&self, t: f64, x: &State, row: &mut [f64; N_SIGNALS]) {
         let e = self.eval(t, x);
         let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
-        let v_r = self.slotine_li.lyapunov(&e.sigma, &e.m, &a_hat, &self.arm.a);
+        let v_r = self.controller.slotine_li.lyapunov(&e.sigma, &e.m, &a_hat, &self.arm.a);
         let xs = x.as_slice();
         let mut k = 0;
         let mut push = |s: &[f64]| {

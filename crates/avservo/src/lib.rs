@@ -10,6 +10,7 @@ pub mod camera;
 pub mod cascade;
 pub mod closed_loop;
 pub mod config;
+pub mod controller;
 pub mod error;
 pub mod integrate;
 pub mod reference;

@@ -70,7 +70,7 @@ pub fn output_grid(cfg: &Config) -> Vec<f64> {
 pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let sys = ClosedLoop::new(cfg)?;
     let x0 = sys.initial_state(cfg);
-    let setup = Setup { k_p: sys.camera.k_p, y_c0: sys.camera.y_c0, sgn_d: sys.visual_servo.sgn_d, a: sys.arm.a, x0 };
+    let setup = Setup { k_p: sys.camera.k_p, y_c0: sys.camera.y_c0, sgn_d: sys.controller.visual_servo.sgn_d, a: sys.arm.a, x0 };
     let grid = output_grid(cfg);
     let mut traj = Trajectory {
         t: Vec::with_capacity(grid.len()),
