@@ -368,9 +368,30 @@ def simulate(cfg: Any = None, overrides: dict | None = None, *, duration: float 
     return out
 
 
+def check_against_reference(duration: float = 2.0, tol: float = 1e-10) -> dict[str, float]:
+    """Max relative difference (max|a - b| / max|b|) to tests/reference_loop.py on the benchmark's
+    paper run (gamma_1 = gamma_2 = 1e-5, steady-state filters)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    import reference_loop as rl
+
+    d = rl.paper_config_dict(control={"gamma_1": 1e-5, "gamma_2": 1e-5},
+                             initial={"filters": "steady_state"},
+                             solver={"duration": duration, "output_dt": 0.01})
+    ref = rl.simulate_reference(rl.params_from_config_dict(d), rtol=tol, atol=tol)
+    pc = simulate(d, duration=duration, output_dt=0.01, rtol=tol, atol=tol)
+    X = ref["x"]  # reference columns follow docs/choices.md, as STATE_ORDER does
+    X_pc = np.hstack([pc["x"][k] for k in STATE_ORDER])
+    rel = {"all 26 states": float(np.max(np.abs(X_pc - X) / np.max(np.abs(X), axis=0)))}
+    rel.update({k: float(np.max(np.abs(pc["x"][k] - ref[k])) / np.max(np.abs(ref[k])))
+                for k in ("q", "qdot", "a_hat", "x_r", "theta_1", "theta_2")})
+    rel.update({k: float(np.max(np.abs(pc[k] - ref[k])) / np.max(np.abs(ref[k])))
+                for k in ("e_c", "tau", "v")})
+    rel["n_rhs python-control"], rel["n_rhs reference"] = pc["n_rhs"], ref["nfev"]
+    return rel
+
+
 if __name__ == "__main__":
-    import time
-    t0 = time.perf_counter()
-    res = simulate(overrides={"control": {"gamma_1": 1e-5, "gamma_2": 1e-5},
-                              "initial": {"filters": "steady_state"}}, duration=2.0)
-    print(f"2 s run: {time.perf_counter() - t0:.2f} s wall; |e_c(2)| = {np.abs(res['e_c'][-1])}")
+    for k, v in check_against_reference().items():
+        print(f"{k:22s} {v:.3g}")

@@ -1,0 +1,386 @@
+"""avservo benchmark: one command, writes bench/results.md.
+
+    python bench/run.py            # full run (several minutes)
+    python bench/run.py --quick    # CI smoke, tiny sizes (< 60 s)
+    python bench/run.py --quick --out /tmp/x.md
+
+Contenders, timed in this process in alternating order (each round rotates the order):
+  avservo         avservo.simulate, dopri5 (Rust core)
+  scipy-ref       tests/reference_loop.py simulate_reference, scipy solve_ivp RK45 (plain Python RHS)
+  python-control  bench/pycontrol_loop.py, control.interconnect + input_output_response RK45
+Accuracy is measured against avservo at rtol = atol = 1e-12 on the same output grid.
+This script reports numbers; it asserts nothing about speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import glob
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT / "bench"), str(ROOT / "tests")]
+
+import control  # noqa: E402
+import scipy  # noqa: E402
+
+import pycontrol_loop  # noqa: E402
+import reference_loop  # noqa: E402
+
+try:
+    import avservo
+    AVSERVO_ERR = None
+except Exception as e:  # package not built: report it, run the rest
+    avservo = None
+    AVSERVO_ERR = f"{type(e).__name__}: {e}"
+
+# Paper run of the benchmark (docs/api.md names).
+BASE_OVERRIDES = {"control": {"gamma_1": 1e-5, "gamma_2": 1e-5},
+                  "initial": {"filters": "steady_state"}}
+OUTPUT_DT = 0.01
+TRUTH_TOL = 1e-12
+
+SIZES = {
+    # headline: (horizon [s], tol, rounds) for avservo and scipy-ref; python-control runs
+    # the work-precision horizon. wp: horizons per contender, tolerances, rounds, budget [s] per
+    # (contender, tolerance) after which further rounds are skipped.
+    "full": dict(head_T=100.0, head_rounds=5, head_budget=240.0,
+                 wp_T={"avservo": 100.0, "scipy-ref": 100.0, "python-control": 10.0},
+                 wp_T_common=10.0, wp_tols=(1e-6, 1e-8, 1e-10), wp_rounds=3, wp_budget=150.0,
+                 many_n=1000, many_T=20.0, many_out_dt=0.1, many_rounds=3),
+    "quick": dict(head_T=1.0, head_rounds=2, head_budget=5.0,
+                  wp_T={"avservo": 1.0, "scipy-ref": 1.0, "python-control": 0.05},
+                  wp_T_common=0.05, wp_tols=(1e-6, 1e-8, 1e-10), wp_rounds=1, wp_budget=3.0,
+                  many_n=16, many_T=1.0, many_out_dt=0.1, many_rounds=1),
+}
+
+
+# ---------------------------------------------------------------- configs and contenders
+
+def config_dict(T: float, tol: float, out_dt: float = OUTPUT_DT, **extra) -> dict:
+    """Nested config dict (docs/api.md); validated by avservo when it is importable."""
+    ov = {"control": dict(BASE_OVERRIDES["control"]),
+          "initial": dict(BASE_OVERRIDES["initial"], **extra.get("initial", {})),
+          "solver": {"method": "dopri5", "duration": T, "rtol": tol, "atol": tol,
+                     "output_dt": out_dt}}
+    if avservo is not None:
+        return avservo.preset("paper", overrides=ov).model_dump()
+    d = reference_loop.paper_config_dict()
+    for sec, vals in ov.items():
+        d[sec].update(vals)
+    return d
+
+
+def grid(T: float, dt: float = OUTPUT_DT) -> np.ndarray:
+    n = int(round(T / dt))
+    return np.linspace(0.0, n * dt, n + 1)
+
+
+def run_avservo(d: dict):
+    cfg = avservo.Config.model_validate(d)
+    gc.collect()
+    t0 = time.perf_counter()
+    res = avservo.simulate(cfg)
+    wall = time.perf_counter() - t0
+    return wall, {"t": res.t, "q": res.q, "e_c": res.e_c, "n_rhs": res.stats.get("n_rhs")}
+
+
+def run_scipy(d: dict, method: str = "RK45"):
+    p = reference_loop.params_from_config_dict(d)
+    tol = d["solver"]["rtol"]
+    t_eval = grid(d["solver"]["duration"], d["solver"]["output_dt"])
+    gc.collect()
+    t0 = time.perf_counter()
+    res = reference_loop.simulate_reference(p, t_eval=t_eval, rtol=tol, atol=d["solver"]["atol"],
+                                            method=method)
+    wall = time.perf_counter() - t0
+    return wall, {"t": res["t"], "q": res["q"], "e_c": res["e_c"], "n_rhs": res["nfev"]}
+
+
+def run_pycontrol(d: dict):
+    s = d["solver"]
+    gc.collect()
+    t0 = time.perf_counter()
+    res = pycontrol_loop.simulate(d, t_eval=grid(s["duration"], s["output_dt"]),
+                                  rtol=s["rtol"], atol=s["atol"], method="RK45")
+    wall = time.perf_counter() - t0
+    return wall, {"t": res["t"], "q": res["q"], "e_c": res["e_c"], "n_rhs": res["n_rhs"]}
+
+
+CONTENDERS = {"avservo": run_avservo, "scipy-ref": run_scipy, "python-control": run_pycontrol}
+
+
+def available() -> list[str]:
+    return [c for c in CONTENDERS if c != "avservo" or avservo is not None]
+
+
+# ---------------------------------------------------------------- measurement
+
+def truth(T: float, cache: dict) -> tuple[dict, str]:
+    """High-accuracy trajectory: avservo at rtol = atol = 1e-12 (scipy DOP853 if avservo is absent)."""
+    if T not in cache:
+        d = config_dict(T, TRUTH_TOL)
+        if avservo is not None:
+            cache[T] = (run_avservo(d)[1], "avservo dopri5, rtol = atol = 1e-12")
+        else:
+            cache[T] = (run_scipy(d, "DOP853")[1], "scipy-ref DOP853, rtol = atol = 1e-12")
+    return cache[T]
+
+
+def errors(res: dict, ref: dict) -> tuple[float, float]:
+    """max_t |q - q_ref| [rad] and max_t |e_c - e_c_ref| [px] on the common output grid."""
+    if res["t"].shape != ref["t"].shape or not np.allclose(res["t"], ref["t"], rtol=0, atol=1e-9):
+        raise RuntimeError("output grids differ")
+    return (float(np.max(np.abs(res["q"] - ref["q"]))),
+            float(np.max(np.abs(res["e_c"] - ref["e_c"]))))
+
+
+def alternate(jobs: dict[str, dict], rounds: int, budget: float) -> dict[str, dict]:
+    """Time each contender on its config, alternating; round k starts at contender k mod n.
+    A contender stops repeating once its total time exceeds `budget` (at least one run each)."""
+    names = list(jobs)
+    out = {n: {"walls": [], "res": None} for n in names}
+    for k in range(rounds):
+        order = names[k % len(names):] + names[:k % len(names)]
+        for n in order:
+            if k > 0 and sum(out[n]["walls"]) > budget:
+                continue
+            wall, res = CONTENDERS[n](jobs[n])
+            out[n]["walls"].append(wall)
+            out[n]["res"] = res
+    return out
+
+
+def fmt_time(walls: list[float]) -> str:
+    med = statistics.median(walls)
+    if len(walls) == 1:
+        return f"{med:.4g} s (n=1)"
+    return f"{med:.4g} s [{min(walls):.4g} – {max(walls):.4g}] (n={len(walls)})"
+
+
+# ---------------------------------------------------------------- sections
+
+def machine() -> list[str]:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = ""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal"):
+                mem = f"{int(line.split()[1]) / 2**20:.1f} GiB"
+    except OSError:
+        pass
+
+    def cmd(args):
+        try:
+            return subprocess.run(args, capture_output=True, text=True, cwd=ROOT,
+                                  timeout=30).stdout.strip() or "n/a"
+        except (OSError, subprocess.SubprocessError):
+            return "n/a"
+
+    aff = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return [
+        f"- CPU: {cpu}; logical cores: {os.cpu_count()} (usable by this process: {aff}); memory: {mem}",
+        f"- OS: {platform.platform()}",
+        f"- Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"control {control.__version__}, avservo "
+        f"{getattr(avservo, '__version__', 'n/a') if avservo else 'not importable: ' + AVSERVO_ERR}",
+        f"- {cmd(['rustc', '--version'])}; git commit {cmd(['git', 'rev-parse', '--short', 'HEAD'])}",
+    ]
+
+
+def section_headline(S: dict, tcache: dict, lines: list[str]) -> dict:
+    T, tol = S["head_T"], 1e-8
+    names = [n for n in available() if n != "python-control"]
+    lines += [f"## 1. Paper run, {T:g} s, rtol = atol = {tol:g}", "",
+              "Preset `paper` with control.gamma_1 = gamma_2 = 1e-5, initial.filters = "
+              f"\"steady_state\", output grid every {OUTPUT_DT} s. Wall time of the whole call "
+              "(integration and output signals), median [min – max] over alternating rounds.", ""]
+    d = config_dict(T, tol)
+    meas = alternate({n: d for n in names}, S["head_rounds"], S["head_budget"])
+    ref, ref_label = truth(T, tcache)
+    base = statistics.median(meas["avservo"]["walls"]) if "avservo" in meas else None
+    lines += ["| contender | wall time | RHS evals | us / RHS | max err q [rad] | max err e_c [px] "
+              "| time / avservo |", "|---|---|---|---|---|---|---|"]
+    for n in names:
+        m = meas[n]
+        med = statistics.median(m["walls"])
+        eq, ee = errors(m["res"], ref)
+        nr = m["res"]["n_rhs"]
+        ratio = f"{med / base:.1f}x" if base else "n/a"
+        lines.append(f"| {n} | {fmt_time(m['walls'])} | {nr} | {1e6 * med / nr:.3g} | {eq:.2e} "
+                     f"| {ee:.2e} | {ratio} |")
+    lines += ["", f"Errors against {ref_label}, {T:g} s. python-control is too slow for this "
+              "horizon with repeats; its numbers are in section 2 on a shorter horizon, "
+              "same tolerance.", ""]
+    return {n: statistics.median(m["walls"]) for n, m in meas.items()}
+
+
+def section_wp(S: dict, tcache: dict, lines: list[str]) -> dict:
+    lines += ["## 2. Work-precision", "",
+              "Same loop, same grid, tolerance rtol = atol = tol. Errors are max over the grid "
+              "against avservo at rtol = atol = 1e-12 on the same horizon. "
+              "`s / sim s` = median wall time per simulated second (it depends on the horizon: "
+              "the start-up transient needs the shortest steps).", ""]
+    horizons = sorted({S["wp_T_common"], *S["wp_T"].values()}, reverse=True)
+    table: dict = {}
+    for T in horizons:
+        names = [n for n in available()
+                 if S["wp_T"][n] == T or (T == S["wp_T_common"])]
+        ref, ref_label = truth(T, tcache)
+        lines += [f"### Horizon {T:g} s ({', '.join(names)})", "",
+                  "| contender | tol | wall time | s / sim s | RHS evals | us / RHS "
+                  "| max err q [rad] | max err e_c [px] | time / avservo |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for tol in S["wp_tols"]:
+            d = config_dict(T, tol)
+            meas = alternate({n: d for n in names}, S["wp_rounds"], S["wp_budget"])
+            base = statistics.median(meas["avservo"]["walls"]) if "avservo" in meas else None
+            for n in names:
+                m = meas[n]
+                med = statistics.median(m["walls"])
+                eq, ee = errors(m["res"], ref)
+                nr = m["res"]["n_rhs"]
+                table[(T, tol, n)] = dict(med=med, eq=eq, ee=ee, n_rhs=nr)
+                ratio = f"{med / base:.1f}x" if base else "n/a"
+                lines.append(f"| {n} | {tol:g} | {fmt_time(m['walls'])} | {med / T:.3g} | {nr} "
+                             f"| {1e6 * med / nr:.3g} | {eq:.2e} | {ee:.2e} | {ratio} |")
+        lines += ["", f"Reference: {ref_label}.", ""]
+    # Independent check of the high-accuracy reference itself, on the shortest horizon.
+    Tc = S["wp_T_common"]
+    ref, _ = truth(Tc, tcache)
+    chk = run_scipy(config_dict(Tc, TRUTH_TOL), "DOP853")[1]
+    eq, ee = errors(chk, ref)
+    lines += [f"Check of the reference: scipy-ref with DOP853 at rtol = atol = 1e-12 differs from it "
+              f"by {eq:.1e} rad (q) and {ee:.1e} px (e_c) over {Tc:g} s.", ""]
+    return table
+
+
+def section_many(S: dict, lines: list[str]) -> None:
+    n, T = S["many_n"], S["many_T"]
+    lines += [f"## 3. Batch throughput: simulate_many, {n} runs of {T:g} s", ""]
+    if avservo is None:
+        lines += [f"Not run: avservo not importable ({AVSERVO_ERR}).", ""]
+        return
+    ratios = np.linspace(0.85, 0.95, n)
+    cfgs = [avservo.Config.model_validate(
+        config_dict(T, 1e-8, S["many_out_dt"], initial={"a_hat_ratio": float(r)})) for r in ratios]
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    failed = {}
+    for k in range(S["many_rounds"]):
+        for w in ((1, 2) if k % 2 == 0 else (2, 1)):
+            gc.collect()
+            t0 = time.perf_counter()
+            out = avservo.simulate_many(cfgs, workers=w)
+            walls[w].append(time.perf_counter() - t0)
+            failed[w] = sum(isinstance(o, Exception) for o in out)
+            del out
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    lines += [f"Configs: the section-1 paper run, rtol = atol = 1e-8, duration {T:g} s, output grid "
+              f"every {S['many_out_dt']} s, initial.a_hat_ratio spread over [0.85, 0.95]. "
+              f"Rounds alternate the worker order.", "",
+              "| workers | wall time | runs / s | failed runs |", "|---|---|---|---|"]
+    for w in (1, 2):
+        lines.append(f"| {w} | {fmt_time(walls[w])} | {n / med[w]:.1f} | {failed[w]} |")
+    lines += ["", f"Speed-up workers=2 / workers=1: {med[1] / med[2]:.2f}x "
+              f"(machine has {os.cpu_count()} logical cores).", ""]
+
+
+def find_rust_benches() -> list[list[str]]:
+    """cargo commands for the Rust benches: `benches/*.rs` targets, bench binaries, and
+    binary crates named *bench* (e.g. crates/avservo-bench)."""
+    cmds = []
+    for f in sorted(glob.glob(str(ROOT / "crates/*/benches/*.rs"))):
+        cmds.append(["cargo", "bench", "--bench", Path(f).stem])
+    for f in sorted(glob.glob(str(ROOT / "crates/*/src/bin/*bench*.rs"))):
+        cmds.append(["cargo", "run", "--release", "--bin", Path(f).stem])
+    for f in sorted(glob.glob(str(ROOT / "crates/*bench*/src/main.rs"))):
+        cmds.append(["cargo", "run", "--release", "-p", Path(f).parent.parent.name])
+    return cmds
+
+
+def section_rust(quick: bool, lines: list[str]) -> None:
+    lines += ["## 4. Rust-side numbers (fused-limit per-RHS ratio, controller-step median)", ""]
+    cmds = find_rust_benches()
+    if not cmds:
+        lines += ["**TODO (lead):** no Rust bench found (looked for `crates/*/benches/*.rs`, "
+                  "`crates/*/src/bin/*bench*.rs`, `crates/*bench*/src/main.rs`).", ""]
+        return
+    if quick:
+        lines += ["Found: " + ", ".join(f"`{' '.join(c)}`" for c in cmds)
+                  + ". Not run in --quick mode.", ""]
+        return
+    for args in cmds:
+        try:
+            p = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, timeout=1800)
+            out, rc = p.stdout.strip(), p.returncode
+            err = p.stderr.strip()[-2000:] if rc else ""
+        except (OSError, subprocess.SubprocessError) as e:
+            out, rc, err = "", "n/a", str(e)
+        lines += [f"`{' '.join(args)}` (exit {rc}):", ""]
+        if not out and rc == 0:
+            lines += ["**TODO (lead):** the bench ran and printed nothing (skeleton).", ""]
+        else:
+            lines += ["```", (out + ("\n" + err if err else ""))[-6000:], "```", ""]
+
+
+def summary(S: dict, head: dict, table: dict, lines: list[str]) -> None:
+    if "avservo" not in head:
+        return
+    T, Th = S["wp_T_common"], S["head_T"]
+    lines += ["## Summary", "", "Median wall-time ratios at rtol = atol = 1e-8 (all contenders use the "
+              "Dormand-Prince 5(4) pair with the same error control, so they take the same steps: "
+              "equal RHS counts and equal errors in section 2):",
+              f"- {Th:g} s paper run: scipy-ref / avservo = {head['scipy-ref'] / head['avservo']:.0f}x"]
+    a = table[(T, 1e-8, "avservo")]["med"]
+    for n in ("scipy-ref", "python-control"):
+        if (T, 1e-8, n) in table:
+            lines.append(f"- {T:g} s run: {n} / avservo = {table[(T, 1e-8, n)]['med'] / a:.0f}x")
+    lines.append("")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="tiny sizes for a CI smoke run")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results.md"), help="markdown output")
+    args = ap.parse_args(argv)
+    S = SIZES["quick" if args.quick else "full"]
+    t_start = time.perf_counter()
+    lines = ["# avservo benchmark results", "",
+             f"Command: `python bench/run.py{' --quick' if args.quick else ''}` "
+             f"({'quick smoke sizes: numbers are not meaningful' if args.quick else 'full sizes'}).",
+             "", "## Machine", ""] + machine() + [""]
+    if avservo is None:
+        lines += [f"**avservo is not importable** ({AVSERVO_ERR}); its rows are missing and the "
+                  "high-accuracy reference is scipy-ref DOP853.", ""]
+    tcache: dict = {}
+    body: list[str] = []
+    head = section_headline(S, tcache, body)
+    table = section_wp(S, tcache, body)
+    section_many(S, body)
+    section_rust(args.quick, body)
+    summary(S, head, table, lines)
+    lines += body
+    lines += [f"Total benchmark time: {time.perf_counter() - t_start:.0f} s.", ""]
+    Path(args.out).write_text("\n".join(lines))
+    print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
