@@ -368,6 +368,23 @@ def simulate(cfg: Any = None, overrides: dict | None = None, *, duration: float 
     return out
 
 
+def output_passes_per_rhs(cfg: Any = None) -> int:
+    """How many times python-control calls each block's output function per closed-loop RHS
+    (its fixed-point resolution of the block outputs)."""
+    loop, x0, _ = build(cfg)
+    arm = next(s for s in loop.syslist if s.name == "arm")
+    calls = [0]
+    out = arm._out
+
+    def counted(t, x, u):
+        calls[0] += 1
+        return out(t, x, u)
+
+    arm._out = counted
+    loop._rhs(0.0, x0, np.zeros(0))
+    return calls[0]
+
+
 def check_against_reference(duration: float = 2.0, tol: float = 1e-10) -> dict[str, float]:
     """Max relative difference (max|a - b| / max|b|) to tests/reference_loop.py on the benchmark's
     paper run (gamma_1 = gamma_2 = 1e-5, steady-state filters)."""

@@ -193,10 +193,11 @@ def machine() -> list[str]:
         except (OSError, subprocess.SubprocessError):
             return "n/a"
 
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     aff = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return [
         f"- CPU: {cpu}; logical cores: {os.cpu_count()} (usable by this process: {aff}); memory: {mem}",
-        f"- OS: {platform.platform()}",
+        f"- OS: {platform.platform()}; load average at start (1/5/15 min): {load}",
         f"- Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
         f"control {control.__version__}, avservo "
         f"{getattr(avservo, '__version__', 'n/a') if avservo else 'not importable: ' + AVSERVO_ERR}",
@@ -261,6 +262,10 @@ def section_wp(S: dict, tcache: dict, lines: list[str]) -> dict:
                 lines.append(f"| {n} | {tol:g} | {fmt_time(m['walls'])} | {med / T:.3g} | {nr} "
                              f"| {1e6 * med / nr:.3g} | {eq:.2e} | {ee:.2e} | {ratio} |")
         lines += ["", f"Reference: {ref_label}.", ""]
+    lines += [f"python-control resolves block outputs by fixed-point iteration: each block's output "
+              f"function runs {pycontrol_loop.output_passes_per_rhs()} times per closed-loop RHS "
+              "(one pass for the state-only outputs, one per feedthrough level mrac -> cascade -> "
+              "slotine_li, one confirming pass).", ""]
     # Independent check of the high-accuracy reference itself, on the shortest horizon.
     Tc = S["wp_T_common"]
     ref, _ = truth(Tc, tcache)
@@ -343,9 +348,15 @@ def summary(S: dict, head: dict, table: dict, lines: list[str]) -> None:
     if "avservo" not in head:
         return
     T, Th = S["wp_T_common"], S["head_T"]
-    lines += ["## Summary", "", "Median wall-time ratios at rtol = atol = 1e-8 (all contenders use the "
-              "Dormand-Prince 5(4) pair with the same error control, so they take the same steps: "
-              "equal RHS counts and equal errors in section 2):",
+    counts = {tol: {table[k]["n_rhs"] for k in table if k[0] == T and k[1] == tol}
+              for tol in S["wp_tols"]}
+    same = all(len(c) == 1 for c in counts.values())
+    lines += ["## Summary", "", "Median wall-time ratios at rtol = atol = 1e-8. All contenders use the "
+              "Dormand-Prince 5(4) pair (avservo dopri5, scipy RK45); on the "
+              f"{T:g} s horizon their RHS counts are "
+              + ("identical at every tolerance, so they take the same steps and reach the same "
+                 "accuracy (section 2):" if same else
+                 f"not all equal ({counts}); compare errors in section 2:"),
               f"- {Th:g} s paper run: scipy-ref / avservo = {head['scipy-ref'] / head['avservo']:.0f}x"]
     a = table[(T, 1e-8, "avservo")]["med"]
     for n in ("scipy-ref", "python-control"):
@@ -376,7 +387,8 @@ def main(argv=None) -> int:
     section_rust(args.quick, body)
     summary(S, head, table, lines)
     lines += body
-    lines += [f"Total benchmark time: {time.perf_counter() - t_start:.0f} s.", ""]
+    lines += [f"Total benchmark time: {time.perf_counter() - t_start:.0f} s; load average at end: "
+              + " / ".join(f"{x:.2f}" for x in os.getloadavg()) + ".", ""]
     Path(args.out).write_text("\n".join(lines))
     print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
     return 0
