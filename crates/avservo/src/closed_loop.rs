@@ -162,7 +162,8 @@ impl ClosedLoop {
             let y_c = self.camera.project(&self.arm.forward_kinematics(&q));
             let vs = &self.controller.visual_servo;
             let zeta_y = y_c / vs.lambda_0;
-            let omega = vs.omega(&zeta_y, &y_c, &self.controller.reference.eval(0.0));
+            // at rest before t = 0: r(0-) = y_cd(0), the reference model's resting input
+            let omega = vs.omega(&zeta_y, &y_c, &Vector2::from(i.y_cd));
             put(&mut x, idx::X_R, (j * Vector2::from(i.qdot)).as_slice());
             put(&mut x, idx::ZETA_Y, zeta_y.as_slice());
             put(&mut x, idx::OMEGA_F, (omega / vs.lambda_c).as_slice());

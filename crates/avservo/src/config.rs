@@ -351,8 +351,8 @@ impl Config {
     /// (pitfalls items 3 and 4; the reproduction report shows the evidence).
     pub fn default_preset() -> Config {
         let mut c = Config::paper();
-        c.control.gamma_1 = 1e-6;
-        c.control.gamma_2 = 1e-6;
+        c.control.gamma_1 = 3e-6;
+        c.control.gamma_2 = 3e-6;
         c.initial.filters = FilterInit::SteadyState;
         c
     }
