@@ -315,9 +315,10 @@ def build(cfg: Any = None, overrides: dict | None = None):
     omega_f0 = np.zeros(2)
     x_r0 = np.zeros(2)
     if ini["filters"] == "steady_state":
+        # loop at rest before t = 0, reference model resting at r(0-) = y_cd(0) (docs/choices.md)
         y_c_init = K_p @ y0 + y_c0
         zeta_y0 = y_c_init / l0
-        omega0 = 2 * lc * l0**2 * zeta_y0 - (lc**2 + 2 * lc * l0) * y_c_init + lc**2 * r_of_t(0.0)
+        omega0 = 2 * lc * l0**2 * zeta_y0 - (lc**2 + 2 * lc * l0) * y_c_init + lc**2 * y_cd0
         omega_f0 = omega0 / lc
         x_r0 = J0 @ qdot0
     blocks = {

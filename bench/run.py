@@ -50,18 +50,15 @@ OUTPUT_DT = 0.01
 TRUTH_TOL = 1e-12
 
 SIZES = {
-    # headline: (horizon [s], tol, rounds) for avservo and scipy-ref; python-control runs
-    # the work-precision horizon. wp: horizons per contender, tolerances, rounds, budget [s] per
-    # (contender, tolerance) after which further rounds are skipped.
-    "full": dict(head_T=100.0, head_rounds=5, head_budget=240.0,
-                 wp_T={"avservo": 100.0, "scipy-ref": 100.0, "python-control": 10.0},
-                 wp_T_common=10.0, wp_tols=(1e-6, 1e-8, 1e-10), wp_rounds=3, wp_budget=150.0,
+    # T: horizon [s]; tols: rtol = atol values; rounds: alternating rounds; budget: seconds per
+    # (contender, tol) after which a contender stops repeating (it still runs >= 2 times);
+    # many_*: simulate_many batch.
+    "full": dict(T=100.0, tols=(1e-6, 1e-8, 1e-10), rounds=5, budget=120.0,
                  many_n=1000, many_T=20.0, many_out_dt=0.1, many_rounds=3),
-    "quick": dict(head_T=1.0, head_rounds=2, head_budget=5.0,
-                  wp_T={"avservo": 1.0, "scipy-ref": 1.0, "python-control": 0.05},
-                  wp_T_common=0.05, wp_tols=(1e-6, 1e-8, 1e-10), wp_rounds=1, wp_budget=3.0,
+    "quick": dict(T=1.0, tols=(1e-6, 1e-8, 1e-10), rounds=2, budget=2.0,
                   many_n=16, many_T=1.0, many_out_dt=0.1, many_rounds=1),
 }
+HEAD_TOL = 1e-8
 
 
 # ---------------------------------------------------------------- configs and contenders
@@ -85,35 +82,35 @@ def grid(T: float, dt: float = OUTPUT_DT) -> np.ndarray:
     return np.linspace(0.0, n * dt, n + 1)
 
 
+def timed(fn):
+    """(wall s, process CPU s, fn()) after a gc pass."""
+    gc.collect()
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
 def run_avservo(d: dict):
     cfg = avservo.Config.model_validate(d)
-    gc.collect()
-    t0 = time.perf_counter()
-    res = avservo.simulate(cfg)
-    wall = time.perf_counter() - t0
-    return wall, {"t": res.t, "q": res.q, "e_c": res.e_c, "n_rhs": res.stats.get("n_rhs")}
+    wall, cpu, res = timed(lambda: avservo.simulate(cfg))
+    return wall, cpu, {"t": res.t, "q": res.q, "e_c": res.e_c, "n_rhs": res.stats.get("n_rhs")}
 
 
 def run_scipy(d: dict, method: str = "RK45"):
     p = reference_loop.params_from_config_dict(d)
     tol = d["solver"]["rtol"]
     t_eval = grid(d["solver"]["duration"], d["solver"]["output_dt"])
-    gc.collect()
-    t0 = time.perf_counter()
-    res = reference_loop.simulate_reference(p, t_eval=t_eval, rtol=tol, atol=d["solver"]["atol"],
-                                            method=method)
-    wall = time.perf_counter() - t0
-    return wall, {"t": res["t"], "q": res["q"], "e_c": res["e_c"], "n_rhs": res["nfev"]}
+    wall, cpu, res = timed(lambda: reference_loop.simulate_reference(
+        p, t_eval=t_eval, rtol=tol, atol=d["solver"]["atol"], method=method))
+    return wall, cpu, {"t": res["t"], "q": res["q"], "e_c": res["e_c"], "n_rhs": res["nfev"]}
 
 
 def run_pycontrol(d: dict):
     s = d["solver"]
-    gc.collect()
-    t0 = time.perf_counter()
-    res = pycontrol_loop.simulate(d, t_eval=grid(s["duration"], s["output_dt"]),
-                                  rtol=s["rtol"], atol=s["atol"], method="RK45")
-    wall = time.perf_counter() - t0
-    return wall, {"t": res["t"], "q": res["q"], "e_c": res["e_c"], "n_rhs": res["n_rhs"]}
+    wall, cpu, res = timed(lambda: pycontrol_loop.simulate(
+        d, t_eval=grid(s["duration"], s["output_dt"]), rtol=s["rtol"], atol=s["atol"],
+        method="RK45"))
+    return wall, cpu, {"t": res["t"], "q": res["q"], "e_c": res["e_c"], "n_rhs": res["n_rhs"]}
 
 
 CONTENDERS = {"avservo": run_avservo, "scipy-ref": run_scipy, "python-control": run_pycontrol}
@@ -130,9 +127,9 @@ def truth(T: float, cache: dict) -> tuple[dict, str]:
     if T not in cache:
         d = config_dict(T, TRUTH_TOL)
         if avservo is not None:
-            cache[T] = (run_avservo(d)[1], "avservo dopri5, rtol = atol = 1e-12")
+            cache[T] = (run_avservo(d)[2], "avservo dopri5, rtol = atol = 1e-12")
         else:
-            cache[T] = (run_scipy(d, "DOP853")[1], "scipy-ref DOP853, rtol = atol = 1e-12")
+            cache[T] = (run_scipy(d, "DOP853")[2], "scipy-ref DOP853, rtol = atol = 1e-12")
     return cache[T]
 
 
@@ -146,16 +143,17 @@ def errors(res: dict, ref: dict) -> tuple[float, float]:
 
 def alternate(jobs: dict[str, dict], rounds: int, budget: float) -> dict[str, dict]:
     """Time each contender on its config, alternating; round k starts at contender k mod n.
-    A contender stops repeating once its total time exceeds `budget` (at least one run each)."""
+    A contender stops repeating once its total time exceeds `budget` (at least two runs each)."""
     names = list(jobs)
-    out = {n: {"walls": [], "res": None} for n in names}
+    out = {n: {"walls": [], "cpus": [], "res": None} for n in names}
     for k in range(rounds):
         order = names[k % len(names):] + names[:k % len(names)]
         for n in order:
-            if k > 0 and sum(out[n]["walls"]) > budget:
+            if k >= 2 and sum(out[n]["walls"]) > budget:
                 continue
-            wall, res = CONTENDERS[n](jobs[n])
+            wall, cpu, res = CONTENDERS[n](jobs[n])
             out[n]["walls"].append(wall)
+            out[n]["cpus"].append(cpu)
             out[n]["res"] = res
     return out
 
@@ -168,6 +166,20 @@ def fmt_time(walls: list[float]) -> str:
 
 
 # ---------------------------------------------------------------- sections
+
+def cpu_busy_s() -> float:
+    """Busy CPU seconds of the whole machine since boot (/proc/stat), 0 if unavailable."""
+    try:
+        f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return 0.0
+    return (sum(f[:3]) + sum(f[5:8])) / os.sysconf("SC_CLK_TCK")  # user nice system irq softirq steal
+
+
+def own_cpu_s() -> float:
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
 
 def machine() -> list[str]:
     cpu = "unknown"
@@ -205,75 +217,64 @@ def machine() -> list[str]:
     ]
 
 
-def section_headline(S: dict, tcache: dict, lines: list[str]) -> dict:
-    T, tol = S["head_T"], 1e-8
-    names = [n for n in available() if n != "python-control"]
-    lines += [f"## 1. Paper run, {T:g} s, rtol = atol = {tol:g}", "",
-              "Preset `paper` with control.gamma_1 = gamma_2 = 1e-5, initial.filters = "
-              f"\"steady_state\", output grid every {OUTPUT_DT} s. Wall time of the whole call "
-              "(integration and output signals), median [min – max] over alternating rounds.", ""]
-    d = config_dict(T, tol)
-    meas = alternate({n: d for n in names}, S["head_rounds"], S["head_budget"])
+def measure(S: dict, tcache: dict) -> tuple[dict, str]:
+    """Work-precision measurements on the paper run: {(tol, contender): row}, truth label."""
+    T = S["T"]
     ref, ref_label = truth(T, tcache)
-    base = statistics.median(meas["avservo"]["walls"]) if "avservo" in meas else None
-    lines += ["| contender | wall time | RHS evals | us / RHS | max err q [rad] | max err e_c [px] "
-              "| time / avservo |", "|---|---|---|---|---|---|---|"]
-    for n in names:
-        m = meas[n]
-        med = statistics.median(m["walls"])
-        eq, ee = errors(m["res"], ref)
-        nr = m["res"]["n_rhs"]
-        ratio = f"{med / base:.1f}x" if base else "n/a"
-        lines.append(f"| {n} | {fmt_time(m['walls'])} | {nr} | {1e6 * med / nr:.3g} | {eq:.2e} "
-                     f"| {ee:.2e} | {ratio} |")
-    lines += ["", f"Errors against {ref_label}, {T:g} s. python-control is too slow for this "
-              "horizon with repeats; its numbers are in section 2 on a shorter horizon, "
-              "same tolerance.", ""]
-    return {n: statistics.median(m["walls"]) for n, m in meas.items()}
-
-
-def section_wp(S: dict, tcache: dict, lines: list[str]) -> dict:
-    lines += ["## 2. Work-precision", "",
-              "Same loop, same grid, tolerance rtol = atol = tol. Errors are max over the grid "
-              "against avservo at rtol = atol = 1e-12 on the same horizon. "
-              "`s / sim s` = median wall time per simulated second (it depends on the horizon: "
-              "the start-up transient needs the shortest steps).", ""]
-    horizons = sorted({S["wp_T_common"], *S["wp_T"].values()}, reverse=True)
     table: dict = {}
-    for T in horizons:
-        names = [n for n in available()
-                 if S["wp_T"][n] == T or (T == S["wp_T_common"])]
-        ref, ref_label = truth(T, tcache)
-        lines += [f"### Horizon {T:g} s ({', '.join(names)})", "",
-                  "| contender | tol | wall time | s / sim s | RHS evals | us / RHS "
-                  "| max err q [rad] | max err e_c [px] | time / avservo |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        for tol in S["wp_tols"]:
-            d = config_dict(T, tol)
-            meas = alternate({n: d for n in names}, S["wp_rounds"], S["wp_budget"])
-            base = statistics.median(meas["avservo"]["walls"]) if "avservo" in meas else None
-            for n in names:
-                m = meas[n]
-                med = statistics.median(m["walls"])
-                eq, ee = errors(m["res"], ref)
-                nr = m["res"]["n_rhs"]
-                table[(T, tol, n)] = dict(med=med, eq=eq, ee=ee, n_rhs=nr)
-                ratio = f"{med / base:.1f}x" if base else "n/a"
-                lines.append(f"| {n} | {tol:g} | {fmt_time(m['walls'])} | {med / T:.3g} | {nr} "
-                             f"| {1e6 * med / nr:.3g} | {eq:.2e} | {ee:.2e} | {ratio} |")
-        lines += ["", f"Reference: {ref_label}.", ""]
+    for tol in S["tols"]:
+        d = config_dict(T, tol)
+        meas = alternate({n: d for n in available()}, S["rounds"], S["budget"])
+        for n, m in meas.items():
+            eq, ee = errors(m["res"], ref)
+            table[(tol, n)] = dict(walls=m["walls"], cpus=m["cpus"], med=statistics.median(m["walls"]),
+                                   cpu=statistics.median(m["cpus"]), eq=eq, ee=ee,
+                                   n_rhs=m["res"]["n_rhs"])
+    return table, ref_label
+
+
+def rows(S: dict, table: dict, tols) -> list[str]:
+    out = ["| contender | tol | wall time, median [min – max] | CPU time | RHS evals | us / RHS "
+           "| max err q [rad] | max err e_c [px] | wall / avservo | CPU / avservo |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for tol in tols:
+        base = table.get((tol, "avservo"))
+        for n in available():
+            r = table[(tol, n)]
+            rw = f"{r['med'] / base['med']:.0f}x" if base else "n/a"
+            rc = f"{r['cpu'] / base['cpu']:.0f}x" if base else "n/a"
+            out.append(f"| {n} | {tol:g} | {fmt_time(r['walls'])} | {r['cpu']:.4g} s "
+                       f"| {r['n_rhs']} | {1e6 * r['med'] / r['n_rhs']:.3g} | {r['eq']:.2e} "
+                       f"| {r['ee']:.2e} | {rw} | {rc} |")
+    return out
+
+
+def section_headline(S: dict, table: dict, ref_label: str, lines: list[str]) -> None:
+    T = S["T"]
+    lines += [f"## 1. Paper run, {T:g} s, rtol = atol = {HEAD_TOL:g}", "",
+              "Preset `paper` with control.gamma_1 = gamma_2 = 1e-5, initial.filters = "
+              f"\"steady_state\", output grid every {OUTPUT_DT} s, all contenders on the full "
+              "horizon. Wall time of the whole call (integration and output signals) over "
+              "alternating rounds; CPU time is the process CPU time (less sensitive to other load).",
+              ""] + rows(S, table, [HEAD_TOL]) + [
+              "", f"Errors: max over the output grid against {ref_label} on the same horizon.", ""]
+
+
+def section_wp(S: dict, tcache: dict, table: dict, ref_label: str, lines: list[str]) -> None:
+    T = S["T"]
+    lines += ["## 2. Work-precision", "",
+              f"Same run, {T:g} s, at rtol = atol = tol; errors against {ref_label}.", ""]
+    lines += rows(S, table, S["tols"]) + [""]
     lines += [f"python-control resolves block outputs by fixed-point iteration: each block's output "
               f"function runs {pycontrol_loop.output_passes_per_rhs()} times per closed-loop RHS "
               "(one pass for the state-only outputs, one per feedthrough level mrac -> cascade -> "
               "slotine_li, one confirming pass).", ""]
-    # Independent check of the high-accuracy reference itself, on the shortest horizon.
-    Tc = S["wp_T_common"]
-    ref, _ = truth(Tc, tcache)
-    chk = run_scipy(config_dict(Tc, TRUTH_TOL), "DOP853")[1]
+    # Independent check of the high-accuracy reference itself.
+    ref, _ = truth(T, tcache)
+    chk = run_scipy(config_dict(T, TRUTH_TOL), "DOP853")[2]
     eq, ee = errors(chk, ref)
     lines += [f"Check of the reference: scipy-ref with DOP853 at rtol = atol = 1e-12 differs from it "
-              f"by {eq:.1e} rad (q) and {ee:.1e} px (e_c) over {Tc:g} s.", ""]
-    return table
+              f"by {eq:.1e} rad (q) and {ee:.1e} px (e_c) over {T:g} s.", ""]
 
 
 def section_many(S: dict, lines: list[str]) -> None:
@@ -289,10 +290,8 @@ def section_many(S: dict, lines: list[str]) -> None:
     failed = {}
     for k in range(S["many_rounds"]):
         for w in ((1, 2) if k % 2 == 0 else (2, 1)):
-            gc.collect()
-            t0 = time.perf_counter()
-            out = avservo.simulate_many(cfgs, workers=w)
-            walls[w].append(time.perf_counter() - t0)
+            wall, _, out = timed(lambda: avservo.simulate_many(cfgs, workers=w))
+            walls[w].append(wall)
             failed[w] = sum(isinstance(o, Exception) for o in out)
             del out
     med = {w: statistics.median(v) for w, v in walls.items()}
@@ -344,25 +343,24 @@ def section_rust(quick: bool, lines: list[str]) -> None:
             lines += ["```", (out + ("\n" + err if err else ""))[-6000:], "```", ""]
 
 
-def summary(S: dict, head: dict, table: dict, lines: list[str]) -> None:
-    if "avservo" not in head:
+def summary(S: dict, table: dict, lines: list[str]) -> None:
+    if "avservo" not in available():
         return
-    T, Th = S["wp_T_common"], S["head_T"]
-    counts = {tol: {table[k]["n_rhs"] for k in table if k[0] == T and k[1] == tol}
-              for tol in S["wp_tols"]}
+    counts = {tol: {table[(tol, n)]["n_rhs"] for n in available()} for tol in S["tols"]}
     same = all(len(c) == 1 for c in counts.values())
-    lines += ["## Summary", "", "Median wall-time ratios at rtol = atol = 1e-8. All contenders use the "
-              "Dormand-Prince 5(4) pair (avservo dopri5, scipy RK45); on the "
-              f"{T:g} s horizon their RHS counts are "
-              + ("identical at every tolerance, so they take the same steps and reach the same "
-                 "accuracy (section 2):" if same else
-                 f"not all equal ({counts}); compare errors in section 2:"),
-              f"- {Th:g} s paper run: scipy-ref / avservo = {head['scipy-ref'] / head['avservo']:.0f}x"]
-    a = table[(T, 1e-8, "avservo")]["med"]
-    for n in ("scipy-ref", "python-control"):
-        if (T, 1e-8, n) in table:
-            lines.append(f"- {T:g} s run: {n} / avservo = {table[(T, 1e-8, n)]['med'] / a:.0f}x")
-    lines.append("")
+    a = table[(HEAD_TOL, "avservo")]
+    lines += ["## Summary", "",
+              f"Paper run, {S['T']:g} s, rtol = atol = {HEAD_TOL:g}, median wall (CPU) time ratios:"]
+    for n in available():
+        if n != "avservo":
+            r = table[(HEAD_TOL, n)]
+            lines.append(f"- {n} / avservo: {r['med'] / a['med']:.0f}x wall, "
+                         f"{r['cpu'] / a['cpu']:.0f}x CPU")
+    lines += ["", "All contenders use the Dormand-Prince 5(4) pair (avservo dopri5, scipy RK45). "
+              "Their RHS counts are "
+              + ("identical at every tolerance: they take the same steps and reach the same "
+                 "accuracy, so these are ratios at equal accuracy." if same else
+                 f"not all equal ({counts}); compare accuracy in section 2."), ""]
 
 
 def main(argv=None) -> int:
@@ -371,7 +369,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.md"), help="markdown output")
     args = ap.parse_args(argv)
     S = SIZES["quick" if args.quick else "full"]
-    t_start = time.perf_counter()
+    t_start, busy0, own0 = time.perf_counter(), cpu_busy_s(), own_cpu_s()
     lines = ["# avservo benchmark results", "",
              f"Command: `python bench/run.py{' --quick' if args.quick else ''}` "
              f"({'quick smoke sizes: numbers are not meaningful' if args.quick else 'full sizes'}).",
@@ -381,14 +379,17 @@ def main(argv=None) -> int:
                   "high-accuracy reference is scipy-ref DOP853.", ""]
     tcache: dict = {}
     body: list[str] = []
-    head = section_headline(S, tcache, body)
-    table = section_wp(S, tcache, body)
+    table, ref_label = measure(S, tcache)
+    section_headline(S, table, ref_label, body)
+    section_wp(S, tcache, table, ref_label, body)
     section_many(S, body)
     section_rust(args.quick, body)
-    summary(S, head, table, lines)
+    summary(S, table, lines)
     lines += body
-    lines += [f"Total benchmark time: {time.perf_counter() - t_start:.0f} s; load average at end: "
-              + " / ".join(f"{x:.2f}" for x in os.getloadavg()) + ".", ""]
+    wall = time.perf_counter() - t_start
+    others = max(0.0, (cpu_busy_s() - busy0) - (own_cpu_s() - own0)) / wall
+    lines += [f"Total benchmark time: {wall:.0f} s. Other processes used {others:.2f} CPU cores on "
+              f"average during the run (from /proc/stat; 0 = quiet machine).", ""]
     Path(args.out).write_text("\n".join(lines))
     print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
     return 0
