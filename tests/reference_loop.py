@@ -98,8 +98,28 @@ def sgn_d(K, tol=1e-12):
     return np.array([math.copysign(1.0, D1), math.copysign(1.0, D2 / D1)])
 
 
-def theta_star(K, u=0.0):
-    """theta_2* = row 2 of K_p^{-1}; theta_1* = [K_p^{-1}[0] + u K_p^{-1}[1], -u] (38), u = U[0,1]."""
+def sdu(K):
+    """One K = S D U (Sec. 5.1): LDU K = L D0 U0, S = L|D0|L', D = sgn(D0), U = D L^-T D U0."""
+    K = np.asarray(K, float)
+    sgn = sgn_d(K)
+    D1, D2 = leading_minors(K)
+    D0 = np.array([D1, D2 / D1])
+    L = np.array([[1.0, 0.0], [K[1, 0] / K[0, 0], 1.0]])
+    U0 = np.array([[1.0, K[0, 1] / K[0, 0]], [0.0, 1.0]])
+    S = L @ np.diag(np.abs(D0)) @ L.T
+    D = np.diag(sgn)
+    U = D @ np.linalg.inv(L).T @ D @ U0
+    return S, D, U
+
+
+def theta_star(K, u=None):
+    """theta_2* = row 2 of K_p^{-1}; theta_1* = [K_p^{-1}[0] + u K_p^{-1}[1], -u] (37)-(38).
+
+    u = U[0,1] of an SDU with S > 0 (default: sdu() above). Any u matches; only an
+    SDU u (here u > K21/K11) carries the Lyapunov function (45).
+    """
+    if u is None:
+        u = float(sdu(K)[2][0, 1])
     Ki = np.linalg.inv(np.asarray(K, float))
     return np.array([Ki[0, 0] + u * Ki[1, 0], Ki[0, 1] + u * Ki[1, 1], -u]), Ki[1].copy()
 
@@ -196,7 +216,11 @@ def initial_state(p):
         lc, l0 = p["lambda_c"], p["lambda_0"]
         yc = p["K_p"] @ kinematics(p["q0"], p["l1"], p["l2"]) + p["y_c0"]
         zy = yc / l0
-        r0 = np.array(make_reference(p["reference"])(0.0))
+        # loop at rest before t = 0 with r(0-) = y_cd(0) (docs/choices.md); "r0": r(0) instead
+        if p.get("omega_f_init", "rest") == "r0":
+            r0 = np.array(make_reference(p["reference"])(0.0))
+        else:
+            r0 = np.asarray(p["y_cd0"], float)
         om0 = 2 * lc * l0**2 * zy - (lc**2 + 2 * lc * l0) * yc + lc**2 * r0  # (24)
         x[SL_ZY] = zy
         x[SL_ZV] = 0.0
