@@ -116,7 +116,7 @@ def theta_star(K, u=None):
     """theta_2* = row 2 of K_p^{-1}; theta_1* = [K_p^{-1}[0] + u K_p^{-1}[1], -u] (37)-(38).
 
     u = U[0,1] of an SDU with S > 0 (default: sdu() above). Any u matches; only an
-    SDU u (here u > K21/K11) carries the Lyapunov function (45).
+    SDU u (paper camera: u > K21/K11 = 1.557) carries the Lyapunov function (45).
     """
     if u is None:
         u = float(sdu(K)[2][0, 1])
