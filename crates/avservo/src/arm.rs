@@ -26,6 +26,26 @@ pub fn arm_parameters(c: &ArmConfig) -> Vector5<f64> {
     Vector5::new(a1, a2, a3, a4, a5)
 }
 
+/// sin and cos of q1, q2 and q1 + q2, computed once per evaluation and shared by every term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trig {
+    pub s1: f64,
+    pub c1: f64,
+    pub s2: f64,
+    pub c2: f64,
+    pub s12: f64,
+    pub c12: f64,
+}
+
+impl Trig {
+    #[inline]
+    pub fn new(q: &Vector2<f64>) -> Self {
+        let (s1, c1) = q[0].sin_cos();
+        let (s2, c2) = q[1].sin_cos();
+        Trig { s1, c1, s2, c2, s12: s1 * c2 + c1 * s2, c12: c1 * c2 - s1 * s2 }
+    }
+}
+
 impl Arm {
     pub fn new(c: &ArmConfig) -> Self {
         Arm { l1: c.l1, l2: c.l2, a: arm_parameters(c) }
@@ -33,63 +53,75 @@ impl Arm {
 
     /// y = k(q), eq. (46)-(47).
     #[inline]
-    pub fn forward_kinematics(&self, q: &Vector2<f64>) -> Vector2<f64> {
-        let q12 = q[0] + q[1];
-        Vector2::new(
-            self.l1 * q[0].cos() + self.l2 * q12.cos(),
-            self.l1 * q[0].sin() + self.l2 * q12.sin(),
-        )
+    pub fn forward_kinematics_t(&self, t: &Trig) -> Vector2<f64> {
+        Vector2::new(self.l1 * t.c1 + self.l2 * t.c12, self.l1 * t.s1 + self.l2 * t.s12)
     }
 
     /// J = dk/dq.
     #[inline]
-    pub fn jacobian(&self, q: &Vector2<f64>) -> Matrix2<f64> {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
+    pub fn jacobian_t(&self, t: &Trig) -> Matrix2<f64> {
         Matrix2::new(
-            -self.l1 * s1 - self.l2 * s12, -self.l2 * s12,
-            self.l1 * c1 + self.l2 * c12, self.l2 * c12,
+            -self.l1 * t.s1 - self.l2 * t.s12, -self.l2 * t.s12,
+            self.l1 * t.c1 + self.l2 * t.c12, self.l2 * t.c12,
         )
     }
 
     /// Jdot = dJ/dt along (q, qdot).
     #[inline]
-    pub fn jacobian_dot(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
+    pub fn jacobian_dot_t(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
         let w1 = qdot[0];
         let w12 = qdot[0] + qdot[1];
         Matrix2::new(
-            -self.l1 * c1 * w1 - self.l2 * c12 * w12, -self.l2 * c12 * w12,
-            -self.l1 * s1 * w1 - self.l2 * s12 * w12, -self.l2 * s12 * w12,
+            -self.l1 * t.c1 * w1 - self.l2 * t.c12 * w12, -self.l2 * t.c12 * w12,
+            -self.l1 * t.s1 * w1 - self.l2 * t.s12 * w12, -self.l2 * t.s12 * w12,
         )
     }
 
     #[inline]
-    pub fn inertia(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+    pub fn inertia_t(&self, t: &Trig) -> Matrix2<f64> {
         let a = &self.a;
-        let c2 = q[1].cos();
-        let m12 = a[2] + a[1] * c2;
-        Matrix2::new(a[0] + 2.0 * a[1] * c2, m12, m12, a[2])
+        let m12 = a[2] + a[1] * t.c2;
+        Matrix2::new(a[0] + 2.0 * a[1] * t.c2, m12, m12, a[2])
     }
 
     #[inline]
-    pub fn coriolis(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
-        let h = self.a[1] * q[1].sin();
+    pub fn coriolis_t(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        let h = self.a[1] * t.s2;
         Matrix2::new(-h * qdot[1], -h * (qdot[0] + qdot[1]), h * qdot[0], 0.0)
     }
 
     #[inline]
-    pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
-        let s12 = (q[0] + q[1]).sin();
-        Vector2::new(self.a[3] * q[0].sin() + self.a[4] * s12, self.a[4] * s12)
+    pub fn gravity_t(&self, t: &Trig) -> Vector2<f64> {
+        Vector2::new(self.a[3] * t.s1 + self.a[4] * t.s12, self.a[4] * t.s12)
     }
 
-    /// Forward dynamics: qddot = M^{-1} (tau - C qdot - g).
+    /// Forward dynamics (3): qddot = M^{-1} (tau - C qdot - g).
     #[inline]
+    pub fn forward_dynamics_t(&self, t: &Trig, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+        let rhs = tau - self.coriolis_t(t, qdot) * qdot - self.gravity_t(t);
+        solve2(&self.inertia_t(t), &rhs)
+    }
+
+    pub fn forward_kinematics(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        self.forward_kinematics_t(&Trig::new(q))
+    }
+    pub fn jacobian(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        self.jacobian_t(&Trig::new(q))
+    }
+    pub fn jacobian_dot(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        self.jacobian_dot_t(&Trig::new(q), qdot)
+    }
+    pub fn inertia(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        self.inertia_t(&Trig::new(q))
+    }
+    pub fn coriolis(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        self.coriolis_t(&Trig::new(q), qdot)
+    }
+    pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        self.gravity_t(&Trig::new(q))
+    }
     pub fn forward_dynamics(&self, q: &Vector2<f64>, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
-        let rhs = tau - self.coriolis(q, qdot) * qdot - self.gravity(q);
-        solve2(&self.inertia(q), &rhs)
+        self.forward_dynamics_t(&Trig::new(q), qdot, tau)
     }
 }
 

@@ -7,7 +7,7 @@ use crate::cascade::Cascade;
 use crate::config::{Config, FilterInit};
 use crate::error::{AvError, Divergence};
 use crate::integrate::OdeSystem;
-use crate::arm::solve2;
+use crate::arm::{solve2, Trig};
 use crate::controller::{cidx, Controller, CtrlState, N_CTRL};
 use crate::reference::Reference;
 use crate::sdu::sdu;
@@ -178,13 +178,14 @@ impl ClosedLoop {
         let qdot = v2(x, idx::QDOT);
         let xc = CtrlState::from_column_slice(&x.as_slice()[idx::A_HAT..]);
         // kinematics and camera, (1)-(2), (46)-(47)
-        let y = self.arm.forward_kinematics(&q);
+        let trig = Trig::new(&q);
+        let y = self.arm.forward_kinematics_t(&trig);
         let y_c = self.camera.project(&y);
         // controller: visual servo, cascade, Slotine-Li
-        let c = self.controller.evaluate(t, &xc, &q, &qdot, &y_c);
+        let c = self.controller.evaluate_t(t, &xc, &trig, &qdot, &y_c);
         // arm (3)
-        let m = self.arm.inertia(&q);
-        let rhs = c.tau - self.arm.coriolis(&q, &qdot) * qdot - self.arm.gravity(&q);
+        let m = self.arm.inertia_t(&trig);
+        let rhs = c.tau - self.arm.coriolis_t(&trig, &qdot) * qdot - self.arm.gravity_t(&trig);
         let qddot = solve2(&m, &rhs);
         let mut dx = State::zeros();
         put(&mut dx, idx::Q, qdot.as_slice());

@@ -5,7 +5,7 @@
 //! Used two ways: inside the continuous closed loop (its state derivative is integrated with the
 //! arm's), and as a sampled controller ([`Controller::step`]) at its own rate.
 
-use crate::arm::Arm;
+use crate::arm::{Arm, Trig};
 use crate::cascade::Cascade;
 use crate::reference::{reference_model, Reference};
 use crate::slotine_li::SlotineLi;
@@ -67,6 +67,12 @@ impl Controller {
     /// tau and the controller state derivative from the measurements (q, qdot, y_c) at time t.
     #[inline]
     pub fn evaluate(&self, t: f64, x: &CtrlState, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
+        self.evaluate_t(t, x, &Trig::new(q), qdot, y_c)
+    }
+
+    /// [`Controller::evaluate`] with the sines and cosines of the measured q given.
+    #[inline]
+    pub fn evaluate_t(&self, t: f64, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
         let a_hat = Self::a_hat(x);
         let x_r = v2(x, cidx::X_R);
         let y_cd = v2(x, cidx::Y_CD);
@@ -78,8 +84,8 @@ impl Controller {
             theta_1: Vector3::new(x[cidx::THETA_1], x[cidx::THETA_1 + 1], x[cidx::THETA_1 + 2]),
             theta_2: v2(x, cidx::THETA_2),
         };
-        let j = self.kinematics.jacobian(q);
-        let j_dot = self.kinematics.jacobian_dot(q, qdot);
+        let j = self.kinematics.jacobian_t(trig);
+        let j_dot = self.kinematics.jacobian_dot_t(trig, qdot);
         // reference and reference model (18)
         let r = self.reference.eval(t);
         let yddot_cd = reference_model(self.visual_servo.lambda_c, &y_cd, &ydot_cd, &r);
@@ -89,7 +95,7 @@ impl Controller {
         // cascade (14), (16)
         let cas = self.cascade.evaluate(&x_r, &vs.v, qdot, &j, &j_dot);
         // Slotine-Li (9)-(10)
-        let sl = self.slotine_li.law(q, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat);
+        let sl = self.slotine_li.law(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat);
 
         let mut d = CtrlState::zeros();
         put(&mut d, cidx::A_HAT, sl.da_hat.as_slice());

@@ -1,12 +1,17 @@
 //! Joint-space regressor of the Sec. 6 arm: Y(q, qdot, qdot_r, qddot_r) a = M qddot_r + C qdot_r + g.
 
+use crate::arm::Trig;
 use nalgebra::{Matrix2x5, Vector2};
 
 #[inline]
 pub fn regressor(q: &Vector2<f64>, qdot: &Vector2<f64>, qdot_r: &Vector2<f64>, qddot_r: &Vector2<f64>) -> Matrix2x5<f64> {
-    let (s2, c2) = q[1].sin_cos();
-    let s1 = q[0].sin();
-    let s12 = (q[0] + q[1]).sin();
+    regressor_t(&Trig::new(q), qdot, qdot_r, qddot_r)
+}
+
+/// The regressor with the sines and cosines of q given.
+#[inline]
+pub fn regressor_t(t: &Trig, qdot: &Vector2<f64>, qdot_r: &Vector2<f64>, qddot_r: &Vector2<f64>) -> Matrix2x5<f64> {
+    let (s2, c2, s1, s12) = (t.s2, t.c2, t.s1, t.s12);
     let (w1, w2) = (qdot[0], qdot[1]);
     let (r1, r2) = (qdot_r[0], qdot_r[1]);
     let (rr1, rr2) = (qddot_r[0], qddot_r[1]);

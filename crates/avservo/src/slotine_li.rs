@@ -6,7 +6,8 @@
 //!   2 V_r = sigma^T M sigma + a_tilde^T Gamma^{-1} a_tilde (11)
 //! State: a_hat (5).
 
-use crate::regressor::regressor;
+use crate::arm::Trig;
+use crate::regressor::regressor_t;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,14 +28,14 @@ impl SlotineLi {
     #[inline]
     pub fn law(
         &self,
-        q: &Vector2<f64>,
+        trig: &Trig,
         qdot: &Vector2<f64>,
         qdot_r: &Vector2<f64>,
         qddot_r: &Vector2<f64>,
         sigma: &Vector2<f64>,
         a_hat: &Vector5<f64>,
     ) -> SlotineLiOut {
-        let y = regressor(q, qdot, qdot_r, qddot_r);
+        let y = regressor_t(trig, qdot, qdot_r, qddot_r);
         let tau = y * a_hat - self.k_d.component_mul(sigma);
         let da_hat = -(y.transpose() * sigma).component_mul(&self.gamma);
         SlotineLiOut { tau, da_hat }
