@@ -181,6 +181,17 @@ def own_cpu_s() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
+class OtherLoad:
+    """CPU cores used by other processes on average between start() and stop()."""
+
+    def __init__(self):
+        self.t, self.busy, self.own = time.perf_counter(), cpu_busy_s(), own_cpu_s()
+
+    def cores(self) -> float:
+        wall = time.perf_counter() - self.t
+        return max(0.0, (cpu_busy_s() - self.busy) - (own_cpu_s() - self.own)) / max(wall, 1e-9)
+
+
 def machine() -> list[str]:
     cpu = "unknown"
     try:
@@ -257,7 +268,9 @@ def section_headline(S: dict, table: dict, ref_label: str, lines: list[str]) -> 
               "horizon. Wall time of the whole call (integration and output signals) over "
               "alternating rounds; CPU time is the process CPU time (less sensitive to other load).",
               ""] + rows(S, table, [HEAD_TOL]) + [
-              "", f"Errors: max over the output grid against {ref_label} on the same horizon.", ""]
+              "", f"Errors: max over the output grid against {ref_label} on the same horizon. "
+              f"Other processes used {table['other_load']:.2f} CPU cores on average while "
+              "sections 1-2 were measured.", ""]
 
 
 def section_wp(S: dict, tcache: dict, table: dict, ref_label: str, lines: list[str]) -> None:
@@ -287,6 +300,7 @@ def section_many(S: dict, lines: list[str]) -> None:
     cfgs = [avservo.Config.model_validate(
         config_dict(T, 1e-8, S["many_out_dt"], initial={"a_hat_ratio": float(r)})) for r in ratios]
     walls: dict[int, list[float]] = {1: [], 2: []}
+    load = OtherLoad()
     failed = {}
     for k in range(S["many_rounds"]):
         for w in ((1, 2) if k % 2 == 0 else (2, 1)):
@@ -302,7 +316,8 @@ def section_many(S: dict, lines: list[str]) -> None:
     for w in (1, 2):
         lines.append(f"| {w} | {fmt_time(walls[w])} | {n / med[w]:.1f} | {failed[w]} |")
     lines += ["", f"Speed-up workers=2 / workers=1: {med[1] / med[2]:.2f}x "
-              f"(machine has {os.cpu_count()} logical cores).", ""]
+              f"(machine has {os.cpu_count()} logical cores; other processes used "
+              f"{load.cores():.2f} cores on average during this section).", ""]
 
 
 def find_rust_benches() -> list[list[str]]:
@@ -369,7 +384,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.md"), help="markdown output")
     args = ap.parse_args(argv)
     S = SIZES["quick" if args.quick else "full"]
-    t_start, busy0, own0 = time.perf_counter(), cpu_busy_s(), own_cpu_s()
+    t_start, load_all = time.perf_counter(), OtherLoad()
     lines = ["# avservo benchmark results", "",
              f"Command: `python bench/run.py{' --quick' if args.quick else ''}` "
              f"({'quick smoke sizes: numbers are not meaningful' if args.quick else 'full sizes'}).",
@@ -379,7 +394,9 @@ def main(argv=None) -> int:
                   "high-accuracy reference is scipy-ref DOP853.", ""]
     tcache: dict = {}
     body: list[str] = []
+    load = OtherLoad()
     table, ref_label = measure(S, tcache)
+    table["other_load"] = load.cores()
     section_headline(S, table, ref_label, body)
     section_wp(S, tcache, table, ref_label, body)
     section_many(S, body)
@@ -387,9 +404,8 @@ def main(argv=None) -> int:
     summary(S, table, lines)
     lines += body
     wall = time.perf_counter() - t_start
-    others = max(0.0, (cpu_busy_s() - busy0) - (own_cpu_s() - own0)) / wall
-    lines += [f"Total benchmark time: {wall:.0f} s. Other processes used {others:.2f} CPU cores on "
-              f"average during the run (from /proc/stat; 0 = quiet machine).", ""]
+    lines += [f"Total benchmark time: {wall:.0f} s. Other processes used {load_all.cores():.2f} CPU "
+              "cores on average during the run (from /proc/stat; 0 = quiet machine).", ""]
     Path(args.out).write_text("\n".join(lines))
     print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
     return 0
