@@ -10,6 +10,7 @@ Each case is tried by three routes:
 from __future__ import annotations
 
 import copy
+import json
 import math
 import re
 import subprocess
@@ -613,14 +614,27 @@ def test_hostile_input_only_value_or_runtime_errors(name):
         assert len(res.t) >= 1 and res.completed
 
 
+def _unchecked(overrides: dict) -> avservo.Config:
+    """A Config that passed pydantic but not the core's checks (preset() would refuse it early)."""
+    base = json.loads(avservo._core.preset_json("default"))
+    return avservo.Config.model_validate(avservo.config._merge(base, overrides))
+
+
 def test_hostile_inputs_in_simulate_many():
-    cfgs = [avservo.preset("default", _hostile(o)) for o in HOSTILE.values()]
+    names, cfgs = [], []
+    for name, o in HOSTILE.items():
+        try:
+            cfgs.append(_unchecked(_hostile(o)))
+            names.append(name)
+        except ValueError:  # refused by pydantic already (a ValueError): fine
+            pass
+    assert len(cfgs) > len(HOSTILE) // 2
     try:
         out = avservo.simulate_many(cfgs, workers=2)
     except BaseException as e:
         pytest.fail(f"simulate_many raised {type(e).__name__}: {e}")
     assert len(out) == len(cfgs)
-    for name, o in zip(HOSTILE, out):
+    for name, o in zip(names, out):
         assert isinstance(o, (avservo.Result, ValueError, RuntimeError)), name
 
 
@@ -661,7 +675,7 @@ def test_output_grid_overflow_is_a_config_error():
 
 def test_simulate_many_keeps_other_runs_when_one_cannot_start():
     good = _base_config()
-    hostile = avservo.preset("default", {"solver": {"duration": 1e300, "output_dt": 1e-300, "max_steps": 10}})
+    hostile = _unchecked({"solver": {"duration": 1e300, "output_dt": 1e-300, "max_steps": 10}})
     try:
         out = avservo.simulate_many([good, hostile, good], workers=1)
     except BaseException as e:
@@ -676,8 +690,8 @@ def test_huge_output_grid_does_not_abort_the_interpreter():
     code = textwrap.dedent(
         """
         import avservo
-        cfg = avservo.preset("default", {"solver": {"duration": 1e5, "output_dt": 1e-12, "max_steps": 10}})
         try:
+            cfg = avservo.preset("default", {"solver": {"duration": 1e5, "output_dt": 1e-12, "max_steps": 10}})
             avservo.simulate(cfg)
         except avservo.ConfigError as e:
             print("CONFIGERROR", e)

@@ -123,8 +123,8 @@ def simulate(config: Config | dict, progress: Optional[Callable[[float], object]
 def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = None) -> list:
     """Run many configs in parallel in the core (GIL released). Returns one entry per config, in
     input order: a Result, or the exception (ConfigError / DivergenceError) of that run."""
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
-        raise ConfigError(f"workers = {workers!r}: must be an integer >= 1 or None")
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or not 1 <= workers <= 256):
+        raise ConfigError(f"workers = {workers!r}: must be an integer >= 1 and <= 256, or None")
     cfgs: list = []
     for c in configs:
         try:
@@ -143,6 +143,9 @@ def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = Non
         d = next(raw)
         if "config_error" in d:
             out.append(ConfigError(d["config_error"]))
+            continue
+        if "internal_error" in d:
+            out.append(RuntimeError(f"internal error in avservo core: {d['internal_error']}"))
             continue
         try:
             out.append(_outcome(d, c, wall / max(len(good), 1)))

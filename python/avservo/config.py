@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
@@ -18,22 +19,60 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 from . import _core
 from ._core import ConfigError
 
-Pair = tuple[float, float]
-Triple = tuple[float, float, float]
-Five = tuple[float, float, float, float, float]
+def _length(n: int):
+    """Fixed-length vector: numpy arrays accepted; a wrong length is named with the expected one."""
+
+    def check(v: Any) -> Any:
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        if isinstance(v, (list, tuple)) and len(v) != n:
+            raise ValueError(f"expected {n} items, got {len(v)}")
+        return v
+
+    return BeforeValidator(check)
+
+
+Pair = Annotated[tuple[float, float], _length(2)]
+Triple = Annotated[tuple[float, float, float], _length(3)]
+Five = Annotated[tuple[float, float, float, float, float], _length(5)]
 
 
 def _auto(v: Any) -> Any:
     """'auto' (the TOML spelling of None) means: derive the value."""
     if isinstance(v, str) and v == "auto":
         return None
-    if isinstance(v, np.ndarray):
-        return v.tolist()
     return v
+
+
+def _nonfinite(x: Any, path: str) -> Optional[str]:
+    """Path of the first non-finite number in a dumped config, if any."""
+    if isinstance(x, float):
+        return None if math.isfinite(x) else path
+    if isinstance(x, dict):
+        items = x.items()
+    elif isinstance(x, (list, tuple)):
+        items = ((f"[{i}]", v) for i, v in enumerate(x))
+    else:
+        return None
+    for k, v in items:
+        sub = f"{path}{k}" if str(k).startswith("[") else (f"{path}.{k}" if path else str(k))
+        hit = _nonfinite(v, sub)
+        if hit:
+            return hit
+    return None
 
 
 def _listify(v: Any) -> Any:
     return v.tolist() if isinstance(v, np.ndarray) else v
+
+
+def eval_path(d: Any, path: str) -> Any:
+    """d["a"]["b"][2] for path "a.b[2]"."""
+    import re
+
+    for part in re.findall(r"[^.\[\]]+|\[\d+\]", path):
+        d = d[int(part[1:-1])] if part.startswith("[") else d[part]
+    return d
 
 
 class _Section(BaseModel):
@@ -148,7 +187,7 @@ class Solver(_Section):
     dt: float
     output_dt: float
     t_eval: Annotated[Optional[list[float]], BeforeValidator(_auto)] = None
-    max_steps: int = Field(ge=1)
+    max_steps: int = Field(ge=1, le=10**15)
     singular_tol: float
 
 
@@ -163,7 +202,14 @@ class Config(_Section):
     solver: Solver
 
     def to_json(self) -> str:
-        return self.model_dump_json()
+        """The JSON document the core reads; non-finite numbers are refused by field name
+        (JSON cannot carry them)."""
+        d = self.model_dump()
+        bad = _nonfinite(d, "")
+        if bad:
+            value = eval_path(d, bad)
+            raise ConfigError(f"{bad} = {value}: must be finite")
+        return json.dumps(d, allow_nan=False)
 
     def check(self) -> "Config":
         """Run the core's range checks; raises ConfigError naming the field."""

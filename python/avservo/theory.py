@@ -7,7 +7,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from . import _core
-from .config import Arm, Camera, Config
+from .config import Arm, Camera, Config, ConfigError
 
 
 class SDU(NamedTuple):
@@ -50,24 +50,31 @@ def arm_parameters(arm: Arm | Config) -> np.ndarray:
     return _core.arm_parameters(a.m1, a.m2, a.l1, a.l2, a.lc1, a.lc2, a.I1, a.I2, a.g)
 
 
-def _f64(x, n: Optional[int] = None) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(x, dtype=float))
+def _f64(x, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """x as a contiguous float array of the given shape; ConfigError naming the argument otherwise."""
+    try:
+        a = np.ascontiguousarray(np.asarray(x, dtype=float))
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{name}: expected numbers of shape {shape}, got {x!r} ({e})") from None
+    if a.shape != shape:
+        raise ConfigError(f"{name}: expected shape {shape}, got {a.shape}")
+    return a
 
 
 def sdu(K, rel_tol: float = 1e-12) -> SDU:
     """SDU factorization of a 2x2 matrix; ConfigError (ValueError) if a leading minor is ~0."""
-    return SDU(*_core.sdu(_f64(K), rel_tol))
+    return SDU(*_core.sdu(_f64(K, "K", (2, 2)), float(rel_tol)))
 
 
 def spr_certificate(S, lambda_c: float) -> SPR:
     """P, Q of eq. (36) for W(s) S = lambda_c^2/(s + lambda_c) S, and the margins."""
-    return SPR(*_core.spr_certificate(_f64(S), float(lambda_c)))
+    return SPR(*_core.spr_certificate(_f64(S, "S", (2, 2)), float(lambda_c)))
 
 
 def theta_star(K_p, u: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
     """Matching parameters: theta_2* = row 2 of K_p^{-1}; theta_1* = [K_p^{-1}[0] + u K_p^{-1}[1], -u].
     u = None takes U[0, 1] of the SDU factorization."""
-    K_p = _f64(K_p)
+    K_p = _f64(K_p, "K_p", (2, 2))
     if u is None:
         u = float(sdu(K_p).U[0, 1])
     return _core.theta_star(K_p, float(u))
@@ -76,10 +83,10 @@ def theta_star(K_p, u: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
 def arm_matrices(arm: Arm | Config, q, qdot) -> dict[str, np.ndarray]:
     """M, C, g, J, Jdot of the Sec. 6 arm at (q, qdot)."""
     a = _arm(arm)
-    M, C, g, J, Jdot = _core.arm_matrices(arm_parameters(a), a.l1, a.l2, _f64(q), _f64(qdot))
+    M, C, g, J, Jdot = _core.arm_matrices(arm_parameters(a), a.l1, a.l2, _f64(q, "q", (2,)), _f64(qdot, "qdot", (2,)))
     return {"M": M, "C": C, "g": g, "J": J, "Jdot": Jdot}
 
 
 def regressor(q, qdot, qdot_r, qddot_r) -> np.ndarray:
     """Y (2x5) with Y a = M qddot_r + C qdot_r + g."""
-    return _core.regressor(_f64(q), _f64(qdot), _f64(qdot_r), _f64(qddot_r))
+    return _core.regressor(_f64(q, "q", (2,)), _f64(qdot, "qdot", (2,)), _f64(qdot_r, "qdot_r", (2,)), _f64(qddot_r, "qddot_r", (2,)))

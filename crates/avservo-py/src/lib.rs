@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-create_exception!(_core, ConfigError, PyValueError, "Invalid configuration or argument; the message names the field and its valid range.");
+create_exception!(avservo, ConfigError, PyValueError, "Invalid configuration or argument; the message names the field and its valid range.");
 
 fn cfg_err(e: AvError) -> PyErr {
     ConfigError::new_err(e.to_string())
@@ -90,6 +90,7 @@ fn outcome<'py>(py: Python<'py>, r: Result<Trajectory, SimError>) -> PyResult<Bo
             Ok(d)
         }
         Err(SimError::Config(e)) => Err(cfg_err(e)),
+        Err(SimError::Internal(m)) => Err(PyRuntimeError::new_err(format!("internal error in avservo core: {m}"))),
         Err(SimError::Diverged { reason, t, partial }) => {
             let d = trajectory_dict(py, &partial)?;
             let e = PyDict::new(py);
@@ -151,7 +152,19 @@ fn simulate_many<'py>(py: Python<'py>, config_jsons: Vec<String>, workers: Optio
         let mut out = Vec::with_capacity(parsed.len());
         for p in parsed {
             match p {
-                Ok(_) => out.push(outcome(py, it.next().expect("one result per config"))?),
+                Ok(_) => match it.next().expect("one result per config") {
+                    Err(SimError::Config(e)) => {
+                        let d = PyDict::new(py);
+                        d.set_item("config_error", e.to_string())?;
+                        out.push(d);
+                    }
+                    Err(SimError::Internal(m)) => {
+                        let d = PyDict::new(py);
+                        d.set_item("internal_error", m)?;
+                        out.push(d);
+                    }
+                    r => out.push(outcome(py, r)?),
+                },
                 Err(e) => {
                     let d = PyDict::new(py);
                     d.set_item("config_error", e.to_string())?;
@@ -173,10 +186,10 @@ fn presets() -> Vec<&'static str> {
     avservo::config::PRESETS.to_vec()
 }
 
-/// Check a config document without running it.
+/// Check a config document without running it (ranges, singular start, SDU existence).
 #[pyfunction]
 fn validate(config_json: &str) -> PyResult<()> {
-    parse(config_json).map(|_| ())
+    guard(|| avservo::ClosedLoop::new(&parse(config_json)?).map(|_| ()).map_err(cfg_err))
 }
 
 #[pyfunction]
@@ -191,15 +204,18 @@ fn state_layout() -> Vec<(&'static str, usize, usize)> {
 
 #[pyfunction]
 #[allow(non_snake_case)]
-fn camera_matrix<'py>(py: Python<'py>, f: f64, Z: f64, alpha_1: f64, alpha_2: f64, phi: f64) -> Bound<'py, PyArray2<f64>> {
-    mat2(py, &camera::camera_matrix(&CameraConfig { f, z: Z, alpha_1, alpha_2, phi, y_c0: None }))
+fn camera_matrix<'py>(py: Python<'py>, f: f64, Z: f64, alpha_1: f64, alpha_2: f64, phi: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let c = CameraConfig { f, z: Z, alpha_1, alpha_2, phi, y_c0: None };
+    c.validate().map_err(cfg_err)?;
+    Ok(mat2(py, &camera::camera_matrix(&c)))
 }
 
 #[pyfunction]
 #[allow(non_snake_case, clippy::too_many_arguments)]
-fn arm_parameters<'py>(py: Python<'py>, m1: f64, m2: f64, l1: f64, l2: f64, lc1: f64, lc2: f64, I1: f64, I2: f64, g: f64) -> Bound<'py, PyArray1<f64>> {
-    let a = arm::arm_parameters(&ArmConfig { m1, m2, l1, l2, lc1, lc2, i1: I1, i2: I2, g });
-    vec1(py, a.as_slice())
+fn arm_parameters<'py>(py: Python<'py>, m1: f64, m2: f64, l1: f64, l2: f64, lc1: f64, lc2: f64, I1: f64, I2: f64, g: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let c = ArmConfig { m1, m2, l1, l2, lc1, lc2, i1: I1, i2: I2, g };
+    c.validate().map_err(cfg_err)?;
+    Ok(vec1(py, arm::arm_parameters(&c).as_slice()))
 }
 
 /// (M, C, g, J, Jdot) at (q, qdot) for a = (a1..a5) and link lengths.
@@ -259,9 +275,6 @@ fn spr_certificate<'py>(
     s: PyReadonlyArray2<'py, f64>,
     lambda_c: f64,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, f64, f64, f64)> {
-    if !(lambda_c.is_finite() && lambda_c > 0.0) {
-        return Err(cfg_err(AvError::range("lambda_c", lambda_c, "finite and > 0")));
-    }
     let c = sdu_mod::spr_certificate(&read2x2(&s, "S")?, lambda_c).map_err(cfg_err)?;
     Ok((mat2(py, &c.p), mat2(py, &c.q), c.residual, c.hf_margin, c.s_min_eig))
 }

@@ -123,7 +123,16 @@ impl ClosedLoop {
         };
         let sgn_d = match cfg.control.sgn_d {
             Some(s) => Vector2::from(s),
-            None => sdu(&k_p, 1e-12)?.sgn_d,
+            None => sdu(&k_p, 1e-12)
+                .map_err(|e| match e {
+                    AvError::NoSdu { index, value } => AvError::range(
+                        "camera.K_p",
+                        format!("(leading principal minor {index} = {value:.3e})"),
+                        "SDU-factorizable (nonzero leading principal minors), or give control.sgn_d",
+                    ),
+                    other => other,
+                })?
+                .sgn_d,
         };
         let k = &cfg.control;
         let controller = Controller {

@@ -162,20 +162,10 @@ fn sign(field: &str, xs: &[f64; 2]) -> Result<(), AvError> {
     Ok(())
 }
 
-impl Config {
-    pub fn from_json(s: &str) -> Result<Config, AvError> {
-        let c: Config = serde_json::from_str(s).map_err(|e| AvError::Parse(e.to_string()))?;
-        c.validate()?;
-        Ok(c)
-    }
 
-    pub fn to_json(&self) -> String {
-        serde_json::to_string(self).expect("config serializes")
-    }
-
-    /// All range checks of the project.
+impl CameraConfig {
     pub fn validate(&self) -> Result<(), AvError> {
-        let c = &self.camera;
+        let c = self;
         positive("camera.f", c.f)?;
         finite("camera.Z", c.z)?;
         if c.z == 0.0 {
@@ -191,7 +181,13 @@ impl Config {
         if let Some(y0) = &c.y_c0 {
             all("camera.y_c0", y0, finite)?;
         }
-        let a = &self.arm;
+        Ok(())
+    }
+}
+
+impl ArmConfig {
+    pub fn validate(&self) -> Result<(), AvError> {
+        let a = self;
         positive("arm.m1", a.m1)?;
         positive("arm.m2", a.m2)?;
         positive("arm.l1", a.l1)?;
@@ -204,6 +200,25 @@ impl Config {
         if a.i2 + a.m2 * a.lc2 * a.lc2 <= 0.0 {
             return Err(AvError::range("arm.I2", a.i2, "> 0 when arm.lc2 = 0 (M must be positive definite)"));
         }
+        Ok(())
+    }
+}
+
+impl Config {
+    pub fn from_json(s: &str) -> Result<Config, AvError> {
+        let c: Config = serde_json::from_str(s).map_err(|e| AvError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("config serializes")
+    }
+
+    /// All range checks of the project.
+    pub fn validate(&self) -> Result<(), AvError> {
+        self.camera.validate()?;
+        self.arm.validate()?;
         let k = &self.control;
         all("control.K_D", &k.k_d, positive)?;
         positive("control.lambda_", k.lambda)?;
@@ -236,6 +251,13 @@ impl Config {
             return Err(AvError::range("solver.dt", s.dt, &format!("<= solver.duration = {}", s.duration)));
         }
         positive("solver.output_dt", s.output_dt)?;
+        if s.t_eval.is_none() && s.duration / s.output_dt > MAX_OUTPUT_SAMPLES as f64 {
+            return Err(AvError::range(
+                "solver.output_dt",
+                s.output_dt,
+                &format!(">= solver.duration / {MAX_OUTPUT_SAMPLES} = {:e} (at most {MAX_OUTPUT_SAMPLES} output samples)", s.duration / MAX_OUTPUT_SAMPLES as f64),
+            ));
+        }
         if s.max_steps == 0 {
             return Err(AvError::range("solver.max_steps", 0, ">= 1"));
         }
@@ -244,6 +266,9 @@ impl Config {
             return Err(AvError::range("solver.singular_tol", s.singular_tol, "in [0, 1)"));
         }
         if let Some(te) = &s.t_eval {
+            if te.len() > MAX_OUTPUT_SAMPLES {
+                return Err(AvError::Shape { field: "solver.t_eval".into(), expected: format!("at most {MAX_OUTPUT_SAMPLES} times"), got: te.len().to_string() });
+            }
             if te.is_empty() {
                 return Err(AvError::Shape { field: "solver.t_eval".into(), expected: "at least 1 time".into(), got: "0".into() });
             }
@@ -299,6 +324,9 @@ impl Config {
         Ok(())
     }
 }
+
+/// Largest output grid (samples); a run stores 61 floats per sample.
+pub const MAX_OUTPUT_SAMPLES: usize = 5_000_000;
 
 /// Names of the built-in presets.
 pub const PRESETS: [&str; 2] = ["paper", "default"];

@@ -15,7 +15,7 @@ pub enum AvError {
     #[error("invalid config: {0}")]
     Parse(String),
     /// K_p has a (near) zero leading principal minor: no SDU factorization exists.
-    #[error("no SDU factorization: leading principal minor {index} of K_p is {value:.3e} (must be nonzero)")]
+    #[error("no SDU factorization: leading principal minor {index} is {value:.3e} (must be nonzero)")]
     NoSdu { index: usize, value: f64 },
     /// A matrix that must be invertible is (near) singular.
     #[error("{what} is singular (det = {det:.3e})")]

@@ -29,7 +29,10 @@ pub fn leading_minors(k: &Matrix2<f64>) -> Vector2<f64> {
 /// K = S D U. Refused (AvError::NoSdu) when a leading minor is below `rel_tol * ||K||^k`.
 pub fn sdu(k: &Matrix2<f64>, rel_tol: f64) -> Result<Sdu, AvError> {
     if k.iter().any(|x| !x.is_finite()) {
-        return Err(AvError::range("K_p", "non-finite entry", "finite"));
+        return Err(AvError::range("K", "non-finite entry", "finite"));
+    }
+    if !(rel_tol.is_finite() && rel_tol >= 0.0) {
+        return Err(AvError::range("rel_tol", rel_tol, "finite and >= 0"));
     }
     let minors = leading_minors(k);
     let scale = k.norm().max(f64::MIN_POSITIVE);
@@ -69,6 +72,12 @@ pub struct SprCertificate {
 }
 
 pub fn spr_certificate(s: &Matrix2<f64>, lambda_c: f64) -> Result<SprCertificate, AvError> {
+    if s.iter().any(|x| !x.is_finite()) {
+        return Err(AvError::range("S", "non-finite entry", "finite"));
+    }
+    if !(lambda_c.is_finite() && lambda_c > 0.0) {
+        return Err(AvError::range("lambda_c", lambda_c, "finite and > 0"));
+    }
     if (s - s.transpose()).norm() > 1e-12 * s.norm() {
         return Err(AvError::range("S", "non-symmetric matrix", "symmetric"));
     }
@@ -89,6 +98,12 @@ pub fn spr_certificate(s: &Matrix2<f64>, lambda_c: f64) -> Result<SprCertificate
 /// theta* matching K_p (pitfalls item 6): theta_2* = row 2 of K_p^{-1},
 /// theta_1* = [K_p^{-1}[0] + u K_p^{-1}[1], -u]; u = U[0,1] gives the SDU member.
 pub fn theta_star(k_p: &Matrix2<f64>, u: f64) -> Result<([f64; 3], [f64; 2]), AvError> {
+    if k_p.iter().any(|x| !x.is_finite()) {
+        return Err(AvError::range("K_p", "non-finite entry", "finite"));
+    }
+    if !u.is_finite() {
+        return Err(AvError::range("u", u, "finite"));
+    }
     let inv = k_p.try_inverse().ok_or(AvError::Singular { what: "K_p".into(), det: k_p.determinant() })?;
     let t1 = [inv[(0, 0)] + u * inv[(1, 0)], inv[(0, 1)] + u * inv[(1, 1)], -u];
     let t2 = [inv[(1, 0)], inv[(1, 1)]];

@@ -31,6 +31,8 @@ pub enum SimError {
     Config(AvError),
     /// The run stopped early; `partial` holds every output time reached.
     Diverged { reason: Divergence, t: f64, partial: Box<Trajectory> },
+    /// A bug: a panic inside one run of a batch, caught so the other runs survive.
+    Internal(String),
 }
 
 impl std::fmt::Display for SimError {
@@ -38,6 +40,7 @@ impl std::fmt::Display for SimError {
         match self {
             SimError::Config(e) => write!(f, "{e}"),
             SimError::Diverged { reason, t, .. } => write!(f, "simulation stopped at t = {t:.6} s: {reason}"),
+            SimError::Internal(m) => write!(f, "internal error in avservo core: {m}"),
         }
     }
 }
@@ -105,16 +108,27 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     }
 }
 
+/// Most threads a batch may use.
+pub const MAX_WORKERS: usize = 256;
+
 /// Runs many configs in parallel on `workers` threads (None: all cores); results in input order.
+/// A panic in one run becomes that run's `SimError::Internal`.
 pub fn simulate_many(cfgs: &[Config], workers: Option<usize>) -> Result<Vec<Result<Trajectory, SimError>>, AvError> {
     use rayon::prelude::*;
+    use std::panic::{catch_unwind, AssertUnwindSafe};
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(w) = workers {
-        if w == 0 {
-            return Err(AvError::range("workers", 0, ">= 1"));
+        if w == 0 || w > MAX_WORKERS {
+            return Err(AvError::range("workers", w, &format!(">= 1 and <= {MAX_WORKERS}")));
         }
         b = b.num_threads(w);
     }
     let pool = b.build().map_err(|e| AvError::Parse(e.to_string()))?;
-    Ok(pool.install(|| cfgs.par_iter().map(|c| simulate(c, &mut |_| true)).collect()))
+    let one = |c: &Config| {
+        catch_unwind(AssertUnwindSafe(|| simulate(c, &mut |_| true))).unwrap_or_else(|p| {
+            let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned());
+            Err(SimError::Internal(msg.unwrap_or_default()))
+        })
+    };
+    Ok(pool.install(|| cfgs.par_iter().map(one).collect()))
 }
