@@ -1,0 +1,146 @@
+//! The hot paths allocate nothing: Controller::step, ClosedLoop's RHS, and a whole Dopri5/Rk4
+//! integration of the closed loop (no-op observer and progress).
+//!
+//! A counting global allocator counts only on the thread inside `count_allocs`, so the harness
+//! and tests running in parallel threads do not pollute the count.
+
+use avservo::config::Config;
+use avservo::controller::CtrlState;
+use avservo::integrate::{Dopri5, Integrator, OdeSystem, Rk4};
+use avservo::{ClosedLoop, State};
+use nalgebra::Vector2;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::hint::black_box;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // const-initialized, no destructor: safe to touch from inside the allocator
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if COUNTING.with(|c| c.get()) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Serializes the measured regions (ALLOCS is shared).
+static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Heap allocations (alloc, alloc_zeroed, realloc) made by this thread inside `f`.
+fn count_allocs<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let before = ALLOCS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(true));
+    let r = f();
+    COUNTING.with(|c| c.set(false));
+    (r, ALLOCS.load(Ordering::SeqCst) - before)
+}
+
+fn setup() -> (Config, ClosedLoop, State) {
+    let cfg = Config::default_preset();
+    let cl = ClosedLoop::new(&cfg).unwrap();
+    let x0 = cl.initial_state(&cfg);
+    (cfg, cl, x0)
+}
+
+#[test]
+fn counter_sees_allocations() {
+    let (_, n) = count_allocs(|| black_box(vec![1.0f64; 8]));
+    assert_eq!(n, 1);
+}
+
+#[test]
+fn controller_step_allocates_nothing() {
+    let (_, cl, x0) = setup();
+    let q = Vector2::new(x0[0], x0[1]);
+    let qdot = Vector2::new(0.1, -0.2);
+    let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
+    let mut xc = CtrlState::from_column_slice(&x0.as_slice()[4..]);
+    let ctrl = &cl.controller;
+    let (tau, n) = count_allocs(|| {
+        let mut tau = Vector2::zeros();
+        for k in 0..10_000 {
+            tau += ctrl.step(black_box(k as f64 * 1e-3), &mut xc, black_box(&q), black_box(&qdot), black_box(&y_c), 1e-3);
+        }
+        tau
+    });
+    assert!(tau.iter().all(|v| v.is_finite()));
+    assert_eq!(n, 0, "10,000 Controller::step calls allocated {n} times");
+}
+
+#[test]
+fn closed_loop_rhs_allocates_nothing() {
+    let (_, cl, x0) = setup();
+    let (acc, n) = count_allocs(|| {
+        let mut dx = State::zeros();
+        let mut acc = 0.0;
+        for k in 0..10_000 {
+            let mut x = x0;
+            x[2] = 1e-4 * k as f64;
+            cl.rhs(black_box(k as f64 * 1e-3), black_box(&x), &mut dx);
+            acc += dx[3];
+        }
+        acc
+    });
+    assert!(acc.is_finite());
+    assert_eq!(n, 0, "10,000 ClosedLoop rhs calls allocated {n} times");
+}
+
+#[test]
+fn dopri5_closed_loop_run_allocates_nothing() {
+    let (cfg, cl, x0) = setup();
+    let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
+    let mut integ = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
+    let (stats, n) = count_allocs(|| {
+        integ
+            .integrate(&cl, 0.0, &x0, &grid, &mut |_, _, x| {
+                black_box(x);
+            }, &mut |_| true)
+            .unwrap()
+    });
+    assert!(stats.n_accepted > 10, "{stats:?}");
+    assert_eq!(n, 0, "Dopri5 over 1 s ({} steps) allocated {n} times", stats.n_accepted);
+}
+
+#[test]
+fn rk4_closed_loop_run_allocates_nothing() {
+    let (_, cl, x0) = setup();
+    let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
+    let mut integ = Rk4 { dt: 1e-3, max_steps: 10_000_000 };
+    let (stats, n) = count_allocs(|| {
+        integ
+            .integrate(&cl, 0.0, &x0, &grid, &mut |_, _, x| {
+                black_box(x);
+            }, &mut |_| true)
+            .unwrap()
+    });
+    assert_eq!(stats.n_accepted, 1000);
+    assert_eq!(n, 0, "Rk4 over 1 s allocated {n} times");
+}
