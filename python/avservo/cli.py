@@ -54,6 +54,14 @@ def _preset_names() -> tuple[str, ...]:
         return ("paper", "default")
 
 
+def _default_duration() -> str:
+    try:
+        import avservo
+        return f", {avservo.preset('default').solver.duration:g} s in preset 'default'"
+    except Exception:  # noqa: BLE001
+        return ""
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="avservo", description=(
         "Adaptive visual servoing of a planar two-link arm without image velocity "
@@ -73,24 +81,28 @@ def build_parser() -> argparse.ArgumentParser:
             "(gamma sweep, filter start, gamma = 10 probe, cascade reading, sign of d_i), and write into DIR: "
             "figures, signals (CSV and .npz), metrics.json, the config used (config.toml; pass it back with "
             "--config to repeat the run exactly), report.md and a self-contained report.html."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        epilog=("examples:  avservo reproduce  |  avservo reproduce --out run2 --duration 300 --format svg  |  "
+                "avservo reproduce --config avservo-out/config.toml --out rerun.  "
+                "Exit status: 0 done, 1 the main run stopped early, 2 bad option or config value."))
     r.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
-                   help="output directory; must not exist or be empty unless --force is given")
+                   help=f"output directory (default: {DEFAULT_OUT}); it must not exist or must be empty unless --force is given")
     r.add_argument("--force", action="store_true", help="write into DIR even if it already contains files "
                    "(files of the same name are overwritten, others are left alone)")
     src = r.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="NAME", choices=presets, default=None,
                      help=f"start from a named preset, one of: {', '.join(presets)}. 'paper' is Section 6 literally "
                      "(gamma = 10, filters start at zero; numerically intractable), 'default' is the paper with our "
-                     "choices where it is silent or intractable [default: default]")
+                     "choices where it is silent or intractable (default: default)")
     src.add_argument("--config", metavar="FILE.toml", default=None,
-                     help="read the full configuration from a TOML file (e.g. the config.toml of an earlier run); "
-                     "cannot be combined with --preset")
+                     help="read the configuration from a TOML file, e.g. the config.toml of an earlier run (keys it "
+                     "omits come from the preset named by its top-level 'preset' key, default 'default'); cannot be "
+                     "combined with --preset")
     r.add_argument("--duration", metavar="S", type=_positive_seconds, default=None,
-                   help="simulated time of the main run in seconds (> 0); overrides solver.duration of the preset "
-                   "or config file")
+                   help="simulated time of the main run in seconds, a finite number > 0 (default: solver.duration "
+                   f"of the preset or config file{_default_duration()})")
     r.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
-                   help=f"figure file format, one of: {', '.join(FORMATS)} (report.html always embeds the figures)")
+                   help=f"figure file format, one of: {', '.join(FORMATS)} (default: png; report.html always embeds "
+                   "the figures)")
     r.add_argument("--quick", action="store_true",
                    help="shorten the studies to a few simulated seconds (smoke tests; numbers are not meaningful)")
     r.add_argument("--no-studies", action="store_true", help="skip the studies; the report covers the main run only")
@@ -207,8 +219,6 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     from . import sweep as S
 
     console = Console(highlight=False)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "figures").mkdir(exist_ok=True)
 
     # ---- main run
     main_failed: Optional[str] = None
@@ -222,13 +232,20 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         except avservo.DivergenceError as e:
             res = getattr(e, "partial", None)
             main_failed = str(getattr(e, "reason", e))
-            if res is None or len(res.t) < 2:
-                print(f"avservo reproduce: error: main run failed at t = {getattr(e, 't', float('nan')):g} s: "
-                      f"{main_failed}", file=sys.stderr)
-                return 1
-        prog.update(task, completed=1000 if main_failed is None else prog.tasks[0].completed)
+            t_fail = float(getattr(e, "t", float("nan")))
+        if main_failed is None:
+            prog.update(task, completed=1000)
     wall_main = time.perf_counter() - t0
-    sig = {k: np.asarray(v) for k, v in res.signals.items()}
+    if main_failed is not None and (res is None or len(res.t) < 2):
+        g1 = float(cfg.control.gamma_1)
+        hint = (f"; gamma_1 = {g1:g} is far above the tractable range (see the gamma sweep of the default preset)"
+                if g1 > 1e-3 else "")
+        print(f"avservo reproduce: error: main run stopped at t = {t_fail:g} s of {T:g} s: {main_failed}; "
+              f"too few samples to report, nothing written{hint}", file=sys.stderr)
+        return 1
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(exist_ok=True)
+    sig = S.signals_of(res)
     K_p = np.asarray(res.K_p, dtype=float)
     sd = avservo.sdu(K_p)
     u_sdu = float(np.asarray(sd.U)[0, 1])
@@ -238,12 +255,17 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     spr = avservo.spr_certificate(np.asarray(sd.S), float(cfg.control.lambda_c))
     sdu_info = {"K_p": K_p.tolist(), "minors": np.asarray(sd.minors).tolist(), "sgn_d": np.asarray(sd.sgn_d).tolist(),
                 "S": np.asarray(sd.S).tolist(), "D": np.asarray(sd.D).tolist(), "U": np.asarray(sd.U).tolist(),
-                "spr_min_eig": float(spr.min_hermitian_eig), "sgn_used": np.asarray(res.sgn_d).tolist()}
+                "spr_residual": float(spr.residual), "spr_hf_margin": float(spr.hf_margin),
+                "spr_s_min_eig": float(spr.s_min_eig), "sgn_used": np.asarray(res.sgn_d).tolist()}
     y_c0 = np.asarray(res.y_c0, dtype=float)
     arm = cfg.arm
     ws = M.workspace_check(sig["y_cd"], y_c0, K_p, arm.l1, arm.l2)
     ws_alt = M.workspace_check(sig["y_cd"], np.zeros(2), K_p, arm.l1, arm.l2)
     e0_alt = float(np.linalg.norm(K_p @ sig["y"][0] - sig["y_cd"][0]))
+    lc = float(cfg.control.lambda_c)
+    filt0 = {"omega_f0_used": np.asarray(sig["omega_f"][0]).tolist() if "omega_f" in sig else None,
+             "omega_f0_r0minus": (lc * (sig["y_cd"][0] - sig["y_c"][0])).tolist(),
+             "omega_f0_r0": (lc * (sig["r"][0] - sig["y_c"][0])).tolist(), "r0": sig["r"][0].tolist()}
 
     # ---- studies
     studies = None
@@ -255,7 +277,8 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         with console.status(f"[bold]running {n} study runs in parallel[/] (gamma sweep, filters, gamma = 10 probe, "
                             "cascade, sign)"):
             outs, wall_studies = S.run_studies(cfg, plan, workers=args.workers)
-        studies = S.analyse(outs, plan, K_p=K_p, u_sdu=u_sdu, main_stats=dict(res.stats), main_duration=T)
+        studies = S.analyse(outs, plan, K_p=K_p, u_sdu=u_sdu, main_stats=dict(res.stats), main_duration=T,
+                            main_sig=None if main_failed else sig, window=window)
         console.print(f"studies: {n} runs in {wall_studies:.1f} s")
 
     # ---- data
@@ -284,20 +307,38 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     if studies:
         p = studies["plan"]
         gm = float(cfg.control.gamma_1)
-        made["gamma_sweep"] = F.fig_gamma_sweep(studies["gamma_sweep"], chosen=gm, window=p["window"])
+        made["gamma_sweep"] = F.fig_gamma_sweep(studies["gamma_sweep"], chosen=gm, window=p["window"],
+                                                duration=p["sweep_duration"])
         captions["gamma_sweep"] = (f"gamma sweep ({p['sweep_duration']:g} s per run): rms |e_c| in the last "
                                    f"{p['window']:g} s, peak |e_c|, and the time after which |e_c| stays below 1 px")
+        stopped = {k: f"t = {outs[f'filters/{k}'].t_reached:.3g} s, {outs[f'filters/{k}'].reason}"
+                   for k in ("zero", "steady_state") if outs[f"filters/{k}"].failed}
         made["filters"] = F.fig_filters(outs["filters/zero"].result, outs["filters/steady_state"].result,
-                                        p["filters_horizon"])
+                                        p["filters_horizon"], stopped)
         captions["filters"] = "initial filter states: \"zero\" (paper's nulls) against \"steady_state\""
-        made["cascade"] = F.fig_compare(outs["cascade/consistent"].result, outs["cascade/literal"].result,
-                                        'cascade = "consistent"', 'cascade = "literal"',
-                                        "Joint-space cascade: consistent against literal reading")
+        def why(name):
+            o = outs[name]
+            return f"t = {o.t_reached:.3g} s, {o.reason}" if o.failed else None
+
+        def stops(pairs):
+            return {lab: why(n) for n, lab in pairs if why(n)}
+
+        la, lb = 'cascade = "consistent"', 'cascade = "literal"'
+        made["cascade"] = F.fig_compare(outs["cascade/consistent"].result, outs["cascade/literal"].result, la, lb,
+                                        "Joint-space cascade: consistent against literal reading",
+                                        stops([("cascade/consistent", la), ("cascade/literal", lb)]))
         captions["cascade"] = "joint-space cascade readings, |e_c| on a log scale"
-        made["sign"] = F.fig_compare(outs["sign/derived"].result, outs["sign/table1"].result,
-                                     f"sgn(d) = {tuple(int(x) for x in sd.sgn_d)} (from K_p)",
-                                     "sgn(d) = (+1, +1) (Table 1 as printed)", "Sign of d_i in the adaptation law")
+        la = f"sgn(d) = {tuple(int(x) for x in sd.sgn_d)} (from K_p)"
+        lb = "sgn(d) = (+1, +1) (Table 1 as printed)"
+        made["sign"] = F.fig_compare(outs["sign/derived"].result, outs["sign/table1"].result, la, lb,
+                                     "Sign of d_i in the adaptation law",
+                                     stops([("sign/derived", la), ("sign/table1", lb)]))
         captions["sign"] = "sign of d_i: derived from K_p's leading minors against Table 1 as printed"
+        lo = studies["long"]
+        if outs["long/main"].result is not None and lo.get("windows"):
+            made["long"] = F.fig_long(outs["long/main"].result, lo["window_s"])
+            captions["long"] = (f"long-horizon check: the main configuration run for {lo['duration_s']:g} s, "
+                                f"|e_c| and its rms per {lo['window_s']:g} s window")
     for stem, fig in made.items():
         path = F.save(fig, out / "figures" / stem, fmt)
         rel = f"figures/{path.name}"
@@ -311,6 +352,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     # ---- metrics.json
     metrics_doc = {"main": met, "bounds": bounds, "stats": dict(res.stats), "main_failed": main_failed,
                    "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
+                   "filter_start": filt0,
                    "studies": studies,
                    "wall_time_s": {"main": wall_main, "studies": wall_studies}}
     files.append(("metrics.json", "every number of the report (main run, bounds, studies)"))
@@ -329,7 +371,8 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     inp = R.ReportInputs(
         command="avservo " + shlex.join(argv), version=ver, cfg_source=source, cfg=cfg, main_failed=main_failed,
         main_t_reached=float(sig["t"][-1]), metrics=met, bounds=bounds, stats=dict(res.stats), sdu=sdu_info,
-        workspace=ws, workspace_alt=ws_alt, y_c0=y_c0.tolist(), y_c0_alt_e0=e0_alt, params=params, figures=figs,
+        workspace=ws, workspace_alt=ws_alt, y_c0=y_c0.tolist(), y_c0_alt_e0=e0_alt, filt0=filt0, params=params,
+        figures=figs,
         files=files, studies=studies, wall={"main": wall_main, "studies": wall_studies if studies else None,
                                             "total": wall_total},
         gamma_used=(float(cfg.control.gamma_1), float(cfg.control.gamma_2)),
@@ -368,6 +411,11 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
             tb.add_row("gamma sweep: best rms (last window)", f"{g(best['rms_e_c_last_px'])} px at gamma = {g(best['gamma'])}")
         stopped = [g(r["gamma"]) for r in sw if not r["completed"]]
         tb.add_row("gamma sweep: stopped early", ", ".join(stopped) or "none")
+        lo = studies.get("long") or {}
+        if lo.get("windows"):
+            tb.add_row(f"long run ({g(lo['duration_s'])} s): rms, last {g(lo['window_s'])} s",
+                       f"{g(lo['windows'][-1]['rms'])} px")
+            tb.add_row("long run: |e_c| stays < 0.1 px after", tsec(lo["time_below_px"].get("0.1"), lo["duration_s"]))
         pr = studies["gamma10_probe"]["dopri5"]
         tb.add_row("gamma = 10 probe", (f"stopped at t = {g(pr['t_reached_s'])} s" if not pr["completed"] else "completed")
                    + f", {g(pr['rhs_per_sim_s'])} RHS/sim. s")

@@ -48,7 +48,7 @@ def _fig(nrows: int = 1, ncols: int = 1, size=(7.0, 4.2), **kw):
     return fig, axs
 
 
-def _finish(ax, xlabel=None, ylabel=None, title=None, legend=True, loc="best"):
+def _finish(ax, xlabel=None, ylabel=None, title=None, legend=True, loc="best", ncol=1):
     with matplotlib.rc_context(RC):
         if xlabel:
             ax.set_xlabel(xlabel)
@@ -58,7 +58,16 @@ def _finish(ax, xlabel=None, ylabel=None, title=None, legend=True, loc="best"):
             ax.set_title(title)
         ax.grid(True, alpha=0.3)
         if legend and ax.get_legend_handles_labels()[0]:
-            ax.legend(loc=loc, fontsize=RC["legend.fontsize"], framealpha=0.85)
+            ax.legend(loc=loc, fontsize=RC["legend.fontsize"], framealpha=0.85, ncol=ncol)
+
+
+def _plain_log_y(ax):
+    """Log y axis with plain tick labels (1, 2, 5 per decade)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def _log_floor(x: np.ndarray, floor: float = 1e-12) -> np.ndarray:
@@ -72,96 +81,119 @@ def _zoom_start(t: np.ndarray, frac: float = 0.05, min_s: float = 1.0) -> float:
 
 # ---------------------------------------------------------------- main run
 
+def _log_ylim(ax, x: np.ndarray, t: np.ndarray, decades: float = 7.0):
+    """Lower log limit from the data after the first 1 % of the run (ignores an exact zero at t = 0)."""
+    x = np.asarray(x, dtype=float)
+    m = (t > t[0] + 0.01 * (t[-1] - t[0])) & np.isfinite(x) & (x > 0)
+    if not np.any(m):
+        return
+    hi = float(np.nanmax(x[np.isfinite(x)]))
+    lo = max(float(x[m].min()), hi * 10.0 ** (-decades))
+    ax.set_ylim(lo / 2.0, hi * 2.0)
+
+
 def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds=(1.0, 0.1)):
-    """Fig. 2: e_c1, e_c2 against t (linear), and |e_c| on a log scale with the 1 px / 0.1 px lines."""
+    """Fig. 2: e_c1, e_c2 against t (whole run, after the first transient) and |e_c| on a log scale."""
     t, e = sig["t"], sig["e_c"]
-    fig, axs = _fig(2, 1, size=(7.2, 5.6), sharex=True)
-    a0, a1 = axs[0, 0], axs[1, 0]
+    z0 = _zoom_start(t)
+    fig, axs = _fig(3, 1, size=(7.4, 7.6))
+    a0, a1, a2 = axs[:, 0]
     with matplotlib.rc_context(RC):
-        a0.plot(t, e[:, 0], color=c(1), label="$e_{c1}$")
-        a0.plot(t, e[:, 1], color=c(2), label="$e_{c2}$")
-        lim = np.nanmax(np.abs(e[t >= _zoom_start(t)])) if t[-1] > 2 else None
-        if lim is not None and np.isfinite(lim) and lim > 0 and np.nanmax(np.abs(e)) > 5 * lim:
-            ax_in = a0.inset_axes([0.45, 0.52, 0.52, 0.43])
-            ax_in.plot(t, e[:, 0], color=c(1), lw=1.0)
-            ax_in.plot(t, e[:, 1], color=c(2), lw=1.0)
-            ax_in.set_xlim(_zoom_start(t), t[-1])
-            ax_in.set_ylim(-1.15 * lim, 1.15 * lim)
-            ax_in.set_title(f"zoom t > {_zoom_start(t):g} s", fontsize=8)
-            ax_in.tick_params(labelsize=7)
-            ax_in.grid(True, alpha=0.3)
+        for ax in (a0, a1):
+            ax.plot(t, e[:, 0], color=c(1), label="$e_{c1}$")
+            ax.plot(t, e[:, 1], color=c(2), label="$e_{c2}$")
+        m = t >= z0
+        a1.set_xlim(z0, t[-1])
+        if np.any(m):
+            lim = float(np.nanmax(np.abs(e[m])))
+            if np.isfinite(lim) and lim > 0:
+                a1.set_ylim(-1.1 * lim, 1.1 * lim)
         n = M.err_norm(e)
-        a1.semilogy(t, _log_floor(n), color="k", lw=1.1, label="$|e_c|$")
+        a2.semilogy(t, _log_floor(n), color="k", lw=1.1, label="$|e_c|$")
         for thr, ls in zip(thresholds, (":", "-.")):
-            a1.axhline(thr, color=GREY, ls=ls, lw=1.0, label=f"{thr:g} px")
-    _finish(a0, ylabel="tracking error [px]", title="Image tracking errors $e_c = y_c - y_{cd}$", loc="lower left")
-    _finish(a1, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", loc="upper right")
+            a2.axhline(thr, color=GREY, ls=ls, lw=1.0, label=f"{thr:g} px")
+        _log_ylim(a2, n, t)
+    _finish(a0, ylabel="$e_c$ [px]", title="Image tracking errors $e_c = y_c - y_{cd}$ (whole run)", loc="upper right")
+    _finish(a1, ylabel="$e_c$ [px]", title=f"after the first transient (t > {z0:g} s)", loc="upper right", ncol=2)
+    _finish(a2, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", title="norm of the error, log scale", loc="upper right",
+            ncol=3)
     return fig
 
 
-def fig_image_trajectory(sig: Mapping[str, np.ndarray]):
-    """Fig. 3: y_c against y_cd in the image plane, and both coordinates against t."""
+def fig_image_trajectory(sig: Mapping[str, np.ndarray], first: float = 10.0):
+    """Fig. 3: y_c against y_cd in the image plane, and both coordinates against t over the first seconds."""
     t, yc, yd = sig["t"], sig["y_c"], sig["y_cd"]
-    fig, axs = _fig(1, 2, size=(10.0, 4.4))
+    fig, axs = _fig(1, 2, size=(10.5, 4.5))
     a0, a1 = axs[0, 0], axs[0, 1]
     with matplotlib.rc_context(RC):
-        a0.plot(yd[:, 0], yd[:, 1], color=GREY, ls="--", lw=1.6, label="$y_{cd}$ (desired)")
-        a0.plot(yc[:, 0], yc[:, 1], color=c(3), lw=1.0, label="$y_c$")
-        a0.plot(yc[0, 0], yc[0, 1], "o", color="k", ms=5, label="start")
+        a0.plot(yc[:, 0], yc[:, 1], color=c(3), lw=1.8, alpha=0.9, label="$y_c$ (end effector)", zorder=2)
+        a0.plot(yd[:, 0], yd[:, 1], color="k", ls="--", lw=1.0, label="$y_{cd}$ (desired)", zorder=3)
+        a0.plot(yc[0, 0], yc[0, 1], "o", color="k", ms=5, label="start", zorder=4)
         a0.set_aspect("equal", adjustable="datalim")
+        T1 = min(first, float(t[-1]))
+        m = t <= T1 + 1e-12
         for i in (1, 2):
-            a1.plot(t, yc[:, i - 1], color=c(i), label=f"$y_{{c{i}}}$")
-            a1.plot(t, yd[:, i - 1], color=c(i), ls="--", lw=1.2, label=f"$y_{{cd{i}}}$")
-    _finish(a0, xlabel="$y_{c1}$ [px]", ylabel="$y_{c2}$ [px]", title="Camera plane")
-    _finish(a1, xlabel="t [s]", ylabel="image coordinate [px]", title="Coordinates against time", loc="upper right")
+            a1.plot(t[m], yc[m, i - 1], color=c(i), lw=1.6, label=f"$y_{{c{i}}}$")
+            a1.plot(t[m], yd[m, i - 1], color=c(i), ls="--", lw=1.0, alpha=0.9,
+                    label=f"$y_{{cd{i}}}$")
+    _finish(a0, xlabel="$y_{c1}$ [px]", ylabel="$y_{c2}$ [px]", title="Camera plane (whole run)")
+    _finish(a1, xlabel="t [s]", ylabel="image coordinate [px]", title=f"Coordinates, first {T1:g} s",
+            loc="upper right", ncol=2)
     return fig
 
 
-def fig_torques(sig: Mapping[str, np.ndarray]):
-    """Fig. 4: tau_1, tau_2 against t, full run and the part after the first transient."""
+def fig_torques(sig: Mapping[str, np.ndarray], first: float = 2.0):
+    """Fig. 4: tau_1, tau_2 over the first seconds and over the rest of the run."""
     t, tau = sig["t"], sig["tau"]
-    fig, axs = _fig(2, 1, size=(7.2, 5.6))
+    z0 = _zoom_start(t)
+    T1 = min(first, float(t[-1]))
+    fig, axs = _fig(2, 1, size=(7.4, 5.8))
     with matplotlib.rc_context(RC):
         for ax in axs[:, 0]:
             for i in (1, 2):
                 ax.plot(t, tau[:, i - 1], color=c(i), label=f"$\\tau_{i}$")
-        z0 = _zoom_start(t)
+        axs[0, 0].set_xlim(0.0, T1)
         m = t >= z0
         axs[1, 0].set_xlim(z0, t[-1])
         if np.any(m):
             lo, hi = float(np.nanmin(tau[m])), float(np.nanmax(tau[m]))
             pad = 0.08 * max(hi - lo, 1e-9)
             axs[1, 0].set_ylim(lo - pad, hi + pad)
-    _finish(axs[0, 0], ylabel="torque [N m]", title="Control torques (whole run)")
-    _finish(axs[1, 0], xlabel="t [s]", ylabel="torque [N m]", title=f"t > {z0:g} s", loc="upper right")
+    _finish(axs[0, 0], ylabel="torque [N m]", title=f"Control torques, first {T1:g} s", loc="upper right")
+    _finish(axs[1, 0], xlabel="t [s]", ylabel="torque [N m]", title=f"t > {z0:g} s", loc="upper right", ncol=2)
     return fig
 
 
 def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float):
-    """theta_2 against theta_2* = K_p^{-1}[1]; theta_1 against the family member closest at the end."""
+    """theta_2 against theta_2* = K_p^{-1}[1]; theta_1 against the family member closest at the end.
+
+    The SDU member of the family is drawn dotted when it lies within the plotted range.
+    """
     t, th1, th2 = sig["t"], sig["theta_1"], sig["theta_2"]
     u_end = float(-th1[-1, 2])
     t1c, t2s = M.theta_family(K_p, u_end)
     t1s, _ = M.theta_family(K_p, u_sdu)
-    fig, axs = _fig(2, 1, size=(7.2, 6.0), sharex=True)
+    fig, axs = _fig(2, 1, size=(7.2, 6.2), sharex=True)
+    a0, a1 = axs[0, 0], axs[1, 0]
+    lo = min(float(np.nanmin(th1)), float(t1c.min()))
+    hi = max(float(np.nanmax(th1)), float(t1c.max()))
+    pad = 0.1 * max(hi - lo, 1e-12)
+    sdu_in = bool(np.all((t1s >= lo - 3 * pad) & (t1s <= hi + 3 * pad)))
     with matplotlib.rc_context(RC):
-        a0, a1 = axs[0, 0], axs[1, 0]
         for i in (1, 2, 3):
             a0.plot(t, th1[:, i - 1], color=c(i), label=f"$\\theta_{{1,{i}}}$")
-            a0.axhline(t1c[i - 1], color=c(i), ls="--", lw=1.1, label=f"$\\theta^*_{{1,{i}}}$ (u={u_end:.3g})")
-            a0.axhline(t1s[i - 1], color=c(i), ls=":", lw=1.0, alpha=0.8,
-                       label=f"$\\theta^*_{{1,{i}}}$ SDU" if i == 1 else None)
+            a0.axhline(t1c[i - 1], color=c(i), ls="--", lw=1.1, label=f"$\\theta^*_{{1,{i}}}$")
+            if sdu_in:
+                a0.axhline(t1s[i - 1], color=c(i), ls=":", lw=1.0, label=f"SDU $\\theta^*_{{1,{i}}}$")
+        a0.set_ylim(lo - pad, hi + pad)
         for i in (1, 2):
             a1.plot(t, th2[:, i - 1], color=c(i), label=f"$\\theta_{{2,{i}}}$")
             a1.axhline(t2s[i - 1], color=c(i), ls="--", lw=1.1, label=f"$\\theta^*_{{2,{i}}}$")
-    _finish(a0, ylabel="$\\theta_1$ [m/px]", title="$\\theta_1$; dashed: matching member with $u=-\\theta_{1,3}(t_{end})$, "
-            "dotted: SDU member", loc="upper right")
-    _finish(a1, xlabel="t [s]", ylabel="$\\theta_2$ [m/px]", title="$\\theta_2$; dashed: $K_p^{-1}$ row 2",
-            loc="upper right")
-    for ax in (a0, a1):
-        leg = ax.get_legend()
-        if leg is not None:
-            leg.set_ncols(3 if ax is a0 else 2)
+    sdu_note = "; dotted: SDU member" if sdu_in else ""
+    _finish(a0, ylabel="$\\theta_1$ [m/px]", title=f"$\\theta_1$; dashed: $\\theta_1^*(u)$ with $u=-\\theta_{{1,3}}(t_{{end}})$"
+            f" = {u_end:.3g}{sdu_note}", loc="upper right", ncol=3)
+    _finish(a1, xlabel="t [s]", ylabel="$\\theta_2$ [m/px]", title="$\\theta_2$; dashed: $\\theta_2^*$ = row 2 of $K_p^{-1}$",
+            loc="upper right", ncol=2)
     return fig
 
 
@@ -186,7 +218,7 @@ def fig_lyapunov(sig: Mapping[str, np.ndarray]):
     fig, axs = _fig(1, 1, size=(7.2, 3.8))
     ax = axs[0, 0]
     with matplotlib.rc_context(RC):
-        if np.all(V > 0):
+        if np.all(V > 0) and V.max() > 10 * V.min():
             ax.semilogy(t, V, color="k", label="$V_r$")
         else:
             ax.plot(t, V, color="k", label="$V_r$")
@@ -197,75 +229,125 @@ def fig_lyapunov(sig: Mapping[str, np.ndarray]):
 
 # ---------------------------------------------------------------- studies
 
-def fig_filters(res_zero: Any, res_ss: Any, horizon: float):
-    """First-second transient of |e_c|, |tau|, |v| for the two filter starts."""
-    fig, axs = _fig(1, 3, size=(11.0, 3.6))
+def fig_filters(res_zero: Any, res_ss: Any, horizon: float, stopped: Optional[Mapping[str, str]] = None):
+    """First-second transient of |e_c|, |tau|, |v| for the two filter starts; x marks a run that stopped."""
+    fig, axs = _fig(1, 3, size=(11.5, 3.9))
     styles = {"zero": dict(color=c(4), ls="-"), "steady_state": dict(color=c(1), ls="-")}
+    stopped = stopped or {}
     with matplotlib.rc_context(RC):
         for name, r in (("zero", res_zero), ("steady_state", res_ss)):
             if r is None or not len(r.t):
                 continue
             t = np.asarray(r.t)
             m = t <= horizon + 1e-12
+            lab = f'filters = "{name}"' + (" (stopped)" if name in stopped else "")
             for ax, key in zip(axs[0], ("e_c", "tau", "v")):
-                ax.semilogy(t[m], _log_floor(M.err_norm(np.asarray(r[key])[m]), 1e-9), label=f'filters="{name}"',
-                            **styles[name])
-    for ax, (lab, unit) in zip(axs[0], (("|e_c|", "px"), ("|tau|", "N m"), ("|v|", "m/s^2"))):
-        _finish(ax, xlabel="t [s]", ylabel=f"{lab} [{unit}] (log)", title=f"{lab}, first {horizon:g} s")
+                y = M.err_norm(np.asarray(r[key])[m])
+                ax.semilogy(t[m], _log_floor(y, 1e-9), label=lab, **styles[name])
+                if name in stopped and y.size:
+                    ax.plot(t[m][-1], max(y[-1], 1e-9), "x", color=styles[name]["color"], ms=9, mew=2)
+        for ax, key in zip(axs[0], ("e_c", "tau", "v")):
+            ys = [M.err_norm(np.asarray(r[key])) for r in (res_zero, res_ss) if r is not None and len(r.t)]
+            ts = [np.asarray(r.t) for r in (res_zero, res_ss) if r is not None and len(r.t)]
+            if ys:
+                _log_ylim(ax, np.concatenate(ys), np.concatenate(ts), decades=6)
+    for ax, (lab, unit) in zip(axs[0], (("$|e_c|$", "px"), ("$|\\tau|$", "N m"), ("$|v|$", "m/s$^2$"))):
+        _finish(ax, xlabel="t [s]", ylabel=f"{lab} [{unit}] (log)", title=f"{lab}, first {horizon:g} s",
+                loc="upper right")
+    if stopped:
+        fig.suptitle("x: run stopped - " + "; ".join(f'"{k}": {v}' for k, v in stopped.items()), fontsize=9)
     return fig
 
 
-def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] = None, window: float = 10.0):
-    """rms |e_c| in the last window, peak |e_c|, and time to stay below 1 px against gamma."""
+def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] = None, window: float = 10.0,
+                    duration: Optional[float] = None):
+    """Against gamma: rms |e_c| in the last window, peak |e_c|, time to stay below 1 px, and solver cost."""
+    from matplotlib.transforms import blended_transform_factory
+
     g = np.array([r["gamma"] for r in rows], dtype=float)
     ok = np.array([bool(r["completed"]) for r in rows])
 
     def col(k):
         return np.array([np.nan if r.get(k) is None else float(r[k]) for r in rows])
 
-    fig, axs = _fig(1, 3, size=(11.5, 3.9))
-    specs = (("rms_e_c_last_px", f"rms |e_c|, last {window:g} s [px]", True),
-             ("max_e_c_px", "peak |e_c| [px]", True),
-             ("time_below_1px_s", "time after which |e_c| < 1 px [s]", False))
+    fig, axs = _fig(2, 2, size=(10.5, 7.2))
+    specs = ((axs[0, 0], "rms_e_c_last_px", f"rms |e_c| in the last {window:g} s [px]"),
+             (axs[0, 1], "max_e_c_px", "peak |e_c| [px]"),
+             (axs[1, 0], "time_below_1px_s", "|e_c| stays < 1 px after [s]"),
+             (axs[1, 1], "rhs_per_sim_s", "RHS evaluations per simulated second"))
     with matplotlib.rc_context(RC):
-        for ax, (k, lab, logy) in zip(axs[0], specs):
+        for ax, k, lab in specs:
             y = col(k)
             good = ok & np.isfinite(y)
-            if k == "time_below_1px_s":
-                good = ok & np.isfinite(y)
-            ax.plot(g[good], y[good], "o-", color=c(1), label="completed")
-            bad = ~ok
-            if np.any(bad):
-                yb = np.where(np.isfinite(y), y, np.nan)
-                yy = yb[bad]
-                top = np.nanmax(y[good]) if np.any(good) else 1.0
-                yy = np.where(np.isfinite(yy), yy, top)
-                ax.plot(g[bad], yy, "x", color=c(4), ms=8, mew=2, label="stopped early (step budget / divergence)")
-            never = ok & ~np.isfinite(y)
-            if k == "time_below_1px_s" and np.any(never):
-                top = np.nanmax(y[good]) if np.any(good) else 1.0
-                ax.plot(g[never], np.full(never.sum(), top), "^", color=c(2), ms=7, label="never stays below 1 px")
+            ax.plot(g[good], y[good], "o-", color=c(1), label="completed run")
+            tr = blended_transform_factory(ax.transData, ax.transAxes)
+            if k in ("max_e_c_px", "rhs_per_sim_s"):
+                bad = ~ok & np.isfinite(y)
+                if np.any(bad):
+                    ax.plot(g[bad], y[bad], "x", color=c(4), ms=8, mew=2,
+                            label="stopped early (value up to the stop)")
+            else:
+                bad = ~ok
+                if np.any(bad):
+                    ax.plot(g[bad], np.full(bad.sum(), 0.94), "x", color=c(4), ms=8, mew=2, transform=tr,
+                            label="stopped early (step budget / divergence)")
+                never = ok & ~np.isfinite(y)
+                if np.any(never):
+                    ax.plot(g[never], np.full(never.sum(), 0.94), "^", color=c(2), ms=7, transform=tr,
+                            label="never stays < 1 px within the run" if k == "time_below_1px_s" else "n/a")
             if chosen is not None:
-                ax.axvline(chosen, color=GREY, ls="--", lw=1.0, label=f"default gamma = {chosen:g}")
+                ax.axvline(chosen, color=GREY, ls="--", lw=1.0, label=f"default $\\gamma$ = {chosen:g}")
             ax.set_xscale("log")
-            if logy:
-                ax.set_yscale("log")
-            _finish(ax, xlabel="$\\gamma_1 = \\gamma_2$", ylabel=lab, legend=(ax is axs[0, 0]), loc="best")
+            if k != "time_below_1px_s":
+                _plain_log_y(ax)
+            elif duration:
+                ax.set_ylim(0.0, 1.06 * duration)
+            _finish(ax, xlabel="$\\gamma_1 = \\gamma_2$", ylabel=lab, loc="best")
     return fig
 
 
-def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str):
-    """|e_c| of two runs on a log scale."""
-    fig, axs = _fig(1, 1, size=(7.2, 3.8))
+def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
+                stopped: Optional[Mapping[str, str]] = None):
+    """|e_c| of two runs on a log scale; stopped = {label: why} marks a run that stopped early with x."""
+    fig, axs = _fig(1, 1, size=(7.4, 3.9))
     ax = axs[0, 0]
+    stopped = stopped or {}
+    es, ts = [], []
     with matplotlib.rc_context(RC):
         for r, lab, col, ls in ((a, label_a, c(1), "-"), (b, label_b, c(4), "--")):
             if r is None or not len(r.t):
                 continue
             e = M.err_norm(r.e_c)
-            ax.semilogy(r.t, _log_floor(e), color=col, ls=ls, label=lab)
+            t = np.asarray(r.t, dtype=float)
+            es.append(e)
+            ts.append(t)
+            why = stopped.get(lab)
+            ax.semilogy(t, _log_floor(e), color=col, ls=ls, label=lab + (f"\nstopped: {why}" if why else ""))
+            if why:
+                ax.plot(t[-1], max(float(e[-1]), 1e-12), "x", color=col, ms=9, mew=2)
         ax.axhline(1.0, color=GREY, ls=":", lw=1.0, label="1 px")
+        if es:
+            _log_ylim(ax, np.concatenate(es), np.concatenate(ts))
     _finish(ax, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", title=title)
+    return fig
+
+
+def fig_long(res: Any, window: float):
+    """|e_c| over the long-horizon run, with the rms of each window as steps."""
+    fig, axs = _fig(1, 1, size=(7.4, 3.9))
+    ax = axs[0, 0]
+    t = np.asarray(res.t, dtype=float)
+    e = M.err_norm(res.e_c)
+    ws = M.window_stats(t, e, window)
+    with matplotlib.rc_context(RC):
+        ax.semilogy(t, _log_floor(e), color="k", lw=0.7, alpha=0.6, label="$|e_c|$")
+        ax.step([w["t0"] for w in ws] + [ws[-1]["t1"]], [w["rms"] for w in ws] + [ws[-1]["rms"]], where="post",
+                color=c(1), lw=2.0, label=f"rms per {window:g} s window")
+        ax.axhline(1.0, color=GREY, ls=":", lw=1.0, label="1 px")
+        ax.axhline(0.1, color=GREY, ls="-.", lw=1.0, label="0.1 px")
+        _log_ylim(ax, e, t)
+    _finish(ax, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", title=f"Long horizon: {t[-1]:g} s, same configuration",
+            loc="upper right", ncol=2)
     return fig
 
 

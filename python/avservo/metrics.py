@@ -15,7 +15,7 @@ Signals = Mapping[str, np.ndarray]
 
 # Order in which signals are written to CSV/npz (keys missing from a run are skipped).
 SIGNAL_ORDER = ("t", "q", "qdot", "y", "y_c", "y_cd", "e_c", "r", "tau", "v", "sigma",
-                "theta_1", "theta_2", "a_hat", "V_r")
+                "theta_1", "theta_2", "a_hat", "V_r", "x_r", "omega_f")
 
 
 def err_norm(e_c: np.ndarray) -> np.ndarray:
@@ -148,8 +148,8 @@ def signal_bounds(sig: Signals, window: float) -> dict[str, dict[str, float]]:
     t = np.asarray(sig["t"], dtype=float)
     m = last_window_mask(t, window)
     out = {}
-    for k in SIGNAL_ORDER:
-        if k == "t" or k not in sig:
+    for k in ordered_keys(sig):
+        if k == "t":
             continue
         x = np.abs(np.asarray(sig[k], dtype=float))
         out[k] = {"sup": float(x.max()), "sup_last": float(x[m].max())}
@@ -177,12 +177,15 @@ def summarize(sig: Signals, *, K_p: np.ndarray, u_sdu: float, window: float = 10
     return out
 
 
+def ordered_keys(sig: Signals) -> list[str]:
+    """Signal names in SIGNAL_ORDER first, then any others in their given order."""
+    return [k for k in SIGNAL_ORDER if k in sig] + [k for k in sig if k not in SIGNAL_ORDER]
+
+
 def flatten_columns(sig: Signals) -> tuple[list[str], np.ndarray]:
     """Column names (x_1, x_2, ... for vector signals) and the matrix written to signals.csv."""
     names, cols = [], []
-    for k in SIGNAL_ORDER:
-        if k not in sig:
-            continue
+    for k in ordered_keys(sig):
         x = np.asarray(sig[k], dtype=float)
         if x.ndim == 1:
             names.append(k)
@@ -194,18 +197,15 @@ def flatten_columns(sig: Signals) -> tuple[list[str], np.ndarray]:
 
 
 def columns_to_signals(names: Sequence[str], data: np.ndarray) -> dict[str, np.ndarray]:
-    """Inverse of flatten_columns."""
+    """Inverse of flatten_columns: 'x_1', 'x_2' -> x (N, 2); a name without a numeric suffix -> (N,)."""
     data = np.atleast_2d(np.asarray(data, dtype=float))
     groups: dict[str, list[int]] = {}
     for j, n in enumerate(names):
         base, _, idx = n.rpartition("_")
-        if n in SIGNAL_ORDER or not idx.isdigit() or base not in SIGNAL_ORDER:
-            groups.setdefault(n, []).append(j)
-        else:
-            groups.setdefault(base, []).append(j)
+        groups.setdefault(base if (base and idx.isdigit()) else n, []).append(j)
     out = {}
     for k, js in groups.items():
-        out[k] = data[:, js[0]].copy() if (len(js) == 1 and k in names) else data[:, js].copy()
+        out[k] = data[:, js[0]].copy() if (len(js) == 1 and names[js[0]] == k) else data[:, js].copy()
     return out
 
 

@@ -135,12 +135,24 @@ def g(x: Any, d: int = 3) -> str:
             return str(x)
         if x == 0:
             return "0"
-        if 1e-3 <= abs(x) < 1e5:
+        if 1e-3 <= abs(x) < 1e6:
+            if abs(x) >= 10 ** d or (x == int(x) and abs(x) >= 10 ** (d - 1)):
+                return f"{x:.0f}"
             return f"{x:.{d}g}"
-        return f"{x:.{max(d - 1, 1)}e}"
+        return f"{x:.{d}g}"
     if isinstance(x, (list, tuple)):
         return "(" + ", ".join(g(v, d) for v in x) + ")"
     return str(x)
+
+
+def human_s(x: Optional[float]) -> str:
+    """Seconds as s / min / h / days."""
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    for unit, k in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if x >= 2 * k:
+            return f"{x / k:.3g} {unit}"
+    return f"{x:.3g} s"
 
 
 def tsec(x: Optional[float], t_end: Optional[float] = None) -> str:
@@ -167,6 +179,7 @@ class ReportInputs:
     workspace_alt: dict                  # y_c0 = 0
     y_c0: list
     y_c0_alt_e0: float                   # |e_c(0)| with y_c0 = 0
+    filt0: dict                          # omega_f(0) used and for the r(0-) / r(0) readings
     params: list                         # rows: key, value, paper value, source, note
     figures: dict                        # stem -> Figure
     files: list
@@ -198,6 +211,7 @@ def build(inp: ReportInputs) -> Doc:
 
     _conclusion(d, inp)
     _metrics_section(d, inp)
+    _long_section(d, inp)
     _figures_section(d, inp)
     _ambiguities(d, inp)
     _params_section(d, inp)
@@ -231,11 +245,27 @@ def _conclusion(d: Doc, inp: ReportInputs):
     d.h(2, "Conclusion")
     items = []
     conv = _converged(m)
-    items.append(
-        ("**e_c → 0: confirmed in this run.** " if conv else "**e_c → 0: not shown by this run.** ")
-        + f"The rms of |e_c| fell from {g(w[0]['rms'])} px in the first {g(w[0]['t1'] - w[0]['t0'])} s to "
-        f"{g(m['rms_e_c_last_px'])} px in the last {g(W)} s (peak {g(m['max_e_c_px'])} px, final {g(m['final_e_c_px'])} px). "
-        f"|e_c| stays below 1 px after {tsec(t1, T)} and below 0.1 px after {tsec(t01, T)}.")
+    lo = (s or {}).get("long") or {}
+    lw = lo.get("windows") or []
+    conv_long = bool(lw) and lo.get("decreasing_second_half") and lw[-1]["rms"] < 0.1 * max(lw[0]["rms"], 1e-300)
+    if lw:
+        verdict = ("**e_c → 0: consistent with our runs.** " if (conv and conv_long) else
+                   "**e_c → 0: decreasing, but not settled within the runs.** " if conv_long or conv else
+                   "**e_c → 0: not shown by our runs.** ")
+    else:
+        verdict = "**e_c → 0: consistent with this run.** " if conv else "**e_c → 0: not shown by this run.** "
+    txt = (verdict + f"The rms of |e_c| fell from {g(w[0]['rms'])} px in the first {g(w[0]['t1'] - w[0]['t0'])} s to "
+           f"{g(m['rms_e_c_last_px'])} px in the last {g(W)} s (peak {g(m['max_e_c_px'])} px, final "
+           f"{g(m['final_e_c_px'])} px); " + _settle_phrase(t1, t01, T))
+    if lw:
+        tb = lo["time_below_px"]
+        txt += (f" The same configuration run {g(lo['duration_s'])} s long: rms per {g(lo['window_s'])} s window "
+                + " → ".join(g(x["rms"]) for x in lw) + " px"
+                + (" (strictly decreasing over the second half)" if lo.get("decreasing_second_half")
+                   else " (**not** decreasing over the second half)")
+                + f"; |e_c| stays below 1 px after {tsec(tb.get('1'), lo['duration_s'])} and below 0.1 px after "
+                f"{tsec(tb.get('0.1'), lo['duration_s'])}. The convergence is slow: its rate is set by the small γ.")
+    items.append(txt)
     ok, grow = _bounded(inp)
     th = m["theta"]
     items.append(
@@ -243,8 +273,10 @@ def _conclusion(d: Doc, inp: ReportInputs):
         + f"(a finite run cannot prove boundedness). Peak |τ| = {g(m['peak_tau_Nm'])} N m; over the last {g(W)} s "
         f"the peak is {g(inp.bounds['tau']['sup_last'])} N m. V_r of eq. (11) ranged over "
         f"[{g(V['min'])}, {g(V['max'])}] and its largest rise between successive samples was {g(V['max_rise'])} "
-        f"({g(V['max_rise_rel'])} of its maximum): Theorem 2's dV_r/dt = -σᵀK_Dσ ≤ 0 holds to integration accuracy. "
-        f"The arm kept |sin q2| ≥ {g(m['min_abs_sin_q2'])} (away from the singularity, assumption A2). "
+        f"({g(V['max_rise_rel'])} of its maximum): "
+        + ("Theorem 2's dV_r/dt = -σᵀK_Dσ ≤ 0 holds to integration accuracy. " if V["max_rise_rel"] < 1e-6 else
+           "**larger than integration error would explain; Theorem 2's dV_r/dt ≤ 0 is not borne out.** ")
+        + f"The arm kept |sin q2| ≥ {g(m['min_abs_sin_q2'])} (away from the singularity, assumption A2). "
         + (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)} "
            "(a slow drift, not a divergence, if the V_r bound holds)." if grow else
            f"No signal reached its largest value in the last {g(W)} s."))
@@ -254,7 +286,7 @@ def _conclusion(d: Doc, inp: ReportInputs):
         "never formed or differentiated. A simulation cannot measure this; the wiring of the right-hand side "
         "(docs/choices.md, step 3) is the evidence.")
     items.append(
-        f"**Parameter convergence is not claimed by the paper and is partial here:** final |θ₂ - θ₂*| = "
+        f"**Parameter convergence (not claimed by the paper):** final |θ₂ - θ₂*| = "
         f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} % of |θ₂*|), "
         f"|θ₁ - θ₁*(u)| = {g(th['err_theta_1_closest'])} m/px for the closest member of the matching family "
         f"(u = {g(th['u_closest'])}), {g(th['err_theta_1_sdu'])} m/px to the SDU member (u = {g(th['u_sdu'])}).")
@@ -278,8 +310,8 @@ def _conclusion(d: Doc, inp: ReportInputs):
                if not pr["completed"] else
                f"completed the {g(pr['duration_s'])} s probe with {g(pr['rhs_per_sim_s'])} RHS evaluations per "
                "simulated second")
-            + (f" (≈ {g(pr['extrapolated_wall_s_for_main_duration'])} s of wall time for the main run's {g(T)} s, "
-               "if the rate held)" if pr.get("extrapolated_wall_s_for_main_duration") else "")
+            + (f" (≈ {human_s(pr['extrapolated_wall_s_for_main_duration'])} of wall time for the main run's {g(T)} s "
+               "if that rate held; the steps were still shrinking)" if pr.get("extrapolated_wall_s_for_main_duration") else "")
             + f"; fixed-step RK4 at dt = {g(rk.get('dt'))} s "
             + (f"stopped at t = {g(rk['t_reached_s'])} s ({rk['reason']})." if not rk["completed"]
                else f"completed {g(rk['duration_s'])} s (max |e_c| {g(rk.get('max_e_c_px'))} px).")
@@ -288,8 +320,11 @@ def _conclusion(d: Doc, inp: ReportInputs):
             + (f"; γ ∈ {{{', '.join(g(x) for x in stopped)}}} exhausted the step budget or diverged." if stopped else "."))
         f = s["filters"]
         only.append(
-            f"**The filter start.** We use filters = \"{inp.filters_used}\". With the paper's nulls the first "
-            f"{g(f['zero'].get('horizon_s'))} s peaks at |e_c| = {g(f['zero'].get('e_c_px'))} px, |τ| = "
+            f"**The filter start.** We use filters = \"{inp.filters_used}\". With the paper's nulls "
+            + ("" if f["zero"]["completed"] else
+               f"the run stopped at t = {g(f['zero']['t_reached_s'])} s ({f['zero']['reason']}; |sin q2| down to "
+               f"{g(f['zero'].get('min_abs_sin_q2'))}); ")
+            + f"the first {g(f['zero'].get('horizon_s'))} s peak at |e_c| = {g(f['zero'].get('e_c_px'))} px, |τ| = "
             f"{g(f['zero'].get('tau_Nm'))} N m, |v| = {g(f['zero'].get('v_m_s2'))} m/s², against "
             f"{g(f['steady_state'].get('e_c_px'))} px, {g(f['steady_state'].get('tau_Nm'))} N m, "
             f"{g(f['steady_state'].get('v_m_s2'))} m/s² from the steady-state start.")
@@ -307,16 +342,23 @@ def _conclusion(d: Doc, inp: ReportInputs):
     d.ul(only)
 
 
+def _settle_phrase(t1, t01, T) -> str:
+    def one(v, thr):
+        return f"it never stays below {thr} px within the {g(T)} s" if v is None else f"it stays below {thr} px after {g(v)} s"
+    return one(t1, 1) + "; " + one(t01, 0.1) + "."
+
+
 def _sign_sentence(sg: dict) -> str:
     a, b = sg["derived"], sg["table1"]
 
     def res(r):
         if not r["completed"]:
-            return f"stopped at t = {g(r['t_reached_s'])} s ({r['reason']}) with peak |e_c| {g(r.get('max_e_c_px'))} px"
-        return (f"rms |e_c| {g(r.get('rms_e_c_last_px'))} px at the end, peak {g(r.get('max_e_c_px'))} px, "
-                f"final {g(r.get('final_e_c_px'))} px")
-    return (f"Over {g(a['duration_s'])} s, the derived signs give {res(a)}; Table 1 as printed (sgn dropped, i.e. "
-            f"(+1, +1)) gives {res(b)}.")
+            return (f"the run stops at t = {g(r['t_reached_s'])} s ({r['reason']}) after |e_c| grew to "
+                    f"{g(r.get('max_e_c_px'))} px (|sin q2| down to {g(r.get('min_abs_sin_q2'))})")
+        return (f"the run completes with rms |e_c| {g(r.get('rms_e_c_last_px'))} px over its last window, peak "
+                f"{g(r.get('max_e_c_px'))} px, final {g(r.get('final_e_c_px'))} px")
+    return (f"Over {g(a['duration_s'])} s: with the derived signs {res(a)}; with Table 1 as printed (sgn dropped, i.e. "
+            f"(+1, +1)) {res(b)}.")
 
 
 def _cascade_sentence(cs: dict) -> str:
@@ -358,9 +400,27 @@ def _metrics_section(d: Doc, inp: ReportInputs):
         ("min |sin q₂| along the run", g(m["min_abs_sin_q2"])),
     ]
     d.table(["metric", "value"], rows)
+    d.p(f"Largest absolute value of every signal over the whole run and over the last {g(W)} s (boundedness):")
+    d.table(["signal", "sup over the run", f"sup over the last {g(W)} s"],
+            [(f"`{k}`", g(v["sup"]), g(v["sup_last"])) for k, v in inp.bounds.items()])
     d.p(f"rms and max of |e_c| over successive {g(W)} s windows:")
     d.table(["window [s]", "rms |e_c| [px]", "max |e_c| [px]"],
             [(f"{g(w['t0'])}-{g(w['t1'])}", g(w["rms"]), g(w["max"])) for w in m["windows"]])
+
+
+def _long_section(d: Doc, inp: ReportInputs):
+    lo = (inp.studies or {}).get("long") or {}
+    if not lo.get("windows"):
+        return
+    d.p(f"Long-horizon check (same configuration, {g(lo['duration_s'])} s, output every {g(lo['output_dt'])} s"
+        + ("" if lo["completed"] else f"; stopped at t = {g(lo['t_reached_s'])} s: {lo['reason']}") + "):")
+    d.table(["window [s]", "rms |e_c| [px]", "max |e_c| [px]"],
+            [(f"{g(w['t0'])}-{g(w['t1'])}", g(w["rms"]), g(w["max"])) for w in lo["windows"]])
+    d.p(f"Peak |τ| over the whole long run {g(lo.get('peak_tau_Nm'))} N m, over its last window "
+        f"{g(lo.get('peak_tau_last_window_Nm'))} N m; min |sin q2| {g(lo.get('min_abs_sin_q2'))}; final relative error "
+        f"of θ₂ {g(100 * lo['rel_err_theta_2']) if lo.get('rel_err_theta_2') is not None else 'n/a'} %.")
+    if "long" in inp.figures:
+        d.fig(inp.figures["long"])
 
 
 def _figures_section(d: Doc, inp: ReportInputs):
@@ -388,8 +448,11 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         "**Alternative:** Table 1 as printed, θ̇_i = -γ_i e_ci Ψ_i, i.e. sgn(d) = (+1, +1).",
         f"**Evidence:** K_p = {_mat(sd['K_p'])} px/m; leading minors Δ = {g(sd['minors'])} → sgn(d) = "
         f"{g(sd['sgn_d'])}. SDU: S = {_mat(sd['S'])}, D = {_mat(sd['D'])}, U = {_mat(sd['U'])}; "
-        f"SPR certificate of eq. (36): min eigenvalue of the Hermitian part {g(sd['spr_min_eig'])} "
-        + ("(> 0: the factorization is SPR-compatible)." if (sd['spr_min_eig'] or 0) > 0 else "(not positive!).")
+        f"SPR certificate of eq. (36) for this S: residual of A'P + PA = -2Q, S B'P = C is {g(sd['spr_residual'])}, "
+        f"smallest eigenvalue of S {g(sd['spr_s_min_eig'])}, high-frequency margin {g(sd['spr_hf_margin'])} "
+        + ("(S > 0 and the certificate holds: the factorization is SPR-compatible)."
+           if (sd["spr_s_min_eig"] > 0 and sd["spr_hf_margin"] > 0 and sd["spr_residual"] < 1e-9)
+           else "(**the certificate fails**).")
         + (" " + _sign_sentence(s["sign"]) if s else ""),
     ])
     if s and "sign" in inp.figures:
@@ -413,29 +476,42 @@ def _ambiguities(d: Doc, inp: ReportInputs):
     ])
 
     d.h(3, "3. Initial filter states (\"all other initial states are nulls\")")
-    items = [
-        f"**Reading chosen:** filters = \"{inp.filters_used}\". \"zero\" is the paper's literal nulls; \"steady_state\" "
-        "starts Λ⁻¹y_c at y_c(0)/λ₀ and L⁻¹ω at ω(0)/λ_c (Λ⁻¹v = 0 and x_r = J q̇(0): the arm is at rest).",
-        "**Alternative:** the other one; both are supported (`initial.filters`).",
-    ]
+    desc = {"zero": "\"zero\", the paper's literal nulls: x_r = Λ⁻¹y_c = Λ⁻¹v = L⁻¹ω = 0",
+            "steady_state": "\"steady_state\", every filter at the equilibrium of the loop at rest before t = 0: "
+                            "Λ⁻¹y_c = y_c(0)/λ₀, Λ⁻¹v = 0, x_r = J q̇(0), L⁻¹ω = ω(0⁻)/λ_c with the reference model "
+                            "resting at r(0⁻) = y_cd(0)"}
+    used = inp.filters_used
+    other = "zero" if used == "steady_state" else "steady_state"
+    f0 = inp.filt0
+    items = [f"**Reading chosen:** {desc.get(used, used)}.", f"**Alternative:** {desc.get(other, other)}."]
     if s:
-        f = s["filters"]
-        hz = s["plan"]["filters_horizon"]
-        items.append(f"**Evidence:** two runs of {g(s['plan']['filters_duration'])} s; peaks over the first {g(hz)} s:")
+        items.append(f"**Evidence:** two runs of {g(s['plan']['filters_duration'])} s (output every "
+                     f"{g(s['plan']['filters_output_dt'])} s); peaks over the first {g(s['plan']['filters_horizon'])} s:")
     d.ul(items)
     if s:
         f = s["filters"]
-        d.table(["filters", "peak |e_c| [px]", "peak |τ| [N m]", "peak |v| [m/s²]", "|e_c| at end [px]", "completed"],
+        d.table(["filters", "peak |e_c| [px]", "peak |τ| [N m]", "peak |v| [m/s²]", "|e_c| at end [px]",
+                 "min |sin q2|", "completed"],
                 [(k, g(f[k].get("e_c_px")), g(f[k].get("tau_Nm")), g(f[k].get("v_m_s2")),
-                  g(f[k].get("e_c_at_end_px")), g(f[k]["completed"]) + ("" if f[k]["completed"] else f" ({f[k]['reason']})"))
+                  g(f[k].get("e_c_at_end_px")), g(f[k].get("min_abs_sin_q2")),
+                  g(f[k]["completed"]) + ("" if f[k]["completed"] else
+                                          f" (stopped at t = {g(f[k]['t_reached_s'])} s: {f[k]['reason']}; peaks up to the stop)"))
                  for k in ("zero", "steady_state")])
         if "filters" in inp.figures:
             d.fig(inp.figures["filters"])
+    if used == "steady_state":
+        d.p("A finer point inside \"steady_state\": L⁻¹ω can start from r(0⁻) = y_cd(0) (chosen: the reference model "
+            f"rests before t = 0), giving ω_f(0) = λ_c(y_cd(0) - y_c(0)) = {g(f0['omega_f0_r0minus'])} px, or from "
+            f"r(0) = {g(f0['r0'])} px, giving λ_c(r(0) - y_c(0)) = {g(f0['omega_f0_r0'])} px. The run started from "
+            f"ω_f(0) = {g(f0['omega_f0_used'])} px. The config has no switch for the r(0) variant, so no run compares "
+            "the two here.")
 
     d.h(3, "4. The adaptation gain γ = 10")
     gm = inp.gamma_used
-    items = [f"**Reading chosen:** γ₁ = {g(gm[0])}, γ₂ = {g(gm[1])} (the unnormalized law (41) in pixel units), "
-             "picked from the sweep below; the paper's γ = 10 remains available as `--preset paper`.",
+    gsrc = next((row for row in inp.params if row[0] == "`control.gamma_1`"), None)
+    why = f" (source: {gsrc[3]}; {gsrc[4]})" if gsrc else ""
+    items = [f"**Reading chosen:** γ₁ = {g(gm[0])}, γ₂ = {g(gm[1])} in the unnormalized law (41), pixel units{why}. "
+             "The paper's γ = 10 is available as `--preset paper`.",
              "**Alternative:** the paper's γ₁ = γ₂ = 10. Ψ is of order 10³-10⁵ px, so the effective adaptation rate "
              "γ|Ψ|² is enormous and the ODE becomes extremely stiff. Perhaps the paper used other units for the "
              "image coordinates; the text does not say."]
@@ -450,8 +526,9 @@ def _ambiguities(d: Doc, inp: ReportInputs):
             f"{g(a['rhs_per_sim_s'])} per simulated second, against {g(mn['rhs_per_sim_s'])} for the main run "
             f"(steps {g(mn['h_min'])}-{g(mn['h_max'])} s)"
             + (f"; at that rate the main run's {g(inp.metrics['t_end_s'])} s would take about "
-               f"{g(a['extrapolated_rhs_for_main_duration'])} evaluations ≈ {g(a['extrapolated_wall_s_for_main_duration'])} s "
-               "of wall time" if a.get("extrapolated_wall_s_for_main_duration") else "")
+               f"{g(a['extrapolated_rhs_for_main_duration'])} evaluations ≈ "
+               f"{human_s(a['extrapolated_wall_s_for_main_duration'])} of wall time at the main run's evaluation rate"
+               if a.get("extrapolated_wall_s_for_main_duration") else "")
             + f". Fixed-step RK4, dt = {g(r4.get('dt'))} s: "
             + (f"stopped at t = {g(r4['t_reached_s'])} s ({r4['reason']})." if not r4["completed"] else
                f"completed {g(r4['duration_s'])} s, max |e_c| {g(r4.get('max_e_c_px'))} px, max |θ| "
@@ -465,20 +542,23 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         d.table(["γ", "completed", f"rms |e_c| last {g(win)} s [px]", "peak |e_c| [px]", "stays < 1 px after",
                  "RHS / sim. s", "h_min [s]", "note"],
                 [(g(r["gamma"]), g(r["completed"]), g(r.get("rms_e_c_last_px")), g(r.get("max_e_c_px")),
-                  tsec(r.get("time_below_1px_s"), r.get("t_end_s")) if r.get("t_end_s") is not None else "n/a",
+                  tsec(r.get("time_below_1px_s"), r.get("t_end_s")) if r["completed"] else "n/a",
                   g(r.get("rhs_per_sim_s")), g(r.get("h_min")),
-                  ("" if r["completed"] else f"stopped at t = {g(r['t_reached_s'])} s: {r['reason']}"))
+                  ("" if r["completed"] else f"stopped at t = {g(r['t_reached_s'])} s: {r['reason']}; "
+                   "peak is up to the stop"))
                  for r in s["gamma_sweep"]])
         if "gamma_sweep" in inp.figures:
             d.fig(inp.figures["gamma_sweep"])
         d.p(_gamma_choice_text(s, gm))
 
     d.h(3, "5. The joint-space cascade mixes spaces")
-    items = ["**Reading chosen:** \"" + inp.cascade_used + "\". \"consistent\": x_r = J(q) q̇_r is the state, "
-             "ẋ_r = v + λ J σ (eq. (14)-(15) with the Cartesian σ mapped to J σ), q̇_r = J⁻¹x_r, "
-             "q̈_r = J⁻¹(ẋ_r - J̇ q̇_r).",
-             "**Alternative:** \"literal\": ẋ_r = v + λσ with the joint-space σ added to a Cartesian signal, "
-             "as Section 6 writes it."]
+    cdesc = {"consistent": "\"consistent\": x_r = J(q) q̇_r is the state, ẋ_r = v + λ J σ (eq. (14)-(15) with the "
+                           "Cartesian σ mapped to J σ), q̇_r = J⁻¹x_r, q̈_r = J⁻¹(ẋ_r - J̇ q̇_r)",
+             "literal": "\"literal\": ẋ_r = v + λσ, the joint-space σ added to a Cartesian signal as Section 6 "
+                        "writes it"}
+    cu = inp.cascade_used
+    co = "literal" if cu == "consistent" else "consistent"
+    items = [f"**Reading chosen:** {cdesc.get(cu, cu)}.", f"**Alternative:** {cdesc.get(co, co)}."]
     if s:
         items.append("**Evidence:** " + _cascade_sentence(s["cascade"]))
     d.ul(items)
@@ -503,9 +583,25 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         "ζ_v = Λ⁻¹v as a state and there is no algebraic loop.",
         "**The reference model does not start at rest on r.** y_cd(0) = (400.3, 355.7) px while r(0) = "
         "(c2, c3 + (c1 + c4) sin c5), so y_cd has its own transient from the start; ẏ_cd(0) = 0 is read from \"nulls\".",
-        "**The integrator is not stated.** We use the solver and tolerances listed under Parameters; the results above "
-        "do not depend on them within the tolerances (the gamma = 10 probe is the exception).",
+        _tolerance_sentence(inp),
     ])
+
+
+def _tolerance_sentence(inp: ReportInputs) -> str:
+    sv = inp.cfg.solver
+    txt = (f"**The integrator is not stated.** We use {sv.method}"
+           + (f" with rtol {g(sv.rtol)}, atol {g(sv.atol)}" if sv.method == "dopri5" else f" with dt = {g(sv.dt)} s") + ".")
+    tol = (inp.studies or {}).get("tolerance") or {}
+    if tol.get("max_abs_diff_e_c_px") is not None:
+        what = (f"rtol {g(tol['rtol'])}, atol {g(tol['atol'])}" if tol["method"] == "dopri5" else f"dt = {g(tol['dt'])} s")
+        txt += (f" Re-running the main configuration with {what} changes e_c by at most "
+                f"{g(tol['max_abs_diff_e_c_px'])} px and τ by at most {g(tol['max_abs_diff_tau_Nm'])} N m; the rms of "
+                f"|e_c| in the last window goes from {g(tol['rms_last_main_px'])} to {g(tol['rms_last_tight_px'])} px. "
+                "The numbers above are not integration artefacts (the γ = 10 probe is the exception: there the "
+                "integrator is the limit).")
+    elif tol:
+        txt += f" The tightened-tolerance re-run did not complete ({tol.get('reason')})."
+    return txt
 
 
 def _gamma_choice_text(s: dict, gm) -> str:
@@ -543,11 +639,13 @@ def _studies_setup(d: Doc, inp: ReportInputs):
                                                                            if p.get("quick") else "."))
     d.table(["study", "runs", "simulated time each", "budget"], [
         ("γ sweep", str(len(p["sweep_gammas"])), f"{g(p['sweep_duration'])} s", f"{g(p['sweep_max_steps'])} steps"),
-        ("filter start", "2", f"{g(p['filters_duration'])} s (peaks over {g(p['filters_horizon'])} s)", "-"),
+        ("filter start", "2", f"{g(p['filters_duration'])} s (peaks over {g(p['filters_horizon'])} s)",
+         f"{g(p['study_max_steps'])} steps"),
         ("γ = 10 probe, Dormand-Prince", "1", f"{g(p['probe_duration'])} s", f"{g(p['probe_max_steps'])} steps"),
         ("γ = 10 probe, RK4", "1", f"{g(p['probe_rk4_duration'])} s", f"dt = {g(p['probe_rk4_dt'])} s"),
-        ("cascade reading", "2", f"{g(p['cascade_duration'])} s", "-"),
-        ("sign of d_i", "2", f"{g(p['sign_duration'])} s", "-"),
+        ("cascade reading", "2", f"{g(p['cascade_duration'])} s", f"{g(p['study_max_steps'])} steps"),
+        ("sign of d_i", "2", f"{g(p['sign_duration'])} s", f"{g(p['study_max_steps'])} steps"),
+        ("long horizon", "1", f"{g(p['long_factor'])} × the main run", f"{g(p['long_max_steps'])} steps"),
     ])
 
 

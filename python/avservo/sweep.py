@@ -20,18 +20,23 @@ from . import metrics as M
 @dataclass(frozen=True)
 class StudyPlan:
     """Durations and budgets of the studies (simulated seconds / integrator steps)."""
-    sweep_gammas: tuple[float, ...] = (1e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
-    sweep_duration: float = 30.0
-    sweep_max_steps: int = 60_000
+    sweep_gammas: tuple[float, ...] = (1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+    sweep_duration: float = 100.0
+    sweep_max_steps: int = 300_000
     window: float = 10.0            # metrics window of the sweep ("last 10 s")
     filters_duration: float = 2.0
     filters_horizon: float = 1.0    # peaks are taken over [0, horizon]
+    filters_output_dt: float = 1e-3
     probe_duration: float = 1.0
-    probe_max_steps: int = 40_000
+    probe_max_steps: int = 1_000_000
     probe_rk4_dt: float = 1e-4
     probe_rk4_duration: float = 0.05
-    cascade_duration: float = 30.0
-    sign_duration: float = 10.0
+    cascade_duration: float = 100.0
+    sign_duration: float = 20.0
+    study_max_steps: int = 500_000  # budget of the filter, cascade and sign runs
+    long_factor: float = 10.0       # long-horizon run: this many times the main duration
+    long_output_dt: float = 0.05
+    long_max_steps: int = 2_000_000
     quick: bool = False
 
     @classmethod
@@ -40,9 +45,10 @@ class StudyPlan:
 
     @classmethod
     def quick_plan(cls) -> "StudyPlan":
-        return cls(sweep_gammas=(1e-6, 1e-5, 10.0), sweep_duration=2.0, sweep_max_steps=5_000, window=1.0,
-                   filters_duration=0.5, filters_horizon=0.5, probe_duration=0.2, probe_max_steps=2_000,
-                   probe_rk4_duration=0.01, cascade_duration=2.0, sign_duration=2.0, quick=True)
+        return cls(sweep_gammas=(1e-6, 3e-6, 10.0), sweep_duration=2.0, sweep_max_steps=5_000, window=1.0,
+                   filters_duration=0.5, filters_horizon=0.5, probe_duration=0.2, probe_max_steps=5_000,
+                   probe_rk4_duration=0.01, cascade_duration=2.0, sign_duration=2.0, study_max_steps=20_000,
+                   long_factor=2.0, long_output_dt=0.02, quick=True)
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -80,6 +86,11 @@ def _outcome(name: str, cfg: Any, r: Any) -> Outcome:
     return Outcome(name, cfg, r, False, None, float(r.t[-1]))
 
 
+def signals_of(res: Any) -> dict[str, np.ndarray]:
+    """All signals of a Result as a dict that includes "t"."""
+    return {"t": np.asarray(res.t), **{k: np.asarray(v) for k, v in res.signals.items()}}
+
+
 def _gamma_label(g: float) -> str:
     return f"gamma={g:g}"
 
@@ -92,8 +103,11 @@ def build_configs(base: Any, plan: StudyPlan) -> dict[str, Any]:
         out[f"sweep/{_gamma_label(g)}"] = ov(base, {
             "control": {"gamma_1": g, "gamma_2": g},
             "solver": {"duration": plan.sweep_duration, "max_steps": plan.sweep_max_steps}})
+    budget = {"max_steps": plan.study_max_steps}
     for f in ("zero", "steady_state"):
-        out[f"filters/{f}"] = ov(base, {"initial": {"filters": f}, "solver": {"duration": plan.filters_duration}})
+        out[f"filters/{f}"] = ov(base, {"initial": {"filters": f},
+                                        "solver": {"duration": plan.filters_duration, "output_dt": plan.filters_output_dt,
+                                                   "t_eval": None, **budget}})
     # gamma = 10 literally as in Sec. 6 (filters at zero), adaptive solver under a step budget ...
     out["probe/dopri5"] = ov(base, {
         "control": {"gamma_1": 10.0, "gamma_2": 10.0}, "initial": {"filters": "zero"},
@@ -104,10 +118,21 @@ def build_configs(base: Any, plan: StudyPlan) -> dict[str, Any]:
         "solver": {"method": "rk4", "dt": plan.probe_rk4_dt, "duration": plan.probe_rk4_duration,
                    "output_dt": plan.probe_rk4_dt * 10}})
     for c in ("consistent", "literal"):
-        out[f"cascade/{c}"] = ov(base, {"control": {"cascade": c}, "solver": {"duration": plan.cascade_duration}})
+        out[f"cascade/{c}"] = ov(base, {"control": {"cascade": c},
+                                        "solver": {"duration": plan.cascade_duration, **budget}})
     derived = tuple(int(s) for s in avservo.sdu(avservo.camera_matrix(base.camera)).sgn_d)
-    out["sign/derived"] = ov(base, {"control": {"sgn_d": list(derived)}, "solver": {"duration": plan.sign_duration}})
-    out["sign/table1"] = ov(base, {"control": {"sgn_d": [1, 1]}, "solver": {"duration": plan.sign_duration}})
+    out["sign/derived"] = ov(base, {"control": {"sgn_d": list(derived)},
+                                    "solver": {"duration": plan.sign_duration, **budget}})
+    out["sign/table1"] = ov(base, {"control": {"sgn_d": [1, 1]}, "solver": {"duration": plan.sign_duration, **budget}})
+    T = float(base.solver.duration)
+    out["long/main"] = ov(base, {"solver": {"duration": plan.long_factor * T, "t_eval": None,
+                                            "output_dt": max(plan.long_output_dt, float(base.solver.output_dt)),
+                                            "max_steps": plan.long_max_steps}})
+    # same run with tolerances (or the RK4 step) tightened a hundredfold
+    sv = base.solver
+    tight = ({"rtol": max(sv.rtol / 100.0, 1e-13), "atol": max(sv.atol / 100.0, 1e-15)} if sv.method == "dopri5"
+             else {"dt": sv.dt / 10.0})
+    out["tol/tight"] = ov(base, {"solver": {**tight, "max_steps": plan.long_max_steps}})
     return out
 
 
@@ -133,20 +158,26 @@ def run_studies(base: Any, plan: StudyPlan, workers: Optional[int] = None) -> tu
 # ---------------------------------------------------------------- analysis of the outcomes
 
 def _safe_summary(o: Outcome, window: float) -> dict[str, Any]:
+    """Error metrics of a run; for a run that stopped early only the peak up to the stop is kept."""
     r = o.result
-    if r is None or len(r.t) < 2:
+    if r is None or len(r.t) < 1:
         return {}
     t = np.asarray(r.t, dtype=float)
     e = M.err_norm(r.e_c)
     fin = np.isfinite(e)
-    if not fin.all():
-        t, e = t[fin], e[fin]
-        if t.size < 2:
-            return {}
+    t, e = t[fin], e[fin]
+    out: dict[str, Any] = {"t_end_s": float(t[-1]) if t.size else None,
+                           "max_e_c_px": float(e.max()) if e.size else None}
+    sq = np.abs(np.sin(np.asarray(r.q, dtype=float)[:, 1]))
+    sq = sq[np.isfinite(sq)]
+    out["min_abs_sin_q2"] = float(sq.min()) if sq.size else None
+    if o.failed or t.size < 2:
+        out.update({"rms_e_c_last_px": None, "time_below_1px_s": None, "final_e_c_px": None})
+        return out
     last = M.last_window_mask(t, window)
-    return {"t_end_s": float(t[-1]), "rms_e_c_last_px": M.rms(e[last]), "max_e_c_px": float(e.max()),
-            "time_below_1px_s": M.time_below(t, e, 1.0), "first_below_1px_s": M.first_time_below(t, e, 1.0, 1e-9),
-            "final_e_c_px": float(e[-1])}
+    out.update({"rms_e_c_last_px": M.rms(e[last]), "time_below_1px_s": M.time_below(t, e, 1.0),
+                "final_e_c_px": float(e[-1])})
+    return out
 
 
 def _cost(o: Outcome) -> dict[str, Any]:
@@ -175,8 +206,10 @@ def filter_rows(outs: dict[str, Outcome], plan: StudyPlan) -> dict[str, dict[str
         o = outs[f"filters/{f}"]
         row: dict[str, Any] = {"completed": not o.failed, "reason": o.reason, "t_reached_s": o.t_reached}
         if o.result is not None and len(o.result.t):
-            row.update(M.early_peaks(o.result.signals, plan.filters_horizon))
+            row.update(M.early_peaks(signals_of(o.result), plan.filters_horizon))
             row["e_c_at_end_px"] = float(M.err_norm(o.result.e_c)[-1])
+            row["min_abs_sin_q2"] = float(np.abs(np.sin(np.asarray(o.result.q)[:, 1])).min())
+            row["n_rhs"] = o.stats.get("n_rhs")
         rows[f] = row
     return rows
 
@@ -241,8 +274,57 @@ def _run_summary(o: Outcome, window: float, K_p: np.ndarray, u_sdu: float) -> di
     return row
 
 
+def long_rows(outs: dict[str, Outcome], plan: StudyPlan) -> dict[str, Any]:
+    """Windowed rms of |e_c| over the long-horizon run (windows of a tenth of its duration)."""
+    o = outs["long/main"]
+    row: dict[str, Any] = {"completed": not o.failed, "reason": o.reason, "t_reached_s": o.t_reached,
+                           "duration_s": o.duration, "output_dt": float(o.config.solver.output_dt)}
+    r = o.result
+    if r is not None and len(r.t) > 1:
+        t = np.asarray(r.t, dtype=float)
+        e = M.err_norm(r.e_c)
+        W = o.duration / 10.0
+        row["window_s"] = W
+        row["windows"] = M.window_stats(t, e, W)
+        row["time_below_px"] = {"1": M.time_below(t, e, 1.0), "0.1": M.time_below(t, e, 0.1)}
+        rr = [w["rms"] for w in row["windows"]]
+        half = rr[len(rr) // 2:]
+        row["decreasing_second_half"] = bool(len(half) > 1 and all(b < a for a, b in zip(half, half[1:])))
+        row["min_abs_sin_q2"] = float(np.abs(np.sin(np.asarray(r.q)[:, 1])).min())
+        row["peak_tau_last_window_Nm"] = M.peak_abs(np.asarray(r.tau)[M.last_window_mask(t, W)])
+        row["peak_tau_Nm"] = M.peak_abs(r.tau)
+        if np.all(np.isfinite(r.theta_1[-1])):
+            K_p = np.asarray(r.K_p, dtype=float)
+            th = M.theta_errors(r.theta_1[-1], r.theta_2[-1], K_p, 0.0)
+            row["rel_err_theta_2"] = th["rel_err_theta_2"]
+            row["rel_err_theta_1_closest"] = th["rel_err_theta_1_closest"]
+    row.update({k: v for k, v in _cost(o).items() if k in ("n_rhs", "wall_time_s")})
+    return row
+
+
+def tolerance_rows(outs: dict[str, Outcome], main_sig: Optional[dict], window: float) -> dict[str, Any]:
+    """Main run against the same run with tightened tolerances: how much of e_c is integration error."""
+    o = outs["tol/tight"]
+    sv = o.config.solver
+    row: dict[str, Any] = {"completed": not o.failed, "reason": o.reason, "method": sv.method,
+                           "rtol": sv.rtol, "atol": sv.atol, "dt": sv.dt}
+    r = o.result
+    if main_sig is None or r is None or o.failed or len(r.t) != len(main_sig["t"]):
+        return row
+    e_m = np.asarray(main_sig["e_c"], dtype=float)
+    e_t = np.asarray(r.e_c, dtype=float)
+    em, et = M.err_norm(e_m), M.err_norm(e_t)
+    last = M.last_window_mask(np.asarray(r.t), window)
+    row.update({"max_abs_diff_e_c_px": float(np.max(np.abs(e_m - e_t))),
+                "rms_last_main_px": M.rms(em[last]), "rms_last_tight_px": M.rms(et[last]),
+                "max_abs_diff_tau_Nm": float(np.max(np.abs(np.asarray(main_sig["tau"]) - np.asarray(r.tau)))),
+                "n_rhs": o.stats.get("n_rhs")})
+    return row
+
+
 def analyse(outs: dict[str, Outcome], plan: StudyPlan, *, K_p: np.ndarray, u_sdu: float,
-            main_stats: dict[str, Any], main_duration: float) -> dict[str, Any]:
+            main_stats: dict[str, Any], main_duration: float, main_sig: Optional[dict] = None,
+            window: float = 10.0) -> dict[str, Any]:
     """Every number the report quotes from the studies (JSON-serializable after metrics.json_safe)."""
     return {
         "plan": plan.as_dict(),
@@ -251,4 +333,6 @@ def analyse(outs: dict[str, Outcome], plan: StudyPlan, *, K_p: np.ndarray, u_sdu
         "gamma10_probe": probe_rows(outs, main_stats, main_duration),
         "cascade": cascade_rows(outs, plan, K_p, u_sdu),
         "sign": sign_rows(outs, plan, K_p, u_sdu),
+        "long": long_rows(outs, plan),
+        "tolerance": tolerance_rows(outs, main_sig, window),
     }
