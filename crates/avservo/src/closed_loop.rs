@@ -181,7 +181,7 @@ impl ClosedLoop {
     }
 
     /// The closed-loop right-hand side and its intermediate signals.
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, t: f64, x: &State) -> Eval {
         let q = v2(x, idx::Q);
         let qdot = v2(x, idx::QDOT);

@@ -71,7 +71,7 @@ impl Controller {
     }
 
     /// [`Controller::evaluate`] with the sines and cosines of the measured q given.
-    #[inline]
+    #[inline(always)]
     pub fn evaluate_t(&self, t: f64, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
         let a_hat = Self::a_hat(x);
         let x_r = v2(x, cidx::X_R);
