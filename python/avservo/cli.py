@@ -252,6 +252,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     window = min(10.0, 0.5 * float(sig["t"][-1])) if float(sig["t"][-1]) < 20.0 else 10.0
     met = M.summarize(sig, K_p=K_p, u_sdu=u_sdu, window=window)
     bounds = M.signal_bounds(sig, window)
+    a_bound = M.a_tilde_bound(sig["a_hat"], np.asarray(res.a), np.asarray(cfg.control.Gamma), float(sig["V_r"][0]))
     spr = avservo.spr_certificate(np.asarray(sd.S), float(cfg.control.lambda_c))
     sdu_info = {"K_p": K_p.tolist(), "minors": np.asarray(sd.minors).tolist(), "sgn_d": np.asarray(sd.sgn_d).tolist(),
                 "S": np.asarray(sd.S).tolist(), "D": np.asarray(sd.D).tolist(), "U": np.asarray(sd.U).tolist(),
@@ -350,7 +351,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         files.append((rel, captions.get(stem, "")))
 
     # ---- metrics.json
-    metrics_doc = {"main": met, "bounds": bounds, "stats": dict(res.stats), "main_failed": main_failed,
+    metrics_doc = {"main": met, "bounds": bounds, "a_tilde_bound": a_bound, "stats": dict(res.stats), "main_failed": main_failed,
                    "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
                    "filter_start": filt0,
                    "studies": studies,
@@ -370,7 +371,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     wall_total = time.perf_counter() - t_start
     inp = R.ReportInputs(
         command="avservo " + shlex.join(argv), version=ver, cfg_source=source, cfg=cfg, main_failed=main_failed,
-        main_t_reached=float(sig["t"][-1]), metrics=met, bounds=bounds, stats=dict(res.stats), sdu=sdu_info,
+        main_t_reached=float(sig["t"][-1]), metrics=met, bounds=bounds, a_bound=a_bound, stats=dict(res.stats), sdu=sdu_info,
         workspace=ws, workspace_alt=ws_alt, y_c0=y_c0.tolist(), y_c0_alt_e0=e0_alt, filt0=filt0, params=params,
         figures=figs,
         files=files, studies=studies, wall={"main": wall_main, "studies": wall_studies if studies else None,

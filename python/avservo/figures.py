@@ -29,7 +29,7 @@ FIG_TITLES = {
     "fig2_tracking_error": "Fig. 2 - image tracking errors e_c1, e_c2",
     "fig3_image_trajectory": "Fig. 3 - camera-plane trajectories y_c against y_cd",
     "fig4_torques": "Fig. 4 - control torques tau_1, tau_2",
-    "fig5_theta": "theta_1, theta_2 against the matching family theta*",
+    "fig5_theta": "theta_1, theta_2 against the matching family theta∗",
     "fig6_a_hat": "robot parameter estimates a_hat against a",
     "fig7_lyapunov": "V_r of eq. (11)",
 }
@@ -65,7 +65,9 @@ def _plain_log_y(ax):
     """Log y axis with plain tick labels (1, 2, 5 per decade)."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
     ax.set_yscale("log")
-    ax.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    lo, hi = ax.get_ylim()
+    wide = lo > 0 and hi / lo > 1e3
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0,) if wide else (1.0, 2.0, 5.0)))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     ax.yaxis.set_minor_formatter(NullFormatter())
 
@@ -160,7 +162,7 @@ def fig_torques(sig: Mapping[str, np.ndarray], first: float = 2.0):
             pad = 0.08 * max(hi - lo, 1e-9)
             axs[1, 0].set_ylim(lo - pad, hi + pad)
     _finish(axs[0, 0], ylabel="torque [N m]", title=f"Control torques, first {T1:g} s", loc="upper right")
-    _finish(axs[1, 0], xlabel="t [s]", ylabel="torque [N m]", title=f"t > {z0:g} s", loc="upper right", ncol=2)
+    _finish(axs[1, 0], xlabel="t [s]", ylabel="torque [N m]", title=f"t > {z0:g} s (colours as above)", legend=False)
     return fig
 
 

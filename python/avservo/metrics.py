@@ -117,6 +117,14 @@ def lyapunov_stats(t: np.ndarray, V: np.ndarray) -> dict[str, float]:
             "max_rise": rise, "max_rise_rel": rise / float(V.max()) if V.max() > 0 else 0.0}
 
 
+def a_tilde_bound(a_hat: np.ndarray, a: np.ndarray, Gamma: np.ndarray, V0: float) -> dict[str, Any]:
+    """Theorem 2: V_r non-increasing gives |a_hat_i - a_i| <= sqrt(2 Gamma_i V_r(0)) along the run."""
+    at = np.abs(np.asarray(a_hat, dtype=float) - np.asarray(a, dtype=float)[None, :])
+    bound = np.sqrt(2.0 * np.asarray(Gamma, dtype=float) * float(V0))
+    mx = at.max(axis=0)
+    return {"max_abs_a_tilde": mx.tolist(), "bound": bound.tolist(), "holds": bool(np.all(mx <= bound * (1 + 1e-9)))}
+
+
 def workspace_check(y_cd: np.ndarray, y_c0: np.ndarray, K_p: np.ndarray, l1: float, l2: float) -> dict[str, Any]:
     """Reachability of the desired path: y_m = K_p^{-1}(y_cd - y_c0) inside |l1-l2| < |y_m| < l1+l2.
 

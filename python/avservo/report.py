@@ -116,6 +116,7 @@ def _inline(s: str) -> str:
         else:
             e = html.escape(p)
             e = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", e)
+            e = re.sub(r"\*([^*\s][^*]*?)\*", r"<em>\1</em>", e)
             out.append(e)
     return "".join(out)
 
@@ -173,6 +174,7 @@ class ReportInputs:
     main_t_reached: float
     metrics: dict
     bounds: dict
+    a_bound: dict                        # Theorem 2 bound on a_hat - a
     stats: dict
     sdu: dict                            # minors, sgn_d, S, D, U, spr_min_eig, sgn_used
     workspace: dict                      # chosen y_c0
@@ -276,6 +278,10 @@ def _conclusion(d: Doc, inp: ReportInputs):
         f"({g(V['max_rise_rel'])} of its maximum): "
         + ("Theorem 2's dV_r/dt = -σᵀK_Dσ ≤ 0 holds to integration accuracy. " if V["max_rise_rel"] < 1e-6 else
            "**larger than integration error would explain; Theorem 2's dV_r/dt ≤ 0 is not borne out.** ")
+        + f"Hence |â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {g(max(inp.a_bound['bound']))}; the largest |â_i - a_i| reached was "
+        f"{g(max(inp.a_bound['max_abs_a_tilde']))} ("
+        + ("within the bound" if inp.a_bound["holds"] else "**outside the bound**")
+        + "): â drifts (see the â figure) but stays bounded, as the theory says; it need not converge to a. "
         + f"The arm kept |sin q2| ≥ {g(m['min_abs_sin_q2'])} (away from the singularity, assumption A2). "
         + (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)} "
            "(a slow drift, not a divergence, if the V_r bound holds)." if grow else
@@ -286,9 +292,9 @@ def _conclusion(d: Doc, inp: ReportInputs):
         "never formed or differentiated. A simulation cannot measure this; the wiring of the right-hand side "
         "(docs/choices.md, step 3) is the evidence.")
     items.append(
-        f"**Parameter convergence (not claimed by the paper):** final |θ₂ - θ₂*| = "
-        f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} % of |θ₂*|), "
-        f"|θ₁ - θ₁*(u)| = {g(th['err_theta_1_closest'])} m/px for the closest member of the matching family "
+        f"**Parameter convergence (not claimed by the paper):** final |θ₂ - θ₂∗| = "
+        f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} % of |θ₂∗|), "
+        f"|θ₁ - θ₁∗(u)| = {g(th['err_theta_1_closest'])} m/px for the closest member of the matching family "
         f"(u = {g(th['u_closest'])}), {g(th['err_theta_1_sdu'])} m/px to the SDU member (u = {g(th['u_sdu'])}).")
     d.ul(items)
 
@@ -391,10 +397,10 @@ def _metrics_section(d: Doc, inp: ReportInputs):
     rows += [
         ("peak |τ₁|, |τ₂|", f"{g(m['peak_tau_Nm'][0])}, {g(m['peak_tau_Nm'][1])} N m"),
         ("peak |v₁|, |v₂|", f"{g(m['peak_v_m_s2'][0])}, {g(m['peak_v_m_s2'][1])} m/s²"),
-        ("|θ₂ - θ₂*| (θ₂* = row 2 of K_p⁻¹)", f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} %)"),
-        (f"|θ₁ - θ₁*(u)|, closest member u = -θ₁,₃(end) = {g(th['u_closest'])}",
+        ("|θ₂ - θ₂∗| (θ₂∗ = row 2 of K_p⁻¹)", f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} %)"),
+        (f"|θ₁ - θ₁∗(u)|, closest member u = -θ₁,₃(end) = {g(th['u_closest'])}",
          f"{g(th['err_theta_1_closest'])} m/px ({g(100 * th['rel_err_theta_1_closest'])} %)"),
-        (f"|θ₁ - θ₁*(u_SDU)|, u_SDU = {g(th['u_sdu'])}", f"{g(th['err_theta_1_sdu'])} m/px"),
+        (f"|θ₁ - θ₁∗(u_SDU)|, u_SDU = {g(th['u_sdu'])}", f"{g(th['err_theta_1_sdu'])} m/px"),
         ("V_r range [min, max]; initial → final", f"[{g(V['min'])}, {g(V['max'])}]; {g(V['initial'])} → {g(V['final'])}"),
         ("largest rise of V_r between samples", f"{g(V['max_rise'])} ({g(V['max_rise_rel'])} of max)"),
         ("min |sin q₂| along the run", g(m["min_abs_sin_q2"])),
@@ -573,7 +579,7 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         "alternative: g = 0 (`arm.g`).",
         "**Lost dots in eq. (42).** Read as v̂_i = θ̇_iᵀΨ_i + θ_iᵀΩ_i with θ̇_i from (41); v̂₂ is computed first since "
         "Ω₁ and Ψ₁ contain v̂₂ and v̂_f2 = θ₂ᵀΨ₂, so there is no algebraic loop.",
-        "**θ* is not unique.** θ₂* = row 2 of K_p⁻¹, and θ₁*(u) = [K_p⁻¹[0] + u K_p⁻¹[1], -u] matches for any u. "
+        "**θ∗ is not unique.** θ₂∗ = row 2 of K_p⁻¹, and θ₁∗(u) = [K_p⁻¹[0] + u K_p⁻¹[1], -u] matches for any u. "
         f"We report the distance to the member closest at the end (u = {g(th['u_closest'])}) and to the SDU member "
         f"(u = {g(th['u_sdu'])}).",
         "**Figures 2-4 are captions only.** \"Reproduced\" means the qualitative claims backed by the numbers above.",

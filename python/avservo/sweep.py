@@ -141,16 +141,7 @@ def run_studies(base: Any, plan: StudyPlan, workers: Optional[int] = None) -> tu
     cfgs = build_configs(base, plan)
     names = list(cfgs)
     t0 = time.perf_counter()
-    many = getattr(avservo, "simulate_many", None)
-    if many is not None:
-        res = many([cfgs[n] for n in names], workers=workers)
-    else:  # development fallback only
-        res = []
-        for n in names:
-            try:
-                res.append(avservo.simulate(cfgs[n]))
-            except Exception as e:  # noqa: BLE001 - recorded in the outcome
-                res.append(e)
+    res = avservo.simulate_many([cfgs[n] for n in names], workers=workers)
     wall = time.perf_counter() - t0
     return {n: _outcome(n, cfgs[n], r) for n, r in zip(names, res)}, wall
 
