@@ -82,7 +82,7 @@ def _unpack(d: dict, cfg: Config, wall: float) -> Result:
         signals[name] = col[:, 0] if name == "V_r" else col
         k += w
     states = {name: d["states"][:, o : o + w] for name, o, w in STATE_LAYOUT}
-    stats = dict(d["stats"], method=cfg.solver.method, wall_time_s=wall)
+    stats = dict(d["stats"], method=cfg.solver.method)  # wall_time_s: the core's, per run
     err = d.get("error")
     return Result(
         t=d["t"], signals=signals, states=states, config=cfg, stats=stats, K_p=d["K_p"], y_c0=d["y_c0"],

@@ -72,6 +72,7 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: &Trajectory) -> PyResult<Bound<'py,
     s.set_item("n_rhs", tr.stats.n_rhs)?;
     s.set_item("h_min", tr.stats.h_min)?;
     s.set_item("h_max", tr.stats.h_max)?;
+    s.set_item("wall_time_s", tr.wall_time_s)?;
     d.set_item("stats", s)?;
     d.set_item("K_p", mat2(py, &tr.setup.k_p))?;
     d.set_item("y_c0", vec1(py, tr.setup.y_c0.as_slice()))?;

@@ -369,7 +369,7 @@ impl Config {
                 dt: 1e-4,
                 output_dt: 0.01,
                 t_eval: None,
-                max_steps: 20_000_000,
+                max_steps: 2_000_000,
                 singular_tol: 1e-3,
             },
         }

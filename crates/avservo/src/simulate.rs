@@ -24,6 +24,8 @@ pub struct Trajectory {
     pub states: Vec<State>,
     pub stats: Stats,
     pub setup: Setup,
+    /// wall time of this run [s], measured in the core (per run, also inside a batch)
+    pub wall_time_s: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +73,7 @@ pub fn output_grid(cfg: &Config) -> Vec<f64> {
 /// Runs the closed loop of `cfg`. `progress(fraction)` is called as the run advances; returning
 /// false interrupts it (the partial result is kept).
 pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
+    let start = std::time::Instant::now();
     let sys = ClosedLoop::new(cfg)?;
     let x0 = sys.initial_state(cfg);
     let setup = Setup { k_p: sys.camera.k_p, y_c0: sys.camera.y_c0, sgn_d: sys.controller.visual_servo.sgn_d, a: sys.arm.a, x0 };
@@ -81,6 +84,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
         states: Vec::with_capacity(grid.len()),
         stats: Stats::default(),
         setup,
+        wall_time_s: 0.0,
     };
     let duration = cfg.solver.duration;
     let mut observe = |_k: usize, t: f64, x: &nalgebra::SVector<f64, N_STATE>| {
@@ -99,10 +103,12 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     match out {
         Ok(stats) => {
             traj.stats = stats;
+            traj.wall_time_s = start.elapsed().as_secs_f64();
             Ok(traj)
         }
         Err(Stopped { reason, t, stats }) => {
             traj.stats = stats;
+            traj.wall_time_s = start.elapsed().as_secs_f64();
             Err(SimError::Diverged { reason, t, partial: Box::new(traj) })
         }
     }
