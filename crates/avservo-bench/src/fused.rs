@@ -24,7 +24,7 @@ pub struct Fused {
     yc0: [f64; 2],
     /// reference (48)-(49)
     w_r: f64,
-    c: [f64; 5],
+    c: [f64; 4],
     /// (sin c5, cos c5)
     sc5: (f64, f64),
     lc: f64,
@@ -55,8 +55,8 @@ impl Fused {
     }
 
     pub fn from_loop(cl: &ClosedLoop) -> Result<Fused, FusedError> {
-        let (w_r, c) = match cl.controller.reference {
-            Reference::Paper { w_r, c1, c2, c3, c4, c5, .. } => (w_r, [c1, c2, c3, c4, c5]),
+        let (w_r, c, sc5) = match cl.controller.reference {
+            Reference::Paper { w_r, c1, c2, c3, c4, sin_c5, cos_c5 } => (w_r, [c1, c2, c3, c4], (sin_c5, cos_c5)),
             _ => return Err(FusedError::Reference),
         };
         let kp = cl.camera.k_p;
@@ -70,7 +70,7 @@ impl Fused {
             yc0: [cl.camera.y_c0[0], cl.camera.y_c0[1]],
             w_r,
             c,
-            sc5: c[4].sin_cos(),
+            sc5,
             lc: vs.lambda_c,
             l0: vs.lambda_0,
             g1s: -vs.gamma[0] * vs.sgn_d[0],

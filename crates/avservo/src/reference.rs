@@ -5,8 +5,8 @@ use nalgebra::Vector2;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reference {
-    /// eq. (48)-(49); s5, c5 = sin c5, cos c5
-    Paper { w_r: f64, c1: f64, c2: f64, c3: f64, c4: f64, s5: f64, c5: f64 },
+    /// eq. (48)-(49), with the phase c5 kept as (sin c5, cos c5)
+    Paper { w_r: f64, c1: f64, c2: f64, c3: f64, c4: f64, sin_c5: f64, cos_c5: f64 },
     Constant(Vector2<f64>),
     /// r_i = offset_i + sum_k A_ki sin(omega_k t + phase_ki)
     Sinusoids { offset: Vector2<f64>, terms: Vec<SinusoidTerm> },
@@ -18,8 +18,8 @@ impl Reference {
     pub fn new(c: &ReferenceConfig) -> Self {
         match c {
             ReferenceConfig::Paper { w_r, c1, c2, c3, c4, c5 } => {
-                let (s5, c5) = c5.sin_cos();
-                Reference::Paper { w_r: *w_r, c1: *c1, c2: *c2, c3: *c3, c4: *c4, s5, c5 }
+                let (sin_c5, cos_c5) = c5.sin_cos();
+                Reference::Paper { w_r: *w_r, c1: *c1, c2: *c2, c3: *c3, c4: *c4, sin_c5, cos_c5 }
             }
             ReferenceConfig::Constant { value } => Reference::Constant(Vector2::from(*value)),
             ReferenceConfig::Sinusoids { offset, terms } => {
@@ -32,11 +32,14 @@ impl Reference {
     #[inline(always)]
     pub fn eval(&self, time: f64) -> Vector2<f64> {
         match self {
-            Reference::Paper { w_r, c1, c2, c3, c4, s5, c5 } => {
+            Reference::Paper { w_r, c1, c2, c3, c4, sin_c5, cos_c5 } => {
                 // sin(x + c5) = sin x cos c5 + cos x sin c5: two sin_cos instead of four sin
                 let (sa, ca) = (w_r * time).sin_cos();
                 let (sb, cb) = (1.5 * w_r * time).sin_cos();
-                Vector2::new(c1 * sa + c2 + c4 * sb, c1 * (sa * c5 + ca * s5) + c3 + c4 * (sb * c5 + cb * s5))
+                Vector2::new(
+                    c1 * sa + c2 + c4 * sb,
+                    c1 * (sa * cos_c5 + ca * sin_c5) + c3 + c4 * (sb * cos_c5 + cb * sin_c5),
+                )
             }
             Reference::Constant(v) => *v,
             Reference::Sinusoids { offset, terms } => {
