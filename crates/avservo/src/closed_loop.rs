@@ -8,7 +8,7 @@ use crate::config::{Config, FilterInit};
 use crate::error::{AvError, Divergence};
 use crate::integrate::OdeSystem;
 use crate::arm::{solve2, Trig};
-use crate::controller::{cidx, Controller, CtrlState, N_CTRL};
+use crate::controller::{cidx, put, v2, Controller, CtrlState, N_CTRL};
 use crate::reference::Reference;
 use crate::sdu::sdu;
 use crate::slotine_li::SlotineLi;
@@ -71,14 +71,6 @@ pub const SIGNAL_LAYOUT: [(&str, usize); 16] = [
 ];
 pub const N_SIGNALS: usize = 35;
 
-#[inline]
-fn v2(x: &State, i: usize) -> Vector2<f64> {
-    Vector2::new(x[i], x[i + 1])
-}
-#[inline]
-fn put(dx: &mut State, i: usize, v: &[f64]) {
-    dx.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
-}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClosedLoop {

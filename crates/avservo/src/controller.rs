@@ -49,13 +49,15 @@ pub struct CtrlEval {
     pub sigma: Vector2<f64>,
 }
 
+/// x[i..i+2] of a state vector.
 #[inline]
-fn v2(x: &CtrlState, i: usize) -> Vector2<f64> {
+pub(crate) fn v2<const N: usize>(x: &SVector<f64, N>, i: usize) -> Vector2<f64> {
     Vector2::new(x[i], x[i + 1])
 }
+/// x[i..i+len] = v.
 #[inline]
-fn put(dx: &mut CtrlState, i: usize, v: &[f64]) {
-    dx.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
+pub(crate) fn put<const N: usize>(x: &mut SVector<f64, N>, i: usize, v: &[f64]) {
+    x.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
 }
 
 impl Controller {
