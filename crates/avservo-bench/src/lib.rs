@@ -33,7 +33,7 @@ impl SplitMix {
 /// (t, x) on the recorded trajectory of `cfg` (output grid of its solver settings).
 pub fn trajectory_states(cfg: &Config) -> Vec<(f64, State)> {
     let tr = simulate(cfg, &mut |_| true).expect("reference run");
-    tr.t.iter().copied().zip(tr.states.iter().copied()).collect()
+    tr.t.iter().copied().zip(tr.states.iter().map(|x| State::from(*x))).collect()
 }
 
 /// `n` states near the trajectory: a recorded (t, x), each component moved by up to `rel` of

@@ -58,14 +58,15 @@ fn read2(a: &PyReadonlyArray1<'_, f64>, field: &str) -> PyResult<Vector2<f64>> {
 }
 
 /// Trajectory (complete or partial) as a dict of numpy arrays.
-fn trajectory_dict<'py>(py: Python<'py>, tr: &Trajectory) -> PyResult<Bound<'py, PyDict>> {
+/// The recorded arrays are moved into numpy, not copied.
+fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = tr.t.len();
-    d.set_item("t", vec1(py, &tr.t))?;
-    let sig: Vec<f64> = tr.signals.iter().flat_map(|r| r.iter().copied()).collect();
+    let sig = tr.signals.into_flattened();
     d.set_item("signals", Array2::from_shape_vec((n, N_SIGNALS), sig).expect("shape").into_pyarray(py))?;
-    let st: Vec<f64> = tr.states.iter().flat_map(|r| r.iter().copied()).collect();
+    let st = tr.states.into_flattened();
     d.set_item("states", Array2::from_shape_vec((n, N_STATE), st).expect("shape").into_pyarray(py))?;
+    d.set_item("t", PyArray1::from_vec(py, tr.t))?;
     let s = PyDict::new(py);
     s.set_item("n_accepted", tr.stats.n_accepted)?;
     s.set_item("n_rejected", tr.stats.n_rejected)?;
@@ -86,14 +87,14 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: &Trajectory) -> PyResult<Bound<'py,
 fn outcome<'py>(py: Python<'py>, r: Result<Trajectory, SimError>) -> PyResult<Bound<'py, PyDict>> {
     match r {
         Ok(tr) => {
-            let d = trajectory_dict(py, &tr)?;
+            let d = trajectory_dict(py, tr)?;
             d.set_item("error", py.None())?;
             Ok(d)
         }
         Err(SimError::Config(e)) => Err(cfg_err(e)),
         Err(SimError::Internal(m)) => Err(PyRuntimeError::new_err(format!("internal error in avservo core: {m}"))),
         Err(SimError::Diverged { reason, t, partial }) => {
-            let d = trajectory_dict(py, &partial)?;
+            let d = trajectory_dict(py, *partial)?;
             let e = PyDict::new(py);
             e.set_item("reason", reason.to_string())?;
             e.set_item("t", t)?;

@@ -21,7 +21,8 @@ pub struct Setup {
 pub struct Trajectory {
     pub t: Vec<f64>,
     pub signals: Vec<[f64; N_SIGNALS]>,
-    pub states: Vec<State>,
+    /// integrated state at each output time (STATE_LAYOUT)
+    pub states: Vec<[f64; N_STATE]>,
     pub stats: Stats,
     pub setup: Setup,
     /// wall time of this run [s], measured in the core (per run, also inside a batch)
@@ -92,7 +93,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
         sys.signals(t, x, &mut row);
         traj.t.push(t);
         traj.signals.push(row);
-        traj.states.push(*x);
+        traj.states.push(x.data.0[0]);
     };
     let mut prog = |t: f64| progress(t / duration);
     let out = match cfg.solver.method {
