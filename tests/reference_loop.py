@@ -180,6 +180,7 @@ def params_from_config_dict(d):
         Gamma=np.asarray(ctl["Gamma"], float), lambda_c=float(ctl["lambda_c"]),
         lambda_0=float(ctl["lambda_0"]), gamma_1=float(ctl["gamma_1"]),
         gamma_2=float(ctl["gamma_2"]), cascade=ctl.get("cascade", "consistent"),
+        motion=ctl.get("motion", "joint"),
         reference=dict(d["reference"]),
         q0=np.asarray(ini["q"], float), qdot0=np.asarray(ini["qdot"], float),
         y_cd0=np.asarray(ini["y_cd"], float), ydot_cd0=np.asarray(ini["ydot_cd"], float),
@@ -253,6 +254,9 @@ def make_rhs(p):
     c_yc = lc2 + 2 * lc * l0
     two_lc = 2 * lc
     literal = p["cascade"] == "literal"
+    cartesian = p.get("motion", "joint") == "cartesian"
+    if p.get("motion", "joint") not in ("joint", "cartesian"):
+        raise ValueError(f"unknown motion {p['motion']!r}")
     if p["cascade"] not in ("literal", "consistent"):
         raise ValueError(f"unknown cascade {p['cascade']!r}")
     ref = make_reference(p["reference"])
@@ -313,8 +317,17 @@ def make_rhs(p):
         Y12 = 2 * c2 * qddr1 + c2 * qddr2 - s2 * qd2 * qdr1 - s2 * w12 * qdr2
         Y22 = c2 * qddr1 + s2 * qd1 * qdr1
         Y23 = qddr1 + qddr2
-        tau1 = qddr1 * ah1 + Y12 * ah2 + qddr2 * ah3 + s1 * ah4 + s12 * ah5 - kd1 * sg1
-        tau2 = Y22 * ah2 + Y23 * ah3 + s12 * ah5 - kd2 * sg2
+        if cartesian:
+            # (9) in Cartesian space: F = Ybar a_hat - K_D sigma_c, sigma_c = ydot - x_r; tau = J' F,
+            # with J' Ybar = Y (Ybar = J^-T Y of (3))
+            sc1 = J11 * qd1 + J12 * qd2 - xr1
+            sc2 = J21 * qd1 + J22 * qd2 - xr2
+            dmp1 = J11 * kd1 * sc1 + J21 * kd2 * sc2
+            dmp2 = J12 * kd1 * sc1 + J22 * kd2 * sc2
+        else:
+            dmp1, dmp2 = kd1 * sg1, kd2 * sg2
+        tau1 = qddr1 * ah1 + Y12 * ah2 + qddr2 * ah3 + s1 * ah4 + s12 * ah5 - dmp1
+        tau2 = Y22 * ah2 + Y23 * ah3 + s12 * ah5 - dmp2
         dah1 = -G1 * qddr1 * sg1
         dah2 = -G2 * (Y12 * sg1 + Y22 * sg2)
         dah3 = -G3 * (qddr2 * sg1 + Y23 * sg2)

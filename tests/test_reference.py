@@ -12,10 +12,10 @@ ALSO = ("qdot", "y_c", "y_cd", "tau", "v", "sigma", "V_r")
 
 
 def paper_cfg(gamma=1e-5, filters="steady_state", cascade="consistent", duration=10.0,
-              output_dt=0.01, tol=TOL, initial=None):
+              output_dt=0.01, tol=TOL, initial=None, motion="joint", K_D=(200.0, 20.0)):
     ini = {"filters": filters, **(initial or {})}
     return avservo.preset("paper", overrides={
-        "control": {"gamma_1": gamma, "gamma_2": gamma, "cascade": cascade},
+        "control": {"gamma_1": gamma, "gamma_2": gamma, "cascade": cascade, "motion": motion, "K_D": K_D},
         "initial": ini,
         "solver": {"duration": duration, "rtol": tol, "atol": tol, "output_dt": output_dt}})
 
@@ -110,6 +110,7 @@ def test_package_helpers_match_reference():
 CASES = {
     "steady_state": dict(gamma=1e-5, filters="steady_state"),
     "literal": dict(gamma=1e-5, filters="steady_state", cascade="literal"),
+    "cartesian": dict(gamma=1e-5, filters="steady_state", motion="cartesian", K_D=(2000.0, 2000.0)),
     # "zero" at gamma 1e-5 blows up near t ~ 0.054 s (both sides); compare before that
     "zero_short": dict(gamma=1e-5, filters="zero", duration=0.04, output_dt=0.001),
     "zero_gamma1e-8": dict(gamma=1e-8, filters="zero"),

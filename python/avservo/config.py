@@ -116,6 +116,7 @@ class Control(_Section):
     gamma_2: float
     sgn_d: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
     cascade: Literal["consistent", "literal"] = "consistent"
+    motion: Literal["joint", "cartesian"] = "joint"
 
 
 class PaperReference(_Section):
@@ -306,6 +307,7 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "control.gamma_2": _PAPER,
     "control.sgn_d": ("unspecified", "auto: signs of d_i from K_p's leading principal minors; Table 1 omits sgn(d_i) (pitfalls 1)"),
     "control.cascade": ("unspecified", "consistent: x_r = J qdot_r, dx_r/dt = v + lambda J sigma (pitfalls 5)"),
+    "control.motion": ("paper", "Sec. 6: Slotine-Li in joint space; 'cartesian' offers (8)-(10) as written"),
     **{f"reference.{k}": ("paper", "eq. (48)-(49), Sec. 6") for k in ("kind", "w_r", "c1", "c2", "c3", "c4", "c5")},
     "initial.q": _PAPER,
     "initial.qdot": ("paper", "Sec. 6: 'all other initial states are nulls'"),

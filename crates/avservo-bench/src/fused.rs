@@ -44,6 +44,8 @@ pub enum FusedError {
     Config(avservo::AvError),
     /// only Reference::Paper is fused
     Reference,
+    /// only the joint-space Slotine-Li law (Sec. 6) is fused
+    Motion,
 }
 
 impl Fused {
@@ -59,6 +61,9 @@ impl Fused {
             Reference::Paper { w_r, c1, c2, c3, c4, sin_c5, cos_c5 } => (w_r, [c1, c2, c3, c4], (sin_c5, cos_c5)),
             _ => return Err(FusedError::Reference),
         };
+        if cl.controller.slotine_li.space != avservo::config::MotionSpace::Joint {
+            return Err(FusedError::Motion);
+        }
         let kp = cl.camera.k_p;
         let vs = &cl.controller.visual_servo;
         let sl = &cl.controller.slotine_li;

@@ -129,7 +129,7 @@ impl ClosedLoop {
         let k = &cfg.control;
         let controller = Controller {
             kinematics: Arm { a: Vector5::zeros(), ..arm },
-            slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a) },
+            slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a), space: k.motion },
             cascade: Cascade { lambda: k.lambda, reading: k.cascade },
             visual_servo: VisualServo {
                 lambda_c: k.lambda_c,

@@ -47,6 +47,15 @@ pub enum CascadeReading {
     Literal,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionSpace {
+    /// Slotine-Li in joint space, as Sec. 6 simulates it
+    Joint,
+    /// Slotine-Li in Cartesian space, eq. (8)-(10) as written: damping K_D on sigma_c = J sigma
+    Cartesian,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControlConfig {
@@ -63,6 +72,8 @@ pub struct ControlConfig {
     /// sgn(d_i) of eq. (41); None: from K_p's leading principal minors
     pub sgn_d: Option<[f64; 2]>,
     pub cascade: CascadeReading,
+    /// space of the Slotine-Li law (8)-(10)
+    pub motion: MotionSpace,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -348,6 +359,7 @@ impl Config {
                 gamma_2: 10.0,
                 sgn_d: None,
                 cascade: CascadeReading::Consistent,
+                motion: MotionSpace::Joint,
             },
             reference: ReferenceConfig::Paper { w_r: 1.0, c1: 50.0, c2: 300.0, c3: 200.0, c4: 50.0, c5: 1.6 },
             initial: InitialConfig {

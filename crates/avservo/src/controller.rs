@@ -97,7 +97,7 @@ impl Controller {
         // cascade (14), (16)
         let cas = self.cascade.evaluate(&x_r, &vs.v, qdot, &j, &j_dot);
         // Slotine-Li (9)-(10)
-        let sl = self.slotine_li.law(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat);
+        let sl = self.slotine_li.law(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat, &j);
 
         let mut d = CtrlState::zeros();
         put(&mut d, cidx::A_HAT, sl.da_hat.as_slice());

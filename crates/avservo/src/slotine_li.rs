@@ -5,8 +5,15 @@
 //!   da_hat/dt = -Gamma Y^T sigma                           (10)
 //!   2 V_r = sigma^T M sigma + a_tilde^T Gamma^{-1} a_tilde (11)
 //! State: a_hat (5).
+//!
+//! Cartesian form, (8)-(10) as written, with sigma_c = ydot - ydot_r = J sigma (ydot_r = x_r = J qdot_r):
+//! the Cartesian regressor of (3) is Ybar = J^{-T} Y(q, qdot, qdot_r, qddot_r), so
+//! tau = J^T F = Y a_hat - J^T K_D J sigma and da_hat/dt = -Gamma Ybar^T sigma_c = -Gamma Y^T sigma:
+//! only the damping changes. V_r is the same number (sigma_c^T Mbar sigma_c = sigma^T M sigma),
+//! with dV_r/dt = -sigma_c^T K_D sigma_c (13).
 
 use crate::arm::Trig;
+use crate::config::MotionSpace;
 use crate::regressor::regressor_t;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
@@ -16,6 +23,7 @@ pub struct SlotineLi {
     pub k_d: Vector2<f64>,
     /// diagonal of Gamma
     pub gamma: Vector5<f64>,
+    pub space: MotionSpace,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,9 +42,14 @@ impl SlotineLi {
         qddot_r: &Vector2<f64>,
         sigma: &Vector2<f64>,
         a_hat: &Vector5<f64>,
+        j: &Matrix2<f64>,
     ) -> SlotineLiOut {
         let y = regressor_t(trig, qdot, qdot_r, qddot_r);
-        let tau = y * a_hat - self.k_d.component_mul(sigma);
+        let damping = match self.space {
+            MotionSpace::Joint => self.k_d.component_mul(sigma),
+            MotionSpace::Cartesian => j.transpose() * self.k_d.component_mul(&(j * sigma)),
+        };
+        let tau = y * a_hat - damping;
         let da_hat = -(y.transpose() * sigma).component_mul(&self.gamma);
         SlotineLiOut { tau, da_hat }
     }

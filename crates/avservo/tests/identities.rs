@@ -112,3 +112,52 @@ fn exact_parameters_keep_e_c_at_zero() {
     let worst = tr.signals.iter().map(|r| r[k].abs().max(r[k + 1].abs())).fold(0.0, f64::max);
     assert!(worst > 1e-3);
 }
+
+/// The Cartesian model of (3): Mbar = J^-T M J^-1, Cbar = J^-T (C - M J^-1 Jdot) J^-1, gbar = J^-T g.
+/// Mbar yddot_r + Cbar ydot_r + gbar = J^-T Y(q, qdot, J^-1 ydot_r, J^-1 (yddot_r - Jdot J^-1 ydot_r)) a,
+/// the reduction the Cartesian Slotine-Li option rests on.
+#[test]
+fn cartesian_regressor_is_the_joint_one_mapped_by_the_jacobian() {
+    let arm = Arm::new(&Config::paper().arm);
+    let mut rng = StdRng::seed_from_u64(13);
+    for _ in 0..1000 {
+        let q = Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(0.3..2.8));
+        let (qd, ydr, yddr) = (rand2(&mut rng, 5.0), rand2(&mut rng, 2.0), rand2(&mut rng, 20.0));
+        let (j, jd) = (arm.jacobian(&q), arm.jacobian_dot(&q, &qd));
+        let ji = j.try_inverse().unwrap();
+        let (m, c) = (arm.inertia(&q), arm.coriolis(&q, &qd));
+        let m_bar = ji.transpose() * m * ji;
+        let c_bar = ji.transpose() * (c - m * ji * jd) * ji;
+        let g_bar = ji.transpose() * arm.gravity(&q);
+        let lhs = m_bar * yddr + c_bar * ydr + g_bar;
+        let qdr = ji * ydr;
+        let qddr = ji * (yddr - jd * qdr);
+        let rhs = ji.transpose() * (regressor(&q, &qd, &qdr, &qddr) * arm.a);
+        assert!((lhs - rhs).norm() <= 1e-9 * (1.0 + lhs.norm()), "Cartesian model mismatch at q = {q:?}");
+    }
+}
+
+#[test]
+fn cartesian_slotine_li_keeps_v_r_non_increasing_and_tracks() {
+    let mut cfg = Config::default_preset();
+    cfg.control.motion = avservo::config::MotionSpace::Cartesian;
+    cfg.control.k_d = [2000.0, 2000.0]; // N s/m on sigma_c
+    cfg.solver.duration = 10.0;
+    cfg.solver.rtol = 1e-10;
+    cfg.solver.atol = 1e-10;
+    let tr = simulate(&cfg, &mut |_| true).expect("run completes");
+    let (k, _) = column("V_r");
+    let v: Vec<f64> = tr.signals.iter().map(|r| r[k]).collect();
+    let worst = v.windows(2).map(|w| w[1] - w[0]).fold(f64::NEG_INFINITY, f64::max);
+    assert!(worst <= 1e-9 * v[0], "V_r increased by {worst:.3e}");
+    assert!(v[v.len() - 1] < v[0]);
+    let (ke, _) = column("e_c");
+    let last = tr.signals.last().unwrap();
+    assert!((last[ke].powi(2) + last[ke + 1].powi(2)).sqrt() < 10.0, "Cartesian run does not track");
+    // and the damping really differs from the joint law
+    let mut joint = cfg.clone();
+    joint.control.motion = avservo::config::MotionSpace::Joint;
+    let tj = simulate(&joint, &mut |_| true).unwrap();
+    let (kt, _) = column("tau");
+    assert!((tj.signals[50][kt] - tr.signals[50][kt]).abs() > 1e-6);
+}
