@@ -375,7 +375,8 @@ def summary(S: dict, table: dict, lines: list[str]) -> None:
               "Their RHS counts are "
               + ("identical at every tolerance: they take the same steps and reach the same "
                  "accuracy, so these are ratios at equal accuracy." if same else
-                 f"not all equal ({counts}); compare accuracy in section 2."), ""]
+                 f"not all equal ({counts}); compare accuracy in section 2."),
+              "", "Targets, the profile and why the scipy target (200x) is missed: `bench/profile.md`.", ""]
 
 
 def main(argv=None) -> int:
