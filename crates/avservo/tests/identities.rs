@@ -70,23 +70,30 @@ fn jacobian_and_its_derivative_match_finite_differences() {
     }
 }
 
-#[test]
-fn lyapunov_v_r_does_not_increase_along_paper_run() {
-    let mut cfg = Config::default_preset();
-    cfg.solver.duration = 10.0;
-    cfg.solver.rtol = 1e-10;
-    cfg.solver.atol = 1e-10;
-    let tr = simulate(&cfg, &mut |_| true).expect("run completes");
+/// V_r of (11) never rises between output samples (beyond integration error) and falls overall.
+fn assert_v_r_non_increasing(tr: &avservo::Trajectory) {
     let (k, _) = column("V_r");
     let v: Vec<f64> = tr.signals.iter().map(|r| r[k]).collect();
     let v0 = v[0];
     assert!(v0 > 0.0);
-    let mut worst = f64::NEG_INFINITY;
-    for w in v.windows(2) {
-        worst = worst.max(w[1] - w[0]);
-    }
+    let worst = v.windows(2).map(|w| w[1] - w[0]).fold(f64::NEG_INFINITY, f64::max);
     assert!(worst <= 1e-9 * v0, "V_r increased by {worst:.3e} (V_r(0) = {v0:.3e})");
     assert!(v[v.len() - 1] < v0, "V_r must decrease overall");
+}
+
+/// A 10 s run of the default preset at tight tolerances.
+fn tight_10s() -> Config {
+    let mut cfg = Config::default_preset();
+    cfg.solver.duration = 10.0;
+    cfg.solver.rtol = 1e-10;
+    cfg.solver.atol = 1e-10;
+    cfg
+}
+
+#[test]
+fn lyapunov_v_r_does_not_increase_along_paper_run() {
+    let tr = simulate(&tight_10s(), &mut |_| true).expect("run completes");
+    assert_v_r_non_increasing(&tr);
 }
 
 #[test]
@@ -139,18 +146,11 @@ fn cartesian_regressor_is_the_joint_one_mapped_by_the_jacobian() {
 
 #[test]
 fn cartesian_slotine_li_keeps_v_r_non_increasing_and_tracks() {
-    let mut cfg = Config::default_preset();
+    let mut cfg = tight_10s();
     cfg.control.motion = avservo::config::MotionSpace::Cartesian;
     cfg.control.k_d = [2000.0, 2000.0]; // N s/m on sigma_c
-    cfg.solver.duration = 10.0;
-    cfg.solver.rtol = 1e-10;
-    cfg.solver.atol = 1e-10;
     let tr = simulate(&cfg, &mut |_| true).expect("run completes");
-    let (k, _) = column("V_r");
-    let v: Vec<f64> = tr.signals.iter().map(|r| r[k]).collect();
-    let worst = v.windows(2).map(|w| w[1] - w[0]).fold(f64::NEG_INFINITY, f64::max);
-    assert!(worst <= 1e-9 * v[0], "V_r increased by {worst:.3e}");
-    assert!(v[v.len() - 1] < v[0]);
+    assert_v_r_non_increasing(&tr);
     let (ke, _) = column("e_c");
     let last = tr.signals.last().unwrap();
     assert!((last[ke].powi(2) + last[ke + 1].powi(2)).sqrt() < 10.0, "Cartesian run does not track");
