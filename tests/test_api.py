@@ -483,3 +483,17 @@ def test_core_stub_matches_the_extension():
                     for d in node.args.defaults]
         real = [p.default for p in sig.parameters.values() if p.default is not inspect.Parameter.empty]
         assert defaults == real, name
+
+
+def test_divergence_non_finite_state_rk4_paper_gamma():
+    """The paper's gamma = 10 with fixed-step RK4 at dt = 1e-4 s: the state goes non-finite within
+    milliseconds; the run stops with that reason and keeps the finite samples before it."""
+    cfg = avservo.preset("paper", {"solver": {"method": "rk4", "dt": 1e-4, "duration": 0.01, "output_dt": 1e-4}})
+    with pytest.raises(avservo.DivergenceError) as ei:
+        avservo.simulate(cfg)
+    e = ei.value
+    assert "non-finite" in e.reason and 0.0 < e.t < 0.01
+    p = e.partial
+    assert len(p.t) >= 2 and p.t[-1] <= e.t
+    assert np.all(np.isfinite(p.e_c)) and np.all(np.isfinite(p.tau))
+

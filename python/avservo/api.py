@@ -23,7 +23,7 @@ class Result:
 
     Signals (rows = output times ``t``): q, qdot [rad, rad/s], y [m], y_c, y_cd, e_c, r [px],
     tau [N m], v [m/s^2], sigma [rad/s], theta_1 (3), theta_2 (2), a_hat (5), V_r (eq. (11)),
-    x_r [m/s], omega_f [px].
+    x_r [m/s], omega_f [px/s].
     """
 
     t: np.ndarray

@@ -329,8 +329,8 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "solver.singular_tol": ("unspecified", "stop when |sin q2| < tol, assumption (A2)"),
 }
 _DEFAULT_CHOICES = {
-    "control.gamma_1": ("choice", "paper: 10; 10 is numerically intractable in pixel units, 3e-6: lowest rms e_c over 90-100 s on a half-decade sweep 1e-7..1e-4 of 100 s runs (0.28 px; 1e-5 gives 0.29 px with a larger transient), see the report (pitfalls 4)"),
-    "control.gamma_2": ("choice", "paper: 10; 10 is numerically intractable in pixel units, 3e-6: lowest rms e_c over 90-100 s on a half-decade sweep 1e-7..1e-4 of 100 s runs (0.28 px; 1e-5 gives 0.29 px with a larger transient), see the report (pitfalls 4)"),
+    "control.gamma_1": ("choice", "paper: 10, numerically intractable in pixel units; chosen from the gamma sweep of the reproduction report (pitfalls 4)"),
+    "control.gamma_2": ("choice", "paper: 10, numerically intractable in pixel units; chosen from the gamma sweep of the reproduction report (pitfalls 4)"),
     "initial.filters": ("choice", "paper: nulls; steady state removes the huge first command (pitfalls 3)"),
 }
 

@@ -75,3 +75,44 @@ fn step_budget_stops_with_statistics() {
     assert!(matches!(e.reason, avservo::Divergence::MaxSteps { steps: 10 }));
     assert!(e.t > 0.0 && e.t < 10.0);
 }
+
+/// x' = x^2, x(0) = 1 blows up at t = 1: the adaptive scheme stops with a step-size collapse near
+/// t = 1, the fixed-step one with a non-finite state; both report where.
+struct BlowUp;
+impl OdeSystem<1> for BlowUp {
+    fn rhs(&self, _t: f64, x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
+        dx[0] = x[0] * x[0];
+    }
+}
+
+#[test]
+fn finite_time_blow_up_stops_with_step_size_collapse() {
+    let x0 = SVector::<f64, 1>::new(1.0);
+    let mut seen = 0;
+    let r = Dopri5 { rtol: 1e-8, atol: 1e-8, max_steps: 1_000_000, h0: None }.integrate(
+        &BlowUp,
+        0.0,
+        &x0,
+        &[0.0, 0.5, 2.0],
+        &mut |_, t, x| {
+            seen += 1;
+            if t == 0.5 {
+                assert!((x[0] - 2.0).abs() < 1e-6, "x(0.5) = 1/(1 - 0.5) = 2, got {}", x[0]);
+            }
+        },
+        &mut |_| true,
+    );
+    let e = r.unwrap_err();
+    assert!(matches!(e.reason, avservo::Divergence::StepSizeCollapse { .. }), "{:?}", e.reason);
+    assert!((e.t - 1.0).abs() < 1e-3, "stopped at t = {}", e.t);
+    assert_eq!(seen, 2, "outputs before the blow-up are kept");
+}
+
+#[test]
+fn rk4_blow_up_stops_with_non_finite_state() {
+    let x0 = SVector::<f64, 1>::new(1.0);
+    let r = Rk4 { dt: 0.01, max_steps: 1_000_000 }.integrate(&BlowUp, 0.0, &x0, &[0.0, 3.0], &mut |_, _, _| {}, &mut |_| true);
+    let e = r.unwrap_err();
+    assert_eq!(e.reason, avservo::Divergence::NonFinite);
+    assert!(e.t > 0.9 && e.t < 3.0, "stopped at t = {}", e.t);
+}
