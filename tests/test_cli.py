@@ -132,3 +132,16 @@ def test_subprocess_error_has_no_traceback(tmp_path):
     assert "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert "nosuch" in p.stderr
+
+
+def test_config_file_preset_key_sets_provenance_base(tmp_path):
+    import argparse
+
+    from avservo.cli import _load_config
+    f = tmp_path / "p.toml"
+    f.write_text('preset = "paper"\n')
+    cfg, source, base = _load_config(argparse.Namespace(config=str(f), preset=None, duration=None))
+    assert base == "paper" and "p.toml" in source
+    assert cfg.control.gamma_1 == avservo.preset("paper").control.gamma_1
+    f.write_text(avservo.dump_config(avservo.preset("default")))
+    assert _load_config(argparse.Namespace(config=str(f), preset=None, duration=None))[2] == "default"

@@ -84,6 +84,57 @@ def test_metrics_json_matches_csv(run: Path):
     _close(_recompute(sig, z), saved["main"])
 
 
+def _plain_numpy_check(sig: dict, saved: dict):
+    """Headline metrics recomputed without avservo.metrics."""
+    t = np.asarray(sig["t"], dtype=float)
+    ec = np.asarray(sig["e_c"], dtype=float)
+    e = np.hypot(ec[:, 0], ec[:, 1])
+    W = saved["window_s"]
+    last = t >= t[-1] - W
+    assert saved["rms_e_c_last_px"] == pytest.approx(math.sqrt(float(np.mean(e[last] ** 2))), rel=1e-12)
+    assert saved["max_e_c_px"] == pytest.approx(float(np.max(e)), rel=1e-12)
+    tau = np.abs(np.asarray(sig["tau"], dtype=float))
+    assert saved["peak_tau_Nm"] == pytest.approx([float(tau[:, 0].max()), float(tau[:, 1].max())], rel=1e-12)
+    # first sample from which |e_c| < 1 px holds to the end
+    stay = None
+    for i in range(t.size - 1, -1, -1):
+        if e[i] >= 1.0:
+            break
+        stay = float(t[i])
+    assert saved["time_below_px"]["1"] == stay
+
+
+def test_metrics_plain_numpy_npz(run: Path):
+    saved = json.loads((run / "metrics.json").read_text())["main"]
+    z = np.load(run / "signals.npz")
+    _plain_numpy_check({k: z[k] for k in z.files}, saved)
+
+
+def test_metrics_plain_numpy_csv(run: Path):
+    import csv
+    saved = json.loads((run / "metrics.json").read_text())["main"]
+    with open(run / "signals.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    head, data = rows[0], np.array(rows[1:], dtype=float)
+    col = {n: data[:, i] for i, n in enumerate(head)}
+    sig = {"t": col["t"], "e_c": np.column_stack([col["e_c_1"], col["e_c_2"]]),
+           "tau": np.column_stack([col["tau_1"], col["tau_2"]])}
+    _plain_numpy_check(sig, saved)
+
+
+def test_plain_numpy_check_catches_a_bad_metric():
+    t = np.linspace(0.0, 20.0, 201)
+    e = np.column_stack([np.where(t < 5.0, 3.0, 0.2), np.zeros_like(t)])
+    tau = np.column_stack([np.sin(t), 2 * np.cos(t)])
+    sig = {"t": t, "e_c": e, "tau": tau}
+    good = M.summarize({**sig, "v": tau, "theta_1": np.ones((t.size, 3)), "theta_2": np.ones((t.size, 2)),
+                        "V_r": np.zeros_like(t), "q": np.ones((t.size, 2))},
+                       K_p=np.eye(2), u_sdu=0.0, window=10.0)
+    _plain_numpy_check(sig, good)
+    with pytest.raises(AssertionError):
+        _plain_numpy_check(sig, {**good, "rms_e_c_last_px": 1.01 * good["rms_e_c_last_px"]})
+
+
 def test_csv_has_all_signals(run: Path):
     header = (run / "signals.csv").read_text().splitlines()[0].split(",")
     for k in ("t", "e_c_1", "e_c_2", "tau_1", "tau_2", "y_c_1", "y_cd_2", "theta_1_3", "theta_2_2", "a_hat_5", "V_r"):
@@ -177,6 +228,10 @@ def test_theta_family_matches_api():
     # the closest member is exact in the third coordinate
     th = M.theta_errors(np.array([1e-3, 2e-3, 0.7]), np.array([0.0, -1e-3]), K, 0.0)
     assert th["theta_1_star_closest"][2] == pytest.approx(0.7)
+    # theta_1 distances use the m/px entries only; entry 3 is reported apart
+    t1s = np.asarray(th["theta_1_star_sdu"])
+    assert th["err_theta_1_sdu"] == pytest.approx(float(np.linalg.norm(np.array([1e-3, 2e-3]) - t1s[:2])))
+    assert th["diff_theta_1_3_sdu"] == pytest.approx(0.7 - t1s[2])
 
 
 def test_workspace_check_paper_geometry():

@@ -160,7 +160,10 @@ def _load_config(args) -> tuple[Any, str, str]:
             if not path.is_file():
                 raise FileNotFoundError(f"config file '{path}' not found")
             cfg = avservo.load_config(str(path))
-            source, base = f"file `{path}`", "default"
+            # provenance base: the file's own `preset` key, as load_config reads it
+            with open(path, "rb") as fh:
+                base = str(tomllib.load(fh).get("preset", "default"))
+            source = f"file `{path}`" + (f" (preset `{base}`)" if base != "default" else "")
         else:
             name = args.preset or "default"
             cfg = avservo.preset(name)
@@ -401,7 +404,7 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
     tb.add_row("peak |tau_1|, |tau_2|", f"{g(met['peak_tau_Nm'][0])}, {g(met['peak_tau_Nm'][1])} N m")
     th = met["theta"]
     tb.add_row("|theta_2 - theta_2*|", f"{g(th['err_theta_2'])} m/px")
-    tb.add_row("|theta_1 - theta_1*(u closest)|", f"{g(th['err_theta_1_closest'])} m/px")
+    tb.add_row("|theta_1 - theta_1*(u closest)|, entries 1-2", f"{g(th['err_theta_1_closest'])} m/px")
     tb.add_row("V_r range", f"[{g(met['V_r']['min'])}, {g(met['V_r']['max'])}]")
     tb.add_row("gamma_1, gamma_2 used", f"{g(cfg.control.gamma_1)}, {g(cfg.control.gamma_2)}")
     if studies:

@@ -177,23 +177,38 @@ def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float):
     t1s, _ = M.theta_family(K_p, u_sdu)
     fig, axs = _fig(2, 1, size=(7.2, 6.2), sharex=True)
     a0, a1 = axs[0, 0], axs[1, 0]
-    lo = min(float(np.nanmin(th1)), float(t1c.min()))
-    hi = max(float(np.nanmax(th1)), float(t1c.max()))
-    pad = 0.1 * max(hi - lo, 1e-12)
-    sdu_in = bool(np.all((t1s >= lo - 3 * pad) & (t1s <= hi + 3 * pad)))
+    # entries 1-2 are m/px, entry 3 is dimensionless: entry 3 on its own right-hand axis
+    with matplotlib.rc_context(RC):
+        a0r = a0.twinx()
+
+    def _rng(x, ref):
+        lo, hi = min(float(np.nanmin(x)), float(np.min(ref))), max(float(np.nanmax(x)), float(np.max(ref)))
+        return lo, hi, 0.1 * max(hi - lo, 1e-12)
+
+    lo, hi, pad = _rng(th1[:, :2], t1c[:2])
+    lo3, hi3, pad3 = _rng(th1[:, 2], t1c[2:])
+    sdu_in = bool(np.all((t1s[:2] >= lo - 3 * pad) & (t1s[:2] <= hi + 3 * pad))
+                  and lo3 - 3 * pad3 <= t1s[2] <= hi3 + 3 * pad3)
     with matplotlib.rc_context(RC):
         for i in (1, 2, 3):
-            a0.plot(t, th1[:, i - 1], color=c(i), label=f"$\\theta_{{1,{i}}}$")
-            a0.axhline(t1c[i - 1], color=c(i), ls="--", lw=1.1, label=f"$\\theta^*_{{1,{i}}}$")
+            ax = a0 if i < 3 else a0r
+            ax.plot(t, th1[:, i - 1], color=c(i), label=f"$\\theta_{{1,{i}}}$" + (" (right)" if i == 3 else ""))
+            ax.axhline(t1c[i - 1], color=c(i), ls="--", lw=1.1, label=f"$\\theta^*_{{1,{i}}}$")
             if sdu_in:
-                a0.axhline(t1s[i - 1], color=c(i), ls=":", lw=1.0, label=f"SDU $\\theta^*_{{1,{i}}}$")
+                ax.axhline(t1s[i - 1], color=c(i), ls=":", lw=1.0, label=f"SDU $\\theta^*_{{1,{i}}}$")
         a0.set_ylim(lo - pad, hi + pad)
+        a0r.set_ylim(lo3 - pad3, hi3 + pad3)
+        a0r.set_ylabel("$\\theta_{1,3}$ [-] (dimensionless)", color=c(3))
+        h0, l0 = a0.get_legend_handles_labels()
+        h3, l3 = a0r.get_legend_handles_labels()
         for i in (1, 2):
             a1.plot(t, th2[:, i - 1], color=c(i), label=f"$\\theta_{{2,{i}}}$")
             a1.axhline(t2s[i - 1], color=c(i), ls="--", lw=1.1, label=f"$\\theta^*_{{2,{i}}}$")
     sdu_note = "; dotted: SDU member" if sdu_in else ""
-    _finish(a0, ylabel="$\\theta_1$ [m/px]", title=f"$\\theta_1$; dashed: $\\theta_1^*(u)$ with $u=-\\theta_{{1,3}}(t_{{end}})$"
-            f" = {u_end:.3g}{sdu_note}", loc="upper right", ncol=3)
+    _finish(a0, ylabel="$\\theta_{1,1}, \\theta_{1,2}$ [m/px]", title=f"$\\theta_1$; dashed: $\\theta_1^*(u)$ with $u=-\\theta_{{1,3}}(t_{{end}})$"
+            f" = {u_end:.3g}{sdu_note}", legend=False)
+    with matplotlib.rc_context(RC):
+        a0.legend(h0 + h3, l0 + l3, loc="upper right", fontsize=RC["legend.fontsize"], framealpha=0.85, ncol=3)
     _finish(a1, xlabel="t [s]", ylabel="$\\theta_2$ [m/px]", title="$\\theta_2$; dashed: $\\theta_2^*$ = row 2 of $K_p^{-1}$",
             loc="upper right", ncol=2)
     return fig
@@ -284,10 +299,17 @@ def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] =
             ax.plot(g[good], y[good], "o-", color=c(1), label="completed run")
             tr = blended_transform_factory(ax.transData, ax.transAxes)
             if k in ("max_e_c_px", "rhs_per_sim_s"):
-                bad = ~ok & np.isfinite(y)
+                # a non-positive value cannot be drawn on the log axis
+                nos = ~ok & ~(np.isfinite(y) & (y > 0))
+                if k == "max_e_c_px":
+                    nos |= ~ok & (col("n_output_samples") <= 1)
+                bad = ~ok & np.isfinite(y) & (y > 0) & ~nos
                 if np.any(bad):
                     ax.plot(g[bad], y[bad], "x", color=c(4), ms=8, mew=2,
                             label="stopped early (value up to the stop)")
+                if np.any(nos):
+                    ax.plot(g[nos], np.full(nos.sum(), 0.06), "s", mfc="none", color=c(4), ms=8, mew=1.8,
+                            transform=tr, label="stopped before the first output sample (no value)")
             else:
                 bad = ~ok
                 if np.any(bad):

@@ -89,6 +89,7 @@ def theta_errors(theta_1: np.ndarray, theta_2: np.ndarray, K_p: np.ndarray, u_sd
 
     u_closest = -theta_1[2] picks the member of the family that agrees in the third coordinate;
     u_sdu is the member given by the SDU factorization used (U[0, 1]).
+    err_theta_1_* are over entries 1-2 (m/px); diff_theta_1_3_* is entry 3 (dimensionless).
     """
     th1 = np.asarray(theta_1, dtype=float)
     th2 = np.asarray(theta_2, dtype=float)
@@ -96,14 +97,16 @@ def theta_errors(theta_1: np.ndarray, theta_2: np.ndarray, K_p: np.ndarray, u_sd
     t1c, t2s = theta_family(K_p, u_close)
     t1s, _ = theta_family(K_p, u_sdu)
     e2 = float(np.linalg.norm(th2 - t2s))
-    e1c = float(np.linalg.norm(th1 - t1c))
-    e1s = float(np.linalg.norm(th1 - t1s))
+    # entries 1-2 of theta_1 are m/px, entry 3 is dimensionless: never mix them in one norm
+    e1c = float(np.linalg.norm(th1[:2] - t1c[:2]))
+    e1s = float(np.linalg.norm(th1[:2] - t1s[:2]))
     return {
         "theta_1": th1.tolist(), "theta_2": th2.tolist(),
         "u_closest": u_close, "u_sdu": float(u_sdu),
         "theta_1_star_closest": t1c.tolist(), "theta_1_star_sdu": t1s.tolist(), "theta_2_star": t2s.tolist(),
         "err_theta_1_closest": e1c, "err_theta_1_sdu": e1s, "err_theta_2": e2,
-        "rel_err_theta_1_closest": e1c / float(np.linalg.norm(t1c)),
+        "diff_theta_1_3_closest": float(th1[2] - t1c[2]), "diff_theta_1_3_sdu": float(th1[2] - t1s[2]),
+        "rel_err_theta_1_closest": e1c / float(np.linalg.norm(t1c[:2])),
         "rel_err_theta_2": e2 / float(np.linalg.norm(t2s)),
     }
 

@@ -266,7 +266,7 @@ def _conclusion(d: Doc, inp: ReportInputs):
                 + (" (strictly decreasing over the second half)" if lo.get("decreasing_second_half")
                    else " (**not** decreasing over the second half)")
                 + f"; |e_c| stays below 1 px after {tsec(tb.get('1'), lo['duration_s'])} and below 0.1 px after "
-                f"{tsec(tb.get('0.1'), lo['duration_s'])}. The convergence is slow: its rate is set by the small γ.")
+                f"{tsec(tb.get('0.1'), lo['duration_s'])}.")
     items.append(txt)
     ok, grow = _bounded(inp)
     th = m["theta"]
@@ -294,8 +294,9 @@ def _conclusion(d: Doc, inp: ReportInputs):
     items.append(
         f"**Parameter convergence (not claimed by the paper):** final |θ₂ - θ₂∗| = "
         f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} % of |θ₂∗|), "
-        f"|θ₁ - θ₁∗(u)| = {g(th['err_theta_1_closest'])} m/px for the closest member of the matching family "
-        f"(u = {g(th['u_closest'])}), {g(th['err_theta_1_sdu'])} m/px to the SDU member (u = {g(th['u_sdu'])}).")
+        f"entries 1-2 of θ₁ - θ₁∗(u): {g(th['err_theta_1_closest'])} m/px for the closest member of the matching "
+        f"family (u = {g(th['u_closest'])}, entry 3 equal by the choice of u), {g(th['err_theta_1_sdu'])} m/px to the "
+        f"SDU member (u = {g(th['u_sdu'])}; entry 3, dimensionless, differs by {g(th.get('diff_theta_1_3_sdu'))}).")
     d.ul(items)
 
     d.p("**What holds only under our choices** (the paper leaves these open or its values do not run):")
@@ -398,9 +399,10 @@ def _metrics_section(d: Doc, inp: ReportInputs):
         ("peak |τ₁|, |τ₂|", f"{g(m['peak_tau_Nm'][0])}, {g(m['peak_tau_Nm'][1])} N m"),
         ("peak |v₁|, |v₂|", f"{g(m['peak_v_m_s2'][0])}, {g(m['peak_v_m_s2'][1])} m/s²"),
         ("|θ₂ - θ₂∗| (θ₂∗ = row 2 of K_p⁻¹)", f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} %)"),
-        (f"|θ₁ - θ₁∗(u)|, closest member u = -θ₁,₃(end) = {g(th['u_closest'])}",
+        (f"|θ₁ - θ₁∗(u)| over entries 1-2, closest member u = -θ₁,₃(end) = {g(th['u_closest'])} (entry 3 equal)",
          f"{g(th['err_theta_1_closest'])} m/px ({g(100 * th['rel_err_theta_1_closest'])} %)"),
-        (f"|θ₁ - θ₁∗(u_SDU)|, u_SDU = {g(th['u_sdu'])}", f"{g(th['err_theta_1_sdu'])} m/px"),
+        (f"|θ₁ - θ₁∗(u_SDU)| over entries 1-2, u_SDU = {g(th['u_sdu'])}", f"{g(th['err_theta_1_sdu'])} m/px"),
+        ("θ₁,₃ - θ₁,₃∗(u_SDU) (dimensionless)", g(th.get("diff_theta_1_3_sdu"))),
         ("V_r range [min, max]; initial → final", f"[{g(V['min'])}, {g(V['max'])}]; {g(V['initial'])} → {g(V['final'])}"),
         ("largest rise of V_r between samples", f"{g(V['max_rise'])} ({g(V['max_rise_rel'])} of max)"),
         ("min |sin q₂| along the run", g(m["min_abs_sin_q2"])),
@@ -454,8 +456,10 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         "**Alternative:** Table 1 as printed, θ̇_i = -γ_i e_ci Ψ_i, i.e. sgn(d) = (+1, +1).",
         f"**Evidence:** K_p = {_mat(sd['K_p'])} px/m; leading minors Δ = {g(sd['minors'])} → sgn(d) = "
         f"{g(sd['sgn_d'])}. SDU: S = {_mat(sd['S'])}, D = {_mat(sd['D'])}, U = {_mat(sd['U'])}; "
-        f"SPR certificate of eq. (36) for this S: residual of A'P + PA = -2Q, S B'P = C is {g(sd['spr_residual'])}, "
-        f"smallest eigenvalue of S {g(sd['spr_s_min_eig'])}, high-frequency margin {g(sd['spr_hf_margin'])} "
+        "SPR certificate of eq. (36) for the minimal realization {A = -λ_c I, B = λ_c² I, C = I} of the error "
+        "system's transfer W(s)S = λ_c²/(s + λ_c) S (not the 8-state (A_m, B_m1, C_m) of (36)): residual of "
+        f"A'P + PA = -2Q, S B'P = C is {g(sd['spr_residual'])}, smallest eigenvalue of S {g(sd['spr_s_min_eig'])}; "
+        f"plus the frequency-domain margin (Re W(jω) S > 0 for all ω) {g(sd['spr_hf_margin'])} "
         + ("(S > 0 and the certificate holds: the factorization is SPR-compatible)."
            if (sd["spr_s_min_eig"] > 0 and sd["spr_hf_margin"] > 0 and sd["spr_residual"] < 1e-9)
            else "(**the certificate fails**).")
@@ -507,9 +511,9 @@ def _ambiguities(d: Doc, inp: ReportInputs):
             d.fig(inp.figures["filters"])
     if used == "steady_state":
         d.p("A finer point inside \"steady_state\": L⁻¹ω can start from r(0⁻) = y_cd(0) (chosen: the reference model "
-            f"rests before t = 0), giving ω_f(0) = λ_c(y_cd(0) - y_c(0)) = {g(f0['omega_f0_r0minus'])} px, or from "
-            f"r(0) = {g(f0['r0'])} px, giving λ_c(r(0) - y_c(0)) = {g(f0['omega_f0_r0'])} px. The run started from "
-            f"ω_f(0) = {g(f0['omega_f0_used'])} px. The config has no switch for the r(0) variant, so no run compares "
+            f"rests before t = 0), giving ω_f(0) = λ_c(y_cd(0) - y_c(0)) = {g(f0['omega_f0_r0minus'])} px/s, or from "
+            f"r(0) = {g(f0['r0'])} px, giving λ_c(r(0) - y_c(0)) = {g(f0['omega_f0_r0'])} px/s. The run started from "
+            f"ω_f(0) = {g(f0['omega_f0_used'])} px/s. The config has no switch for the r(0) variant, so no run compares "
             "the two here.")
 
     d.h(3, "4. The adaptation gain γ = 10")
@@ -551,7 +555,8 @@ def _ambiguities(d: Doc, inp: ReportInputs):
                   tsec(r.get("time_below_1px_s"), r.get("t_end_s")) if r["completed"] else "n/a",
                   g(r.get("rhs_per_sim_s")), g(r.get("h_min")),
                   ("" if r["completed"] else f"stopped at t = {g(r['t_reached_s'])} s: {r['reason']}; "
-                   "peak is up to the stop"))
+                   + ("no output sample after t = 0, so no peak" if (r.get("n_output_samples") or 0) <= 1
+                      else "peak is up to the stop")))
                  for r in s["gamma_sweep"]])
         if "gamma_sweep" in inp.figures:
             d.fig(inp.figures["gamma_sweep"])
@@ -587,10 +592,23 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         "law drops sgn(d_i) (item 1) and writes θ̂ for θ.",
         "**Eq. (28) defines v through itself,** v = v̂ - 2λ_c Λ⁻¹(s) v; the filter is strictly proper, so we integrate "
         "ζ_v = Λ⁻¹v as a state and there is no algebraic loop.",
-        "**The reference model does not start at rest on r.** y_cd(0) = (400.3, 355.7) px while r(0) = "
-        "(c2, c3 + (c1 + c4) sin c5), so y_cd has its own transient from the start; ẏ_cd(0) = 0 is read from \"nulls\".",
+        _refmodel_sentence(inp),
         _tolerance_sentence(inp),
     ])
+
+
+def _refmodel_sentence(inp: ReportInputs) -> str:
+    ycd = [float(x) for x in inp.cfg.initial.y_cd]
+    r0 = inp.filt0.get("r0")
+    if r0 is None:
+        return f"**Reference-model start.** y_cd(0) = {g(ycd)} px; ẏ_cd(0) = 0 is read from \"nulls\"."
+    gap = max(abs(a - b) for a, b in zip(ycd, r0))
+    scale = max(1.0, max(abs(x) for x in ycd))
+    if gap <= 1e-9 * scale:
+        return (f"**The reference model starts on r.** y_cd(0) = r(0) = {g(ycd)} px; ẏ_cd(0) = 0 is read from "
+                "\"nulls\".")
+    return (f"**The reference model does not start at rest on r.** y_cd(0) = {g(ycd)} px while r(0) = {g(r0)} px, "
+            "so y_cd has its own transient from the start; ẏ_cd(0) = 0 is read from \"nulls\".")
 
 
 def _tolerance_sentence(inp: ReportInputs) -> str:
@@ -602,9 +620,15 @@ def _tolerance_sentence(inp: ReportInputs) -> str:
         what = (f"rtol {g(tol['rtol'])}, atol {g(tol['atol'])}" if tol["method"] == "dopri5" else f"dt = {g(tol['dt'])} s")
         txt += (f" Re-running the main configuration with {what} changes e_c by at most "
                 f"{g(tol['max_abs_diff_e_c_px'])} px and τ by at most {g(tol['max_abs_diff_tau_Nm'])} N m; the rms of "
-                f"|e_c| in the last window goes from {g(tol['rms_last_main_px'])} to {g(tol['rms_last_tight_px'])} px. "
-                "The numbers above are not integration artefacts (the γ = 10 probe is the exception: there the "
-                "integrator is the limit).")
+                f"|e_c| in the last window goes from {g(tol['rms_last_main_px'])} to {g(tol['rms_last_tight_px'])} px. ")
+        ref = tol.get("rms_last_main_px")
+        rel = tol["max_abs_diff_e_c_px"] / ref if ref else float("inf")
+        if rel < 0.01:
+            txt += (f"The largest change is {g(100 * rel)} % of that rms, so the numbers above are not integration "
+                    "artefacts (the γ = 10 probe is the exception: there the integrator is the limit).")
+        else:
+            txt += (f"The largest change in e_c is {g(100 * rel) if math.isfinite(rel) else 'n/a'} % of the main "
+                    "run's rms |e_c| over the last window.")
     elif tol:
         txt += f" The tightened-tolerance re-run did not complete ({tol.get('reason')})."
     return txt
@@ -622,10 +646,39 @@ def _gamma_choice_text(s: dict, gm) -> str:
     if cur is not None:
         txt += (f"The default γ = {g(gm[0])} gives {g(cur.get('rms_e_c_last_px'))} px (peak {g(cur.get('max_e_c_px'))} px, "
                 f"{g(cur.get('rhs_per_sim_s'))} RHS evaluations per simulated second). ")
-    txt += ("Too small a γ adapts too slowly to remove the initial calibration error within the run; too large a γ "
-            "makes the adaptation loop so fast that the integrator's step shrinks until the budget is spent. "
-            "The default sits in the range where the error converges and the ODE stays cheap.")
+    txt += _gamma_trend(sweep, cur)
     return txt
+
+
+def _gamma_trend(sweep: list, cur: Optional[dict]) -> str:
+    """What the sweep shows on either side of the default; the usual claim only if the data back it."""
+    if cur is None or not cur["completed"] or cur.get("rms_e_c_last_px") is None:
+        return "The default γ is not a completed run of the sweep, so the sweep cannot place it."
+    c_rms = cur["rms_e_c_last_px"]
+    small = [r for r in sweep if r["gamma"] < cur["gamma"]]
+    large = [r for r in sweep if r["gamma"] > cur["gamma"]]
+
+    def worse(r):
+        return (not r["completed"]) or r.get("rms_e_c_last_px") is None or r["rms_e_c_last_px"] > c_rms
+
+    small_worse = bool(small) and all(worse(r) for r in small)
+    large_worse = bool(large) and all(worse(r) for r in large)
+    stopped = [r for r in large if not r["completed"]]
+    if c_rms < 1.0 and small_worse and large_worse:
+        txt = ("Every smaller γ of the sweep ends with a larger rms |e_c| (too slow to remove the initial calibration "
+               "error within the run); every larger γ ends with a larger rms or stops early")
+        txt += (" (stopped early: γ = " + ", ".join(g(r["gamma"]) for r in stopped) + ")" if stopped else "")
+        return txt + ". The default sits in the range where the error converges and the ODE stays cheap."
+    parts = []
+    better = [r for r in sweep if r is not cur and not worse(r)]
+    if better:
+        parts.append("γ = " + ", ".join(g(r["gamma"]) for r in better) + " end with a lower rms |e_c| than the default ("
+                     + ", ".join(g(r["rms_e_c_last_px"]) for r in better) + " px)")
+    if stopped:
+        parts.append("γ = " + ", ".join(g(r["gamma"]) for r in stopped) + " stopped early")
+    if c_rms >= 1.0:
+        parts.append(f"the default's rms over the last window is {g(c_rms)} px, not below 1 px")
+    return ("The sweep does not single out the default: " + "; ".join(parts) + ".") if parts else ""
 
 
 def _params_section(d: Doc, inp: ReportInputs):

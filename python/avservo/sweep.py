@@ -158,7 +158,8 @@ def _safe_summary(o: Outcome, window: float) -> dict[str, Any]:
     fin = np.isfinite(e)
     t, e = t[fin], e[fin]
     out: dict[str, Any] = {"t_end_s": float(t[-1]) if t.size else None,
-                           "max_e_c_px": float(e.max()) if e.size else None}
+                           "max_e_c_px": float(e.max()) if e.size else None,
+                           "n_output_samples": int(t.size)}  # 1: stopped before the first sample after t = 0
     sq = np.abs(np.sin(np.asarray(r.q, dtype=float)[:, 1]))
     sq = sq[np.isfinite(sq)]
     out["min_abs_sin_q2"] = float(sq.min()) if sq.size else None
