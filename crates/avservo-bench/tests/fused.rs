@@ -87,12 +87,15 @@ fn non_paper_reference_is_refused() {
     assert_eq!(Fused::new(&cfg).unwrap_err(), FusedError::Reference);
 }
 
-fn run(sys: &impl OdeSystem<N_STATE>, x0: &State, grid: &[f64]) -> (Vec<State>, avservo::integrate::Stats) {
+/// States on `grid` and the statistics of `integ` on `sys`.
+fn run_with(integ: &mut impl Integrator<N_STATE>, sys: &impl OdeSystem<N_STATE>, x0: &State, grid: &[f64]) -> (Vec<State>, avservo::integrate::Stats) {
     let mut out = Vec::with_capacity(grid.len());
-    let stats = Dopri5 { rtol: 1e-8, atol: 1e-8, max_steps: 10_000_000, h0: None }
-        .integrate(sys, 0.0, x0, grid, &mut |_, _, x| out.push(*x), &mut |_| true)
-        .unwrap();
+    let stats = integ.integrate(sys, 0.0, x0, grid, &mut |_, _, x| out.push(*x), &mut |_| true).unwrap();
     (out, stats)
+}
+
+fn run(sys: &impl OdeSystem<N_STATE>, x0: &State, grid: &[f64]) -> (Vec<State>, avservo::integrate::Stats) {
+    run_with(&mut Dopri5 { rtol: 1e-8, atol: 1e-8, max_steps: 10_000_000, h0: None }, sys, x0, grid)
 }
 
 #[test]
@@ -120,9 +123,7 @@ fn dopri5_10s_trajectory_is_the_core_one() {
 }
 
 fn run_rk4(sys: &impl OdeSystem<N_STATE>, x0: &State, grid: &[f64]) -> Vec<State> {
-    let mut out = Vec::with_capacity(grid.len());
-    Rk4 { dt: 1e-3, max_steps: 10_000 }.integrate(sys, 0.0, x0, grid, &mut |_, _, x| out.push(*x), &mut |_| true).unwrap();
-    out
+    run_with(&mut Rk4 { dt: 1e-3, max_steps: 10_000 }, sys, x0, grid).0
 }
 
 #[test]

@@ -7,13 +7,13 @@ use crate::cascade::Cascade;
 use crate::config::{Config, FilterInit};
 use crate::error::{AvError, Divergence};
 use crate::integrate::OdeSystem;
-use crate::arm::{solve2, Trig};
+use crate::arm::Trig;
 use crate::controller::{cidx, put, v2, Controller, CtrlState, N_CTRL};
 use crate::reference::Reference;
 use crate::sdu::sdu;
 use crate::slotine_li::SlotineLi;
 use crate::visual_servo::VisualServo;
-use nalgebra::{Matrix2, SVector, Vector2, Vector5};
+use nalgebra::{SVector, Vector2, Vector5};
 
 /// Named layout of the closed-loop state: (name, offset, length).
 /// The arm's (q, qdot) followed by the controller state (crate::controller::cidx).
@@ -92,7 +92,6 @@ pub struct Eval {
     pub tau: Vector2<f64>,
     pub v: Vector2<f64>,
     pub sigma: Vector2<f64>,
-    pub m: Matrix2<f64>,
 }
 
 impl ClosedLoop {
@@ -185,21 +184,20 @@ impl ClosedLoop {
         // controller: visual servo, cascade, Slotine-Li
         let c = self.controller.evaluate_t(t, &xc, &trig, &qdot, &y_c);
         // arm (3)
-        let m = self.arm.inertia_t(&trig);
-        let rhs = c.tau - self.arm.coriolis_t(&trig, &qdot) * qdot - self.arm.gravity_t(&trig);
-        let qddot = solve2(&m, &rhs);
+        let qddot = self.arm.forward_dynamics_t(&trig, &qdot, &c.tau);
         let mut dx = State::zeros();
         put(&mut dx, idx::Q, qdot.as_slice());
         put(&mut dx, idx::QDOT, qddot.as_slice());
         put(&mut dx, idx::A_HAT, c.d.as_slice());
-        Eval { dx, y, y_c, e_c: c.e_c, r: c.r, tau: c.tau, v: c.v, sigma: c.sigma, m }
+        Eval { dx, y, y_c, e_c: c.e_c, r: c.r, tau: c.tau, v: c.v, sigma: c.sigma }
     }
 
     /// One output row in SIGNAL_LAYOUT order.
     pub fn signals(&self, t: f64, x: &State, row: &mut [f64; N_SIGNALS]) {
         let e = self.eval(t, x);
         let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
-        let v_r = self.controller.slotine_li.lyapunov(&e.sigma, &e.m, &a_hat, &self.arm.a);
+        let m = self.arm.inertia(&v2(x, idx::Q));
+        let v_r = self.controller.slotine_li.lyapunov(&e.sigma, &m, &a_hat, &self.arm.a);
         let xs = x.as_slice();
         let mut k = 0;
         let mut push = |s: &[f64]| {

@@ -113,18 +113,23 @@ fn closed_loop_rhs_allocates_nothing() {
     assert_eq!(n, 0, "10,000 ClosedLoop rhs calls allocated {n} times");
 }
 
-#[test]
-fn dopri5_closed_loop_run_allocates_nothing() {
-    let (cfg, cl, x0) = setup();
+/// Allocations while `integ` integrates the closed loop over 1 s with a no-op observer.
+fn count_run(integ: &mut impl Integrator<{ avservo::N_STATE }>, cl: &ClosedLoop, x0: &State) -> (avservo::integrate::Stats, usize) {
     let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
-    let mut integ = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
-    let (stats, n) = count_allocs(|| {
+    count_allocs(|| {
         integ
-            .integrate(&cl, 0.0, &x0, &grid, &mut |_, _, x| {
+            .integrate(cl, 0.0, x0, &grid, &mut |_, _, x| {
                 black_box(x);
             }, &mut |_| true)
             .unwrap()
-    });
+    })
+}
+
+#[test]
+fn dopri5_closed_loop_run_allocates_nothing() {
+    let (cfg, cl, x0) = setup();
+    let mut integ = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
+    let (stats, n) = count_run(&mut integ, &cl, &x0);
     assert!(stats.n_accepted > 10, "{stats:?}");
     assert_eq!(n, 0, "Dopri5 over 1 s ({} steps) allocated {n} times", stats.n_accepted);
 }
@@ -132,15 +137,7 @@ fn dopri5_closed_loop_run_allocates_nothing() {
 #[test]
 fn rk4_closed_loop_run_allocates_nothing() {
     let (_, cl, x0) = setup();
-    let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
-    let mut integ = Rk4 { dt: 1e-3, max_steps: 10_000_000 };
-    let (stats, n) = count_allocs(|| {
-        integ
-            .integrate(&cl, 0.0, &x0, &grid, &mut |_, _, x| {
-                black_box(x);
-            }, &mut |_| true)
-            .unwrap()
-    });
+    let (stats, n) = count_run(&mut Rk4 { dt: 1e-3, max_steps: 10_000_000 }, &cl, &x0);
     assert_eq!(stats.n_accepted, 1000);
     assert_eq!(n, 0, "Rk4 over 1 s allocated {n} times");
 }
