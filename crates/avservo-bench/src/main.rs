@@ -265,8 +265,8 @@ fn main() {
     out.insert("run100_cpu_ns_per_rhs_core".into(), json!(ns_rcc));
     out.insert("run100_cpu_ns_per_rhs_fused".into(), json!(ns_rfc));
 
-    // (c) one sampled controller step: measured (q, qdot, y_c) and controller state -> tau
-    let ctrl = &cl.controller;
+    // (c) one step of the supervised sampled controller (what avservo.Controller.step runs):
+    // measured (q, qdot, y_c or no frame) -> tau, ticks 1 ms apart, a frame every 16 ticks
     let inputs: Vec<CtrlInput> = states
         .iter()
         .map(|(t, x)| {
@@ -280,13 +280,14 @@ fn main() {
     let mut overhead = Vec::with_capacity(sz.ctrl_calls);
     let mut batch = Vec::new();
     for _ in 0..sz.ctrl_repeats {
+        let mut ctrl = avservo::sampled::supervised_paper(&cfg).expect("default preset");
         for k in 0..sz.ctrl_calls {
-            let (t, xc, q, qd, yc) = &inputs[k % inputs.len()];
-            let mut xc = *xc;
+            let (_, _, q, qd, yc) = &inputs[k % inputs.len()];
+            let frame = (k % 16 == 0).then_some(yc);
             let t0 = Instant::now();
-            let tau = ctrl.step(black_box(*t), black_box(&mut xc), black_box(q), black_box(qd), black_box(yc), dt);
+            let tau = ctrl.step(black_box(k as u64 * 1_000_000), black_box(q), black_box(qd), black_box(frame));
             let el = t0.elapsed();
-            black_box((tau, &xc));
+            black_box(tau);
             per_call.push(el.as_nanos() as f64);
         }
         for _ in 0..sz.ctrl_calls / 10 {
@@ -295,16 +296,16 @@ fn main() {
             overhead.push(black_box(el).as_nanos() as f64);
         }
         // the same calls timed as a batch (thread CPU time), no timer in the loop
-        let mut scratch: Vec<CtrlState> = inputs.iter().map(|i| i.1).collect();
-        let sweeps = (sz.ctrl_calls / inputs.len()).max(1);
+        let mut ctrl = avservo::sampled::supervised_paper(&cfg).expect("default preset");
+        let n = sz.ctrl_calls;
         let ((), w) = timed(|| {
-            for _ in 0..sweeps {
-                for ((t, _, q, qd, yc), xc) in inputs.iter().zip(scratch.iter_mut()) {
-                    black_box(ctrl.step(black_box(*t), black_box(xc), black_box(q), black_box(qd), black_box(yc), dt));
-                }
+            for k in 0..n {
+                let (_, _, q, qd, yc) = &inputs[k % inputs.len()];
+                let frame = (k % 16 == 0).then_some(yc);
+                black_box(ctrl.step(black_box(k as u64 * 1_000_000), black_box(q), black_box(qd), black_box(frame)));
             }
         });
-        batch.push(w.cpu * 1e9 / (sweeps * inputs.len()) as f64);
+        batch.push(w.cpu * 1e9 / n as f64);
     }
     let (spc, sov, sb) = (summary(&per_call), summary(&overhead), summary(&batch));
     out.insert("ctrl_step_ns_median".into(), json!(spc.median));
@@ -365,7 +366,7 @@ fn main() {
         swcc.median / swfc.median,
         st_fused.n_rhs
     );
-    println!("(c) Controller::step (q, qdot, y_c -> tau, Euler dt = {dt})");
+    println!("(c) Supervised<SampledPaper>::step (q, qdot, y_c or none -> tau, ticks {dt} s apart)");
     println!(
         "  per call (timer included)         median {:.0} ns, p90 {:.0}, p99 {:.0}, min {:.0}, max {:.0}  n={}",
         spc.median, spc.p90, spc.p99, spc.min, spc.max, spc.n

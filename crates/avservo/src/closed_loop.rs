@@ -4,11 +4,11 @@
 use crate::arm::Arm;
 use crate::camera::{camera_matrix, Camera};
 use crate::cascade::Cascade;
-use crate::config::{Config, FilterInit};
+use crate::config::Config;
 use crate::error::{AvError, Divergence};
 use crate::integrate::OdeSystem;
 use crate::arm::Trig;
-use crate::controller::{cidx, put, v2, Controller, CtrlState, N_CTRL};
+use crate::controller::{cidx, put, v2, CtrlState, PaperController, N_CTRL};
 use crate::reference::Reference;
 use crate::sdu::sdu;
 use crate::slotine_li::SlotineLi;
@@ -51,7 +51,7 @@ pub const STATE_LAYOUT: [(&str, usize, usize); 11] = [
 ];
 
 /// Recorded output signals, one row per output time: (name, width).
-pub const SIGNAL_LAYOUT: [(&str, usize); 16] = [
+pub const SIGNAL_LAYOUT: [(&str, usize); 17] = [
     ("q", 2),
     ("qdot", 2),
     ("y", 2),
@@ -68,8 +68,9 @@ pub const SIGNAL_LAYOUT: [(&str, usize); 16] = [
     ("V_r", 1),
     ("x_r", 2),
     ("omega_f", 2),
+    ("y_c_meas", 2),
 ];
-pub const N_SIGNALS: usize = 35;
+pub const N_SIGNALS: usize = 37;
 
 
 #[derive(Debug, Clone, PartialEq)]
@@ -77,7 +78,7 @@ pub struct ClosedLoop {
     /// the true arm (dynamics with the true a)
     pub arm: Arm,
     pub camera: Camera,
-    pub controller: Controller,
+    pub controller: PaperController,
     pub singular_tol: f64,
 }
 
@@ -126,7 +127,7 @@ impl ClosedLoop {
                 .sgn_d,
         };
         let k = &cfg.control;
-        let controller = Controller {
+        let controller = PaperController {
             kinematics: Arm { a: Vector5::zeros(), ..arm },
             slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a), space: k.motion },
             cascade: Cascade { lambda: k.lambda, reading: k.cascade },
@@ -141,33 +142,24 @@ impl ClosedLoop {
         Ok(ClosedLoop { arm, camera: Camera::new(k_p, y_c0), controller, singular_tol: cfg.solver.singular_tol })
     }
 
+    /// a_hat(0): `initial.a_hat`, or `a_hat_ratio` times the true a.
+    pub fn a_hat0(&self, cfg: &Config) -> Vector5<f64> {
+        match cfg.initial.a_hat {
+            Some(a) => Vector5::from(a),
+            None => cfg.initial.a_hat_ratio * self.arm.a,
+        }
+    }
+
     /// Initial state x(0) from the config (docs/choices.md).
     pub fn initial_state(&self, cfg: &Config) -> State {
         let i = &cfg.initial;
+        let (q, qdot) = (Vector2::from(i.q), Vector2::from(i.qdot));
+        let y_c = self.camera.project(&self.arm.forward_kinematics(&q));
+        let xc = self.controller.initial_state(i, &self.a_hat0(cfg), &q, &qdot, &y_c);
         let mut x = State::zeros();
         put(&mut x, idx::Q, &i.q);
         put(&mut x, idx::QDOT, &i.qdot);
-        let a_hat = match i.a_hat {
-            Some(a) => Vector5::from(a),
-            None => i.a_hat_ratio * self.arm.a,
-        };
-        put(&mut x, idx::A_HAT, a_hat.as_slice());
-        put(&mut x, idx::THETA_1, &i.theta_1);
-        put(&mut x, idx::THETA_2, &i.theta_2);
-        put(&mut x, idx::Y_CD, &i.y_cd);
-        put(&mut x, idx::YDOT_CD, &i.ydot_cd);
-        if i.filters == FilterInit::SteadyState {
-            let q = Vector2::from(i.q);
-            let j = self.arm.jacobian(&q);
-            let y_c = self.camera.project(&self.arm.forward_kinematics(&q));
-            let vs = &self.controller.visual_servo;
-            let zeta_y = y_c / vs.lambda_0;
-            // at rest before t = 0: r(0-) = y_cd(0), the reference model's resting input
-            let omega = vs.omega(&zeta_y, &y_c, &Vector2::from(i.y_cd));
-            put(&mut x, idx::X_R, (j * Vector2::from(i.qdot)).as_slice());
-            put(&mut x, idx::ZETA_Y, zeta_y.as_slice());
-            put(&mut x, idx::OMEGA_F, (omega / vs.lambda_c).as_slice());
-        }
+        put(&mut x, idx::A_HAT, xc.as_slice());
         x
     }
 
@@ -218,6 +210,7 @@ impl ClosedLoop {
         push(&[v_r]);
         push(&xs[idx::X_R..idx::X_R + 2]);
         push(&xs[idx::OMEGA_F..idx::OMEGA_F + 2]);
+        push(e.y_c.as_slice()); // y_c_meas: exact sensing
         debug_assert_eq!(k, N_SIGNALS);
     }
 }

@@ -138,6 +138,144 @@ pub struct SolverConfig {
     pub singular_tol: f64,
 }
 
+/// Which loop runs (docs/architecture.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LoopMode {
+    /// one ODE, exact continuous sensing (Sec. 6)
+    #[default]
+    Continuous,
+    /// hybrid sampled-data loop: controller ticks, camera frames, ZOH torque
+    Sampled,
+}
+
+/// What the visual-servo part does between frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum VsUpdate {
+    /// runs at every controller tick on the held frame
+    #[default]
+    EveryTick,
+    /// advanced and evaluated only at ticks with a new frame; v held in between
+    OnFrame,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SamplingConfig {
+    pub mode: LoopMode,
+    /// controller rate [Hz]
+    pub controller_rate: f64,
+    pub vs_update: VsUpdate,
+    /// run seed; each random component draws its own stream from it
+    pub seed: u64,
+}
+impl Default for SamplingConfig {
+    fn default() -> Self {
+        SamplingConfig { mode: LoopMode::Continuous, controller_rate: 1000.0, vs_update: VsUpdate::EveryTick, seed: 0 }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DropModel {
+    /// independent drops with probability drop_rate
+    #[default]
+    Bernoulli,
+    /// Gilbert two-state chain: stationary rate drop_rate, mean burst length burst_length
+    Gilbert,
+}
+
+/// The camera as a sensor (sampled mode).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionConfig {
+    /// frame rate [Hz]
+    pub rate: f64,
+    /// exposure-to-delivery latency [s]
+    pub latency: f64,
+    /// Gaussian pixel noise, standard deviation [px]
+    pub noise_std: f64,
+    /// quantization step [px]; 0: none
+    pub quantization: f64,
+    /// stationary probability that a frame is lost
+    pub drop_rate: f64,
+    pub drop_model: DropModel,
+    /// mean burst length [frames] (gilbert)
+    pub burst_length: f64,
+    /// probability of an outlier frame
+    pub outlier_rate: f64,
+    /// outlier offset standard deviation [px]
+    pub outlier_std: f64,
+}
+impl Default for VisionConfig {
+    fn default() -> Self {
+        VisionConfig {
+            rate: 60.0,
+            latency: 0.0,
+            noise_std: 0.0,
+            quantization: 0.0,
+            drop_rate: 0.0,
+            drop_model: DropModel::Bernoulli,
+            burst_length: 5.0,
+            outlier_rate: 0.0,
+            outlier_std: 50.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocitySource {
+    /// the true joint velocity
+    #[default]
+    Exact,
+    /// backward difference of the encoder counts, optionally low-pass filtered
+    Difference,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EncoderConfig {
+    /// counts per revolution; 0: exact q
+    pub counts_per_rev: u64,
+    pub velocity: VelocitySource,
+    /// cutoff of the first-order velocity filter [Hz]; 0: none
+    pub velocity_cutoff: f64,
+}
+impl Default for EncoderConfig {
+    fn default() -> Self {
+        EncoderConfig { counts_per_rev: 0, velocity: VelocitySource::Exact, velocity_cutoff: 0.0 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorConfig {
+    /// per-joint saturation |tau_i| <= tau_max_i [N m]; None: none
+    pub tau_max: Option<[f64; 2]>,
+    /// per-joint rate limit [N m/s]; None: none
+    pub tau_rate_max: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// frames (camera) or ticks (encoders) a lost measurement is held before the safe stop
+    pub hold_frames: u32,
+    /// safe stop when |sin q2| falls below this
+    pub sin_q2_min: f64,
+    /// freeze the adaptation while the torque saturates (anti-windup)
+    pub freeze_on_saturation: bool,
+    /// damping of the safe stop, tau = -K_s qdot [N m s/rad]
+    pub stop_damping: [f64; 2],
+}
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        SupervisorConfig { hold_frames: 10, sin_q2_min: 0.05, freeze_on_saturation: false, stop_damping: [50.0, 5.0] }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
@@ -147,6 +285,24 @@ pub struct Config {
     pub reference: ReferenceConfig,
     pub initial: InitialConfig,
     pub solver: SolverConfig,
+    #[serde(default)]
+    pub sampling: SamplingConfig,
+    #[serde(default)]
+    pub vision: VisionConfig,
+    #[serde(default)]
+    pub encoder: EncoderConfig,
+    #[serde(default)]
+    pub actuator: ActuatorConfig,
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+}
+
+/// Longest latency, in camera periods (the delivery ring holds LATENCY_RING frames).
+pub const LATENCY_RING: usize = 64;
+
+/// Period in integer nanoseconds of a rate in Hz, rounded half away from zero.
+pub fn period_ns(rate_hz: f64) -> u64 {
+    (1e9 / rate_hz).round() as u64
 }
 
 fn finite(field: &str, x: f64) -> Result<(), AvError> {
@@ -292,6 +448,60 @@ impl Config {
                 }
             }
         }
+        self.validate_sampling()
+    }
+
+    fn validate_sampling(&self) -> Result<(), AvError> {
+        let between = |field: &str, x: f64, lo: f64, hi: f64, range: &str| {
+            if x.is_finite() && x >= lo && x <= hi { Ok(()) } else { Err(AvError::range(field, x, range)) }
+        };
+        let s = &self.sampling;
+        between("sampling.controller_rate", s.controller_rate, 1e-3, 1e6, "in [1e-3, 1e6] Hz")?;
+        let v = &self.vision;
+        between("vision.rate", v.rate, 1e-3, 1e6, "in [1e-3, 1e6] Hz")?;
+        nonneg("vision.latency", v.latency)?;
+        let t_v = period_ns(v.rate) as f64 * 1e-9;
+        if v.latency > (LATENCY_RING - 2) as f64 * t_v {
+            return Err(AvError::range(
+                "vision.latency",
+                v.latency,
+                &format!("<= {} camera periods = {:.6} s at vision.rate = {} Hz", LATENCY_RING - 2, (LATENCY_RING - 2) as f64 * t_v, v.rate),
+            ));
+        }
+        nonneg("vision.noise_std", v.noise_std)?;
+        nonneg("vision.quantization", v.quantization)?;
+        between("vision.drop_rate", v.drop_rate, 0.0, 0.99, "in [0, 0.99]")?;
+        between("vision.burst_length", v.burst_length, 1.0, 1e6, "in [1, 1e6] frames")?;
+        if v.drop_model == DropModel::Gilbert && v.drop_rate > 0.0 {
+            let p_gb = v.drop_rate / (v.burst_length * (1.0 - v.drop_rate));
+            if p_gb > 1.0 {
+                return Err(AvError::range(
+                    "vision.burst_length",
+                    v.burst_length,
+                    &format!(">= drop_rate / (1 - drop_rate) = {:.4} for vision.drop_rate = {}", v.drop_rate / (1.0 - v.drop_rate), v.drop_rate),
+                ));
+            }
+        }
+        between("vision.outlier_rate", v.outlier_rate, 0.0, 1.0, "in [0, 1]")?;
+        nonneg("vision.outlier_std", v.outlier_std)?;
+        let e = &self.encoder;
+        if e.counts_per_rev > 1u64 << 40 {
+            return Err(AvError::range("encoder.counts_per_rev", e.counts_per_rev, "<= 2^40 (0: exact)"));
+        }
+        nonneg("encoder.velocity_cutoff", e.velocity_cutoff)?;
+        let a = &self.actuator;
+        if let Some(m) = &a.tau_max {
+            all("actuator.tau_max", m, positive)?;
+        }
+        if let Some(m) = &a.tau_rate_max {
+            all("actuator.tau_rate_max", m, positive)?;
+        }
+        let sv = &self.supervisor;
+        between("supervisor.sin_q2_min", sv.sin_q2_min, 0.0, 0.999, "in [0, 0.999]")?;
+        all("supervisor.stop_damping", &sv.stop_damping, nonneg)?;
+        if s.mode == LoopMode::Sampled && self.solver.method == Method::Rk4 {
+            return Err(AvError::range("solver.method", "rk4", "dopri5 in sampling.mode = \"sampled\" (the plant needs dense output)"));
+        }
         Ok(())
     }
 
@@ -384,6 +594,11 @@ impl Config {
                 max_steps: 2_000_000,
                 singular_tol: 1e-3,
             },
+            sampling: SamplingConfig::default(),
+            vision: VisionConfig::default(),
+            encoder: EncoderConfig::default(),
+            actuator: ActuatorConfig::default(),
+            supervisor: SupervisorConfig::default(),
         }
     }
 

@@ -2,11 +2,13 @@
 //! block: measured q, qdot, y_c in, tau out. It knows the arm's kinematics (Remark 1) but neither
 //! K_p nor the dynamic parameters a.
 //!
-//! Used two ways: inside the continuous closed loop (its state derivative is integrated with the
-//! arm's), and as a sampled controller ([`Controller::step`]) at its own rate.
+//! A pure law: (t, controller state, measurements) -> (tau, state derivative). It is used two ways:
+//! inside the continuous closed loop (its state derivative is integrated with the arm's), and
+//! discretized at the controller rate by [`crate::sampled::SampledPaper`].
 
 use crate::arm::{Arm, Trig};
 use crate::cascade::Cascade;
+use crate::config::{FilterInit, InitialConfig};
 use crate::reference::{reference_model, Reference};
 use crate::slotine_li::SlotineLi;
 use crate::visual_servo::{VisualServo, VsState};
@@ -29,7 +31,7 @@ pub const N_CTRL: usize = cidx::N;
 pub type CtrlState = SVector<f64, N_CTRL>;
 
 #[derive(Debug, Clone, PartialEq)]
-pub struct Controller {
+pub struct PaperController {
     /// kinematics only (l1, l2); `a` is never read here
     pub kinematics: Arm,
     pub slotine_li: SlotineLi,
@@ -60,10 +62,31 @@ pub(crate) fn put<const N: usize>(x: &mut SVector<f64, N>, i: usize, v: &[f64]) 
     x.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
 }
 
-impl Controller {
+impl PaperController {
     #[inline]
     pub fn a_hat(x: &CtrlState) -> Vector5<f64> {
         Vector5::from_column_slice(&x.as_slice()[cidx::A_HAT..cidx::A_HAT + 5])
+    }
+
+    /// The controller state at the start (docs/choices.md, "Initial states") from the measured
+    /// q, qdot and y_c: steady-state filters are set from them, the rest from `initial`.
+    pub fn initial_state(&self, i: &InitialConfig, a_hat: &Vector5<f64>, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlState {
+        let mut x = CtrlState::zeros();
+        put(&mut x, cidx::A_HAT, a_hat.as_slice());
+        put(&mut x, cidx::THETA_1, &i.theta_1);
+        put(&mut x, cidx::THETA_2, &i.theta_2);
+        put(&mut x, cidx::Y_CD, &i.y_cd);
+        put(&mut x, cidx::YDOT_CD, &i.ydot_cd);
+        if i.filters == FilterInit::SteadyState {
+            let vs = &self.visual_servo;
+            let zeta_y = y_c / vs.lambda_0;
+            // at rest before t = 0: r(0-) = y_cd(0), the reference model's resting input
+            let omega = vs.omega(&zeta_y, y_c, &Vector2::from(i.y_cd));
+            put(&mut x, cidx::X_R, (self.kinematics.jacobian(q) * qdot).as_slice());
+            put(&mut x, cidx::ZETA_Y, zeta_y.as_slice());
+            put(&mut x, cidx::OMEGA_F, (omega / vs.lambda_c).as_slice());
+        }
+        x
     }
 
     /// tau and the controller state derivative from the measurements (q, qdot, y_c) at time t.
@@ -72,52 +95,57 @@ impl Controller {
         self.evaluate_t(t, x, &Trig::new(q), qdot, y_c)
     }
 
-    /// [`Controller::evaluate`] with the sines and cosines of the measured q given.
+    /// [`PaperController::evaluate`] with the sines and cosines of the measured q given.
     #[inline(always)]
     pub fn evaluate_t(&self, t: f64, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
-        let a_hat = Self::a_hat(x);
-        let x_r = v2(x, cidx::X_R);
-        let y_cd = v2(x, cidx::Y_CD);
-        let ydot_cd = v2(x, cidx::YDOT_CD);
-        let vs_state = VsState {
+        let r = self.reference.eval(t);
+        let e_c = y_c - v2(x, cidx::Y_CD);
+        // visual servo (24)-(43)
+        let vs = self.visual_servo.evaluate(&Self::vs_state(x), y_c, &r, &e_c);
+        let mut e = self.evaluate_motion(x, trig, qdot, &r, &vs.v);
+        put(&mut e.d, cidx::ZETA_Y, vs.d.zeta_y.as_slice());
+        put(&mut e.d, cidx::ZETA_V, vs.d.zeta_v.as_slice());
+        put(&mut e.d, cidx::OMEGA_F, vs.d.omega_f.as_slice());
+        put(&mut e.d, cidx::THETA_1, vs.d.theta_1.as_slice());
+        put(&mut e.d, cidx::THETA_2, vs.d.theta_2.as_slice());
+        e.e_c = e_c;
+        e
+    }
+
+    /// The visual-servo part of the state.
+    #[inline(always)]
+    pub fn vs_state(x: &CtrlState) -> VsState {
+        VsState {
             zeta_y: v2(x, cidx::ZETA_Y),
             zeta_v: v2(x, cidx::ZETA_V),
             omega_f: v2(x, cidx::OMEGA_F),
             theta_1: Vector3::new(x[cidx::THETA_1], x[cidx::THETA_1 + 1], x[cidx::THETA_1 + 2]),
             theta_2: v2(x, cidx::THETA_2),
-        };
+        }
+    }
+
+    /// Reference model (18), cascade (14)/(16) and Slotine-Li (9)-(10) for a given Cartesian
+    /// command v at reference r. The visual-servo derivatives are left at 0 and e_c at NaN.
+    #[inline(always)]
+    pub fn evaluate_motion(&self, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, r: &Vector2<f64>, v: &Vector2<f64>) -> CtrlEval {
+        let a_hat = Self::a_hat(x);
+        let x_r = v2(x, cidx::X_R);
+        let y_cd = v2(x, cidx::Y_CD);
+        let ydot_cd = v2(x, cidx::YDOT_CD);
         let j = self.kinematics.jacobian_t(trig);
         let j_dot = self.kinematics.jacobian_dot_t(trig, qdot);
-        // reference and reference model (18)
-        let r = self.reference.eval(t);
-        let yddot_cd = reference_model(self.visual_servo.lambda_c, &y_cd, &ydot_cd, &r);
-        let e_c = y_c - y_cd;
-        // visual servo (24)-(43)
-        let vs = self.visual_servo.evaluate(&vs_state, y_c, &r, &e_c);
+        // reference model (18)
+        let yddot_cd = reference_model(self.visual_servo.lambda_c, &y_cd, &ydot_cd, r);
         // cascade (14), (16)
-        let cas = self.cascade.evaluate(&x_r, &vs.v, qdot, &j, &j_dot);
+        let cas = self.cascade.evaluate(&x_r, v, qdot, &j, &j_dot);
         // Slotine-Li (9)-(10)
         let sl = self.slotine_li.law(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat, &j);
 
         let mut d = CtrlState::zeros();
         put(&mut d, cidx::A_HAT, sl.da_hat.as_slice());
         put(&mut d, cidx::X_R, cas.dx_r.as_slice());
-        put(&mut d, cidx::ZETA_Y, vs.d.zeta_y.as_slice());
-        put(&mut d, cidx::ZETA_V, vs.d.zeta_v.as_slice());
-        put(&mut d, cidx::OMEGA_F, vs.d.omega_f.as_slice());
-        put(&mut d, cidx::THETA_1, vs.d.theta_1.as_slice());
-        put(&mut d, cidx::THETA_2, vs.d.theta_2.as_slice());
         put(&mut d, cidx::Y_CD, ydot_cd.as_slice());
         put(&mut d, cidx::YDOT_CD, yddot_cd.as_slice());
-        CtrlEval { tau: sl.tau, d, e_c, r, v: vs.v, sigma: cas.sigma }
-    }
-
-    /// One sampled-controller step: tau from the current state and measurements, then the
-    /// state advanced by explicit Euler over dt with the measurements held (zero-order hold).
-    #[inline]
-    pub fn step(&self, t: f64, x: &mut CtrlState, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: &Vector2<f64>, dt: f64) -> Vector2<f64> {
-        let e = self.evaluate(t, x, q, qdot, y_c);
-        *x += dt * e.d;
-        e.tau
+        CtrlEval { tau: sl.tau, d, e_c: Vector2::repeat(f64::NAN), r: *r, v: *v, sigma: cas.sigma }
     }
 }

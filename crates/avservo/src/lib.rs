@@ -5,19 +5,26 @@
 //! [`slotine_li`], [`cascade`], [`visual_servo`], [`reference`], [`sdu`]; wired in [`closed_loop`],
 //! integrated by [`integrate`], driven by [`simulate`].
 
+pub mod actuator;
 pub mod arm;
+pub mod blocks;
 pub mod camera;
 pub mod cascade;
 pub mod closed_loop;
 pub mod config;
 pub mod controller;
 pub mod error;
+pub mod hybrid_loop;
 pub mod integrate;
+pub mod plant;
 pub mod reference;
 pub mod regressor;
+pub mod sampled;
 pub mod sdu;
+pub mod sensors;
 pub mod simulate;
 pub mod slotine_li;
+pub mod supervisor;
 pub mod visual_servo;
 
 pub use closed_loop::{ClosedLoop, State, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};

@@ -1,7 +1,13 @@
 //! Closed-loop simulation driver: output grid, recorded signals, statistics, partial results.
 
+use crate::blocks::{Controller, CtrlSignals};
 use crate::closed_loop::{ClosedLoop, State, N_SIGNALS, N_STATE};
-use crate::config::{Config, Method};
+use crate::config::{period_ns, Config, LoopMode, Method};
+use crate::hybrid_loop::{HybridLoop, Row};
+use crate::plant::{ArmPlant, Integrated};
+use crate::sampled::{supervised_paper, SampledPaper};
+use crate::sensors::{CameraSensor, Encoders, Frame};
+use crate::supervisor::Event;
 use crate::error::{AvError, Divergence};
 use crate::integrate::{Dopri5, Integrator, Rk4, Stats, Stopped};
 use nalgebra::{Matrix2, Vector2, Vector5};
@@ -27,6 +33,10 @@ pub struct Trajectory {
     pub setup: Setup,
     /// wall time of this run [s], measured in the core (per run, also inside a batch)
     pub wall_time_s: f64,
+    /// sampled mode: every camera exposure, every supervisor event, the controller ticks
+    pub frames: Vec<Frame>,
+    pub events: Vec<Event>,
+    pub ticks: u64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -86,7 +96,13 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
         stats: Stats::default(),
         setup,
         wall_time_s: 0.0,
+        frames: Vec::new(),
+        events: Vec::new(),
+        ticks: 0,
     };
+    if cfg.sampling.mode == LoopMode::Sampled {
+        return simulate_sampled(cfg, &sys, &grid, traj, start, progress);
+    }
     let duration = cfg.solver.duration;
     let mut observe = |_k: usize, t: f64, x: &nalgebra::SVector<f64, N_STATE>| {
         let mut row = [0.0; N_SIGNALS];
@@ -97,8 +113,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     };
     let mut prog = |t: f64| progress(t / duration);
     let out = match cfg.solver.method {
-        Method::Dopri5 => Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None }
-            .integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Dopri5 => solver_of(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Rk4 => Rk4 { dt: cfg.solver.dt, max_steps: cfg.solver.max_steps }.integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
     };
     match out {
@@ -112,6 +127,95 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
             traj.wall_time_s = start.elapsed().as_secs_f64();
             Err(SimError::Diverged { reason, t, partial: Box::new(traj) })
         }
+    }
+}
+
+fn solver_of(cfg: &Config) -> Dopri5 {
+    Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None }
+}
+
+/// The hybrid loop of `cfg` (docs/architecture.md): the analytic arm, the camera sensor, the
+/// encoders and the supervised sampled paper controller.
+pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrated<ArmPlant, 4>, SampledPaper>, AvError> {
+    let t_c = period_ns(cfg.sampling.controller_rate);
+    let i = &cfg.initial;
+    let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
+    let plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver_of(cfg), 0.0, &x0);
+    Ok(HybridLoop {
+        plant,
+        camera: sys.camera,
+        kinematics: sys.arm,
+        sensor: CameraSensor::new(&cfg.vision, cfg.sampling.seed),
+        encoders: Encoders::new(&cfg.encoder, t_c as f64 * 1e-9),
+        ctrl: supervised_paper(cfg)?,
+        t_c,
+        frames: Vec::new(),
+        ticks: 0,
+    })
+}
+
+fn simulate_sampled(
+    cfg: &Config,
+    sys: &ClosedLoop,
+    grid: &[f64],
+    mut traj: Trajectory,
+    start: std::time::Instant,
+    progress: &mut dyn FnMut(f64) -> bool,
+) -> Result<Trajectory, SimError> {
+    let mut lp = hybrid_loop(cfg, sys)?;
+    let (arm, sl) = (sys.arm, sys.controller.slotine_li);
+    let mut record = |r: &Row<SampledPaper>| {
+        let mut c = CtrlSignals::default();
+        r.ctrl.ctrl.record(&mut c);
+        let y = arm.forward_kinematics(&r.q);
+        let y_c = sys.camera.project(&y);
+        let y_cd = r.ctrl.ctrl.y_cd_at(r.t);
+        let e_c = y_c - y_cd;
+        let v_r = sl.lyapunov(&c.sigma, &arm.inertia(&r.q), &c.a_hat, &arm.a);
+        let mut row = [0.0; N_SIGNALS];
+        let mut k = 0;
+        let mut push = |s: &[f64]| {
+            row[k..k + s.len()].copy_from_slice(s);
+            k += s.len();
+        };
+        push(r.q.as_slice());
+        push(r.qdot.as_slice());
+        push(y.as_slice());
+        push(y_c.as_slice());
+        push(y_cd.as_slice());
+        push(e_c.as_slice());
+        push(c.r.as_slice());
+        push(r.tau.as_slice());
+        push(c.v.as_slice());
+        push(c.sigma.as_slice());
+        push(c.theta_1.as_slice());
+        push(c.theta_2.as_slice());
+        push(c.a_hat.as_slice());
+        push(&[v_r]);
+        push(c.x_r.as_slice());
+        push(c.omega_f.as_slice());
+        push(c.y_c_meas.as_slice());
+        debug_assert_eq!(k, N_SIGNALS);
+        let mut st = [0.0; N_STATE];
+        st[..2].copy_from_slice(r.q.as_slice());
+        st[2..4].copy_from_slice(r.qdot.as_slice());
+        st[4..].copy_from_slice(&c.state);
+        traj.t.push(r.t);
+        traj.signals.push(row);
+        traj.states.push(st);
+    };
+    let duration = cfg.solver.duration;
+    let mut prog = |t: f64| progress(t / duration);
+    let t_end = (duration * 1e9).round() as u64;
+    let out = lp.run(t_end, grid, &mut record, &mut prog);
+    traj.stats = lp.plant.stats();
+    traj.frames = std::mem::take(&mut lp.frames);
+    traj.events = std::mem::take(&mut lp.ctrl.events);
+    traj.ticks = lp.ticks;
+    traj.wall_time_s = start.elapsed().as_secs_f64();
+    match out {
+        Ok(()) => Ok(traj),
+        Err(Stopped { reason, t, .. }) => Err(SimError::Diverged { reason, t, partial: Box::new(traj) }),
     }
 }
 

@@ -5,7 +5,7 @@
 //! and tests running in parallel threads do not pollute the count.
 
 use avservo::config::Config;
-use avservo::controller::CtrlState;
+
 use avservo::integrate::{Dopri5, Integrator, OdeSystem, Rk4};
 use avservo::{ClosedLoop, State};
 use nalgebra::Vector2;
@@ -77,22 +77,46 @@ fn counter_sees_allocations() {
 }
 
 #[test]
-fn controller_step_allocates_nothing() {
-    let (_, cl, x0) = setup();
+fn sampled_controller_step_allocates_nothing() {
+    let (cfg, cl, x0) = setup();
     let q = Vector2::new(x0[0], x0[1]);
     let qdot = Vector2::new(0.1, -0.2);
     let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
-    let mut xc = CtrlState::from_column_slice(&x0.as_slice()[4..]);
-    let ctrl = &cl.controller;
+    let mut ctrl = avservo::sampled::supervised_paper(&cfg).unwrap();
     let (tau, n) = count_allocs(|| {
         let mut tau = Vector2::zeros();
-        for k in 0..10_000 {
-            tau += ctrl.step(black_box(k as f64 * 1e-3), &mut xc, black_box(&q), black_box(&qdot), black_box(&y_c), 1e-3);
+        for k in 0..10_000u64 {
+            let frame = (k % 16 == 0).then_some(&y_c);
+            tau += ctrl.step(black_box(k * 1_000_000), black_box(&q), black_box(&qdot), frame);
         }
         tau
     });
     assert!(tau.iter().all(|v| v.is_finite()));
-    assert_eq!(n, 0, "10,000 Controller::step calls allocated {n} times");
+    assert!(ctrl.events.is_empty(), "{:?}", ctrl.events);
+    assert_eq!(n, 0, "10,000 Supervised<SampledPaper>::step calls allocated {n} times");
+}
+
+#[test]
+fn hybrid_run_allocates_nothing_after_setup() {
+    // 1 s of the sampled loop with noise, drops and latency; the output grid and the frame log
+    // are reserved before the run, the recorder is a no-op
+    let mut cfg = Config::default_preset();
+    cfg.sampling.mode = avservo::config::LoopMode::Sampled;
+    cfg.vision.rate = 250.0;
+    cfg.vision.noise_std = 0.3;
+    cfg.vision.latency = 0.001;
+    cfg.vision.drop_rate = 0.05;
+    cfg.encoder.counts_per_rev = 1 << 20;
+    cfg.encoder.velocity = avservo::config::VelocitySource::Difference;
+    cfg.encoder.velocity_cutoff = 100.0;
+    let cl = ClosedLoop::new(&cfg).unwrap();
+    let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl).unwrap();
+    let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
+    lp.frames.reserve(300);
+    let (r, n) = count_allocs(|| lp.run(1_000_000_000, &grid, &mut |row| { black_box(row.q); }, &mut |_| true));
+    r.unwrap();
+    assert_eq!(lp.ticks, 1001);
+    assert_eq!(n, 0, "a 1 s hybrid run allocated {n} times");
 }
 
 #[test]

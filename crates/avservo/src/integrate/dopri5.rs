@@ -73,48 +73,75 @@ impl Dopri5 {
     }
 }
 
-impl<const N: usize> Integrator<N> for Dopri5 {
-    fn integrate<S: OdeSystem<N>>(
+/// An integration in progress: the state, the FSAL stage, the step size and the statistics.
+/// The hybrid loop keeps one across events, so the step size carries over a torque jump.
+#[derive(Debug, Clone)]
+pub struct Dopri5Run<const N: usize> {
+    pub t: f64,
+    pub x: SVector<f64, N>,
+    k: [SVector<f64, N>; 7],
+    pub h: f64,
+    pub stats: Stats,
+    steps: usize,
+}
+
+impl<const N: usize> Dopri5Run<N> {
+    /// Starts at (t0, x0): evaluates f(t0, x0) and chooses the first step (unless `h0` is set).
+    pub fn start<S: OdeSystem<N>>(cfg: &Dopri5, sys: &S, t0: f64, x0: &SVector<f64, N>) -> Self {
+        let mut stats = Stats::default();
+        let mut k = [SVector::<f64, N>::zeros(); 7];
+        sys.rhs(t0, x0, &mut k[0]);
+        stats.n_rhs += 1;
+        let h = match cfg.h0 {
+            Some(h) => h,
+            None => cfg.initial_step(sys, t0, x0, &k[0].clone(), &mut stats),
+        };
+        Dopri5Run { t: t0, x: *x0, k, h, stats, steps: 0 }
+    }
+
+    /// The right-hand side changed at t (a new held input): the FSAL stage is re-evaluated.
+    pub fn restart<S: OdeSystem<N>>(&mut self, sys: &S) {
+        sys.rhs(self.t, &self.x, &mut self.k[0]);
+        self.stats.n_rhs += 1;
+    }
+
+    /// Integrates to `t_end` exactly, never past it. Output times t_out[*next_out..] that fall in
+    /// (t, t_end) are served by dense output (t_end itself too when `observe_end`).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn advance<S: OdeSystem<N>>(
         &mut self,
+        cfg: &Dopri5,
         sys: &S,
-        t0: f64,
-        x0: &SVector<f64, N>,
+        t_end: f64,
         t_out: &[f64],
+        next_out: &mut usize,
+        observe_end: bool,
         observe: &mut dyn FnMut(usize, f64, &SVector<f64, N>),
         progress: &mut dyn FnMut(f64) -> bool,
-    ) -> Result<Stats, Stopped> {
-        let mut stats = Stats::default();
-        let t_end = match t_out.last() {
-            Some(&t) => t,
-            None => return Ok(stats),
-        };
-        let mut t = t0;
-        let mut x = *x0;
-        let mut k = [SVector::<f64, N>::zeros(); 7];
-        sys.rhs(t, &x, &mut k[0]);
-        stats.n_rhs += 1;
-        let mut next_out = 0usize;
-        while next_out < t_out.len() && t_out[next_out] <= t {
-            observe(next_out, t_out[next_out], &x);
-            next_out += 1;
-        }
-        let mut h = match self.h0 {
-            Some(h) => h,
-            None => self.initial_step(sys, t, &x, &k[0].clone(), &mut stats),
-        };
-        let mut steps = 0usize;
+    ) -> Result<(), Stopped> {
+        let k = &mut self.k;
+        let mut t = self.t;
+        let mut x = self.x;
+        let mut h = self.h;
+        let stats = &mut self.stats;
         while t < t_end {
             let min_step = 10.0 * ((t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE));
             let mut rejected = false;
             // try steps until one is accepted
             let (x_new, t_new) = loop {
-                if steps >= self.max_steps {
-                    return Err(Stopped { reason: Divergence::MaxSteps { steps }, t, stats });
+                if self.steps >= cfg.max_steps {
+                    let steps = self.steps;
+                    self.t = t;
+                    self.x = x;
+                    return Err(Stopped { reason: Divergence::MaxSteps { steps }, t, stats: *stats });
                 }
                 if h < min_step {
-                    return Err(Stopped { reason: Divergence::StepSizeCollapse { h }, t, stats });
+                    self.t = t;
+                    self.x = x;
+                    return Err(Stopped { reason: Divergence::StepSizeCollapse { h }, t, stats: *stats });
                 }
-                steps += 1;
+                self.steps += 1;
                 let mut h_try = h;
                 let mut t_new = t + h_try;
                 if t_new >= t_end {
@@ -144,7 +171,7 @@ impl<const N: usize> Integrator<N> for Dopri5 {
                     err += *e * k[j];
                 }
                 err *= h_try;
-                let scale = x.zip_map(&x_new, |a, b| self.atol + a.abs().max(b.abs()) * self.rtol);
+                let scale = x.zip_map(&x_new, |a, b| cfg.atol + a.abs().max(b.abs()) * cfg.rtol);
                 let err_norm = rms_scaled(&err, &scale);
                 if err_norm < 1.0 && err_norm.is_finite() {
                     let mut factor = if err_norm == 0.0 { MAX_FACTOR } else { MAX_FACTOR.min(SAFETY * err_norm.powf(-0.2)) };
@@ -152,7 +179,8 @@ impl<const N: usize> Integrator<N> for Dopri5 {
                         factor = factor.min(1.0);
                     }
                     stats.record(h_try);
-                    h = h_try * factor;
+                    // a step cut short by t_end keeps the step size it would have had
+                    h = if h_try < h { h.max(h_try * factor) } else { h_try * factor };
                     break (x_new, t_new);
                 }
                 stats.n_rejected += 1;
@@ -161,8 +189,8 @@ impl<const N: usize> Integrator<N> for Dopri5 {
             };
             // dense output on (t, t_new]
             let h_step = t_new - t;
-            while next_out < t_out.len() && t_out[next_out] <= t_new {
-                let to = t_out[next_out];
+            while *next_out < t_out.len() && (t_out[*next_out] < t_new || (observe_end && t_out[*next_out] == t_new)) {
+                let to = t_out[*next_out];
                 let xs = if to == t_new {
                     x_new
                 } else {
@@ -177,22 +205,56 @@ impl<const N: usize> Integrator<N> for Dopri5 {
                     }
                     x + h_step * acc
                 };
-                observe(next_out, to, &xs);
-                next_out += 1;
+                observe(*next_out, to, &xs);
+                *next_out += 1;
             }
             t = t_new;
             x = x_new;
             k[0] = k[6];
-            if !finite(&x) {
-                return Err(Stopped { reason: Divergence::NonFinite, t, stats });
-            }
-            if let Some(reason) = sys.check(t, &x) {
-                return Err(Stopped { reason, t, stats });
-            }
-            if !progress(t) {
-                return Err(Stopped { reason: Divergence::Interrupted, t, stats });
+            let stop = if !finite(&x) {
+                Some(Divergence::NonFinite)
+            } else if let Some(reason) = sys.check(t, &x) {
+                Some(reason)
+            } else if !progress(t) {
+                Some(Divergence::Interrupted)
+            } else {
+                None
+            };
+            if let Some(reason) = stop {
+                self.t = t;
+                self.x = x;
+                self.h = h;
+                return Err(Stopped { reason, t, stats: *stats });
             }
         }
-        Ok(stats)
+        self.t = t;
+        self.x = x;
+        self.h = h;
+        Ok(())
+    }
+}
+
+impl<const N: usize> Integrator<N> for Dopri5 {
+    fn integrate<S: OdeSystem<N>>(
+        &mut self,
+        sys: &S,
+        t0: f64,
+        x0: &SVector<f64, N>,
+        t_out: &[f64],
+        observe: &mut dyn FnMut(usize, f64, &SVector<f64, N>),
+        progress: &mut dyn FnMut(f64) -> bool,
+    ) -> Result<Stats, Stopped> {
+        let t_end = match t_out.last() {
+            Some(&t) => t,
+            None => return Ok(Stats::default()),
+        };
+        let mut run = Dopri5Run::start(self, sys, t0, x0);
+        let mut next_out = 0usize;
+        while next_out < t_out.len() && t_out[next_out] <= t0 {
+            observe(next_out, t_out[next_out], x0);
+            next_out += 1;
+        }
+        run.advance(self, sys, t_end, t_out, &mut next_out, true, observe, progress)?;
+        Ok(run.stats)
     }
 }

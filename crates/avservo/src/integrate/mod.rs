@@ -8,7 +8,7 @@
 mod dopri5;
 mod rk4;
 
-pub use dopri5::Dopri5;
+pub use dopri5::{Dopri5, Dopri5Run};
 pub use rk4::Rk4;
 
 use crate::error::Divergence;

@@ -1,0 +1,114 @@
+//! The hybrid sampled-data loop: a [`SteppedPlant`] integrated between events with the torque
+//! held, a camera sensor, encoders and a supervised [`Controller`].
+//!
+//! Events are the controller ticks (k T_c), the camera exposures (j T_v) and the frame
+//! deliveries (j T_v + L), in integer nanoseconds. At an event time: exposure, delivery, tick,
+//! latch tau (docs/architecture.md, "Order at an event time t"). Output rows at an event time
+//! are taken after its events; rows between events come from the plant's dense output.
+
+use crate::arm::Arm;
+use crate::blocks::{Controller, SteppedPlant};
+use crate::camera::Camera;
+use crate::error::Divergence;
+use crate::integrate::Stopped;
+use crate::sensors::{CameraSensor, Encoders, Frame};
+use crate::supervisor::Supervised;
+use nalgebra::Vector2;
+
+/// Grid times this close to an event time [s] count as at the event (f64 grid vs ns schedule).
+const SNAP: f64 = 1e-10;
+
+pub struct HybridLoop<P, C> {
+    pub plant: P,
+    /// the exact camera (1)-(2) and the arm's kinematics: what the sensor sees
+    pub camera: Camera,
+    pub kinematics: Arm,
+    pub sensor: CameraSensor,
+    pub encoders: Encoders,
+    pub ctrl: Supervised<C>,
+    /// controller period [ns]
+    pub t_c: u64,
+    /// every exposure of the run
+    pub frames: Vec<Frame>,
+    pub ticks: u64,
+}
+
+/// What the loop hands the recorder for one output row.
+pub struct Row<'a, C> {
+    pub t: f64,
+    pub q: Vector2<f64>,
+    pub qdot: Vector2<f64>,
+    pub tau: Vector2<f64>,
+    pub ctrl: &'a Supervised<C>,
+}
+
+impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
+    /// Runs to `t_end` [ns], recording rows at `grid` [s] and calling `progress(t)` every
+    /// 1000 ticks (false stops the run: `Interrupted`).
+    pub fn run(
+        &mut self,
+        t_end: u64,
+        grid: &[f64],
+        record: &mut dyn FnMut(&Row<C>),
+        progress: &mut dyn FnMut(f64) -> bool,
+    ) -> Result<(), Stopped> {
+        let t_v = self.sensor.period;
+        let (mut next_tick, mut next_exp) = (0u64, 0u64);
+        let mut t = 0u64;
+        let mut tau = Vector2::zeros();
+        let mut pending: Option<Frame> = None;
+        let mut next_out = 0usize;
+        self.frames.reserve((t_end / t_v + 2) as usize);
+        loop {
+            let (q, qdot) = self.plant.q_qdot();
+            // 1. exposure
+            if t == next_exp {
+                let y_c = self.camera.project(&self.kinematics.forward_kinematics(&q));
+                let f = self.sensor.expose(t, &y_c);
+                self.frames.push(f);
+                next_exp += t_v;
+            }
+            // 2. delivery
+            if let Some(f) = self.sensor.deliver(t) {
+                pending = Some(f);
+            }
+            // 3. tick
+            if t == next_tick {
+                let (qm, qdm) = self.encoders.read(&q, &qdot);
+                tau = self.ctrl.step(t, &qm, &qdm, pending.as_ref().map(|f| &f.y_c_meas));
+                pending = None;
+                next_tick += self.t_c;
+                self.ticks += 1;
+                if self.ticks % 1000 == 0 && !progress(t as f64 * 1e-9) {
+                    return Err(self.stopped(Divergence::Interrupted, t));
+                }
+            }
+            // rows at t, after its events
+            let ts = t as f64 * 1e-9;
+            while next_out < grid.len() && grid[next_out] <= ts + SNAP {
+                record(&Row { t: grid[next_out], q, qdot, tau, ctrl: &self.ctrl });
+                next_out += 1;
+            }
+            if t >= t_end {
+                return Ok(());
+            }
+            let mut t_next = next_tick.min(next_exp).min(t_end);
+            if let Some(d) = self.sensor.next_delivery() {
+                t_next = t_next.min(d);
+            }
+            // 4. the plant with tau held, rows strictly inside the segment by dense output
+            let t1 = t_next as f64 * 1e-9;
+            let n_inside = next_out + grid[next_out..].partition_point(|&g| g < t1 - SNAP);
+            let ctrl = &self.ctrl;
+            let mut obs = |_k: usize, tr: f64, q: &Vector2<f64>, qdot: &Vector2<f64>| {
+                record(&Row { t: tr, q: *q, qdot: *qdot, tau, ctrl });
+            };
+            self.plant.advance(t1, &tau, &grid[..n_inside], &mut next_out, &mut obs)?;
+            t = t_next;
+        }
+    }
+
+    fn stopped(&self, reason: Divergence, t: u64) -> Stopped {
+        Stopped { reason, t: t as f64 * 1e-9, stats: Default::default() }
+    }
+}

@@ -1,0 +1,234 @@
+//! The paper's controller at the controller rate: [`PaperController`] evaluated at each tick on
+//! the held measurements, each state advanced by the exact zero-order-hold solution of its own
+//! equation with its input held over the interval (docs/architecture.md, "The paper's
+//! controller, sampled"):
+//!
+//!   integrators a_hat (10), x_r (14)/(16), theta_i (41):    x+ = x + h f
+//!   filters x' = -l x + u: zeta_y, zeta_v (l = lambda_0), omega_f (l = lambda_c):
+//!                                                           x+ = x + ((1 - e^{-l h}) / l) f
+//!   reference model (18), r held, z = y_cd - r, E = e^{-lambda_c h}:
+//!       y_cd+ = r + E ((1 + lambda_c h) z + h ydot_cd),  ydot_cd+ = E (-lambda_c^2 h z + (1 - lambda_c h) ydot_cd)
+//!
+//! The adaptation laws are integrators of a gradient held over the interval, i.e. forward Euler
+//! of (10) and (41); frozen, they do not move.
+
+use crate::arm::Trig;
+use crate::blocks::{Controller, CtrlSignals, Measurements};
+use crate::config::{InitialConfig, VsUpdate};
+use crate::controller::{cidx, put, v2, CtrlEval, CtrlState, PaperController, N_CTRL};
+use nalgebra::{Vector2, Vector3, Vector5};
+
+#[derive(Debug, Clone)]
+pub struct SampledPaper {
+    pub law: PaperController,
+    pub period: f64,
+    pub vs_update: VsUpdate,
+    initial: InitialConfig,
+    a_hat0: Vector5<f64>,
+    /// state at the last step, and its derivative there
+    x: CtrlState,
+    f: CtrlState,
+    t_last: Option<f64>,
+    r_last: Vector2<f64>,
+    frozen: bool,
+    // on_frame: the visual servo's own step
+    t_vs: f64,
+    f_vs: CtrlState,
+    v_held: Vector2<f64>,
+    frozen_vs: bool,
+    last: CtrlEval,
+    y_c_last: Vector2<f64>,
+}
+
+/// Exact ZOH of the reference model (18) over h with r held.
+#[inline]
+pub fn reference_model_zoh(lambda_c: f64, h: f64, y: &Vector2<f64>, ydot: &Vector2<f64>, r: &Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
+    let e = (-lambda_c * h).exp();
+    let z = y - r;
+    let lh = lambda_c * h;
+    (r + e * ((1.0 + lh) * z + h * ydot), e * (-lambda_c * lambda_c * h * z + (1.0 - lh) * ydot))
+}
+
+#[inline]
+fn add(x: &mut CtrlState, f: &CtrlState, at: usize, len: usize, w: f64) {
+    for i in at..at + len {
+        x[i] += w * f[i];
+    }
+}
+
+/// (1 - e^{-l h}) / l
+#[inline]
+fn filter_step(l: f64, h: f64) -> f64 {
+    -(-l * h).exp_m1() / l
+}
+
+impl SampledPaper {
+    pub fn new(law: PaperController, period: f64, vs_update: VsUpdate, initial: &InitialConfig, a_hat0: Vector5<f64>) -> Self {
+        let nan2 = Vector2::repeat(f64::NAN);
+        let last = CtrlEval { tau: nan2, d: CtrlState::zeros(), e_c: nan2, r: nan2, v: nan2, sigma: nan2 };
+        SampledPaper {
+            law,
+            period,
+            vs_update,
+            initial: initial.clone(),
+            a_hat0,
+            x: CtrlState::repeat(f64::NAN),
+            f: CtrlState::zeros(),
+            t_last: None,
+            r_last: nan2,
+            frozen: false,
+            t_vs: 0.0,
+            f_vs: CtrlState::zeros(),
+            v_held: nan2,
+            frozen_vs: false,
+            last,
+            y_c_last: nan2,
+        }
+    }
+
+    /// The state at the last step (STATE_LAYOUT order after q, qdot); NaN before the first frame.
+    pub fn state(&self) -> &CtrlState {
+        &self.x
+    }
+    pub fn started(&self) -> bool {
+        self.t_last.is_some()
+    }
+    pub fn last(&self) -> &CtrlEval {
+        &self.last
+    }
+
+    /// The visual-servo states advanced over h with their derivative f.
+    #[inline]
+    fn advance_vs(&mut self, f: &CtrlState, h: f64, frozen: bool) {
+        let vs = &self.law.visual_servo;
+        let w0 = filter_step(vs.lambda_0, h);
+        let wc = filter_step(vs.lambda_c, h);
+        add(&mut self.x, f, cidx::ZETA_Y, 2, w0);
+        add(&mut self.x, f, cidx::ZETA_V, 2, w0);
+        add(&mut self.x, f, cidx::OMEGA_F, 2, wc);
+        if !frozen {
+            add(&mut self.x, f, cidx::THETA_1, 5, h);
+        }
+    }
+
+    /// Everything but the visual servo advanced over h.
+    #[inline]
+    fn advance_motion(&mut self, h: f64) {
+        let f = self.f;
+        if !self.frozen {
+            add(&mut self.x, &f, cidx::A_HAT, 5, h);
+        }
+        add(&mut self.x, &f, cidx::X_R, 2, h);
+        let (y, yd) = reference_model_zoh(self.law.visual_servo.lambda_c, h, &v2(&self.x, cidx::Y_CD), &v2(&self.x, cidx::YDOT_CD), &self.r_last);
+        put(&mut self.x, cidx::Y_CD, y.as_slice());
+        put(&mut self.x, cidx::YDOT_CD, yd.as_slice());
+    }
+}
+
+impl Controller for SampledPaper {
+    #[inline]
+    fn step(&mut self, t: f64, m: &Measurements) -> Option<Vector2<f64>> {
+        let trig = Trig::new(&m.q);
+        match self.t_last {
+            None => {
+                if !m.new_frame {
+                    return None;
+                }
+                self.x = self.law.initial_state(&self.initial, &self.a_hat0, &m.q, &m.qdot, &m.y_c);
+                self.t_vs = t;
+            }
+            Some(t_last) => {
+                let h = t - t_last;
+                self.advance_motion(h);
+                match self.vs_update {
+                    VsUpdate::EveryTick => {
+                        let f = self.f;
+                        self.advance_vs(&f, h, self.frozen);
+                    }
+                    VsUpdate::OnFrame => {
+                        self.frozen_vs |= self.frozen;
+                        if m.new_frame {
+                            let f = self.f_vs;
+                            self.advance_vs(&f, t - self.t_vs, self.frozen_vs);
+                            self.frozen_vs = false;
+                        }
+                    }
+                }
+            }
+        }
+        self.frozen = false;
+        self.t_last = Some(t);
+        let e = match self.vs_update {
+            VsUpdate::EveryTick => self.law.evaluate_t(t, &self.x, &trig, &m.qdot, &m.y_c),
+            VsUpdate::OnFrame => {
+                if m.new_frame {
+                    let full = self.law.evaluate_t(t, &self.x, &trig, &m.qdot, &m.y_c);
+                    self.f_vs = full.d;
+                    self.t_vs = t;
+                    self.v_held = full.v;
+                    let mut e = full;
+                    // the per-tick advance moves only the motion part
+                    for i in cidx::ZETA_Y..cidx::Y_CD {
+                        e.d[i] = 0.0;
+                    }
+                    e
+                } else {
+                    let r = self.law.reference.eval(t);
+                    let mut e = self.law.evaluate_motion(&self.x, &trig, &m.qdot, &r, &self.v_held);
+                    e.e_c = m.y_c - v2(&self.x, cidx::Y_CD);
+                    e
+                }
+            }
+        };
+        self.f = e.d;
+        self.r_last = e.r;
+        self.last = e;
+        self.y_c_last = m.y_c;
+        Some(e.tau)
+    }
+
+    fn freeze_adaptation(&mut self) {
+        self.frozen = true;
+    }
+
+    fn reset(&mut self) {
+        *self = SampledPaper::new(self.law.clone(), self.period, self.vs_update, &self.initial.clone(), self.a_hat0);
+    }
+
+    fn period(&self) -> f64 {
+        self.period
+    }
+
+    fn record(&self, out: &mut CtrlSignals) {
+        let x = &self.x;
+        out.r = self.last.r;
+        out.tau = self.last.tau;
+        out.v = self.last.v;
+        out.sigma = self.last.sigma;
+        out.theta_1 = Vector3::new(x[cidx::THETA_1], x[cidx::THETA_1 + 1], x[cidx::THETA_1 + 2]);
+        out.theta_2 = v2(x, cidx::THETA_2);
+        out.a_hat = PaperController::a_hat(x);
+        out.x_r = v2(x, cidx::X_R);
+        out.omega_f = v2(x, cidx::OMEGA_F);
+        out.y_c_meas = self.y_c_last;
+        out.state.copy_from_slice(&x.as_slice()[..N_CTRL]);
+    }
+
+    fn y_cd_at(&self, t: f64) -> Vector2<f64> {
+        match self.t_last {
+            None => Vector2::from(self.initial.y_cd),
+            Some(t_last) => {
+                reference_model_zoh(self.law.visual_servo.lambda_c, t - t_last, &v2(&self.x, cidx::Y_CD), &v2(&self.x, cidx::YDOT_CD), &self.r_last).0
+            }
+        }
+    }
+}
+
+/// The paper's controller as a robot runs it: sampled at `sampling.controller_rate`, behind the
+/// supervisor and the actuator limits of `cfg`. Resolves y_c0 and sgn(d) as the continuous loop.
+pub fn supervised_paper(cfg: &crate::config::Config) -> Result<crate::supervisor::Supervised<SampledPaper>, crate::AvError> {
+    let cl = crate::ClosedLoop::new(cfg)?;
+    let t_c = crate::config::period_ns(cfg.sampling.controller_rate) as f64 * 1e-9;
+    let ctrl = SampledPaper::new(cl.controller.clone(), t_c, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
+    Ok(crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator)))
+}

@@ -1,0 +1,223 @@
+//! The safety supervisor and the supervised controller: what runs at every tick between the
+//! sensors and the plant (docs/architecture.md, "Supervisor and actuator, per tick").
+//!
+//! 1. non-finite encoder readings: last good reading, at most `hold_frames` ticks
+//! 2. lost or non-finite frames: last good frame, at most `hold_frames` camera periods
+//! 3. |sin q2| < `sin_q2_min`: safe stop
+//! 4. the controller's step; a non-finite torque: safe stop
+//! 5. safe stop (latched): tau = -K_s qdot, the controller no longer steps (adaptation frozen)
+//! 6. actuator: rate limit, saturation; 7. optional anti-windup freeze; 8. the torque is finite.
+
+use crate::actuator::Actuator;
+use crate::blocks::{Controller, Measurements};
+use crate::config::{period_ns, Config};
+use nalgebra::Vector2;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    EncoderInvalid,
+    FrameInvalid,
+    FrameMissing,
+    HoldExpired,
+    Singular,
+    NonFiniteTorque,
+    SafeStop,
+    SaturationStart,
+    SaturationEnd,
+}
+
+impl EventKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            EventKind::EncoderInvalid => "encoder_invalid",
+            EventKind::FrameInvalid => "frame_invalid",
+            EventKind::FrameMissing => "frame_missing",
+            EventKind::HoldExpired => "hold_expired",
+            EventKind::Singular => "singular",
+            EventKind::NonFiniteTorque => "nonfinite_torque",
+            EventKind::SafeStop => "safe_stop",
+            EventKind::SaturationStart => "saturation_start",
+            EventKind::SaturationEnd => "saturation_end",
+        }
+    }
+}
+
+/// One supervisor event: time [s], kind, and a value (frames missed, |sin q2|; else NaN).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    pub t: f64,
+    pub kind: EventKind,
+    pub value: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Supervisor {
+    pub hold_frames: u32,
+    pub sin_q2_min: f64,
+    pub freeze_on_saturation: bool,
+    pub stop_damping: Vector2<f64>,
+    /// camera period [ns]
+    pub t_v: u64,
+}
+
+impl Supervisor {
+    pub fn new(cfg: &Config) -> Self {
+        let s = &cfg.supervisor;
+        Supervisor {
+            hold_frames: s.hold_frames,
+            sin_q2_min: s.sin_q2_min,
+            freeze_on_saturation: s.freeze_on_saturation,
+            stop_damping: Vector2::from(s.stop_damping),
+            t_v: period_ns(cfg.vision.rate),
+        }
+    }
+}
+
+/// A controller behind the supervisor and the actuator: measurements in, the torque sent out.
+#[derive(Debug, Clone)]
+pub struct Supervised<C> {
+    pub ctrl: C,
+    pub sup: Supervisor,
+    pub act: Actuator,
+    pub events: Vec<Event>,
+    good_q: Option<(Vector2<f64>, Vector2<f64>)>,
+    bad_encoder_ticks: u32,
+    frame: Option<Vector2<f64>>,
+    t_good: Option<u64>,
+    missed: u64,
+    stopped: bool,
+    saturated: bool,
+    t_prev: Option<u64>,
+}
+
+impl<C: Controller> Supervised<C> {
+    pub fn new(ctrl: C, sup: Supervisor, act: Actuator) -> Self {
+        Supervised {
+            ctrl,
+            sup,
+            act,
+            events: Vec::with_capacity(1024),
+            good_q: None,
+            bad_encoder_ticks: 0,
+            frame: None,
+            t_good: None,
+            missed: 0,
+            stopped: false,
+            saturated: false,
+            t_prev: None,
+        }
+    }
+
+    /// Back to the state before the first step (controller, actuator, latches, event log).
+    pub fn reset(&mut self) {
+        self.ctrl.reset();
+        self.act.reset();
+        self.events.clear();
+        self.good_q = None;
+        self.bad_encoder_ticks = 0;
+        self.frame = None;
+        self.t_good = None;
+        self.missed = 0;
+        self.stopped = false;
+        self.saturated = false;
+        self.t_prev = None;
+    }
+
+    pub fn safe_stopped(&self) -> bool {
+        self.stopped
+    }
+
+    #[inline]
+    fn log(&mut self, t: u64, kind: EventKind, value: f64) {
+        self.events.push(Event { t: t as f64 * 1e-9, kind, value });
+    }
+
+    #[inline]
+    fn stop(&mut self, t: u64, cause: EventKind, value: f64) {
+        self.log(t, cause, value);
+        if !self.stopped {
+            self.stopped = true;
+            self.log(t, EventKind::SafeStop, f64::NAN);
+        }
+    }
+
+    /// One tick at t [ns] with the encoder readings and the frame delivered since the previous
+    /// tick (None: no new frame). Returns the torque to hold until the next tick; always finite.
+    #[inline]
+    pub fn step(&mut self, t: u64, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: Option<&Vector2<f64>>) -> Vector2<f64> {
+        let h = self.t_prev.map_or(0.0, |tp| (t - tp) as f64 * 1e-9);
+        self.t_prev = Some(t);
+        // 1. encoders
+        let finite_q = q.iter().chain(qdot.iter()).all(|v| v.is_finite());
+        if finite_q {
+            self.good_q = Some((*q, *qdot));
+            self.bad_encoder_ticks = 0;
+        } else {
+            self.bad_encoder_ticks += 1;
+            self.log(t, EventKind::EncoderInvalid, self.bad_encoder_ticks as f64);
+            if self.good_q.is_none() || self.bad_encoder_ticks > self.sup.hold_frames {
+                self.stop(t, EventKind::HoldExpired, self.bad_encoder_ticks as f64);
+            }
+        }
+        let (q, qdot) = self.good_q.unwrap_or((Vector2::zeros(), Vector2::zeros()));
+        // 2. frames
+        let t_good = *self.t_good.get_or_insert(t);
+        let mut new_frame = false;
+        if let Some(y) = y_c {
+            if y.iter().all(|v| v.is_finite()) {
+                self.frame = Some(*y);
+                self.t_good = Some(t);
+                self.missed = 0;
+                new_frame = true;
+            } else {
+                self.log(t, EventKind::FrameInvalid, f64::NAN);
+            }
+        }
+        if !new_frame {
+            let m = (t - t_good) / self.sup.t_v;
+            while self.missed < m {
+                self.missed += 1;
+                self.log(t, EventKind::FrameMissing, self.missed as f64);
+            }
+            if m > self.sup.hold_frames as u64 && !self.stopped {
+                self.stop(t, EventKind::HoldExpired, m as f64);
+            }
+        }
+        // 3. singularity
+        if !self.stopped && q[1].sin().abs() < self.sup.sin_q2_min {
+            self.stop(t, EventKind::Singular, q[1].sin().abs());
+        }
+        // 4. the controller
+        let mut tau = None;
+        if !self.stopped {
+            if let Some(y) = self.frame {
+                let m = Measurements { q, qdot, y_c: y, new_frame };
+                tau = self.ctrl.step(t as f64 * 1e-9, &m);
+                if let Some(tc) = tau {
+                    if !tc.iter().all(|v| v.is_finite()) {
+                        self.stop(t, EventKind::NonFiniteTorque, f64::NAN);
+                        tau = None;
+                    }
+                }
+            }
+        }
+        // 5. safe stop (and before the first frame)
+        let tau = tau.unwrap_or_else(|| -self.sup.stop_damping.component_mul(&qdot));
+        // 6. actuator
+        let (mut tau, clipped) = self.act.apply(&tau, h);
+        if clipped != self.saturated {
+            self.saturated = clipped;
+            self.log(t, if clipped { EventKind::SaturationStart } else { EventKind::SaturationEnd }, f64::NAN);
+        }
+        // 7. anti-windup
+        if clipped && self.sup.freeze_on_saturation && !self.stopped {
+            self.ctrl.freeze_adaptation();
+        }
+        // 8. finite torque
+        if !tau.iter().all(|v| v.is_finite()) {
+            self.log(t, EventKind::NonFiniteTorque, f64::NAN);
+            tau = Vector2::zeros();
+        }
+        tau
+    }
+}
