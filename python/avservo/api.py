@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -17,13 +17,26 @@ STATE_LAYOUT: tuple[tuple[str, int, int], ...] = tuple(_core.state_layout())
 SIGNAL_NAMES: tuple[str, ...] = tuple(n for n, _ in SIGNAL_LAYOUT)
 
 
+class Event(NamedTuple):
+    """A supervisor event: time [s], kind (e.g. 'frame_missing', 'safe_stop') and a value
+    (frames or ticks missed, |sin q2|; NaN where none)."""
+
+    t: float
+    kind: str
+    value: float
+
+
 @dataclass(frozen=True, eq=False)
 class Result:
     """A closed-loop run: every signal by name as numpy arrays, plus the config that produced it.
 
     Signals (rows = output times ``t``): q, qdot [rad, rad/s], y [m], y_c, y_cd, e_c, r [px],
     tau [N m], v [m/s^2], sigma [rad/s], theta_1 (3), theta_2 (2), a_hat (5), V_r (eq. (11)),
-    x_r [m/s], omega_f [px/s].
+    x_r [m/s], omega_f [px/s], y_c_meas [px] (the frame the controller used; = y_c in continuous mode).
+
+    Sampled mode (docs/architecture.md) also fills ``frames`` (every camera exposure: t_exposure,
+    t_delivery [s], dropped, noise, outlier, y_c_true, y_c_meas [px]), ``events`` (supervisor
+    events as (t [s], kind, value)) and ``ticks`` (controller steps).
     """
 
     t: np.ndarray
@@ -38,6 +51,9 @@ class Result:
     x0: np.ndarray
     completed: bool = True
     error: Optional[str] = None
+    frames: dict = field(default_factory=dict)
+    events: list = field(default_factory=list)
+    ticks: int = 0
     _extra: dict = field(default_factory=dict, repr=False)
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -88,6 +104,7 @@ def _unpack(d: dict, cfg: Config, wall: float) -> Result:
         t=d["t"], signals=signals, states=states, config=cfg, stats=stats, K_p=d["K_p"], y_c0=d["y_c0"],
         sgn_d=d["sgn_d"], a=d["a"], x0=d["x0"], completed=err is None,
         error=None if err is None else f"t = {err['t']:.6g} s: {err['reason']}",
+        frames=d.get("frames", {}), events=[Event(*e) for e in d.get("events", [])], ticks=d.get("ticks", 0),
     )
 
 

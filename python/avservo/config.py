@@ -192,6 +192,58 @@ class Solver(_Section):
     singular_tol: float
 
 
+class Sampling(_Section):
+    """Which loop runs: 'continuous' (one ODE, Sec. 6) or 'sampled' (hybrid loop of
+    docs/architecture.md). controller_rate [Hz]; vs_update 'every_tick' or 'on_frame'; seed of the run."""
+
+    mode: Literal["continuous", "sampled"] = "continuous"
+    controller_rate: float = 1000.0
+    vs_update: Literal["every_tick", "on_frame"] = "every_tick"
+    seed: int = Field(0, ge=0, le=2**64 - 1)
+
+
+class Vision(_Section):
+    """The camera as a sensor (sampled mode): rate [Hz], latency [s], noise_std [px],
+    quantization [px] (0: none), drop_rate, drop_model 'bernoulli' | 'gilbert', burst_length [frames],
+    outlier_rate, outlier_std [px]."""
+
+    rate: float = 60.0
+    latency: float = 0.0
+    noise_std: float = 0.0
+    quantization: float = 0.0
+    drop_rate: float = 0.0
+    drop_model: Literal["bernoulli", "gilbert"] = "bernoulli"
+    burst_length: float = 5.0
+    outlier_rate: float = 0.0
+    outlier_std: float = 50.0
+
+
+class Encoder(_Section):
+    """Joint encoders (sampled mode): counts_per_rev (0: exact), velocity 'exact' | 'difference',
+    velocity_cutoff [Hz] of the first-order filter on the difference (0: none)."""
+
+    counts_per_rev: int = Field(0, ge=0)
+    velocity: Literal["exact", "difference"] = "exact"
+    velocity_cutoff: float = 0.0
+
+
+class Actuator(_Section):
+    """Per-joint torque saturation tau_max [N m] and rate limit tau_rate_max [N m/s]; None: none."""
+
+    tau_max: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+    tau_rate_max: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+
+
+class Supervisor(_Section):
+    """Safety supervisor (sampled mode): hold_frames, sin_q2_min, freeze_on_saturation,
+    stop_damping [N m s/rad] of the safe stop tau = -K_s qdot."""
+
+    hold_frames: int = Field(10, ge=0, le=2**32 - 1)
+    sin_q2_min: float = 0.05
+    freeze_on_saturation: bool = False
+    stop_damping: Pair = (50.0, 5.0)
+
+
 class Config(_Section):
     """A complete closed-loop simulation config. Build it with :func:`preset`."""
 
@@ -201,6 +253,11 @@ class Config(_Section):
     reference: Reference
     initial: Initial
     solver: Solver
+    sampling: Sampling = Field(default_factory=Sampling)
+    vision: Vision = Field(default_factory=Vision)
+    encoder: Encoder = Field(default_factory=Encoder)
+    actuator: Actuator = Field(default_factory=Actuator)
+    supervisor: Supervisor = Field(default_factory=Supervisor)
 
     def to_json(self) -> str:
         """The JSON document the core reads; non-finite numbers are refused by field name
@@ -327,6 +384,16 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "solver.t_eval": ("unspecified", "our choice"),
     "solver.max_steps": ("unspecified", "step budget, our choice"),
     "solver.singular_tol": ("unspecified", "stop when |sin q2| < tol, assumption (A2)"),
+    "sampling.mode": ("unspecified", "the paper simulates in continuous time; 'sampled' is the hybrid loop of docs/architecture.md"),
+    "sampling.controller_rate": ("choice", "1 kHz, a typical torque-loop rate (sampled mode only)"),
+    "sampling.vs_update": ("choice", "every_tick: the visual servo runs at the controller rate on the held frame (docs/architecture.md)"),
+    "sampling.seed": ("choice", "seed of the run's random streams"),
+    **{f"vision.{k}": ("choice", "sensor model, not in the paper (sampled mode only)") for k in (
+        "rate", "latency", "noise_std", "quantization", "drop_rate", "drop_model", "burst_length", "outlier_rate", "outlier_std")},
+    **{f"encoder.{k}": ("choice", "sensor model, not in the paper (sampled mode only)") for k in ("counts_per_rev", "velocity", "velocity_cutoff")},
+    **{f"actuator.{k}": ("choice", "actuator limits, not in the paper (sampled mode only)") for k in ("tau_max", "tau_rate_max")},
+    **{f"supervisor.{k}": ("choice", "safety supervisor, not in the paper (sampled mode only)") for k in (
+        "hold_frames", "sin_q2_min", "freeze_on_saturation", "stop_damping")},
 }
 _DEFAULT_CHOICES = {
     "control.gamma_1": ("choice", "paper: 10, numerically intractable in pixel units; chosen from the gamma sweep of the reproduction report (pitfalls 4)"),
@@ -355,7 +422,8 @@ def flatten(cfg: Config) -> dict[str, Any]:
 
 
 __all__ = [
-    "Config", "Camera", "Arm", "Control", "Initial", "Solver", "PaperReference", "ConstantReference",
+    "Config", "Camera", "Arm", "Control", "Initial", "Solver", "Sampling", "Vision", "Encoder", "Actuator",
+    "Supervisor", "PaperReference", "ConstantReference",
     "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
     "dump_config", "load_config", "provenance", "flatten", "ConfigError",
 ]

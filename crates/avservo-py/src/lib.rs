@@ -1,11 +1,15 @@
 //! PyO3 binding of the avservo core: argument conversion only, no control logic.
 
 use avservo::config::{ArmConfig, CameraConfig, Config};
+use avservo::blocks::Controller as _;
+use avservo::sampled::{supervised_paper, SampledPaper};
+use avservo::sensors::Frame;
 use avservo::simulate::{SimError, Trajectory};
+use avservo::supervisor::Supervised;
 use avservo::{arm, camera, regressor as reg, sdu as sdu_mod, AvError, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};
 use nalgebra::{Matrix2, Vector2};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -80,6 +84,24 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
     d.set_item("sgn_d", vec1(py, tr.setup.sgn_d.as_slice()))?;
     d.set_item("a", vec1(py, tr.setup.a.as_slice()))?;
     d.set_item("x0", vec1(py, tr.setup.x0.as_slice()))?;
+    d.set_item("ticks", tr.ticks)?;
+    d.set_item("frames", frames_dict(py, &tr.frames)?)?;
+    d.set_item("events", tr.events.iter().map(|e| (e.t, e.kind.as_str(), e.value)).collect::<Vec<_>>())?;
+    Ok(d)
+}
+
+/// Camera exposures as columns: times [s], dropped, noise, outlier offset, true and measured y_c [px].
+fn frames_dict<'py>(py: Python<'py>, fr: &[Frame]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let n = fr.len();
+    let col2 = |f: fn(&Frame) -> Vector2<f64>| Array2::from_shape_fn((n, 2), |(i, j)| f(&fr[i])[j]).into_pyarray(py);
+    d.set_item("t_exposure", PyArray1::from_iter(py, fr.iter().map(|f| f.t_exposure as f64 * 1e-9)))?;
+    d.set_item("t_delivery", PyArray1::from_iter(py, fr.iter().map(|f| f.t_delivery as f64 * 1e-9)))?;
+    d.set_item("dropped", PyArray1::from_iter(py, fr.iter().map(|f| f.dropped)))?;
+    d.set_item("noise", col2(|f| f.noise))?;
+    d.set_item("outlier", col2(|f| f.outlier))?;
+    d.set_item("y_c_true", col2(|f| f.y_c_true))?;
+    d.set_item("y_c_meas", col2(|f| f.y_c_meas))?;
     Ok(d)
 }
 
@@ -288,9 +310,124 @@ fn theta_star<'py>(py: Python<'py>, k_p: PyReadonlyArray2<'py, f64>, u: f64) -> 
     Ok((vec1(py, &t1), vec1(py, &t2)))
 }
 
+/// 2 floats from a numpy float64 array (fast path) or any sequence of 2 numbers.
+#[inline]
+fn pair(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vector2<f64>> {
+    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        let r = a.readonly();
+        if let Ok(s) = r.as_slice() {
+            if s.len() == 2 {
+                return Ok(Vector2::new(s[0], s[1]));
+            }
+            return Err(cfg_err(AvError::Shape { field: field.into(), expected: "shape (2,)".into(), got: format!("({},)", s.len()) }));
+        }
+    }
+    let v: Vec<f64> = obj.extract().map_err(|_| cfg_err(AvError::Shape { field: field.into(), expected: "2 numbers".into(), got: obj.repr().map(|r| r.to_string()).unwrap_or_default() }))?;
+    if v.len() != 2 {
+        return Err(cfg_err(AvError::Shape { field: field.into(), expected: "shape (2,)".into(), got: format!("({},)", v.len()) }));
+    }
+    Ok(Vector2::new(v[0], v[1]))
+}
+
+/// The paper's controller as a robot runs it: sampled, supervised, actuator limits applied.
+/// The same Rust object the hybrid loop steps.
+#[pyclass(name = "Controller", subclass, module = "avservo._core")]
+struct PyController {
+    inner: Supervised<SampledPaper>,
+    t_last: Option<u64>,
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    fn new(config_json: &str) -> PyResult<Self> {
+        guard(|| Ok(PyController { inner: supervised_paper(&parse(config_json)?).map_err(cfg_err)?, t_last: None }))
+    }
+
+    /// step(t, q, qdot, y_c=None, out=None) -> tau (2,). y_c: the frame that arrived since the
+    /// previous step, or None. t [s] strictly increasing.
+    #[pyo3(signature = (t, q, qdot, y_c=None, out=None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        q: &Bound<'py, PyAny>,
+        qdot: &Bound<'py, PyAny>,
+        y_c: Option<&Bound<'py, PyAny>>,
+        out: Option<Bound<'py, PyArray1<f64>>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        if !(t.is_finite() && t >= 0.0 && t < 1.8e10) {
+            return Err(cfg_err(AvError::range("t", t, "finite, >= 0 and < 1.8e10 s")));
+        }
+        let tn = (t * 1e9).round() as u64;
+        if let Some(tl) = self.t_last {
+            if tn <= tl {
+                return Err(cfg_err(AvError::range("t", t, &format!("> the previous step's t = {} s (to the ns)", tl as f64 * 1e-9))));
+            }
+        }
+        let (q, qdot) = (pair(q, "q")?, pair(qdot, "qdot")?);
+        let y = match y_c {
+            Some(o) if !o.is_none() => Some(pair(o, "y_c")?),
+            _ => None,
+        };
+        self.t_last = Some(tn);
+        let tau = self.inner.step(tn, &q, &qdot, y.as_ref());
+        match out {
+            Some(o) => {
+                {
+                    let mut w = o.readwrite();
+                    let s = w.as_slice_mut().map_err(|_| cfg_err(AvError::Shape { field: "out".into(), expected: "a contiguous float64 array of shape (2,)".into(), got: "non-contiguous".into() }))?;
+                    if s.len() != 2 {
+                        return Err(cfg_err(AvError::Shape { field: "out".into(), expected: "shape (2,)".into(), got: format!("({},)", s.len()) }));
+                    }
+                    s.copy_from_slice(tau.as_slice());
+                }
+                Ok(o)
+            }
+            None => Ok(PyArray1::from_slice(py, tau.as_slice())),
+        }
+    }
+
+    /// Back to the state before the first step; the event log is cleared.
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.t_last = None;
+    }
+
+    /// The 22 controller states (STATE_LAYOUT after q, qdot) at the last step; NaN before the first frame.
+    fn state_vector<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.ctrl.state().as_slice())
+    }
+
+    /// Supervisor events so far: (t [s], kind, value).
+    #[getter]
+    fn events(&self) -> Vec<(f64, &'static str, f64)> {
+        self.inner.events.iter().map(|e| (e.t, e.kind.as_str(), e.value)).collect()
+    }
+
+    /// Controller period [s] of the config.
+    #[getter]
+    fn period(&self) -> f64 {
+        self.inner.ctrl.period()
+    }
+
+    /// True once the supervisor has latched a safe stop.
+    #[getter]
+    fn safe_stopped(&self) -> bool {
+        self.inner.safe_stopped()
+    }
+
+    /// True once the controller has seen its first frame.
+    #[getter]
+    fn started(&self) -> bool {
+        self.inner.ctrl.started()
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ConfigError", m.py().get_type::<ConfigError>())?;
+    m.add_class::<PyController>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(preset_json, m)?)?;

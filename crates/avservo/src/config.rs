@@ -300,9 +300,10 @@ pub struct Config {
 /// Longest latency, in camera periods (the delivery ring holds LATENCY_RING frames).
 pub const LATENCY_RING: usize = 64;
 
-/// Period in integer nanoseconds of a rate in Hz, rounded half away from zero.
-pub fn period_ns(rate_hz: f64) -> u64 {
-    (1e9 / rate_hz).round() as u64
+/// Time of the k-th sample of a rate [Hz] in ns: round(k 1e9 / rate), without drift.
+#[inline]
+pub fn schedule_ns(k: u64, rate_hz: f64) -> u64 {
+    (k as f64 * 1e9 / rate_hz).round() as u64
 }
 
 fn finite(field: &str, x: f64) -> Result<(), AvError> {
@@ -460,7 +461,7 @@ impl Config {
         let v = &self.vision;
         between("vision.rate", v.rate, 1e-3, 1e6, "in [1e-3, 1e6] Hz")?;
         nonneg("vision.latency", v.latency)?;
-        let t_v = period_ns(v.rate) as f64 * 1e-9;
+        let t_v = 1.0 / v.rate;
         if v.latency > (LATENCY_RING - 2) as f64 * t_v {
             return Err(AvError::range(
                 "vision.latency",

@@ -1,8 +1,8 @@
 //! The hybrid sampled-data loop: a [`SteppedPlant`] integrated between events with the torque
 //! held, a camera sensor, encoders and a supervised [`Controller`].
 //!
-//! Events are the controller ticks (k T_c), the camera exposures (j T_v) and the frame
-//! deliveries (j T_v + L), in integer nanoseconds. At an event time: exposure, delivery, tick,
+//! Events are the controller ticks t_k = round(k 1e9 / rate_c), the camera exposures
+//! e_j = round(j 1e9 / rate_v) and the frame deliveries e_j + L, in integer nanoseconds. At an event time: exposure, delivery, tick,
 //! latch tau (docs/architecture.md, "Order at an event time t"). Output rows at an event time
 //! are taken after its events; rows between events come from the plant's dense output.
 
@@ -26,8 +26,8 @@ pub struct HybridLoop<P, C> {
     pub sensor: CameraSensor,
     pub encoders: Encoders,
     pub ctrl: Supervised<C>,
-    /// controller period [ns]
-    pub t_c: u64,
+    /// controller rate [Hz]
+    pub rate_c: f64,
     /// every exposure of the run
     pub frames: Vec<Frame>,
     pub ticks: u64,
@@ -52,13 +52,13 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
         record: &mut dyn FnMut(&Row<C>),
         progress: &mut dyn FnMut(f64) -> bool,
     ) -> Result<(), Stopped> {
-        let t_v = self.sensor.period;
+        let (mut k, mut j) = (0u64, 0u64);
         let (mut next_tick, mut next_exp) = (0u64, 0u64);
         let mut t = 0u64;
         let mut tau = Vector2::zeros();
         let mut pending: Option<Frame> = None;
         let mut next_out = 0usize;
-        self.frames.reserve((t_end / t_v + 2) as usize);
+        self.frames.reserve((t_end as f64 * 1e-9 * self.sensor.rate) as usize + 2);
         loop {
             let (q, qdot) = self.plant.q_qdot();
             // 1. exposure
@@ -66,7 +66,8 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
                 let y_c = self.camera.project(&self.kinematics.forward_kinematics(&q));
                 let f = self.sensor.expose(t, &y_c);
                 self.frames.push(f);
-                next_exp += t_v;
+                j += 1;
+                next_exp = self.sensor.exposure_time(j);
             }
             // 2. delivery
             if let Some(f) = self.sensor.deliver(t) {
@@ -77,7 +78,8 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
                 let (qm, qdm) = self.encoders.read(&q, &qdot);
                 tau = self.ctrl.step(t, &qm, &qdm, pending.as_ref().map(|f| &f.y_c_meas));
                 pending = None;
-                next_tick += self.t_c;
+                k += 1;
+                next_tick = crate::config::schedule_ns(k, self.rate_c);
                 self.ticks += 1;
                 if self.ticks % 1000 == 0 && !progress(t as f64 * 1e-9) {
                     return Err(self.stopped(Divergence::Interrupted, t));

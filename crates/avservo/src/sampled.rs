@@ -228,7 +228,7 @@ impl Controller for SampledPaper {
 /// supervisor and the actuator limits of `cfg`. Resolves y_c0 and sgn(d) as the continuous loop.
 pub fn supervised_paper(cfg: &crate::config::Config) -> Result<crate::supervisor::Supervised<SampledPaper>, crate::AvError> {
     let cl = crate::ClosedLoop::new(cfg)?;
-    let t_c = crate::config::period_ns(cfg.sampling.controller_rate) as f64 * 1e-9;
+    let t_c = 1.0 / cfg.sampling.controller_rate;
     let ctrl = SampledPaper::new(cl.controller.clone(), t_c, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
     Ok(crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator)))
 }

@@ -2,7 +2,7 @@
 
 use crate::blocks::{Controller, CtrlSignals};
 use crate::closed_loop::{ClosedLoop, State, N_SIGNALS, N_STATE};
-use crate::config::{period_ns, Config, LoopMode, Method};
+use crate::config::{Config, LoopMode, Method};
 use crate::hybrid_loop::{HybridLoop, Row};
 use crate::plant::{ArmPlant, Integrated};
 use crate::sampled::{supervised_paper, SampledPaper};
@@ -137,7 +137,6 @@ fn solver_of(cfg: &Config) -> Dopri5 {
 /// The hybrid loop of `cfg` (docs/architecture.md): the analytic arm, the camera sensor, the
 /// encoders and the supervised sampled paper controller.
 pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrated<ArmPlant, 4>, SampledPaper>, AvError> {
-    let t_c = period_ns(cfg.sampling.controller_rate);
     let i = &cfg.initial;
     let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
     let plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver_of(cfg), 0.0, &x0);
@@ -146,9 +145,9 @@ pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrat
         camera: sys.camera,
         kinematics: sys.arm,
         sensor: CameraSensor::new(&cfg.vision, cfg.sampling.seed),
-        encoders: Encoders::new(&cfg.encoder, t_c as f64 * 1e-9),
+        encoders: Encoders::new(&cfg.encoder, 1.0 / cfg.sampling.controller_rate),
         ctrl: supervised_paper(cfg)?,
-        t_c,
+        rate_c: cfg.sampling.controller_rate,
         frames: Vec::new(),
         ticks: 0,
     })

@@ -10,7 +10,7 @@
 
 use crate::actuator::Actuator;
 use crate::blocks::{Controller, Measurements};
-use crate::config::{period_ns, Config};
+use crate::config::Config;
 use nalgebra::Vector2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,8 +56,8 @@ pub struct Supervisor {
     pub sin_q2_min: f64,
     pub freeze_on_saturation: bool,
     pub stop_damping: Vector2<f64>,
-    /// camera period [ns]
-    pub t_v: u64,
+    /// camera rate [Hz]
+    pub rate_v: f64,
 }
 
 impl Supervisor {
@@ -68,7 +68,7 @@ impl Supervisor {
             sin_q2_min: s.sin_q2_min,
             freeze_on_saturation: s.freeze_on_saturation,
             stop_damping: Vector2::from(s.stop_damping),
-            t_v: period_ns(cfg.vision.rate),
+            rate_v: cfg.vision.rate,
         }
     }
 }
@@ -174,7 +174,7 @@ impl<C: Controller> Supervised<C> {
             }
         }
         if !new_frame {
-            let m = (t - t_good) / self.sup.t_v;
+            let m = ((t - t_good) as f64 * 1e-9 * self.sup.rate_v + 1e-6).floor() as u64;
             while self.missed < m {
                 self.missed += 1;
                 self.log(t, EventKind::FrameMissing, self.missed as f64);

@@ -20,7 +20,8 @@ pub struct Frame {
 
 #[derive(Debug, Clone)]
 pub struct CameraSensor {
-    pub period: u64,
+    /// frame rate [Hz]
+    pub rate: f64,
     pub latency: u64,
     cfg: VisionConfig,
     rng: Stream,
@@ -41,7 +42,7 @@ pub fn quantize(x: f64, q: f64) -> f64 {
 impl CameraSensor {
     pub fn new(cfg: &VisionConfig, seed: u64) -> Self {
         CameraSensor {
-            period: crate::config::period_ns(cfg.rate),
+            rate: cfg.rate,
             latency: (cfg.latency * 1e9).round() as u64,
             cfg: cfg.clone(),
             rng: Stream::new(seed, STREAM_CAMERA),
@@ -50,6 +51,11 @@ impl CameraSensor {
             head: 0,
             len: 0,
         }
+    }
+
+    /// Time of exposure j [ns].
+    pub fn exposure_time(&self, j: u64) -> u64 {
+        crate::config::schedule_ns(j, self.rate)
     }
 
     /// Exposes at `t` (ns) on the true image point and queues the frame; returns it.

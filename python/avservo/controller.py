@@ -1,0 +1,61 @@
+"""avservo.Controller: the paper's controller as a robot runs it, driven from Python.
+
+It is the same Rust object that the sampled loop of ``simulate`` steps (docs/architecture.md):
+the controller sampled at ``sampling.controller_rate`` with exact zero-order-hold updates, behind
+the safety supervisor and the actuator limits of the config. Sensors are yours: pass what your
+encoders and camera measured.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from . import _core
+from .api import STATE_LAYOUT, Event, _as_config
+from .config import Config
+
+_CTRL_LAYOUT = tuple((n, o - 4, w) for n, o, w in STATE_LAYOUT if n not in ("q", "qdot"))
+
+
+class Controller(_core.Controller):
+    """``Controller(config)``; then at every tick ``tau = ctrl.step(t, q, qdot, y_c)``.
+
+    - ``t`` [s], strictly increasing; the state advances by the actual time between steps.
+    - ``q``, ``qdot`` [rad, rad/s]: numpy float64 arrays of shape (2,) (fastest) or any 2 numbers.
+    - ``y_c`` [px]: the frame that arrived since the previous step, or ``None`` (no new frame:
+      the last good one is held, at most ``supervisor.hold_frames`` camera periods).
+    - ``out``: an optional preallocated float64 array of shape (2,) to write tau into.
+
+    Returns tau [N m], always finite. Before the first frame, and after a safe stop, tau is the
+    stop torque -K_s qdot. ``state`` (named controller states), ``events`` (supervisor events),
+    ``reset()``, ``period``, ``safe_stopped``, ``started``.
+    """
+
+    config: Config
+
+    def __new__(cls, config: Config | dict):
+        cfg = _as_config(config)
+        obj = super().__new__(cls, cfg.to_json())
+        obj.config = cfg
+        return obj
+
+    @property
+    def state(self) -> dict[str, np.ndarray]:
+        """The controller's states at the last step by name (a_hat, x_r, zeta_y, zeta_v, omega_f,
+        theta_1, theta_2, y_cd, ydot_cd); NaN before the first frame."""
+        x = self.state_vector()
+        return {n: x[o : o + w].copy() for n, o, w in _CTRL_LAYOUT}
+
+    @property
+    def events(self) -> list[Event]:  # type: ignore[override]
+        """Supervisor events so far, as (t [s], kind, value)."""
+        return [Event(*e) for e in super().events]
+
+    def __repr__(self) -> str:
+        return (f"avservo.Controller(rate={1.0 / self.period:g} Hz, started={self.started}, "
+                f"safe_stopped={self.safe_stopped}, events={len(super().events)})")
+
+# step() is inherited from the Rust class unchanged: it is the hot path (a Python-level
+# override would cost about 100 ns a call).
