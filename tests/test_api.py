@@ -471,8 +471,8 @@ def test_core_stub_matches_the_extension():
     tree = ast.parse((Path(avservo.__file__).parent / "_core.pyi").read_text())
     funcs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
     classes = {n.name for n in tree.body if isinstance(n, ast.ClassDef)}
-    assert "ConfigError" in classes
-    public = {n for n in dir(core) if not n.startswith("_") and callable(getattr(core, n))} - {"ConfigError"}
+    assert {"ConfigError", "Controller"} <= classes
+    public = {n for n in dir(core) if not n.startswith("_") and callable(getattr(core, n))} - classes
     assert set(funcs) == public
     for name, node in funcs.items():
         assert ast.get_docstring(node), name

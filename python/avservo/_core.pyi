@@ -126,3 +126,30 @@ def theta_star(k_p: F64, u: float) -> tuple[F64, F64]:
     """Matching parameters for K_p (2, 2): theta_2* = row 2 of K_p^-1 (2,),
     theta_1* = [K_p^-1[0] + u K_p^-1[1], -u] (3,); u = U[0, 1] of the SDU gives eq. (38).
     Raises :class:`ConfigError` when K_p is singular or not (2, 2)."""
+
+class Controller:
+    """The paper's controller sampled at ``sampling.controller_rate`` behind the supervisor and
+    the actuator limits (docs/architecture.md); the object the hybrid loop steps. Built from a
+    config JSON document; :class:`avservo.Controller` wraps it with a Config."""
+
+    def __new__(cls, config_json: str) -> "Controller": ...
+    def step(self, t: float, q: Any, qdot: Any, y_c: Any = None, out: Optional[F64] = None) -> F64:
+        """tau (2,) [N m], always finite, at time t [s] (strictly increasing) from the encoder
+        readings q, qdot (2,) and the frame y_c (2,) [px] that arrived since the previous step, or
+        None. Writes into ``out`` (float64, (2,)) when given and returns it."""
+    def reset(self) -> None:
+        """Back to the state before the first step; the event log is cleared."""
+    def state_vector(self) -> F64:
+        """The 22 controller states (STATE_LAYOUT after q, qdot) at the last step; NaN before the first frame."""
+    @property
+    def events(self) -> list[tuple[float, str, float]]:
+        """Supervisor events so far as (t [s], kind, value)."""
+    @property
+    def period(self) -> float:
+        """Controller period [s]."""
+    @property
+    def safe_stopped(self) -> bool:
+        """True once the supervisor has latched a safe stop."""
+    @property
+    def started(self) -> bool:
+        """True once the controller has seen its first frame."""

@@ -287,13 +287,14 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
 
     # ---- data
     files: list[tuple[str, str]] = []
-    (out / "config.toml").write_text(avservo.dump_config(cfg), encoding="utf-8")
+    from . import atomic as IO
+    IO.write_text(out / "config.toml", avservo.dump_config(cfg))
     files.append(("config.toml", "the configuration used; `avservo reproduce --config config.toml` repeats the run"))
-    np.savez(out / "signals.npz", **sig, K_p=K_p, y_c0=y_c0, sgn_d=np.asarray(res.sgn_d), a=np.asarray(res.a),
+    IO.savez(out / "signals.npz", **sig, K_p=K_p, y_c0=y_c0, sgn_d=np.asarray(res.sgn_d), a=np.asarray(res.a),
              sdu_U=np.asarray(sd.U))
     files.append(("signals.npz", "all signals of the main run (numpy), plus K_p, y_c0, sgn_d, a, sdu_U"))
     names, data = M.flatten_columns(sig)
-    np.savetxt(out / "signals.csv", data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    IO.savetxt(out / "signals.csv", data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     files.append(("signals.csv", "the same signals as CSV, one column per component"))
 
     # ---- figures
@@ -383,7 +384,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade))
     R.write(R.build(inp), out)
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
-    (out / "metrics.json").write_text(json.dumps(M.json_safe(metrics_doc), indent=1), encoding="utf-8")
+    IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
     _print_summary(console, met, studies, out, time.perf_counter() - t_start, main_failed, cfg)
     return 1 if main_failed else 0

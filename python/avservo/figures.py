@@ -1,4 +1,5 @@
-"""Figures of the reproduction (matplotlib, Agg, no pyplot state).
+"""Figures of the reproduction (matplotlib Figure objects with the Agg canvas; no pyplot, and
+the global backend is left alone).
 
 Colour code everywhere: component/index 1 blue, 2 orange, 3 green, 4 red, 5 purple; desired or
 matching values are dashed in the colour of their component.
@@ -11,13 +12,12 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 import matplotlib
-
-matplotlib.use("Agg")
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from . import atomic as IO  # noqa: E402
 from . import metrics as M  # noqa: E402
 
 COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd")
@@ -380,7 +380,7 @@ def fig_long(res: Any, window: float):
 def save(fig, path_stem: Path, fmt: str) -> Path:
     path = Path(f"{path_stem}.{fmt}")
     with matplotlib.rc_context(RC):
-        fig.savefig(path, format=fmt, dpi=RC["savefig.dpi"], metadata=_meta(fmt))
+        IO.savefig(fig, path, format=fmt, dpi=RC["savefig.dpi"], metadata=_meta(fmt))
     return path
 
 

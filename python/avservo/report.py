@@ -717,8 +717,9 @@ def _mat(a) -> str:
 def write(doc: Doc, out_dir: Path, title: str = "avservo reproduction report") -> tuple[Path, Path]:
     md = out_dir / "report.md"
     ht = out_dir / "report.html"
-    md.write_text(doc.to_markdown(), encoding="utf-8")
-    ht.write_text(doc.to_html(title), encoding="utf-8")
+    from . import atomic as IO
+    IO.write_text(md, doc.to_markdown())
+    IO.write_text(ht, doc.to_html(title))
     return md, ht
 
 

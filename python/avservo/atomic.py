@@ -1,0 +1,64 @@
+"""Atomic file writes: a temporary file in the same directory, then ``os.replace``, so a killed
+command never leaves a half-written result."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+
+@contextlib.contextmanager
+def _temp_beside(path: Path, suffix: str) -> Iterator[Path]:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_with(path: str | Path, writer: Callable[[Path], Any], suffix: str = "") -> Path:
+    """``writer(tmp_path)`` writes the file; it then replaces ``path`` atomically. ``suffix`` keeps
+    an extension on the temporary name for writers that infer the format from it."""
+    path = Path(path)
+    with _temp_beside(path, suffix) as tmp:
+        writer(tmp)
+    return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    return write_with(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    return write_with(path, lambda p: p.write_bytes(data))
+
+
+def savez(path: str | Path, **arrays: Any) -> Path:
+    def w(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savez(f, **arrays)
+    return write_with(path, w)
+
+
+def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
+    def w(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savetxt(f, data, **kw)
+    return write_with(path, w)
+
+
+def savefig(fig: Any, path: str | Path, **kw: Any) -> Path:
+    """A matplotlib figure, format from ``path``'s extension."""
+    path = Path(path)
+    fmt = kw.pop("format", path.suffix.lstrip(".") or None)
+    return write_with(path, lambda p: fig.savefig(p, format=fmt, **kw))
