@@ -59,3 +59,14 @@ pub fn states_near(traj: &[(f64, State)], n: usize, rel: f64, seed: u64) -> Vec<
         })
         .collect()
 }
+
+/// The benchmark's hybrid run: preset default with `sampling.mode = "sampled"` (1 kHz
+/// controller, 60 Hz camera), `vision.noise_std = 0.3` px and `vision.quantization = 0.1` px
+/// (bench/run.py uses the same overrides).
+pub fn hybrid_config() -> Config {
+    let mut cfg = Config::default_preset();
+    cfg.sampling.mode = avservo::config::LoopMode::Sampled;
+    cfg.vision.noise_std = 0.3;
+    cfg.vision.quantization = 0.1;
+    cfg
+}

@@ -95,8 +95,8 @@ fn frames_dict<'py>(py: Python<'py>, fr: &[Frame]) -> PyResult<Bound<'py, PyDict
     let d = PyDict::new(py);
     let n = fr.len();
     let col2 = |f: fn(&Frame) -> Vector2<f64>| Array2::from_shape_fn((n, 2), |(i, j)| f(&fr[i])[j]).into_pyarray(py);
-    d.set_item("t_exposure", PyArray1::from_iter(py, fr.iter().map(|f| f.t_exposure as f64 * 1e-9)))?;
-    d.set_item("t_delivery", PyArray1::from_iter(py, fr.iter().map(|f| f.t_delivery as f64 * 1e-9)))?;
+    d.set_item("t_exposure", PyArray1::from_iter(py, fr.iter().map(|f| f.t_exposure as f64 / 1e9)))?;
+    d.set_item("t_delivery", PyArray1::from_iter(py, fr.iter().map(|f| f.t_delivery as f64 / 1e9)))?;
     d.set_item("dropped", PyArray1::from_iter(py, fr.iter().map(|f| f.dropped)))?;
     d.set_item("noise", col2(|f| f.noise))?;
     d.set_item("outlier", col2(|f| f.outlier))?;
@@ -362,7 +362,7 @@ impl PyController {
         let tn = (t * 1e9).round() as u64;
         if let Some(tl) = self.t_last {
             if tn <= tl {
-                return Err(cfg_err(AvError::range("t", t, &format!("> the previous step's t = {} s (to the ns)", tl as f64 * 1e-9))));
+                return Err(cfg_err(AvError::range("t", t, &format!("> the previous step's t = {} s (to the ns)", tl as f64 / 1e9))));
             }
         }
         let (q, qdot) = (pair(q, "q")?, pair(qdot, "qdot")?);

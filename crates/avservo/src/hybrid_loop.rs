@@ -58,7 +58,7 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
         let mut tau = Vector2::zeros();
         let mut pending: Option<Frame> = None;
         let mut next_out = 0usize;
-        self.frames.reserve((t_end as f64 * 1e-9 * self.sensor.rate) as usize + 2);
+        self.frames.reserve((t_end as f64 / 1e9 * self.sensor.rate) as usize + 2);
         loop {
             let (q, qdot) = self.plant.q_qdot();
             // 1. exposure
@@ -81,12 +81,12 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
                 k += 1;
                 next_tick = crate::config::schedule_ns(k, self.rate_c);
                 self.ticks += 1;
-                if self.ticks % 1000 == 0 && !progress(t as f64 * 1e-9) {
+                if self.ticks % 1000 == 0 && !progress(t as f64 / 1e9) {
                     return Err(self.stopped(Divergence::Interrupted, t));
                 }
             }
             // rows at t, after its events
-            let ts = t as f64 * 1e-9;
+            let ts = t as f64 / 1e9;
             while next_out < grid.len() && grid[next_out] <= ts + SNAP {
                 record(&Row { t: grid[next_out], q, qdot, tau, ctrl: &self.ctrl });
                 next_out += 1;
@@ -99,7 +99,7 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
                 t_next = t_next.min(d);
             }
             // 4. the plant with tau held, rows strictly inside the segment by dense output
-            let t1 = t_next as f64 * 1e-9;
+            let t1 = t_next as f64 / 1e9;
             let n_inside = next_out + grid[next_out..].partition_point(|&g| g < t1 - SNAP);
             let ctrl = &self.ctrl;
             let mut obs = |_k: usize, tr: f64, q: &Vector2<f64>, qdot: &Vector2<f64>| {
@@ -111,6 +111,6 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
     }
 
     fn stopped(&self, reason: Divergence, t: u64) -> Stopped {
-        Stopped { reason, t: t as f64 * 1e-9, stats: Default::default() }
+        Stopped { reason, t: t as f64 / 1e9, stats: Default::default() }
     }
 }

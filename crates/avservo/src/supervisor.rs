@@ -129,7 +129,7 @@ impl<C: Controller> Supervised<C> {
 
     #[inline]
     fn log(&mut self, t: u64, kind: EventKind, value: f64) {
-        self.events.push(Event { t: t as f64 * 1e-9, kind, value });
+        self.events.push(Event { t: t as f64 / 1e9, kind, value });
     }
 
     #[inline]
@@ -145,7 +145,7 @@ impl<C: Controller> Supervised<C> {
     /// tick (None: no new frame). Returns the torque to hold until the next tick; always finite.
     #[inline]
     pub fn step(&mut self, t: u64, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: Option<&Vector2<f64>>) -> Vector2<f64> {
-        let h = self.t_prev.map_or(0.0, |tp| (t - tp) as f64 * 1e-9);
+        let h = self.t_prev.map_or(0.0, |tp| (t - tp) as f64 / 1e9);
         self.t_prev = Some(t);
         // 1. encoders
         let finite_q = q.iter().chain(qdot.iter()).all(|v| v.is_finite());
@@ -174,7 +174,7 @@ impl<C: Controller> Supervised<C> {
             }
         }
         if !new_frame {
-            let m = ((t - t_good) as f64 * 1e-9 * self.sup.rate_v + 1e-6).floor() as u64;
+            let m = ((t - t_good) as f64 / 1e9 * self.sup.rate_v + 1e-6).floor() as u64;
             while self.missed < m {
                 self.missed += 1;
                 self.log(t, EventKind::FrameMissing, self.missed as f64);
@@ -192,7 +192,7 @@ impl<C: Controller> Supervised<C> {
         if !self.stopped {
             if let Some(y) = self.frame {
                 let m = Measurements { q, qdot, y_c: y, new_frame };
-                tau = self.ctrl.step(t as f64 * 1e-9, &m);
+                tau = self.ctrl.step(t as f64 / 1e9, &m);
                 if let Some(tc) = tau {
                     if !tc.iter().all(|v| v.is_finite()) {
                         self.stop(t, EventKind::NonFiniteTorque, f64::NAN);

@@ -1,0 +1,35 @@
+//! One 100 s run of the benchmark's hybrid (sampled) or continuous loop, for a profiler:
+//!   cargo build --release -p avservo-bench --example profile_hybrid
+//!   valgrind --tool=callgrind --callgrind-out-file=/tmp/cg.hybrid target/release/examples/profile_hybrid hybrid
+//!   callgrind_annotate --inclusive=yes /tmp/cg.hybrid | head -60
+//! Modes: `hybrid` (simulate() of the sampled loop, signals recorded), `hybrid-norecord`
+//! (HybridLoop::run with a no-op recorder), `continuous` (simulate() of the continuous loop).
+//! The hybrid config is avservo_bench::hybrid_config (noise 0.3 px, quantization 0.1 px).
+
+use avservo::config::Config;
+use avservo::simulate::{hybrid_loop, output_grid};
+use avservo::{simulate, ClosedLoop};
+use std::hint::black_box;
+
+fn main() {
+    let who = std::env::args().nth(1).unwrap_or_else(|| "hybrid".into());
+    let cont = Config::default_preset();
+    let hy = avservo_bench::hybrid_config();
+    match who.as_str() {
+        "hybrid" | "continuous" => {
+            let cfg = if who == "hybrid" { &hy } else { &cont };
+            let tr = simulate(black_box(cfg), &mut |_| true).expect("100 s run");
+            eprintln!("{who}: n_rhs {}, steps {} (+{} rejected), ticks {}, rows {}, frames {}, events {}",
+                tr.stats.n_rhs, tr.stats.n_accepted, tr.stats.n_rejected, tr.ticks, tr.t.len(), tr.frames.len(), tr.events.len());
+        }
+        "hybrid-norecord" => {
+            let cl = ClosedLoop::new(&hy).unwrap();
+            let mut lp = hybrid_loop(&hy, &cl).unwrap();
+            let grid = output_grid(&hy);
+            let t_end = (hy.solver.duration * 1e9).round() as u64;
+            lp.run(t_end, &grid, &mut |r| { black_box(r.q); }, &mut |_| true).expect("100 s run");
+            eprintln!("{who}: n_rhs {}, ticks {}", lp.plant.stats().n_rhs, lp.ticks);
+        }
+        _ => panic!("hybrid, hybrid-norecord or continuous"),
+    }
+}
