@@ -148,6 +148,24 @@ RANGE_CASES = [
     ("solver.t_eval", [], "solver.t_eval", ("at least 1",)),
     # the paper reference
     ("reference.w_r", -1.0, "reference.w_r", NONNEG),
+    # the sampled loop's sections (docs/architecture.md)
+    ("sampling.controller_rate", 0.0, "sampling.controller_rate", ("[1e-3, 1e6] Hz",)),
+    ("sampling.controller_rate", 2e6, "sampling.controller_rate", ("[1e-3, 1e6] Hz",)),
+    ("vision.rate", -60.0, "vision.rate", ("[1e-3, 1e6] Hz",)),
+    ("vision.latency", -0.01, "vision.latency", NONNEG),
+    ("vision.latency", 2.0, "vision.latency", ("62 camera periods",)),
+    ("vision.noise_std", -0.1, "vision.noise_std", NONNEG),
+    ("vision.quantization", -1.0, "vision.quantization", NONNEG),
+    ("vision.drop_rate", 1.0, "vision.drop_rate", ("[0, 0.99]",)),
+    ("vision.drop_rate", -0.1, "vision.drop_rate", ("[0, 0.99]",)),
+    ("vision.burst_length", 0.5, "vision.burst_length", ("[1, 1e6] frames",)),
+    ("vision.outlier_rate", 1.5, "vision.outlier_rate", ("[0, 1]",)),
+    ("vision.outlier_std", -5.0, "vision.outlier_std", NONNEG),
+    ("encoder.velocity_cutoff", -1.0, "encoder.velocity_cutoff", NONNEG),
+    ("actuator.tau_max", (0.0, 10.0), "actuator.tau_max[0]", POS),
+    ("actuator.tau_rate_max", (10.0, -1.0), "actuator.tau_rate_max[1]", POS),
+    ("supervisor.sin_q2_min", 1.0, "supervisor.sin_q2_min", ("[0, 0.999]",)),
+    ("supervisor.stop_damping", (-1.0, 5.0), "supervisor.stop_damping[0]", NONNEG),
 ]
 
 
@@ -190,6 +208,10 @@ NONFINITE_CASES = [
     ("solver.t_eval", [0.0, NAN], "solver.t_eval", FINITE),
     ("reference.w_r", NAN, "reference.w_r", FINITE),
     ("reference.c1", INF, "reference.c1", FINITE),
+    ("sampling.controller_rate", NAN, "sampling.controller_rate", FINITE + ("[1e-3, 1e6] Hz",)),
+    ("vision.latency", INF, "vision.latency", FINITE),
+    ("vision.noise_std", NAN, "vision.noise_std", FINITE),
+    ("actuator.tau_max", (INF, 1.0), "actuator.tau_max", FINITE),
 ]
 
 
@@ -731,3 +753,21 @@ def test_error_types():
     with pytest.raises(ConfigError) as ei:
         avservo.preset("default", {"camera": {"phi": 2.0}})
     assert re.fullmatch(r"camera\.phi = 2: must be in \(-pi/2, pi/2\)", str(ei.value)), str(ei.value)
+
+
+def test_gilbert_burst_length_must_fit_the_drop_rate():
+    with pytest.raises(ConfigError, match=r"vision.burst_length = 1: must be >= drop_rate / \(1 - drop_rate\) = 4"):
+        avservo.preset("default", {"vision": {"drop_model": "gilbert", "drop_rate": 0.8, "burst_length": 1.0}})
+
+
+@pytest.mark.parametrize("path,value", [("sampling.mode", "hybrid"), ("vision.drop_model", "markov"),
+                                         ("encoder.velocity", "kalman"), ("sampling.vs_update", "sometimes"),
+                                         ("encoder.counts_per_rev", -1), ("supervisor.hold_frames", -2)])
+def test_bad_choices_in_the_sampled_sections_name_the_field(path, value):
+    with pytest.raises(ConfigError, match=path):
+        avservo.preset("default", _nested(path, value))
+
+
+def test_sampled_mode_needs_dense_output():
+    with pytest.raises(ConfigError, match="solver.method.*dopri5"):
+        avservo.preset("default", {"sampling": {"mode": "sampled"}, "solver": {"method": "rk4"}})

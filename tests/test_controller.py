@@ -106,3 +106,18 @@ def test_events_and_reset():
     assert ctrl.events == [] and not ctrl.safe_stopped and not ctrl.started
     ctrl.step(0.0, q, qd, y)
     assert ctrl.started
+
+
+def test_the_api_doc_example_runs(capsys):
+    """The external-plant loop of docs/api.md, executed as written."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).parent.parent / "docs" / "api.md").read_text()
+    sec = doc[doc.index("A loop that drives an external plant"):]
+    code = re.search(r"```python\n(.*?)```", sec, re.S).group(1)
+    exec(compile(code, "docs/api.md", "exec"), {})
+    out = capsys.readouterr().out
+    e = [float(v) for v in re.search(r"e_c = \[(.*?)\]", out).group(1).split()]
+    assert max(abs(v) for v in e) < 10.0, out   # tracking after 2 s, no events
+    assert "events: []" in out

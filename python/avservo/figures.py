@@ -400,3 +400,108 @@ def png_bytes(fig, dpi: int = 110) -> bytes:
     with matplotlib.rc_context(RC):
         fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
+
+
+# ---------------------------------------------------------------- sampled mode
+
+# supervisor event kinds, top to bottom in the event panel (saturation_start/_end drawn as one bar row)
+EVENT_ROWS = ("frame_missing", "frame_invalid", "encoder_invalid", "saturation", "hold_expired", "singular",
+              "nonfinite_torque", "safe_stop")
+
+
+def saturation_intervals(events: Sequence[Any], t_end: float) -> list[tuple[float, float]]:
+    """(start, end) of each interval between a saturation_start and the next saturation_end (or t_end)."""
+    out, t0 = [], None
+    for e in events:
+        if e[1] == "saturation_start" and t0 is None:
+            t0 = float(e[0])
+        elif e[1] == "saturation_end" and t0 is not None:
+            out.append((t0, float(e[0])))
+            t0 = None
+    if t0 is not None:
+        out.append((t0, max(float(t_end), t0)))
+    return out
+
+
+def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.ndarray], events: Sequence[Any],
+                      latency: float = 0.0):
+    """Sampled mode: every exposure's measured image point y_c_meas (dots at the exposure time; dropped frames
+    as grey x, outliers circled) against the true y_c, the measurement error of each delivered frame, and the
+    supervisor's events on a time axis (a safe stop is the red vertical line in every panel)."""
+    t, yc = np.asarray(sig["t"], dtype=float), np.asarray(sig["y_c"], dtype=float)
+    te = np.asarray(frames.get("t_exposure", []), dtype=float)
+    meas = np.asarray(frames.get("y_c_meas", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
+    true = np.asarray(frames.get("y_c_true", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
+    dropped = np.asarray(frames.get("dropped", np.zeros(0, bool)), dtype=bool)
+    outl = np.any(np.asarray(frames.get("outlier", np.zeros((0, 2))), dtype=float).reshape(-1, 2) != 0.0, axis=1)
+    good = ~dropped
+    err = np.sqrt(np.sum((meas - true) ** 2, axis=1)) if te.size else np.zeros(0)
+    show_err = bool(np.any(err[good] > 0)) if te.size else False
+    n = 4 if show_err else 3
+    fig, axs = _fig(n, 1, size=(8.2, 2.3 * n + 1.2), sharex=True, gridspec_kw={"height_ratios": [3, 3] + [2] * (n - 2)})
+    axs = axs[:, 0]
+    ms = 3.5 if te.size <= 300 else (2.0 if te.size <= 3000 else 1.2)
+    stops = [float(e[0]) for e in events if e[1] == "safe_stop"]
+    with matplotlib.rc_context(RC):
+        for i in (1, 2):
+            ax = axs[i - 1]
+            ax.plot(t, yc[:, i - 1], color=c(i), lw=1.3, label=f"true $y_{{c{i}}}$", zorder=2)
+            if te.size:
+                ax.plot(te[good], meas[good, i - 1], ".", color="k", ms=ms, label="frame (measured)", zorder=3)
+                if np.any(dropped):
+                    ax.plot(te[dropped], meas[dropped, i - 1], "x", color=GREY, ms=ms + 2, mew=1.0,
+                            label="dropped frame", zorder=3)
+                if np.any(outl & good):
+                    ax.plot(te[outl & good], meas[outl & good, i - 1], "o", mfc="none", color=c(4), ms=ms + 4,
+                            mew=1.2, label="outlier", zorder=4)
+        if show_err:
+            ax = axs[2]
+            ax.semilogy(te[good], _log_floor(err[good], 1e-6), ".", color="k", ms=ms, label="delivered frame")
+            if np.any(outl & good):
+                ax.semilogy(te[outl & good], _log_floor(err[outl & good], 1e-6), "o", mfc="none", color=c(4),
+                            ms=ms + 4, mew=1.2, label="outlier")
+            pos = err[good][err[good] > 0]
+            if pos.size:
+                ax.set_ylim(max(float(pos.min()) / 2.0, float(pos.max()) * 1e-6), float(pos.max()) * 2.0)
+        ax = axs[-1]
+        kinds = {e[1] for e in events}
+        rows = [k for k in EVENT_ROWS if (k in kinds or (k == "saturation" and kinds & {"saturation_start",
+                                                                                         "saturation_end"}))]
+        rows += sorted(k for k in kinds if k not in EVENT_ROWS and not k.startswith("saturation_"))
+        ypos = {k: len(rows) - 1 - j for j, k in enumerate(rows)}
+        t_end = float(t[-1]) if t.size else 0.0
+        col = {"frame_missing": c(2), "frame_invalid": c(5), "encoder_invalid": c(5), "saturation": c(3),
+               "safe_stop": c(4), "hold_expired": c(4), "singular": c(4), "nonfinite_torque": c(4)}
+        for k in rows:
+            y = ypos[k]
+            if k == "saturation":
+                iv = saturation_intervals(events, t_end)
+                ax.broken_barh([(a, max(b - a, 1e-9 * max(t_end, 1.0))) for a, b in iv], (y - 0.3, 0.6),
+                               color=col[k], alpha=0.7)
+                ax.plot([a for a, _ in iv], [y] * len(iv), "|", color=col[k], ms=10, mew=1.5)
+                continue
+            ts = [float(e[0]) for e in events if e[1] == k]
+            ax.plot(ts, [y] * len(ts), "|", color=col.get(k, "k"), ms=10, mew=1.5)
+        if rows:
+            ax.set_yticks([ypos[k] for k in rows])
+            ax.set_yticklabels([f"{k} ({sum(1 for e in events if e[1] == k) if k != 'saturation' else len(saturation_intervals(events, t_end))})"
+                                for k in rows])
+            ax.set_ylim(-0.7, len(rows) - 0.3)
+        else:
+            ax.set_yticks([])
+            ax.text(0.5, 0.5, "no supervisor events", transform=ax.transAxes, ha="center", va="center", color=GREY)
+        for a in axs:
+            for ts in stops:
+                a.axvline(ts, color=c(4), lw=1.4, ls="-", alpha=0.8, label="safe stop" if a is axs[0] else None)
+        if t.size:
+            axs[-1].set_xlim(0.0, max(t_end, float(te.max()) if te.size else 0.0))
+    lat = f"; each is delivered {latency * 1e3:g} ms later" if latency > 0 else ""
+    _finish(axs[0], ylabel="$y_{c1}$ [px]", title=f"Camera frames (dots, at their exposure time{lat}) against the true $y_c$",
+            loc="best", ncol=2)
+    _finish(axs[1], ylabel="$y_{c2}$ [px]", loc="best", ncol=2)
+    if show_err:
+        _finish(axs[2], ylabel="$|y_{c,meas} - y_c|$ [px]", title="measurement error of each delivered frame (log)",
+                loc="upper right", ncol=2)
+    _finish(axs[-1], xlabel="t [s]", title="supervisor events (count per kind; saturation: bars, count of intervals)",
+            legend=False)
+    return fig

@@ -37,6 +37,26 @@ class StudyPlan:
     long_factor: float = 10.0       # long-horizon run: this many times the main duration
     long_output_dt: float = 0.05
     long_max_steps: int = 2_000_000
+    # sensing study (avservo.sensing): the main config in sampling.mode = "sampled"
+    sensing: bool = True
+    sensing_duration: float = 100.0
+    sensing_window: float = 10.0          # rms |e_c| over the last window (at most half the duration)
+    sensing_seeds: int = 10               # seeds per cell with randomness (cells without: 1 run)
+    sensing_controller_rate: float = 1000.0
+    sensing_base_rate_hz: float = 60.0    # camera rate of every cell but the rate factor's; latency in its frames
+    sensing_noise_px: tuple[float, ...] = (0.0, 0.1, 0.3, 1.0, 3.0)
+    sensing_rates_hz: tuple[float, ...] = (30.0, 60.0, 120.0, 250.0, 1000.0)
+    sensing_latency_frames: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0)
+    sensing_drop_rates: tuple[float, ...] = (0.0, 0.05, 0.2)
+    sensing_diag_gamma_factor: float = 0.1  # diagnostic: the latency row with gamma_1, gamma_2 times this (0: none)
+    sensing_max_steps: int = 1_000_000
+    conv_periods_s: tuple[float, ...] = (4e-3, 2e-3, 1e-3, 5e-4)
+    conv_duration: float = 5.0
+    conv_tol: float = 1e-10
+    vs_rates_hz: tuple[float, ...] = (30.0, 60.0, 120.0, 250.0)
+    vs_duration: float = 100.0
+    vs_noise_px: float = 0.1
+    vs_seeds: int = 3
     quick: bool = False
 
     @classmethod
@@ -48,7 +68,8 @@ class StudyPlan:
         return cls(sweep_gammas=(1e-6, 3e-6, 10.0), sweep_duration=2.0, sweep_max_steps=5_000, window=1.0,
                    filters_duration=0.5, filters_horizon=0.5, probe_duration=0.2, probe_max_steps=5_000,
                    probe_rk4_duration=0.01, cascade_duration=2.0, sign_duration=2.0, study_max_steps=20_000,
-                   long_factor=2.0, long_output_dt=0.02, quick=True)
+                   long_factor=2.0, long_output_dt=0.02, sensing_duration=10.0, sensing_window=5.0,
+                   sensing_seeds=3, conv_duration=1.0, vs_duration=10.0, vs_seeds=2, quick=True)
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
