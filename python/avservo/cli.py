@@ -109,6 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", metavar="N", type=_workers, default=None,
                    help="parallel workers for the studies (default: one per CPU core)")
     r.set_defaults(func=cmd_reproduce)
+    from .simulate_cmd import register as _register_simulate  # `avservo simulate` (python/avservo/simulate_cmd.py)
+    _register_simulate(sub)
     return p
 
 

@@ -164,13 +164,16 @@ def summarize_run(name: str, cfg: Any, r: Any, window: float, keep_e_c: bool = F
     events = list(getattr(res, "events", []) or []) if res is not None else []
     stops = [i for i, e in enumerate(events) if e.kind == "safe_stop"]
     if stops:
+        # the first stop counts: a run that latched a safe stop and later left the integrator's domain
+        # (the arm, damped but not held, falls through the singular configuration) stopped at the safe stop
         i = stops[0]
+        ts = float(events[i].t)
         cause = events[i - 1].kind if i > 0 else "unknown"
-        if not out["broken"]:
+        if not out["broken"] or ts <= out["t_stop_s"]:
             why = f"supervisor safe stop ({cause})"
-            out.update(broken=True, reason=f"{why} at t = {events[i].t:.6g} s", reason_kind=why,
-                       t_stop_s=float(events[i].t))
-        out["safe_stop_t_s"] = float(events[i].t)
+            then = f"; then {out['reason']} at t = {out['t_stop_s']:.6g} s" if out["broken"] else ""
+            out.update(broken=True, reason=f"{why} at t = {ts:.6g} s{then}", reason_kind=why, t_stop_s=ts)
+        out["safe_stop_t_s"] = ts
     out["events"] = dict(Counter(e.kind for e in events))
     if res is None or not len(res.t):
         return out
@@ -188,7 +191,7 @@ def summarize_run(name: str, cfg: Any, r: Any, window: float, keep_e_c: bool = F
     fr = getattr(res, "frames", None) or {}
     if "dropped" in fr and len(fr["dropped"]):
         d = np.asarray(fr["dropped"], dtype=bool)
-        out["n_frames"], out["drop_fraction"] = int(d.size), float(d.mean())
+        out["n_frames"], out["n_dropped"] = int(d.size), int(d.sum())
     if not out["broken"]:
         last = M.last_window_mask(t, window)
         out["rms_e_c_last_px"] = M.rms(e[last])
@@ -275,8 +278,9 @@ def cell_stats(runs: Sequence[dict]) -> dict[str, Any]:
         "min_abs_sin_q2_broken": min((r["min_abs_sin_q2"] for r in broken if r.get("min_abs_sin_q2") is not None),
                                      default=None),
         "safe_stops": sum(1 for r in runs if r.get("safe_stop_t_s") is not None),
-        "drop_fraction": (float(np.mean([r["drop_fraction"] for r in runs if r.get("drop_fraction") is not None]))
-                          if any(r.get("drop_fraction") is not None for r in runs) else None),
+        # realised fraction of dropped exposures, pooled over the completed runs (complete frame tables)
+        "drop_fraction_completed": (sum(r.get("n_dropped", 0) for r in ok) / sum(r.get("n_frames", 0) for r in ok)
+                                    if sum(r.get("n_frames", 0) for r in ok) else None),
         "runs": [r["name"] for r in runs],
     }
 
