@@ -220,7 +220,7 @@ def _run(args, argv: list[str]) -> int:
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
-    _print_summary(console, run_info, met, samp, out, time.perf_counter() - t_start)
+    _print_summary(console, run_info, met, samp, out, time.perf_counter() - t_start, bool(figs))
     if failed is not None:
         print(f"avservo simulate: error: the run stopped early at t = {t_fail:.6g} s of {T:g} s: {_flat(failed)}; "
               f"partial result ({n} output samples) written to {out}/", file=sys.stderr)
@@ -590,7 +590,8 @@ def _sampled_section(d, g, samp: dict, cfg, run: dict) -> None:
 
 # ---------------------------------------------------------------- console
 
-def _print_summary(console, run: dict, met: Optional[dict], samp: Optional[dict], out: Path, wall: float) -> None:
+def _print_summary(console, run: dict, met: Optional[dict], samp: Optional[dict], out: Path, wall: float,
+                   figures: bool) -> None:
     from rich.table import Table
 
     from .report import g, tsec
@@ -614,4 +615,4 @@ def _print_summary(console, run: dict, met: Optional[dict], samp: Optional[dict]
     tb.add_row("wall time", f"{wall:.2f} s")
     console.print(tb)
     console.print(f"wrote {out}/ (report.html, report.md, metrics.json, signals.csv, signals.npz, config.toml"
-                  + (", frames.csv, events.csv" if samp is not None else "") + ", figures/)")
+                  + (", frames.csv, events.csv" if samp is not None else "") + (", figures/)" if figures else ")"))
