@@ -93,38 +93,3 @@ fn reference_model_zoh_matches_the_matrix_exponential_series() {
         assert!((ydp[i] - z[1]).abs() < 1e-12);
     }
 }
-
-#[test]
-#[ignore]
-fn probe() {
-    let variants: Vec<(&str, Box<dyn Fn(&mut Config)>)> = vec![
-        ("1k base", Box::new(|c: &mut Config| c.vision.rate = 1000.0)),
-        ("1k lat 1ms", Box::new(|c: &mut Config| { c.vision.rate = 1000.0; c.vision.latency = 0.001 })),
-        ("1k lat 5ms", Box::new(|c: &mut Config| { c.vision.rate = 1000.0; c.vision.latency = 0.005 })),
-        ("1k lat 10ms", Box::new(|c: &mut Config| { c.vision.rate = 1000.0; c.vision.latency = 0.010 })),
-        ("1k lat 20ms", Box::new(|c: &mut Config| { c.vision.rate = 1000.0; c.vision.latency = 0.020 })),
-        ("250", Box::new(|c: &mut Config| c.vision.rate = 250.0)),
-        ("120", Box::new(|c: &mut Config| c.vision.rate = 120.0)),
-        ("60", Box::new(|c: &mut Config| c.vision.rate = 60.0)),
-        ("60 of", Box::new(|c: &mut Config| { c.vision.rate = 60.0; c.sampling.vs_update = avservo::config::VsUpdate::OnFrame })),
-        ("30 of", Box::new(|c: &mut Config| { c.vision.rate = 30.0; c.sampling.vs_update = avservo::config::VsUpdate::OnFrame })),
-    ];
-    for (name, f) in variants {
-        let mut c = sampled(1000.0, 20.0);
-        c.vision.rate = 60.0;
-        c.solver.rtol = 1e-8;
-        c.solver.atol = 1e-8;
-        f(&mut c);
-        let t0 = std::time::Instant::now();
-        match simulate(&c, &mut |_| true) {
-            Ok(tr) => {
-                let e = e_c(&tr);
-                let n = e.len();
-                let rms = (e[n - 1000..].iter().map(|v| v[0] * v[0] + v[1] * v[1]).sum::<f64>() / 1000.0).sqrt();
-                let mx = e.iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
-                eprintln!("{name}: max {mx:.3} rms last 10s {rms:.3} px, {} rhs, {:.1} ms, events {}", tr.stats.n_rhs, t0.elapsed().as_secs_f64() * 1e3, tr.events.len());
-            }
-            Err(e) => eprintln!("{name}: {e}"),
-        }
-    }
-}
