@@ -9,6 +9,12 @@ Contenders, timed in this process in alternating order (each round rotates the o
   scipy-ref       tests/reference_loop.py simulate_reference, scipy solve_ivp RK45 (plain Python RHS)
   python-control  bench/pycontrol_loop.py, control.interconnect + input_output_response RK45
 Accuracy is measured against avservo at rtol = atol = 1e-12 on the same output grid.
+
+Sections 5-6 time the sampled loop: the hybrid 100 s run against the continuous one (both
+avservo.simulate, alternating), and avservo.Controller.step called from Python once per tick on
+the inputs of a hybrid run, against the same law as a numba @njit function
+(bench/numba_controller.py, if numba is installed) and the numpy reference
+(tests/reference_hybrid.py); every contender's tau is compared with the run's.
 This script reports numbers; it asserts nothing about speed.
 """
 
@@ -53,12 +59,23 @@ SIZES = {
     # T: horizon [s]; tols: rtol = atol values; rounds: alternating rounds; budget: seconds per
     # (contender, tol) after which a contender stops repeating (it still runs >= 2 times);
     # many_*: simulate_many batch.
+    # hy_*: hybrid vs continuous run (section 5); cs_*: Controller.step (section 6): horizon of
+    # the input run [s] (one call per 1 kHz tick), rounds, ticks given to the numpy reference.
     "full": dict(T=100.0, tols=(1e-6, 1e-8, 1e-10), rounds=5, budget=120.0,
-                 many_n=1000, many_T=20.0, many_out_dt=0.1, many_rounds=3),
+                 many_n=1000, many_T=20.0, many_out_dt=0.1, many_rounds=3,
+                 hy_T=100.0, hy_rounds=11, cs_T=100.0, cs_rounds=5, cs_numpy_ticks=3000),
     "quick": dict(T=1.0, tols=(1e-6, 1e-8, 1e-10), rounds=2, budget=2.0,
-                  many_n=16, many_T=1.0, many_out_dt=0.1, many_rounds=1),
+                  many_n=16, many_T=1.0, many_out_dt=0.1, many_rounds=1,
+                  hy_T=2.0, hy_rounds=2, cs_T=1.0, cs_rounds=1, cs_numpy_ticks=100),
 }
 HEAD_TOL = 1e-8
+
+# The hybrid run of sections 5-6: preset default, sampled loop (1 kHz controller, 60 Hz camera),
+# camera noise 0.3 px and quantization 0.1 px (crates/avservo-bench: avservo_bench::hybrid_config).
+HYBRID_OVERRIDES = {"sampling": {"mode": "sampled"},
+                    "vision": {"noise_std": 0.3, "quantization": 0.1}}
+HYBRID_RATIO_TARGET = 3.0
+STEP_TARGET_NS = 2000.0
 
 
 # ---------------------------------------------------------------- configs and contenders
@@ -334,7 +351,7 @@ def find_rust_benches() -> list[list[str]]:
 
 
 def section_rust(quick: bool, lines: list[str]) -> None:
-    lines += ["## 4. Rust-side numbers (fused-limit per-RHS ratio, controller-step median)", ""]
+    lines += ["## 4. Rust-side numbers (fused-limit per-RHS ratio, controller step, hybrid-run breakdown)", ""]
     cmds = find_rust_benches()
     if not cmds:
         lines += ["**TODO (lead):** no Rust bench found (looked for `crates/*/benches/*.rs`, "
@@ -358,7 +375,316 @@ def section_rust(quick: bool, lines: list[str]) -> None:
             lines += ["```", (out + ("\n" + err if err else ""))[-6000:], "```", ""]
 
 
-def summary(S: dict, table: dict, lines: list[str]) -> None:
+# ---------------------------------------------------------------- sampled loop (sections 5-6)
+
+def hybrid_configs(T: float):
+    """(continuous, hybrid) configs: preset default over T s, the hybrid one sampled."""
+    cont = avservo.preset("default", overrides={"solver": {"duration": T}})
+    hy = avservo.preset("default", overrides={**HYBRID_OVERRIDES, "solver": {"duration": T}})
+    return cont, hy
+
+
+def simulate_kept(cfg):
+    """avservo.simulate; a diverged run returns its partial Result (completed = False)."""
+    try:
+        return avservo.simulate(cfg)
+    except avservo.DivergenceError as e:
+        return e.partial
+
+
+def loop_checks(res) -> dict:
+    n = len(res.t)
+    tail = res.e_c[n - max(1, n // 10):]
+    finite = all(bool(np.isfinite(res[k]).all()) for k in ("q", "qdot", "tau", "e_c"))
+    kinds = sorted({e.kind for e in res.events})
+    return dict(completed=bool(res.completed) and finite, error=res.error, n_rhs=res.stats["n_rhs"],
+                steps=res.stats["n_accepted"], rejected=res.stats["n_rejected"], ticks=res.ticks,
+                frames=len(res.frames.get("t_exposure", [])), events=len(res.events), kinds=kinds,
+                safe_stop="safe_stop" in kinds, ec_tail=float(np.max(np.abs(tail))), rows=n)
+
+
+def section_hybrid(S: dict, lines: list[str]) -> dict:
+    """Hybrid vs continuous run, alternating; returns the figures for the summary."""
+    T = S["hy_T"]
+    lines += [f"## 5. Hybrid (sampled) loop vs continuous loop, {T:g} s", ""]
+    if avservo is None:
+        lines += [f"Not run: avservo not importable ({AVSERVO_ERR}).", ""]
+        return {}
+    cfgs = dict(zip(("continuous", "hybrid"), hybrid_configs(T)))
+    meas = {n: {"walls": [], "cpus": [], "res": None} for n in cfgs}
+    load = OtherLoad()
+    for k in range(S["hy_rounds"]):
+        for n in (("continuous", "hybrid") if k % 2 == 0 else ("hybrid", "continuous")):
+            wall, cpu, res = timed(lambda: simulate_kept(cfgs[n]))
+            meas[n]["walls"].append(wall)
+            meas[n]["cpus"].append(cpu)
+            meas[n]["res"] = res
+    other = load.cores()
+    chk = {n: loop_checks(m["res"]) for n, m in meas.items()}
+    med = {n: statistics.median(m["walls"]) for n, m in meas.items()}
+    cmed = {n: statistics.median(m["cpus"]) for n, m in meas.items()}
+    pw = [h / c for h, c in zip(meas["hybrid"]["walls"], meas["continuous"]["walls"])]
+    pc = [h / c for h, c in zip(meas["hybrid"]["cpus"], meas["continuous"]["cpus"])]
+    rw, rc = med["hybrid"] / med["continuous"], cmed["hybrid"] / cmed["continuous"]
+    met = rw <= HYBRID_RATIO_TARGET and rc <= HYBRID_RATIO_TARGET
+    lines += ["Preset `default` (dopri5, rtol = atol = 1e-8, output every 0.01 s). `hybrid`: the same "
+              "with sampling.mode = \"sampled\" (controller 1 kHz, camera 60 Hz, no latency), "
+              "vision.noise_std = 0.3 px, vision.quantization = 0.1 px, seed 0. Both through "
+              f"`avservo.simulate` in this process, alternating, {S['hy_rounds']} rounds; wall time "
+              "of the whole call, CPU time of the process.", "",
+              "| loop | wall time, median [min – max] | CPU time | RHS evals | steps (rejected) "
+              "| ticks | exposures | completed | supervisor events | max abs e_c, last 10 % [px] |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for n in cfgs:
+        c = chk[n]
+        lines.append(f"| {n} | {fmt_time(meas[n]['walls'])} | {cmed[n]:.4g} s | {c['n_rhs']} "
+                     f"| {c['steps']} ({c['rejected']}) | {c['ticks']} | {c['frames']} "
+                     f"| {'yes' if c['completed'] else 'NO: ' + str(c['error'])} "
+                     f"| {c['events']}{' (' + ', '.join(c['kinds']) + ')' if c['kinds'] else ''} "
+                     f"| {c['ec_tail']:.3g} |")
+    h = chk["hybrid"]
+    lines += ["", f"Ratio hybrid / continuous: **{rw:.2f}x wall, {rc:.2f}x CPU** (medians; per round "
+              f"{statistics.median(pw):.2f}x [{min(pw):.2f} – {max(pw):.2f}] wall, "
+              f"{statistics.median(pc):.2f}x [{min(pc):.2f} – {max(pc):.2f}] CPU). Target <= "
+              f"{HYBRID_RATIO_TARGET:g}x: **{'met' if met else 'missed'}**. Other processes used "
+              f"{other:.2f} CPU cores on average during this section.", "",
+              f"The hybrid run integrates the arm alone (4 states) from event to event: "
+              f"{h['n_rhs']} plant RHS evaluations in {h['steps']} Dopri5 steps over {h['ticks']} "
+              f"ticks ({h['n_rhs'] / max(h['ticks'], 1):.2f} per tick: one FSAL re-evaluation after "
+              "each torque change and 6 stages per step, about one step per segment between "
+              "events), against the continuous loop's "
+              f"{chk['continuous']['n_rhs']} RHS of the 26-state loop. Where its time goes: section 4 "
+              "(d) and `bench/profile.md`.", ""]
+    return dict(ratio_wall=rw, ratio_cpu=rc, met=met, completed=h["completed"], n_rhs=h["n_rhs"],
+                ticks=h["ticks"], T=T)
+
+
+def step_inputs(T: float):
+    """Inputs of one Controller.step call per tick, from a hybrid run with rows at every tick:
+    (config, t [s], q, qdot, frame or None, tau of the run)."""
+    cfg = avservo.preset("default", overrides={**HYBRID_OVERRIDES,
+                                               "solver": {"duration": T, "output_dt": 1e-3}})
+    res = avservo.simulate(cfg)
+    n = len(res.t)
+    if res.ticks != n:
+        raise RuntimeError(f"{res.ticks} ticks but {n} rows")
+    tick_ns = np.array([round(t * 1e9) for t in res.t])
+    ys: list = [None] * n
+    fr = res.frames
+    for td, dropped, y in zip(fr["t_delivery"], fr["dropped"], fr["y_c_meas"]):
+        if not dropped:
+            k = int(np.searchsorted(tick_ns, round(td * 1e9), side="left"))
+            if k < n:
+                ys[k] = np.array(y, dtype=float)
+    qs = [np.array(x, dtype=float) for x in res.q]
+    qds = [np.array(x, dtype=float) for x in res.qdot]
+    return cfg, res.t.tolist(), qs, qds, ys, np.array(res.tau), [int(t) for t in tick_ns]
+
+
+# One function per contender and way of timing, so that the timed expression is exactly the call.
+def _pc_out(ctrl, ts, qs, qds, ys, taus):
+    pn, out, d = time.perf_counter_ns, np.empty(2), [0] * len(ts)
+    for k in range(len(ts)):
+        t, q, qd, y = ts[k], qs[k], qds[k], ys[k]
+        t0 = pn()
+        ctrl.step(t, q, qd, y, out=out)
+        t1 = pn()
+        d[k] = t1 - t0
+        taus[k] = out
+    return d
+
+
+def _pc_new(ctrl, ts, qs, qds, ys, taus):
+    pn, d = time.perf_counter_ns, [0] * len(ts)
+    for k in range(len(ts)):
+        t, q, qd, y = ts[k], qs[k], qds[k], ys[k]
+        t0 = pn()
+        tau = ctrl.step(t, q, qd, y)
+        t1 = pn()
+        d[k] = t1 - t0
+        taus[k] = tau
+    return d
+
+
+def _b_out(ctrl, ts, qs, qds, ys):
+    out = np.empty(2)
+    t0 = time.perf_counter()
+    for t, q, qd, y in zip(ts, qs, qds, ys):
+        ctrl.step(t, q, qd, y, out=out)
+    return time.perf_counter() - t0
+
+
+def _b_new(ctrl, ts, qs, qds, ys):
+    t0 = time.perf_counter()
+    for t, q, qd, y in zip(ts, qs, qds, ys):
+        ctrl.step(t, q, qd, y)
+    return time.perf_counter() - t0
+
+
+def _pc_numba(st, ts, qs, qds, ys, taus):
+    step, (P, S) = NUMBA.step, st
+    pn, out, d = time.perf_counter_ns, np.empty(2), [0] * len(ts)
+    for k in range(len(ts)):
+        t, q, qd, y = ts[k], qs[k], qds[k], ys[k]
+        t0 = pn()
+        step(P, S, t, q, qd, y, out)
+        t1 = pn()
+        d[k] = t1 - t0
+        taus[k] = out
+    return d
+
+
+def _b_numba(st, ts, qs, qds, ys):
+    step, (P, S), out = NUMBA.step, st, np.empty(2)
+    t0 = time.perf_counter()
+    for t, q, qd, y in zip(ts, qs, qds, ys):
+        step(P, S, t, q, qd, y, out)
+    return time.perf_counter() - t0
+
+
+def _pc_numpy(sup, ts, qs, qds, ys, taus):
+    pn, d = time.perf_counter_ns, [0] * len(ts)
+    for k in range(len(ts)):
+        t, q, qd, y = ts[k], qs[k], qds[k], ys[k]
+        t0 = pn()
+        tau = sup.tick(t, q, qd, y)
+        t1 = pn()
+        d[k] = t1 - t0
+        taus[k] = tau
+    return d
+
+
+def _b_numpy(sup, ts, qs, qds, ys):
+    t0 = time.perf_counter()
+    for t, q, qd, y in zip(ts, qs, qds, ys):
+        sup.tick(t, q, qd, y)
+    return time.perf_counter() - t0
+
+
+def _b_empty(ts, qs, qds, ys):
+    t0 = time.perf_counter()
+    for t, q, qd, y in zip(ts, qs, qds, ys):
+        pass
+    return time.perf_counter() - t0
+
+
+try:
+    import numba_controller as NUMBA  # noqa: E402
+    import numba  # noqa: E402
+    NUMBA_ERR = None
+except Exception as e:  # numba not installed: the row says so
+    NUMBA, NUMBA_ERR = None, f"{type(e).__name__}: {e}"
+
+
+def pct(d: list[int], p: float) -> float:
+    return float(np.percentile(d, p))
+
+
+def section_step(S: dict, lines: list[str]) -> dict:
+    """avservo.Controller.step per call from Python, against numba and numpy."""
+    T = S["cs_T"]
+    lines += ["## 6. `avservo.Controller.step` from Python, one call per tick", ""]
+    if avservo is None:
+        lines += [f"Not run: avservo not importable ({AVSERVO_ERR}).", ""]
+        return {}
+    import reference_hybrid
+    cfg, ts, qs, qds, ys, tau_run, tick_ns = step_inputs(T)
+    n = len(ts)
+    ql = [[float(v) for v in q] for q in qs]
+    qdl = [[float(v) for v in q] for q in qds]
+    yl = [None if y is None else [float(v) for v in y] for y in ys]
+    d = cfg.model_dump()
+    T_c, T_v, _, _ = reference_hybrid.schedule(d)
+    n_np = min(n, S["cs_numpy_ticks"])
+    numba_note = ""
+    if NUMBA is not None:
+        t0 = time.perf_counter()
+        NUMBA.warm_up(*NUMBA.make(d))
+        numba_note = (f"numba {numba.__version__}; compiling (or loading the cache) took "
+                      f"{time.perf_counter() - t0:.2f} s, outside the timings.")
+    # name: (make state, per-call fn, batched fn, inputs, ticks)
+    arr, lst = (ts, qs, qds, ys), (ts, ql, qdl, yl)
+    jobs = {
+        "avservo, arrays, out=": (lambda: avservo.Controller(cfg), _pc_out, _b_out, arr, n),
+        "avservo, arrays": (lambda: avservo.Controller(cfg), _pc_new, _b_new, arr, n),
+        "avservo, lists, out=": (lambda: avservo.Controller(cfg), _pc_out, _b_out, lst, n),
+        "avservo, lists": (lambda: avservo.Controller(cfg), _pc_new, _b_new, lst, n),
+    }
+    if NUMBA is not None:
+        jobs["numba @njit, arrays, out"] = (lambda: NUMBA.make(d), _pc_numba, _b_numba, arr, n)
+    jobs["numpy reference (tests/reference_hybrid.py)"] = (
+        lambda: reference_hybrid.Supervised(d, reference_hybrid.SampledPaper(reference_hybrid.Params(d)), T_c, T_v),
+        _pc_numpy, _b_numpy, (tick_ns, qs, qds, ys), n_np)
+    names = list(jobs)
+    per = {m: [] for m in names}
+    bat = {m: [] for m in names}
+    taus = {m: np.full((n, 2), np.nan) for m in names}
+    empty, timer = [], []
+    load = OtherLoad()
+    for r in range(S["cs_rounds"]):
+        for m in names[r % len(names):] + names[:r % len(names)]:
+            make, pc, b, inp, k = jobs[m]
+            sl = [x[:k] for x in inp]
+            gc.collect()
+            per[m] += pc(make(), *sl, taus[m])
+            gc.collect()
+            bat[m].append(b(make(), *sl) / k)
+        empty.append(_b_empty(*arr) / n)
+        pn = time.perf_counter_ns
+        for _ in range(10000):
+            t0 = pn()
+            t1 = pn()
+            timer.append(t1 - t0)
+    other = load.cores()
+    base = "avservo, arrays, out="
+    mp = {m: statistics.median(per[m]) for m in names}
+    mb = {m: statistics.median(bat[m]) for m in names}
+    lines += [f"Inputs: a hybrid run of section 5 over {T:g} s with a row at every tick ({n} ticks): "
+              "t [s], q and qdot (numpy float64 arrays of shape (2,), one per tick, as a driver "
+              "hands them over), y_c the frame delivered since the previous tick or None. Every "
+              "contender starts fresh and is stepped through all ticks (the numpy reference "
+              f"through the first {n_np}); rounds rotate the order ({S['cs_rounds']} rounds). "
+              "Per call: `time.perf_counter_ns()` before and after the call alone (the empty "
+              f"timer pair costs {statistics.median(timer):.0f} ns, included). Batched: the loop "
+              "`for t, q, qd, y in zip(...): ctrl.step(...)` over all ticks, total / calls "
+              f"(the empty loop costs {1e9 * statistics.median(empty):.0f} ns per iteration, "
+              "included). tau is compared with the `tau` the run recorded at each tick.", "",
+              "| contender | calls | per call median [ns] | p90 | p99 | batched per call [ns] "
+              "| per call / avservo | batched / avservo | max abs(tau - run's tau) [N m] |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    diffs = {}
+    for m in names:
+        k = jobs[m][4]
+        dd = float(np.max(np.abs(taus[m][:k] - tau_run[:k])))
+        diffs[m] = dd
+        lines.append(f"| {m} | {len(per[m])} | {mp[m]:.0f} | {pct(per[m], 90):.0f} "
+                     f"| {pct(per[m], 99):.0f} | {1e9 * mb[m]:.0f} | {mp[m] / mp[base]:.2f}x "
+                     f"| {mb[m] / mb[base]:.2f}x | {'0 (bit-identical)' if dd == 0 else f'{dd:.1e}'} |")
+    if NUMBA is None:
+        lines.append(f"| numba @njit | not run: {NUMBA_ERR} (pip install numba) | | | | | | | |")
+    av = [m for m in names if m.startswith("avservo")]
+    worst = max(mp[m] for m in av)
+    met = worst <= STEP_TARGET_NS
+    lines += ["", f"Target: median <= {STEP_TARGET_NS:.0f} ns per call including the numpy "
+              f"conversion: **{'met' if met else 'missed'}** (avservo's slowest variant "
+              f"{worst:.0f} ns, with `out=` {mp[base]:.0f} ns). Other processes used {other:.2f} "
+              "CPU cores on average during this section.", ""]
+    if NUMBA is not None:
+        nb = "numba @njit, arrays, out"
+        lines += [f"The numba contender (`bench/numba_controller.py`) is the same law and "
+                  "supervisor written as one @njit function over float64 arrays (no event list), "
+                  f"called the same way; {numba_note} avservo is {mp[nb] / mp[base]:.2f}x faster "
+                  f"per call (median) and {mb[nb] / mb[base]:.2f}x in the batched loop.", ""]
+    lines += ["The Rust step itself allocates nothing: `crates/avservo/tests/alloc_free.rs` "
+              "(`sampled_controller_step_allocates_nothing`: 10,000 "
+              "`Supervised<SampledPaper>::step` calls; `hybrid_run_allocates_nothing_after_setup`: "
+              "a whole 1 s hybrid run). Without `out=` the binding allocates the returned array.", ""]
+    return dict(median=mp[base], worst=worst, met=met, diffs=diffs,
+                numba_ratio=(mp["numba @njit, arrays, out"] / mp[base]) if NUMBA is not None else None)
+
+
+def summary(S: dict, table: dict, lines: list[str], hyb: dict | None = None,
+            step: dict | None = None) -> None:
     if "avservo" not in available():
         return
     counts = {tol: {table[(tol, n)]["n_rhs"] for n in available()} for tol in S["tols"]}
@@ -376,7 +702,21 @@ def summary(S: dict, table: dict, lines: list[str]) -> None:
               + ("identical at every tolerance: they take the same steps and reach the same "
                  "accuracy, so these are ratios at equal accuracy." if same else
                  f"not all equal ({counts}); compare accuracy in section 2."),
-              "", "Targets, the profile and why the scipy target (200x) is missed: `bench/profile.md`.", ""]
+              ""]
+    if hyb:
+        lines.append(f"- hybrid (sampled) {hyb['T']:g} s run / continuous run: {hyb['ratio_wall']:.2f}x "
+                     f"wall, {hyb['ratio_cpu']:.2f}x CPU (target <= {HYBRID_RATIO_TARGET:g}x: "
+                     f"{'met' if hyb['met'] else 'missed'}); completed: "
+                     f"{'yes' if hyb['completed'] else 'NO'}; {hyb['n_rhs']} plant RHS, {hyb['ticks']} ticks")
+    if step:
+        nb = (f"; numba @njit of the same law {step['numba_ratio']:.2f}x slower"
+              if step.get("numba_ratio") else "")
+        lines.append(f"- `avservo.Controller.step` from Python: median {step['median']:.0f} ns per call "
+                     f"with numpy arrays and `out=`, slowest variant {step['worst']:.0f} ns (target "
+                     f"<= {STEP_TARGET_NS:.0f} ns: {'met' if step['met'] else 'missed'}){nb}")
+    if hyb or step:
+        lines.append("")
+    lines += ["Targets, the profile and why the scipy target (200x) is missed: `bench/profile.md`.", ""]
 
 
 def main(argv=None) -> int:
@@ -401,9 +741,12 @@ def main(argv=None) -> int:
     section_headline(S, table, ref_label, body)
     section_wp(S, tcache, table, ref_label, body)
     section_many(S, body)
+    tail: list[str] = []
+    hyb = section_hybrid(S, tail)
+    step = section_step(S, tail)
     section_rust(args.quick, body)
-    summary(S, table, lines)
-    lines += body
+    summary(S, table, lines, hyb, step)
+    lines += body + tail
     wall = time.perf_counter() - t_start
     lines += [f"Total benchmark time: {wall:.0f} s. Other processes used {load_all.cores():.2f} CPU "
               "cores on average during the run (from /proc/stat; 0 = quiet machine).", ""]

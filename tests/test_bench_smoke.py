@@ -1,22 +1,33 @@
-"""Smoke run of the benchmark harness (bench/run.py --quick): it runs, writes every section, and
-the three contenders simulate the same loop (same RHS count, same errors). No speed is asserted."""
+"""Smoke run of the benchmark harness (bench/run.py --quick): it runs, writes every section, the
+three contenders simulate the same loop (same RHS count, same errors), the hybrid run completes,
+and every Controller.step contender returns the torques of the hybrid run it replays. No speed is
+asserted."""
 
 import re
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_bench_quick_runs_and_contenders_agree(tmp_path):
-    out = tmp_path / "results.md"
+@pytest.fixture(scope="module")
+def quick_results(tmp_path_factory) -> str:
+    """The markdown of one `bench/run.py --quick` run, shared by the tests of this module."""
+    out = tmp_path_factory.mktemp("bench") / "results.md"
     p = subprocess.run([sys.executable, str(ROOT / "bench" / "run.py"), "--quick", "--out", str(out)],
                        capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert p.returncode == 0, p.stderr[-2000:]
-    text = out.read_text()
+    return out.read_text()
+
+
+def test_bench_quick_runs_and_contenders_agree(quick_results):
+    text = quick_results
     for head in ("## Machine", "## Summary", "## 1. Paper run", "## 2. Work-precision",
-                 "## 3. Batch throughput", "## 4. Rust-side numbers"):
+                 "## 3. Batch throughput", "## 4. Rust-side numbers", "## 5. Hybrid",
+                 "## 6. `avservo.Controller.step`"):
         assert head in text, head
     section1 = text.split("## 1. Paper run")[1].split("## 2.")[0]
     rows = {}
@@ -30,3 +41,32 @@ def test_bench_quick_runs_and_contenders_agree(tmp_path):
     assert len({r[6] for r in rows.values()}) == 1 and len({r[7] for r in rows.values()}) == 1, \
         "contenders reached different accuracy"
     assert float(rows["avservo"][6]) < 1e-6 and re.fullmatch(r"\d+", rows["avservo"][4])
+
+
+def _table(section: str) -> dict[str, list[str]]:
+    rows = {}
+    for line in section.splitlines():
+        if line.startswith("| ") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows[cells[0]] = cells
+    return rows
+
+
+def test_bench_quick_sampled_sections(quick_results):
+    """Sections 5-6 of the quick run: the hybrid run completes; Controller.step through the
+    binding gives exactly the torques the hybrid run recorded, and numba/numpy agree with them."""
+    text = quick_results
+    s5 = _table(text.split("## 5. Hybrid")[1].split("## 6.")[0])
+    # columns: loop, wall, CPU, RHS evals, steps, ticks, exposures, completed, events, e_c
+    assert s5["hybrid"][7] == "yes" and s5["continuous"][7] == "yes", s5
+    assert int(s5["hybrid"][5]) > 0 and int(s5["hybrid"][3]) > int(s5["hybrid"][5]), s5
+    assert "safe_stop" not in s5["hybrid"][8], s5
+    s6 = _table(text.split("## 6. `avservo.Controller.step`")[1].split("Total benchmark time")[0])
+    av = {k: v for k, v in s6.items() if k.startswith("avservo")}
+    assert len(av) == 4, s6
+    for name, cells in av.items():
+        assert cells[-1] == "0 (bit-identical)", (name, cells)  # the same Rust object as simulate's
+    others = {k: v for k, v in s6.items() if k.startswith(("numba @njit,", "numpy reference"))}
+    assert any(k.startswith("numpy reference") for k in others), s6
+    for name, cells in others.items():
+        assert float(cells[-1].split()[0]) < 1e-8, (name, cells)

@@ -121,3 +121,71 @@ def test_the_api_doc_example_runs(capsys):
     e = [float(v) for v in re.search(r"e_c = \[(.*?)\]", out).group(1).split()]
     assert max(abs(v) for v in e) < 10.0, out   # tracking after 2 s, no events
     assert "events: []" in out
+
+
+class ScipyArm:
+    """A plant in Python for simulate(plant=...): the arm (3) by scipy, written from the paper."""
+
+    def __init__(self, cfg):
+        d = cfg.model_dump()
+        self.a = R.arm_parameters(**d["arm"])
+        self.x = np.concatenate([d["initial"]["q"], d["initial"]["qdot"]])
+        self.t = 0.0
+        self.calls = 0
+
+    def _f(self, t, x, tau):
+        q, qd = x[:2], x[2:]
+        qdd = np.linalg.solve(R.mass_matrix(q, self.a), tau - R.coriolis(q, qd, self.a) @ qd - R.gravity(q, self.a))
+        return np.concatenate([qd, qdd])
+
+    def state(self):
+        return self.x
+
+    def advance(self, t1, tau, t_out):
+        self.calls += 1
+        s = solve_ivp(self._f, (self.t, t1), self.x, method="DOP853", rtol=1e-12, atol=1e-12, args=(np.array(tau),),
+                      dense_output=True)
+        self.t, self.x = t1, s.y[:, -1]
+        inside = s.sol(t_out).T if len(t_out) else np.empty((0, 4))
+        return np.vstack([inside, self.x])
+
+
+def test_a_python_plant_in_the_core_loop_matches_the_built_in_arm():
+    cfg = _setup(2.0, vision={"rate": 250.0, "noise_std": 0.2, "latency": 0.002})
+    plant = ScipyArm(cfg)
+    a = avservo.simulate(cfg)
+    b = avservo.simulate(cfg, plant=plant)
+    assert plant.calls == a.ticks - 1  # one segment between consecutive events (all on ticks here)
+    dq = np.max(np.abs(a.q - b.q)) / np.max(np.abs(a.q))
+    print(f"built-in arm vs scipy plant in the core loop, 2 s: max relative q difference {dq:.2e}")
+    assert dq < 1e-9, dq
+    assert np.array_equal(a.frames["noise"], b.frames["noise"])
+
+
+def test_a_python_plant_errors_and_lost_features_are_reported():
+    cfg = _setup(1.0)
+
+    class Broken(ScipyArm):
+        def advance(self, t1, tau, t_out):
+            if t1 > 0.5:
+                raise RuntimeError("motor driver fault")
+            return super().advance(t1, tau, t_out)
+
+    with pytest.raises(RuntimeError, match="motor driver fault"):
+        avservo.simulate(cfg, plant=Broken(cfg))
+
+    K_p = avservo.camera_matrix(cfg.camera)
+    l1, l2 = cfg.arm.l1, cfg.arm.l2
+    y_c0 = np.array(cfg.initial.y_cd) - K_p @ R.kinematics(np.array(cfg.initial.q), l1, l2)
+
+    class Blind(ScipyArm):
+        def image(self, t, q):  # its own camera; the detector loses the marker after 0.2 s
+            return None if t > 0.2 else K_p @ R.kinematics(q, l1, l2) + y_c0
+
+    res = avservo.simulate(avservo.with_overrides(cfg, {"supervisor": {"hold_frames": 3}}), plant=Blind(cfg))
+    kinds = [e.kind for e in res.events]
+    assert kinds.count("frame_invalid") >= 3 and "safe_stop" in kinds, kinds
+    t_stop = next(e.t for e in res.events if e.kind == "safe_stop")
+    assert 0.2 < t_stop < 0.2 + 5 / 62.5
+    with pytest.raises(avservo.ConfigError, match="no method state"):
+        avservo.simulate(cfg, plant=object())

@@ -15,7 +15,8 @@ from avservo.cli import main
 from avservo.sweep import StudyPlan
 
 FIG_STEMS = ("fig2_tracking_error", "fig3_image_trajectory", "fig4_torques", "fig5_theta", "fig6_a_hat",
-             "fig7_lyapunov", "gamma_sweep", "filters", "cascade", "sign", "long")
+             "fig7_lyapunov", "gamma_sweep", "filters", "cascade", "sign", "long", "sensing_noise", "sensing_rate",
+             "sensing_latency", "sensing_drops", "sensing_convergence", "sensing_vs_update")
 
 
 @pytest.fixture(scope="module")

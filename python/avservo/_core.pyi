@@ -153,3 +153,8 @@ class Controller:
     @property
     def started(self) -> bool:
         """True once the controller has seen its first frame."""
+
+def simulate_plant(config_json: str, plant: Any, progress: Optional[Callable[[float], object]] = None) -> _RunDict:
+    """The sampled loop of the config on a plant written in Python: ``plant.state()`` (4,),
+    ``plant.advance(t1, tau, t_out)`` (len(t_out) + 1, 4), optional ``plant.image(t, q)``. Holds
+    the GIL; an exception raised by the plant propagates."""

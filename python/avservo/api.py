@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple, Optional, Sequence
+from typing import Any, Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -125,14 +125,27 @@ def _as_config(cfg: Config | dict) -> Config:
     raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
 
 
-def simulate(config: Config | dict, progress: Optional[Callable[[float], object]] = None) -> Result:
+def simulate(config: Config | dict, progress: Optional[Callable[[float], object]] = None, plant: Any = None) -> Result:
     """Integrate the closed loop of ``config``.
 
     progress(fraction) is called as the run advances. Raises ConfigError (a ValueError) for a
     bad config and DivergenceError (a RuntimeError, with ``.partial``) if the run stops early.
+
+    ``plant``: run the sampled loop (docs/architecture.md) on your own plant instead of the
+    analytic arm. It needs ``state() -> [q1, q2, qdot1, qdot2]`` and
+    ``advance(t1, tau, t_out) -> array (len(t_out) + 1, 4)``: integrate to t1 with tau held and
+    return the states at the times t_out (all inside the segment) and at t1. An optional
+    ``image(t, q) -> [u, v] or None`` replaces the analytic camera (None: the feature was lost).
+    The core calls it once per event (controller tick, camera exposure or delivery).
     """
     cfg = _as_config(config)
     t0 = time.perf_counter()
+    if plant is not None:
+        for m in ("state", "advance"):
+            if not callable(getattr(plant, m, None)):
+                raise ConfigError(f"plant: {type(plant).__name__} has no method {m}(); see avservo.simulate's docstring")
+        d = _core.simulate_plant(cfg.to_json(), plant, progress)
+        return _outcome(d, cfg, time.perf_counter() - t0)
     d = _core.simulate(cfg.to_json(), progress)
     return _outcome(d, cfg, time.perf_counter() - t0)
 

@@ -286,6 +286,22 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         studies = S.analyse(outs, plan, K_p=K_p, u_sdu=u_sdu, main_stats=dict(res.stats), main_duration=T,
                             main_sig=None if main_failed else sig, window=window)
         console.print(f"studies: {n} runs in {wall_studies:.1f} s")
+        if plan.sensing:
+            from . import sensing as SS
+            n_s = SS.n_runs(cfg, plan)
+            with Progress(TextColumn("[bold]sensing study[/] {task.description}"), BarColumn(),
+                          TextColumn("{task.completed:.0f}/{task.total:.0f} runs"), TimeElapsedColumn(),
+                          console=console, transient=False) as prog:
+                stask = prog.add_task("(sampled loop)", total=n_s)
+                s_runs, s_layout, wall_sensing = SS.run_sensing(
+                    cfg, plan, workers=args.workers, progress=lambda done, total: prog.update(stask, completed=done))
+            studies["sensing"] = SS.analyse_sensing(s_runs, s_layout, plan)
+            studies["sensing"]["wall_s"] = wall_sensing
+            del s_runs
+            wall_studies += wall_sensing
+            br = studies["sensing"]["breakage"]
+            console.print(f"sensing study: {n_s} runs in {wall_sensing:.1f} s; {br['n_broken']} of "
+                          f"{br['n_runs']} factor runs stopped")
 
     # ---- data
     files: list[tuple[str, str]] = []
@@ -346,6 +362,27 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
             made["long"] = F.fig_long(outs["long/main"].result, lo["window_s"])
             captions["long"] = (f"long-horizon check: the main configuration run for {lo['duration_s']:g} s, "
                                 f"|e_c| and its rms per {lo['window_s']:g} s window")
+        se = studies.get("sensing")
+        if se:
+            cont = se["continuous"]["rms_e_c_last_px"]
+            for f in ("noise", "rate", "latency", "drops"):
+                stem = f"sensing_{f}"
+                diag = se.get("diagnostic") if f == "latency" else None
+                made[stem] = F.fig_sensing_factor(f, se["factors"][f], se["window_s"], se["duration_s"], cont, diag,
+                                                  se["base_rate_hz"])
+                captions[stem] = (f"sensing study, {se['factors'][f]['label']}: mean rms |e_c| over the last "
+                                  f"{se['window_s']:g} s of {se['duration_s']:g} s with the 95 % t-interval over "
+                                  f"the completed seeds (up to {se['seeds']} per cell; hollow: a cell without "
+                                  "randomness, run once); x at the top: every run of the cell stopped (k/n); "
+                                  "dashed: the continuous loop"
+                                  + (f"; purple: diagnostic with gamma_1, gamma_2 x {diag['gamma_factor']:g}" if diag else ""))
+            made["sensing_convergence"] = F.fig_convergence(se["convergence"])
+            captions["sensing_convergence"] = ("convergence of the sampled loop (controller = camera period T, exact "
+                                               "sensing) to the continuous loop: max |e_c difference| against T")
+            made["sensing_vs_update"] = F.fig_vs_update(se["vs_update"], cont)
+            captions["sensing_vs_update"] = ("visual servo at every tick on the held frame (default) against only at "
+                                             f"frames: rms |e_c| over the last {se['vs_update']['window_s']:g} s against "
+                                             "the camera rate; x at the top: every run stopped")
     for stem, fig in made.items():
         path = F.save(fig, out / "figures" / stem, fmt)
         rel = f"figures/{path.name}"

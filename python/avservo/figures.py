@@ -375,6 +375,182 @@ def fig_long(res: Any, window: float):
     return fig
 
 
+# ---------------------------------------------------------------- sensing study
+
+def _rms_series(ax, tr, xs, cells, color, label, y_broken, marker="o"):
+    """Mean rms per cell with the interval as error bars; a cell whose runs all stopped is an x at y_broken
+    (axes fraction) with "k/n stopped"; a partly broken cell gets the count next to its point."""
+    xs = np.asarray(xs, dtype=float)
+    m = np.array([np.nan if c.get("mean_rms_px") is None else c["mean_rms_px"] for c in cells], dtype=float)
+    lo = np.array([np.nan if c.get("ci95_lo_px") is None else c["ci95_lo_px"] for c in cells], dtype=float)
+    hi = np.array([np.nan if c.get("ci95_hi_px") is None else c["ci95_hi_px"] for c in cells], dtype=float)
+    ok = np.isfinite(m)
+    single = ok & ~np.isfinite(lo)
+    multi = ok & np.isfinite(lo)
+    if np.any(ok):
+        ax.plot(xs[ok], m[ok], "-", color=color, lw=1.0, alpha=0.6)
+    if np.any(multi):
+        # a lower bound at or below 0 cannot be drawn on the log axis: the bar stops just above 0
+        lower = np.minimum(m[multi] - lo[multi], 0.999 * m[multi])
+        ax.errorbar(xs[multi], m[multi], yerr=[lower, hi[multi] - m[multi]], fmt=marker, color=color, ms=5,
+                    capsize=4, lw=1.3, label=f"{label}: mean, 95 % t-interval over seeds")
+    if np.any(single):
+        ax.plot(xs[single], m[single], marker, mfc="white", color=color, ms=6, mew=1.6,
+                label=f"{label}: one run (no randomness in the cell)")
+    first = True
+    for i, (x, cell) in enumerate(zip(xs, cells)):
+        k, n = cell["n_broken"], cell["n_runs"]
+        if not k:
+            continue
+        if ok[i]:
+            ax.annotate(f"{k}/{n} stopped\n(mean of {n - k})", (x, m[i]), textcoords="offset points", xytext=(6, 4),
+                        color=c_red() if color == c(1) else color, fontsize=8)
+        else:
+            ax.plot([x], [y_broken], "x", color=c_red() if color == c(1) else color, ms=10, mew=2.2, transform=tr,
+                    label=(f"{label}: every run stopped" if first else None))
+            first = False
+            ts = cell.get("t_stop_max_s")
+            when = f"\nby t = {ts:.3g} s" if ts is not None else ""
+            ax.text(x, y_broken - 0.04, f"{k}/{n} stopped{when}", transform=tr, ha="center", va="top", fontsize=7.5,
+                    color=c_red() if color == c(1) else color)
+
+
+def c_red() -> str:
+    return c(4)
+
+
+def fig_sensing_factor(factor: str, fac: Mapping[str, Any], window: float, duration: float,
+                       continuous_rms: Optional[float] = None, diagnostic: Optional[Mapping[str, Any]] = None,
+                       base_rate: float = 60.0):
+    """One factor of the sensing study: rms |e_c| over the last window against the factor's value."""
+    from matplotlib.transforms import blended_transform_factory
+
+    cells = list(fac["cells"])
+    v = np.array([c["value"] for c in cells], dtype=float)
+    xs = v * 100.0 if factor == "drops" else v
+    fig, axs = _fig(1, 1, size=(7.2, 5.0))
+    ax = axs[0, 0]
+    tr = blended_transform_factory(ax.transData, ax.transAxes)
+    with matplotlib.rc_context(RC):
+        if factor == "noise":
+            nz = v[v > 0]
+            ax.set_xscale("symlog", linthresh=float(nz.min()) if nz.size else 1.0, linscale=0.6)
+        elif factor == "rate":
+            ax.set_xscale("log")
+        _rms_series(ax, tr, xs, cells, c(1), "default gains", 0.93)
+        if diagnostic:
+            dc = list(diagnostic["cells"])
+            dx = np.array([d["value"] for d in dc], dtype=float)
+            shift = 0.06 * (float(np.ptp(xs)) or 1.0)
+            _rms_series(ax, tr, dx + shift, dc, c(5), f"diagnostic, $\\gamma_1, \\gamma_2$ × {diagnostic['gamma_factor']:g}",
+                        0.75, marker="D")
+        if continuous_rms is not None and math.isfinite(continuous_rms):
+            ax.axhline(continuous_rms, color=GREY, ls="--", lw=1.0,
+                       label=f"continuous loop ({continuous_rms:.3g} px)")
+        ax.margins(x=0.1)
+        ax.set_xticks(xs)
+        if factor == "latency":
+            ax.set_xticklabels([f"{x:g}\n({1e3 * x / base_rate:.3g} ms)" for x in xs])
+        elif factor == "rate":
+            ax.set_xticklabels([f"{x:g}" for x in xs])
+            ax.minorticks_off()
+        else:
+            ax.set_xticklabels([f"{x:g}" for x in xs])
+        lo, hi = math.inf, 0.0
+        for cc in cells + (list(diagnostic["cells"]) if diagnostic else []):
+            for k in ("ci95_lo_px", "mean_rms_px", "ci95_hi_px"):
+                val = cc.get(k)
+                if val is not None and val > 0:
+                    lo, hi = min(lo, val), max(hi, val)
+        if continuous_rms:
+            lo, hi = min(lo, continuous_rms), max(hi, continuous_rms)
+        if not math.isfinite(lo):
+            lo, hi = 0.1, 10.0
+        ax.set_yscale("log")
+        ax.set_ylim(lo / 1.6, hi * 4.0)  # room at the top for the stopped-cell marks
+        _plain_log_y(ax)
+    xl = {"noise": "pixel noise $\\sigma$ [px] (symlog)", "rate": "camera rate [Hz] (log)",
+          "latency": f"latency [frames at {base_rate:g} Hz]", "drops": "dropped frames [%] (Bernoulli)"}[factor]
+    _finish(ax, xlabel=xl, ylabel=f"rms $|e_c|$, last {window:g} s [px] (log)",
+            title=f"Sensing study: {fac.get('label', factor)} ({duration:g} s runs, 1 kHz controller)", legend=False)
+    _legend_below(ax)
+    return fig
+
+
+def _legend_below(ax, ncol: int = 2):
+    with matplotlib.rc_context(RC):
+        h, lab = ax.get_legend_handles_labels()
+        if h:
+            ax.legend(h, lab, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=ncol,
+                      fontsize=RC["legend.fontsize"], framealpha=0.85)
+
+
+def fig_convergence(conv: Mapping[str, Any]):
+    """max |e_c(sampled) - e_c(continuous)| against the period T = controller = camera period (log-log)."""
+    rows = [r for r in conv["rows"] if r.get("max_diff_e_c_px")]
+    fig, axs = _fig(1, 1, size=(6.4, 4.2))
+    ax = axs[0, 0]
+    with matplotlib.rc_context(RC):
+        if rows:
+            T = np.array([r["period_s"] for r in rows]) * 1e3
+            e = np.array([r["max_diff_e_c_px"] for r in rows])
+            ax.loglog(T, e, "o-", color=c(1), label="sampled against continuous")
+            i = len(T) // 2
+            ax.loglog(T, e[i] * T / T[i], ":", color=GREY, label="slope 1 (first order)")
+            for r, x, y in zip(rows, T, e):
+                if r.get("observed_order") is not None:
+                    ax.annotate(f"order {r['observed_order']:.2f}", (x, y), textcoords="offset points",
+                                xytext=(8, -4), fontsize=8)
+            ax.set_xticks(T)
+            ax.set_xticklabels([f"{x:g}" for x in T])
+            ax.minorticks_off()
+            ax.set_ylim(e.min() / 1.6, e.max() * 1.6)
+            _plain_log_y(ax)
+            ax.set_xlim(T.min() / 1.3, T.max() * 1.3)
+    _finish(ax, xlabel="period T of controller and camera [ms] (log)", ylabel="max $|\\Delta e_c|$ [px] (log)",
+            title=f"Convergence to the continuous loop ({conv['duration_s']:g} s, exact sensing)", loc="upper left")
+    return fig
+
+
+def fig_vs_update(vs: Mapping[str, Any], continuous_rms: Optional[float] = None):
+    """rms |e_c| against the camera rate for the visual servo at every tick and only at frames."""
+    from matplotlib.transforms import blended_transform_factory
+
+    fig, axs = _fig(1, 1, size=(7.2, 5.0))
+    ax = axs[0, 0]
+    tr = blended_transform_factory(ax.transData, ax.transAxes)
+    lo, hi = math.inf, 0.0
+    with matplotlib.rc_context(RC):
+        ax.set_xscale("log")
+        rates = []
+        for mode, col, ymark, mk, f in (("every_tick", c(1), 0.93, "o", 1.0), ("on_frame", c(2), 0.78, "s", 1.04)):
+            cells = [x for x in vs["cells"] if x["vs_update"] == mode]
+            xs = np.array([x["rate_hz"] for x in cells]) * f
+            rates = [x["rate_hz"] for x in cells]
+            _rms_series(ax, tr, xs, cells, col, f'vs_update = "{mode}"', ymark, marker=mk)
+            for x in cells:
+                for k in ("ci95_lo_px", "mean_rms_px", "ci95_hi_px"):
+                    val = x.get(k)
+                    if val is not None and val > 0:
+                        lo, hi = min(lo, val), max(hi, val)
+        if continuous_rms is not None and math.isfinite(continuous_rms):
+            ax.axhline(continuous_rms, color=GREY, ls="--", lw=1.0, label=f"continuous loop ({continuous_rms:.3g} px)")
+            lo, hi = min(lo, continuous_rms), max(hi, continuous_rms)
+        if not math.isfinite(lo):
+            lo, hi = 0.1, 10.0
+        ax.margins(x=0.1)
+        ax.set_xticks(rates)
+        ax.set_xticklabels([f"{x:g}" for x in rates])
+        ax.minorticks_off()
+        ax.set_yscale("log")
+        ax.set_ylim(lo / 1.6, hi * 4.0)
+        _plain_log_y(ax)
+    _finish(ax, xlabel="camera rate [Hz] (log; controller 1 kHz)", ylabel="rms $|e_c|$, last window [px] (log)",
+            title="Visual servo between frames: every tick on the held frame, or only at frames", legend=False)
+    _legend_below(ax)
+    return fig
+
+
 # ---------------------------------------------------------------- output
 
 def save(fig, path_stem: Path, fmt: str) -> Path:
@@ -424,16 +600,21 @@ def saturation_intervals(events: Sequence[Any], t_end: float) -> list[tuple[floa
 
 
 def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.ndarray], events: Sequence[Any],
-                      latency: float = 0.0):
+                      latency: float = 0.0, t_end: Optional[float] = None, stopped_at: Optional[float] = None):
     """Sampled mode: every exposure's measured image point y_c_meas (dots at the exposure time; dropped frames
     as grey x, outliers circled) against the true y_c, the measurement error of each delivered frame, and the
-    supervisor's events on a time axis (a safe stop is the red vertical line in every panel)."""
+    supervisor's events on a time axis (a safe stop is the red vertical line in every panel). t_end: the time
+    the run reached (default: the last output sample; later for a run that stopped between samples);
+    stopped_at: the time a run that stopped early stopped (a black dash-dotted line in every panel)."""
     t, yc = np.asarray(sig["t"], dtype=float), np.asarray(sig["y_c"], dtype=float)
+    t_reach = float(t_end) if t_end is not None else (float(t[-1]) if t.size else 0.0)
     te = np.asarray(frames.get("t_exposure", []), dtype=float)
     meas = np.asarray(frames.get("y_c_meas", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
     true = np.asarray(frames.get("y_c_true", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
     dropped = np.asarray(frames.get("dropped", np.zeros(0, bool)), dtype=bool)
     outl = np.any(np.asarray(frames.get("outlier", np.zeros((0, 2))), dtype=float).reshape(-1, 2) != 0.0, axis=1)
+    td = np.asarray(frames.get("t_delivery", te), dtype=float)
+    late = td > t_reach * (1 + 1e-12) + 1e-12  # still in flight at the end of the run
     good = ~dropped
     err = np.sqrt(np.sum((meas - true) ** 2, axis=1)) if te.size else np.zeros(0)
     show_err = bool(np.any(err[good] > 0)) if te.size else False
@@ -447,7 +628,11 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
             ax = axs[i - 1]
             ax.plot(t, yc[:, i - 1], color=c(i), lw=1.3, label=f"true $y_{{c{i}}}$", zorder=2)
             if te.size:
-                ax.plot(te[good], meas[good, i - 1], ".", color="k", ms=ms, label="frame (measured)", zorder=3)
+                ax.plot(te[good & ~late], meas[good & ~late, i - 1], ".", color="k", ms=ms, label="frame (measured)",
+                        zorder=3)
+                if np.any(good & late):
+                    ax.plot(te[good & late], meas[good & late, i - 1], "o", mfc="none", color=GREY, ms=ms + 1, mew=0.8,
+                            label="not delivered by the end", zorder=3)
                 if np.any(dropped):
                     ax.plot(te[dropped], meas[dropped, i - 1], "x", color=GREY, ms=ms + 2, mew=1.0,
                             label="dropped frame", zorder=3)
@@ -456,7 +641,7 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
                             mew=1.2, label="outlier", zorder=4)
         if show_err:
             ax = axs[2]
-            ax.semilogy(te[good], _log_floor(err[good], 1e-6), ".", color="k", ms=ms, label="delivered frame")
+            ax.semilogy(te[good], _log_floor(err[good], 1e-6), ".", color="k", ms=ms, label="frame not dropped")
             if np.any(outl & good):
                 ax.semilogy(te[outl & good], _log_floor(err[outl & good], 1e-6), "o", mfc="none", color=c(4),
                             ms=ms + 4, mew=1.2, label="outlier")
@@ -469,7 +654,7 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
                                                                                          "saturation_end"}))]
         rows += sorted(k for k in kinds if k not in EVENT_ROWS and not k.startswith("saturation_"))
         ypos = {k: len(rows) - 1 - j for j, k in enumerate(rows)}
-        t_end = float(t[-1]) if t.size else 0.0
+        t_end = t_reach
         col = {"frame_missing": c(2), "frame_invalid": c(5), "encoder_invalid": c(5), "saturation": c(3),
                "safe_stop": c(4), "hold_expired": c(4), "singular": c(4), "nonfinite_torque": c(4)}
         for k in rows:
@@ -481,7 +666,7 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
                 ax.plot([a for a, _ in iv], [y] * len(iv), "|", color=col[k], ms=10, mew=1.5)
                 continue
             ts = [float(e[0]) for e in events if e[1] == k]
-            ax.plot(ts, [y] * len(ts), "|", color=col.get(k, "k"), ms=10, mew=1.5)
+            ax.plot(ts, [y] * len(ts), "|", color=col.get(k, "k"), ms=12, mew=2.0, zorder=4)
         if rows:
             ax.set_yticks([ypos[k] for k in rows])
             ax.set_yticklabels([f"{k} ({sum(1 for e in events if e[1] == k) if k != 'saturation' else len(saturation_intervals(events, t_end))})"
@@ -492,11 +677,18 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
             ax.text(0.5, 0.5, "no supervisor events", transform=ax.transAxes, ha="center", va="center", color=GREY)
         for a in axs:
             for ts in stops:
-                a.axvline(ts, color=c(4), lw=1.4, ls="-", alpha=0.8, label="safe stop" if a is axs[0] else None)
+                a.axvline(ts, color=c(4), lw=1.4, ls="--", alpha=0.6, zorder=1.5,
+                          label="safe stop" if a is axs[0] else None)
+            if stopped_at is not None and math.isfinite(stopped_at):
+                a.axvline(stopped_at, color="k", lw=1.2, ls="-.", zorder=1.5,
+                          label="run stopped early" if a is axs[0] else None)
         if t.size:
-            axs[-1].set_xlim(0.0, max(t_end, float(te.max()) if te.size else 0.0))
-    lat = f"; each is delivered {latency * 1e3:g} ms later" if latency > 0 else ""
-    _finish(axs[0], ylabel="$y_{c1}$ [px]", title=f"Camera frames (dots, at their exposure time{lat}) against the true $y_c$",
+            right = max(t_end, float(te.max()) if te.size else 0.0)
+            if stopped_at is not None and math.isfinite(stopped_at):
+                right = max(right, 1.03 * stopped_at)  # keep the stop line off the frame
+            axs[-1].set_xlim(0.0, right)
+    lat = f"\neach is delivered {latency * 1e3:g} ms after its exposure" if latency > 0 else ""
+    _finish(axs[0], ylabel="$y_{c1}$ [px]", title=f"Camera frames (dots, at their exposure time) and the true $y_c${lat}",
             loc="best", ncol=2)
     _finish(axs[1], ylabel="$y_{c2}$ [px]", loc="best", ncol=2)
     if show_err:

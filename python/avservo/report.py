@@ -208,7 +208,9 @@ def build(inp: ReportInputs) -> Doc:
         f"(rtol {g(inp.cfg.solver.rtol)}, atol {g(inp.cfg.solver.atol)}), "
         f"{g(inp.stats.get('n_accepted'))} steps, {g(inp.stats.get('n_rhs'))} right-hand-side evaluations, "
         f"{g(inp.wall.get('main'))} s wall time. "
-        + (f"Studies: {g(inp.wall.get('studies'))} s wall time in one parallel batch. " if s else "")
+        + (f"Studies: {g(inp.wall.get('studies'))} s wall time"
+           + (f" (the sensing study {g(s['sensing'].get('wall_s'))} s of it)" if s.get("sensing") else "")
+           + ". " if s else "")
         + f"Total: {g(inp.wall.get('total'))} s.")
 
     _conclusion(d, inp)
@@ -216,6 +218,7 @@ def build(inp: ReportInputs) -> Doc:
     _long_section(d, inp)
     _figures_section(d, inp)
     _ambiguities(d, inp)
+    _sensing_section(d, inp)
     _params_section(d, inp)
     if s:
         _studies_setup(d, inp)
@@ -286,6 +289,10 @@ def _conclusion(d: Doc, inp: ReportInputs):
         + (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)} "
            "(a slow drift, not a divergence, if the V_r bound holds)." if grow else
            f"No signal reached its largest value in the last {g(W)} s."))
+    if s and s.get("sensing"):
+        extra_sensing = _sensing_conclusion(s["sensing"])
+    else:
+        extra_sensing = None
     items.append(
         "**No image velocity used: holds by construction.** The visual-servo law of Table 1 reads only y_c, r and its "
         "own filter states (Λ⁻¹y_c, Λ⁻¹v, L⁻¹ω) and the parameters θ; the robot law reads q, q̇ (Remark 1). ẏ_c is "
@@ -297,6 +304,8 @@ def _conclusion(d: Doc, inp: ReportInputs):
         f"entries 1-2 of θ₁ - θ₁∗(u): {g(th['err_theta_1_closest'])} m/px for the closest member of the matching "
         f"family (u = {g(th['u_closest'])}, entry 3 equal by the choice of u), {g(th['err_theta_1_sdu'])} m/px to the "
         f"SDU member (u = {g(th['u_sdu'])}; entry 3, dimensionless, differs by {g(th.get('diff_theta_1_3_sdu'))}).")
+    if extra_sensing:
+        items.append(extra_sensing)
     d.ul(items)
 
     d.p("**What holds only under our choices** (the paper leaves these open or its values do not run):")
@@ -681,6 +690,324 @@ def _gamma_trend(sweep: list, cur: Optional[dict]) -> str:
     return ("The sweep does not single out the default: " + "; ".join(parts) + ".") if parts else ""
 
 
+# ---------------------------------------------------------------- sensing study
+
+SENSING_FIGS = ("sensing_noise", "sensing_rate", "sensing_latency", "sensing_drops")
+
+
+def _fval(factor: str, v: float, base_rate: float) -> str:
+    """A factor's value as the report writes it."""
+    if factor == "noise":
+        return f"σ = {g(v)} px"
+    if factor == "rate":
+        return f"{g(v)} Hz"
+    if factor == "latency":
+        n = int(v) if float(v).is_integer() else v
+        return f"{g(n)} frame{'' if n == 1 else 's'} ({g(1e3 * v / base_rate)} ms)"
+    if factor == "drops":
+        return f"{g(100 * v)} % drops"
+    return g(v)
+
+
+def _reasons(c: dict) -> str:
+    return "; ".join(f"{k}: {n}" if c["n_broken"] > 1 else k for k, n in c["reasons"].items())
+
+
+def _interval(c: dict) -> str:
+    if c.get("mean_rms_px") is None:
+        return "n/a"
+    if c.get("ci95_lo_px") is None:
+        return "one run"
+    return f"[{g(c['ci95_lo_px'])}, {g(c['ci95_hi_px'])}]"
+
+
+def _runs_word(n: int) -> str:
+    return "run" if n == 1 else "runs"
+
+
+def _cell_phrase(c: dict) -> str:
+    """rms of a cell in words: mean and interval, or how many runs stopped and how."""
+    k, n = c["n_broken"], c["n_runs"]
+    if k == n:
+        when = (f"at t = {g(c['t_stop_min_s'])} s" if c["t_stop_min_s"] == c["t_stop_max_s"] else
+                f"between t = {g(c['t_stop_min_s'])} and {g(c['t_stop_max_s'])} s")
+        return f"**{k} of {n} {_runs_word(n)} stopped** {when} ({_reasons(c)})"
+    txt = f"{g(c['mean_rms_px'])} px " + ("(one run)" if c.get("ci95_lo_px") is None else _interval(c))
+    if k:
+        txt += (f" over the {n - k} completed; **{k} of {n} {_runs_word(n)} stopped** between t = "
+                f"{g(c['t_stop_min_s'])} and {g(c['t_stop_max_s'])} s ({_reasons(c)})" if k > 1 else
+                f" over the {n - k} completed; **{k} of {n} runs stopped** at t = {g(c['t_stop_min_s'])} s "
+                f"({_reasons(c)})")
+    return txt
+
+
+def _factor_verdict(f: str, fac: dict, base_rate: float, cont: Optional[float]) -> str:
+    cells = fac["cells"]
+    ok = [c for c in cells if c["n_broken"] == 0]
+    part = [c for c in cells if 0 < c["n_broken"] < c["n_runs"]]
+    dead = [c for c in cells if c["n_broken"] == c["n_runs"]]
+    parts = []
+    if ok:
+        parts.append("every run completes at " + ", ".join(_fval(f, c["value"], base_rate) for c in ok))
+    if part:
+        parts.append("some runs stop at " + ", ".join(f"{_fval(f, c['value'], base_rate)} ({c['n_broken']} of "
+                                                      f"{c['n_runs']})" for c in part))
+    if dead:
+        parts.append("**every run stops** at " + ", ".join(_fval(f, c["value"], base_rate) for c in dead))
+    txt = "; ".join(parts) + "."
+    fin = [c for c in cells if c.get("mean_rms_px") is not None]
+    if cont and fin:
+        txt += (f" Mean rms over the completed runs relative to the continuous loop ({g(cont)} px): "
+                + ", ".join(f"{_fval(f, c['value'], base_rate)} ×{g(c['mean_rms_px'] / cont)}" for c in fin) + ".")
+    return txt[0].upper() + txt[1:]
+
+
+def _seed_list(c: dict) -> str:
+    return ", ".join("stopped" if x is None else g(x) for x in c["rms_per_seed_px"])
+
+
+def _diagnostic_text(se: dict) -> str:
+    dg = se.get("diagnostic")
+    if not dg:
+        return ""
+    base_rate = se["base_rate_hz"]
+    dflt = {c["value"]: c for c in se["factors"]["latency"]["cells"]}
+    gf = dg["gamma_factor"]
+    fixed, later, earlier, new_break, same_ok = [], [], [], [], []
+    for c in dg["cells"]:
+        a = dflt.get(c["value"])
+        if a is None:
+            continue
+        a_dead, c_dead = a["n_broken"] == a["n_runs"], c["n_broken"] == c["n_runs"]
+        if a_dead and c["n_broken"] == 0:
+            fixed.append(c)
+        elif a_dead and c_dead:
+            (later if (c["t_stop_max_s"] or 0) > (a["t_stop_max_s"] or 0) else earlier).append((a, c))
+        elif a["n_broken"] == 0 and c["n_broken"]:
+            new_break.append((a, c))
+        elif a["n_broken"] == 0 and c["n_broken"] == 0:
+            same_ok.append((a, c))
+    txt = (f"**Diagnostic (not a tuning):** the latency row again with γ₁, γ₂ × {g(gf)} (γ = {g(dg['gamma'])}), to test "
+           "whether the fast adaptation is the latency-sensitive part. ")
+    if fixed:
+        txt += ("With the smaller gains the runs complete at " + ", ".join(_fval("latency", c["value"], base_rate)
+                                                                        for c in fixed)
+                + ", where every run with the default gains stops: there the fast adaptation is the latency-sensitive "
+                  "part. ")
+    if later or earlier:
+        txt += ("At " + ", ".join(_fval("latency", c["value"], base_rate) for _, c in later + earlier)
+                + " both gains stop: " + ", ".join(f"t = {g(a['t_stop_max_s'])} s → {g(c['t_stop_max_s'])} s"
+                                                   for a, c in later + earlier)
+                + (" (default → diagnostic); the smaller gains delay the stop but do not prevent it. " if later and not earlier
+                   else " (default → diagnostic). "))
+    if new_break:
+        txt += ("Without the latency that breaks the default, the smaller gains stop too: "
+                + ", ".join(f"{_fval('latency', c['value'], base_rate)}: {_cell_phrase(c)}" for _, c in new_break)
+                + ", where the default gains complete. ")
+    if not fixed:
+        txt += (f"So adaptation {g(1 / gf)} times slower does not make the loop tolerate latency; the fast adaptation is "
+                "not what makes it latency-sensitive"
+                + (", and without latency the default γ completes where the slower adaptation does not." if new_break
+                   else "."))
+    return txt
+
+
+def _vs_text(se: dict) -> str:
+    vs = se["vs_update"]
+    by = {}
+    for c in vs["cells"]:
+        by.setdefault(c["rate_hz"], {})[c["vs_update"]] = c
+    better_on, better_every, overlap, both_dead, only = [], [], [], [], []
+    for rate, m in sorted(by.items()):
+        a, b = m.get("every_tick"), m.get("on_frame")
+        if a is None or b is None:
+            continue
+        a_dead, b_dead = a["n_broken"] == a["n_runs"], b["n_broken"] == b["n_runs"]
+        if a_dead and b_dead:
+            both_dead.append(rate)
+            continue
+        if a_dead or b_dead:
+            only.append((rate, "every_tick" if a_dead else "on_frame"))
+            continue
+        ma, mb = a["mean_rms_px"], b["mean_rms_px"]
+        disjoint = (a.get("ci95_lo_px") is not None and b.get("ci95_lo_px") is not None
+                    and (a["ci95_hi_px"] < b["ci95_lo_px"] or b["ci95_hi_px"] < a["ci95_lo_px"]))
+        if not disjoint and a.get("ci95_lo_px") is not None:
+            overlap.append(rate)
+        elif mb < ma:
+            better_on.append((rate, ma, mb))
+        else:
+            better_every.append((rate, ma, mb))
+    parts = []
+    if both_dead:
+        parts.append("both stop in every run at " + ", ".join(f"{g(r)} Hz" for r in both_dead))
+    for rate, which in only:
+        parts.append(f"only `{which}` stops in every run at {g(rate)} Hz")
+    if better_on:
+        parts.append("`on_frame` has the lower rms at " + ", ".join(f"{g(r)} Hz ({g(b)} against {g(a)} px)"
+                                                                   for r, a, b in better_on))
+    if better_every:
+        parts.append("`every_tick` has the lower rms at " + ", ".join(f"{g(r)} Hz ({g(a)} against {g(b)} px)"
+                                                                     for r, a, b in better_every))
+    if overlap:
+        parts.append("their intervals overlap at " + ", ".join(f"{g(r)} Hz" for r in overlap))
+    txt = "; ".join(parts) + "." if parts else "No rate compared."
+    txt = txt[0].upper() + txt[1:]
+    if better_on and not better_every:
+        txt += (" **By this measure the data do not support the default `every_tick`:** where the two differ, the "
+                "visual servo run only at frames tracks better.")
+    elif better_every and not better_on:
+        txt += " Where the two differ, the default `every_tick` tracks better."
+    chk = (se.get("convergence") or {}).get("on_frame_check")
+    if chk and chk.get("max_diff_e_c_px") is not None:
+        diff = chk["max_diff_e_c_px"]
+        txt += (f" When the camera runs at the controller rate every tick has a frame and the two modes should coincide: "
+                f"at T = {g(1e3 * chk['period_s'])} ms the runs "
+                + ("are identical (max |Δe_c| = 0)" if diff == 0 else f"differ by at most {g(diff)} px in e_c")
+                + ", so the convergence study above does not distinguish them.")
+    return txt
+
+
+def _sensing_conclusion(se: dict) -> str:
+    base_rate = se["base_rate_hz"]
+    cont = se["continuous"]["rms_e_c_last_px"]
+    base = se["factors"]["rate"]["cells"]
+    b60 = next((c for c in base if c["value"] == base_rate), None)
+    dead = []
+    part = []
+    for f in ("noise", "rate", "latency", "drops"):
+        for c in se["factors"][f]["cells"]:
+            if c["n_broken"] == c["n_runs"]:
+                dead.append(_fval(f, c["value"], base_rate))
+            elif c["n_broken"]:
+                part.append(f"{_fval(f, c['value'], base_rate)} ({c['n_broken']} of {c['n_runs']})")
+    txt = (f"**Sampled-data loop (beyond the paper, see \"Sensing study\"):** with a "
+           f"{g(se['controller_rate_hz'])} Hz controller and a {g(base_rate)} Hz camera without noise, latency or "
+           "drops the loop " + ("completes" if b60 and not b60["n_broken"] else "**stops**")
+           + (f" with rms |e_c| {g(b60['mean_rms_px'])} px over the last {g(se['window_s'])} s of {g(se['duration_s'])} s "
+              f"(continuous loop: {g(cont)} px)" if b60 and b60.get("mean_rms_px") is not None else "") + ". ")
+    if dead:
+        txt += "Every run stops at: " + ", ".join(dead) + ". "
+    if part:
+        txt += "Some runs stop at: " + ", ".join(part) + ". "
+    return txt
+
+
+def _sensing_section(d: Doc, inp: ReportInputs):
+    se = (inp.studies or {}).get("sensing")
+    if not se:
+        return
+    base_rate = se["base_rate_hz"]
+    cont = se["continuous"]["rms_e_c_last_px"]
+    W, T = se["window_s"], se["duration_s"]
+    d.h(2, "Sensing study: the controller in the sampled-data loop")
+    d.p(f"Beyond the paper (which is continuous-time): the main configuration in `sampling.mode = \"sampled\"` "
+        f"(docs/architecture.md) with a {g(se['controller_rate_hz'])} Hz controller, the visual servo at every tick on "
+        f"the held frame (`vs_update = \"every_tick\"`) and exact encoders; {g(T)} s per run, metric: rms |e_c| over the "
+        f"last {g(W)} s (true y_c on the output grid). One factor at a time, the others at their base: no pixel noise, "
+        f"{g(base_rate)} Hz camera, no latency, no drops (and never quantization or outliers). Same gains, supervisor "
+        "and actuator settings as the main run; nothing was tuned.")
+    d.ul([
+        f"**Seeds:** {se['seeds']} seeds (`sampling.seed` = 0 … {se['seeds'] - 1}) per cell with randomness (noise or "
+        "drops). A cell without randomness is deterministic (the seed only drives the camera's noise and drop "
+        "stream), so it was run once (\"one run\"); the base cell is shared by the four factors.",
+        f"**Interval:** {se['interval']}.",
+        "**Broken runs:** a run that stops early (the integrator gives up: non-finite state, |sin q2| below "
+        "`solver.singular_tol`, step budget) or whose supervisor latched a safe stop is counted as stopped and "
+        "**excluded from the mean**; the mean and its interval are over the completed runs only (so a cell with "
+        "stopped runs is biased towards the runs that survived).",
+        f"**Reference:** the continuous loop, same configuration and duration: rms |e_c| {g(cont)} px over the last "
+        f"{g(W)} s.",
+    ])
+    info = {"noise": "`vision.noise_std`, Gaussian per axis", "rate": "`vision.rate`",
+            "latency": f"`vision.latency` = n / {g(base_rate)} s", "drops": "`vision.drop_rate`, Bernoulli per exposure"}
+    for f, stem in zip(("noise", "rate", "latency", "drops"), SENSING_FIGS):
+        fac = se["factors"][f]
+        d.h(3, f"{fac['label'][0].upper() + fac['label'][1:]} ({info[f]})")
+        d.p(_factor_verdict(f, fac, base_rate, cont))
+        rows = []
+        for c in fac["cells"]:
+            rows.append((_fval(f, c["value"], base_rate), g(c["n_runs"]), g(c["n_broken"]), g(c.get("mean_rms_px")),
+                         _interval(c), _seed_list(c),
+                         ("" if not c["n_broken"] else
+                          f"{_reasons(c)}; t = {g(c['t_stop_min_s'])}" +
+                          (f"-{g(c['t_stop_max_s'])}" if c["t_stop_max_s"] != c["t_stop_min_s"] else "") + " s")))
+        if f == "latency" and se.get("diagnostic"):
+            dg = se["diagnostic"]
+            for c in dg["cells"]:
+                rows.append((f"diagnostic γ × {g(dg['gamma_factor'])}: " + _fval(f, c["value"], base_rate),
+                             g(c["n_runs"]), g(c["n_broken"]), g(c.get("mean_rms_px")), _interval(c), _seed_list(c),
+                             ("" if not c["n_broken"] else
+                              f"{_reasons(c)}; t = {g(c['t_stop_min_s'])}" +
+                              (f"-{g(c['t_stop_max_s'])}" if c["t_stop_max_s"] != c["t_stop_min_s"] else "") + " s")))
+        d.table(["cell", "runs", "stopped", f"mean rms |e_c| [px]", "95 % interval [px]",
+                 "rms per seed [px] (seed order)", "stopped runs: reason; time"], rows)
+        if f == "drops":
+            df = [(c["value"], c.get("drop_fraction_completed")) for c in fac["cells"] if c["value"] > 0]
+            df = [(v, x) for v, x in df if x is not None]
+            if df:
+                d.p("Realised fraction of dropped exposures over the completed runs: "
+                    + ", ".join(f"{g(100 * x)} % at p = {g(100 * v)} %" for v, x in df) + ".")
+        if f == "latency":
+            txt = _diagnostic_text(se)
+            if txt:
+                d.p(txt)
+        if stem in inp.figures:
+            d.fig(inp.figures[stem])
+    br = se.get("breakage") or {}
+    if br.get("n_broken"):
+        d.p(f"**How the runs break.** {br['n_broken']} of the {br['n_runs']} distinct runs above stopped"
+            f" ({br['n_stop_before_1s']} of them within the first second; median stop time {g(br['t_stop_median_s'])} s). "
+            + "; ".join(f"{k}: {n}" for k, n in br["reasons"].items()) + ". "
+            f"The supervisor latched a safe stop in {br['n_safe_stop']} of them. "
+            + (f"In {br['n_integrator_singular_no_safe_stop']} the integrator found |sin q2| below `solver.singular_tol` "
+               f"= {g(inp.cfg.solver.singular_tol)} while the supervisor, which checks |sin q̃2| ≥ "
+               f"`supervisor.sin_q2_min` = {g(inp.cfg.supervisor.sin_q2_min)} at every tick, never latched: the arm "
+               "went from above the guard to the singularity between two ticks. " if br["n_integrator_singular_no_safe_stop"]
+               else "")
+            + f"Peak |τ| on the output grid before the stop: median {g(br['peak_tau_Nm_median'])} N m, largest "
+            f"{g(br['peak_tau_Nm_max'])} N m (`actuator.tau_max` = "
+            f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}): the loop goes "
+            "unstable, it does not drift slowly into the singularity.")
+
+    cv = se["convergence"]
+    d.h(3, "Convergence to the continuous loop")
+    d.p(f"Controller and camera at the same period T, exact sensing (no noise, latency, drops, quantization; exact "
+        f"encoders), {g(cv['duration_s'])} s, against the continuous loop with the same configuration; both with "
+        f"rtol = atol = {g(cv['rtol'])}. Error: max over the output grid of |e_c(sampled) - e_c(continuous)|; "
+        "observed order: log2(err(T) / err(T/2)).")
+    rows = [(g(1e3 * r["period_s"]), g(r["rate_hz"]), g(r.get("max_diff_e_c_px")),
+             g(r.get("observed_order")) if r.get("observed_order") is not None else "-",
+             "" if not r["broken"] else f"stopped: {r['reason']}") for r in cv["rows"]]
+    d.table(["T [ms]", "rate [Hz]", "max |Δe_c| [px]", "observed order log2(err(2T) / err(T))", "note"], rows)
+    orders = [r["observed_order"] for r in cv["rows"] if r.get("observed_order") is not None]
+    if orders:
+        first = all(0.8 <= o <= 1.3 for o in orders)
+        d.p(f"Observed orders {', '.join(g(o) for o in orders)}: "
+            + ("the sampled loop converges to the continuous one at first order, as the zero-order hold of the torque "
+               "predicts." if first else "**not the first order expected from the zero-order hold of the torque.**"))
+    if "sensing_convergence" in inp.figures:
+        d.fig(inp.figures["sensing_convergence"])
+
+    vs = se["vs_update"]
+    d.h(3, "The visual servo between frames: `every_tick` against `on_frame`")
+    d.p(f"`vs_update = \"every_tick\"` (default) runs the visual servo at {g(se['controller_rate_hz'])} Hz on the held "
+        "frame; `\"on_frame\"` runs it only at steps with a new frame and holds v in between. "
+        f"{g(vs['duration_s'])} s runs, pixel noise σ = {g(vs['noise_px'])} px, {vs['seeds']} seeds per cell, rms |e_c| "
+        f"over the last {g(vs['window_s'])} s, other sensing at its base.")
+    rows = []
+    for c in vs["cells"]:
+        rows.append((f"{g(c['rate_hz'])} Hz", f"`{c['vs_update']}`", g(c["n_runs"]), g(c["n_broken"]),
+                     g(c.get("mean_rms_px")), _interval(c), _seed_list(c),
+                     "" if not c["n_broken"] else f"{_reasons(c)}; t = {g(c['t_stop_min_s'])}"
+                     + (f"-{g(c['t_stop_max_s'])}" if c["t_stop_max_s"] != c["t_stop_min_s"] else "") + " s"))
+    d.table(["camera", "vs_update", "runs", "stopped", "mean rms |e_c| [px]", "95 % interval [px]",
+             "rms per seed [px]", "stopped runs: reason; time"], rows)
+    d.p(_vs_text(se))
+    if "sensing_vs_update" in inp.figures:
+        d.fig(inp.figures["sensing_vs_update"])
+
+
 def _params_section(d: Doc, inp: ReportInputs):
     d.h(2, "Parameters and their sources")
     d.p("Every configuration value of the main run. Source \"paper\": Section 6 states it; \"unspecified\": the paper "
@@ -693,9 +1020,12 @@ def _params_section(d: Doc, inp: ReportInputs):
 def _studies_setup(d: Doc, inp: ReportInputs):
     p = inp.studies["plan"]
     d.h(2, "Study setup")
+    se = inp.studies.get("sensing")
     d.p("All studies are variants of the main configuration (same camera, arm, reference and tolerances) and ran in "
-        f"one parallel batch ({g(inp.wall.get('studies'))} s wall time)" + (" in **quick** mode (shortened, for tests)."
-                                                                           if p.get("quick") else "."))
+        + (f"one parallel batch ({g(inp.wall.get('studies'))} s wall time)" if not se else
+           "parallel batches through `avservo.simulate_many`, the sensing study in chunks "
+           f"({g(se.get('wall_s'))} s of {g(inp.wall.get('studies'))} s wall time)")
+        + (" in **quick** mode (shortened, for tests)." if p.get("quick") else "."))
     d.table(["study", "runs", "simulated time each", "budget"], [
         ("γ sweep", str(len(p["sweep_gammas"])), f"{g(p['sweep_duration'])} s", f"{g(p['sweep_max_steps'])} steps"),
         ("filter start", "2", f"{g(p['filters_duration'])} s (peaks over {g(p['filters_horizon'])} s)",
@@ -705,7 +1035,24 @@ def _studies_setup(d: Doc, inp: ReportInputs):
         ("cascade reading", "2", f"{g(p['cascade_duration'])} s", f"{g(p['study_max_steps'])} steps"),
         ("sign of d_i", "2", f"{g(p['sign_duration'])} s", f"{g(p['study_max_steps'])} steps"),
         ("long horizon", "1", f"{g(p['long_factor'])} × the main run", f"{g(p['long_max_steps'])} steps"),
-    ])
+    ] + _sensing_setup_rows(inp))
+
+
+def _sensing_setup_rows(inp: ReportInputs) -> list:
+    se = (inp.studies or {}).get("sensing")
+    if not se:
+        return []
+    p = inp.studies["plan"]
+    n_f = sum(len(f["cells"]) for f in se["factors"].values())
+    n_d = len((se.get("diagnostic") or {}).get("cells") or [])
+    rows = [(f"sensing: {n_f} cells in 4 factors" + (f" + {n_d} diagnostic cells" if n_d else ""),
+             str(se["breakage"]["n_runs"] + 1), f"{g(se['duration_s'])} s (+ 1 continuous reference)",
+             f"{g(p['sensing_max_steps'])} steps"),
+            ("sensing: convergence", str(len(se["convergence"]["rows"]) + 1 + (1 if se["convergence"].get("on_frame_check") else 0)),
+             f"{g(se['convergence']['duration_s'])} s", f"rtol = atol = {g(se['convergence']['rtol'])}"),
+            ("sensing: vs_update", str(sum(c["n_runs"] for c in se["vs_update"]["cells"])),
+             f"{g(se['vs_update']['duration_s'])} s", f"{g(p['sensing_max_steps'])} steps")]
+    return rows
 
 
 def _mat(a) -> str:

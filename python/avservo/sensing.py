@@ -57,8 +57,11 @@ def _sampled(base: Any, plan: Any, *, noise: float, rate: float, lat_frames: flo
     over: dict[str, Any] = {
         "sampling": {"mode": "sampled", "controller_rate": plan.sensing_controller_rate, "vs_update": vs,
                      "seed": int(seed)},
+        # one factor at a time: every other part of the camera's error model off, exact encoders
         "vision": {"rate": float(rate), "latency": float(lat_frames) / plan.sensing_base_rate_hz,
-                   "noise_std": float(noise), "drop_rate": float(drop), "drop_model": "bernoulli"},
+                   "noise_std": float(noise), "drop_rate": float(drop), "drop_model": "bernoulli",
+                   "quantization": 0.0, "outlier_rate": 0.0},
+        "encoder": {"counts_per_rev": 0, "velocity": "exact"},
         "solver": {"duration": float(plan.sensing_duration if duration is None else duration), "t_eval": None,
                    "max_steps": plan.sensing_max_steps},
     }
@@ -127,7 +130,13 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
             "encoder": {"counts_per_rev": 0, "velocity": "exact"},
             "solver": tight})
         conv.append({"period_s": float(T), "run": name})
-    layout["convergence"] = {"reference": "conv/continuous", "cells": conv}
+    check = None
+    if plan.conv_periods_s:
+        # at equal rates every tick has a new frame, so vs_update should not matter: one run checks it
+        T = plan.conv_periods_s[len(plan.conv_periods_s) // 2]
+        check = {"period_s": float(T), "run": f"conv/T={T:g}/on_frame", "against": f"conv/T={T:g}"}
+        cfgs[check["run"]] = avservo.with_overrides(cfgs[check["against"]], {"sampling": {"vs_update": "on_frame"}})
+    layout["convergence"] = {"reference": "conv/continuous", "cells": conv, "on_frame_check": check}
 
     # visual servo between frames
     vs_cells = []
@@ -308,6 +317,7 @@ def analyse_sensing(runs: dict[str, dict], layout: dict, plan: Any) -> dict[str,
                              "cells": cells(dg["cells"])}
         for c in out["diagnostic"]["cells"]:
             c["latency_s"] = c["value"] / plan.sensing_base_rate_hz
+    out["breakage"] = breakage_summary(runs, layout)
     out["convergence"] = convergence_rows(runs, layout["convergence"], plan)
     vs = []
     for c in layout["vs_update"]:
@@ -333,5 +343,32 @@ def convergence_rows(runs: dict[str, dict], spec: dict, plan: Any) -> dict[str, 
                                if (ea and eb and ea > 0 and eb > 0) else None)
     if rows:
         rows[0]["observed_order"] = None
+    chk = None
+    c = spec.get("on_frame_check")
+    if c:
+        a, b = runs[c["run"]], runs[c["against"]]
+        chk = {"period_s": c["period_s"], "max_diff_e_c_px": None, "broken": a["broken"] or b["broken"]}
+        if not chk["broken"] and np.array_equal(a["_t"], b["_t"]):
+            chk["max_diff_e_c_px"] = float(np.max(M.err_norm(a["_e_c"] - b["_e_c"])))
     return {"duration_s": float(plan.conv_duration), "rtol": float(plan.conv_tol), "atol": float(plan.conv_tol),
-            "reference_broken": ref["broken"], "reference_reason": ref["reason"], "rows": rows}
+            "reference_broken": ref["broken"], "reference_reason": ref["reason"], "rows": rows,
+            "on_frame_check": chk}
+
+
+def breakage_summary(runs: dict[str, dict], layout: dict) -> dict[str, Any]:
+    """How the broken runs of the factor and diagnostic cells ended (each run counted once)."""
+    names: list[str] = []
+    for spec in list(layout["factors"].values()) + ([layout["diagnostic"]["cells"]] if layout.get("diagnostic") else []):
+        for c in spec:
+            names += [n for n in c["runs"] if n not in names]
+    rs = [runs[n] for n in names]
+    br = [r for r in rs if r["broken"]]
+    ss = [r for r in br if r.get("safe_stop_t_s") is not None]
+    sing = [r for r in br if r.get("safe_stop_t_s") is None and "singular" in (r["reason_kind"] or "")]
+    taus = [r["peak_tau_Nm"] for r in br if r.get("peak_tau_Nm") is not None]
+    ts = [r["t_stop_s"] for r in br if r.get("t_stop_s") is not None]
+    return {"n_runs": len(rs), "n_broken": len(br), "n_safe_stop": len(ss), "n_integrator_singular_no_safe_stop": len(sing),
+            "reasons": dict(Counter(r["reason_kind"] for r in br)),
+            "peak_tau_Nm_max": max(taus) if taus else None, "peak_tau_Nm_median": float(np.median(taus)) if taus else None,
+            "t_stop_median_s": float(np.median(ts)) if ts else None,
+            "n_stop_before_1s": sum(1 for t in ts if t < 1.0)}

@@ -65,8 +65,8 @@ def register(sub) -> argparse.ArgumentParser:
                      help="the configuration, a TOML file (keys it omits come from the preset named by its top-level "
                      "'preset' key, default 'default'), e.g. the config.toml of an earlier run")
     src.add_argument("--preset", metavar="NAME", choices=presets, default=None,
-                     help=f"run a named preset instead of a file, one of: {', '.join(presets)} (both are continuous; "
-                     "a sampled run needs a file with [sampling] mode = \"sampled\")")
+                     help=f"run a named preset instead of a file, one of: {', '.join(presets)}{_preset_modes(presets)}; "
+                     "for a sampled run write a file with [sampling] mode = \"sampled\"")
     s.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output directory (default: {DEFAULT_OUT}); it must not exist or must be empty unless --force "
                    "is given")
@@ -82,6 +82,17 @@ def register(sub) -> argparse.ArgumentParser:
                    help="write no figures (faster; the report then has none)")
     s.set_defaults(func=cmd_simulate)
     return s
+
+
+def _preset_modes(names: Sequence[str]) -> str:
+    try:
+        import avservo
+        modes = {n: str(avservo.preset(n).sampling.mode) for n in names}
+    except Exception:  # noqa: BLE001 - help must work even if the extension is broken
+        return ""
+    if len(set(modes.values())) == 1:
+        return f" (all {next(iter(modes.values()))})"
+    return " (" + ", ".join(f"{n}: {m}" for n, m in modes.items()) + ")"
 
 
 # ---------------------------------------------------------------- command
@@ -188,11 +199,12 @@ def _run(args, argv: list[str]) -> int:
                 "n_samples": n, "config_source": source, "preset_base": base_name}
     met = bounds = a_bound = None
     if n >= 2:
-        window = min(10.0, 0.5 * t_end) if t_end < 20.0 else 10.0
-        met = M.summarize(sig, K_p=K_p, u_sdu=u_sdu, window=window)
-        bounds = M.signal_bounds({k: v for k, v in sig.items() if k != "y_c_meas"}, window)
-        a_bound = M.a_tilde_bound(sig["a_hat"], np.asarray(res.a), np.asarray(cfg.control.Gamma), float(sig["V_r"][0]))
-    samp = _sampled_metrics(cfg, res, frames, events, t_end) if sampled else None
+        met, bounds, a_bound = _summary(sig, K_p, u_sdu, np.asarray(res.a), np.asarray(cfg.control.Gamma))
+        run_info["controller_signals_from_s"] = met.get("controller_signals_from_s", float(sig["t"][0]))
+    # the simulation reached t_fail >= the last output sample when it stopped early; frames and events run to it
+    t_reached = t_fail if (failed is not None and math.isfinite(t_fail)) else t_end
+    run_info["t_reached_s"] = t_reached
+    samp = _sampled_metrics(cfg, res, frames, events, t_reached) if sampled else None
     metrics_doc: dict[str, Any] = {"run": run_info, "main": met, "bounds": bounds, "a_tilde_bound": a_bound,
                                    "sampled": samp, "stats": dict(res.stats), "K_p": K_p.tolist(),
                                    "y_c0": np.asarray(res.y_c0).tolist(), "sgn_d": np.asarray(res.sgn_d).tolist(),
@@ -200,8 +212,14 @@ def _run(args, argv: list[str]) -> int:
 
     # ---- figures
     figs: dict[str, Any] = {}
+    fig_skipped: list[str] = []
+    fig_failed: dict[str, str] = {}
     if n >= 2 and not args.no_figures:
-        figs = _figures(out, args.format, sig, K_p, u_sdu, res, frames, events, cfg, files)
+        figs = _figures(out, args.format, sig, K_p, u_sdu, res, frames, events, cfg, files,
+                        met.get("controller_signals_from_s") is not None, fig_skipped, fig_failed, t_reached,
+                        t_fail if failed is not None else None)
+    metrics_doc["figures"] = {"written": sorted(figs), "skipped_controller_never_ran": fig_skipped,
+                              "failed": fig_failed}
     files.append(("metrics.json", "every number of the report"))
     files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)")]
 
@@ -215,15 +233,17 @@ def _run(args, argv: list[str]) -> int:
     changed = _changed(cfg, base_name)
     doc = _report(R, cfg=cfg, command="avservo " + shlex.join(argv), version=ver, source=source, run=run_info,
                   met=met, bounds=bounds, a_bound=a_bound, samp=samp, stats=dict(res.stats), wall=wall_run,
-                  figs=figs, files=files, changed=changed, base=base_name, out=out)
-    R.write(doc, out, title="avservo simulate report")
+                  figs=figs, fig_skipped=fig_skipped, fig_failed=fig_failed, files=files, changed=changed,
+                  base=base_name, out=out)
+    IO.write_text(out / "report.md", doc.to_markdown())
+    IO.write_text(out / "report.html", doc.to_html("avservo simulate report"))
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
     _print_summary(console, run_info, met, samp, out, time.perf_counter() - t_start, bool(figs))
     if failed is not None:
         print(f"avservo simulate: error: the run stopped early at t = {t_fail:.6g} s of {T:g} s: {_flat(failed)}; "
-              f"partial result ({n} output samples) written to {out}/", file=sys.stderr)
+              f"partial result ({_n(n, 'output sample')}) written to {out}/", file=sys.stderr)
         return 1
     if samp and samp["safe_stop"]["happened"]:
         ss = samp["safe_stop"]
@@ -232,11 +252,52 @@ def _run(args, argv: list[str]) -> int:
     return 0
 
 
+def _n(k: int, noun: str) -> str:
+    return f"{k} {noun}" + ("" if k == 1 else "s")
+
+
 def _flat(s: Optional[str]) -> str:
     return " ".join(str(s).split()) if s else "unknown reason"
 
 
 # ---------------------------------------------------------------- data helpers
+
+def _summary(sig: dict, K_p, u_sdu: float, a, Gamma) -> tuple[dict, dict, Optional[dict]]:
+    """M.summarize, M.signal_bounds and M.a_tilde_bound of the run, as `avservo reproduce` computes them.
+
+    In sampled mode the controller's signals (r, v, sigma, theta, a_hat, V_r, x_r, omega_f, y_c_meas) are NaN
+    before its first step with a frame (docs/architecture.md). The statistics of those signals are taken from
+    the first output row where they are defined ("controller_signals_from_s"; None: never); e_c, y_c, q and
+    tau are finite throughout and use every row.
+    """
+    import numpy as np
+
+    from . import metrics as M
+    t = sig["t"]
+    t_end = float(t[-1])
+    window = min(10.0, 0.5 * t_end) if t_end < 20.0 else 10.0
+    met = M.summarize(sig, K_p=K_p, u_sdu=u_sdu, window=window)
+    bounds = M.signal_bounds({k: v for k, v in sig.items() if k != "y_c_meas"}, window)
+    fin = np.isfinite(np.asarray(sig["V_r"], dtype=float))
+    if not fin.any():
+        met["controller_signals_from_s"] = None
+        return met, bounds, None
+    i0 = int(np.argmax(fin))
+    met["controller_signals_from_s"] = float(t[i0])
+    later = {k: np.asarray(v)[i0:] for k, v in sig.items()}
+    if i0 > 0:
+        met["V_r"] = M.lyapunov_stats(later["t"], later["V_r"])
+        met["peak_v_m_s2"] = M.peak_abs(later["v"])
+        if later["t"].size >= 1:
+            w = min(window, float(later["t"][-1] - later["t"][0])) or window
+            lb = M.signal_bounds({k: v for k, v in later.items() if k != "y_c_meas"}, w)
+            for k, v in bounds.items():
+                if not (math.isfinite(v["sup"]) and math.isfinite(v["sup_last"])):
+                    bounds[k] = {"sup": lb[k]["sup"], "sup_last": v["sup_last"] if math.isfinite(v["sup_last"])
+                                 else lb[k]["sup_last"]}
+    a_bound = M.a_tilde_bound(later["a_hat"], a, Gamma, float(later["V_r"][0]))
+    return met, bounds, a_bound
+
 
 def _frames_columns(frames: dict) -> tuple[list[str], Any]:
     import numpy as np
@@ -346,7 +407,8 @@ def _same(a: Any, b: Any) -> bool:
 
 # ---------------------------------------------------------------- figures
 
-def _figures(out: Path, fmt: str, sig, K_p, u_sdu, res, frames, events, cfg, files) -> dict:
+def _figures(out: Path, fmt: str, sig, K_p, u_sdu, res, frames, events, cfg, files, controller_ran: bool,
+             skipped: list, failed: dict, t_reached: float, stopped_at: Optional[float]) -> dict:
     import numpy as np
 
     from . import figures as F
@@ -361,19 +423,31 @@ def _figures(out: Path, fmt: str, sig, K_p, u_sdu, res, frames, events, cfg, fil
         "lyapunov": "V_r of eq. (11)",
         FRAMES_STEM: "camera frames y_c_meas (dots) against the true y_c, measurement error, supervisor events",
     }
-    made = {
-        "tracking_error": F.fig_tracking_error(sig),
-        "image_trajectory": F.fig_image_trajectory(sig),
-        "torques": F.fig_torques(sig),
-        "theta": F.fig_theta(sig, K_p, u_sdu),
-        "a_hat": F.fig_a_hat(sig, np.asarray(res.a)),
-        "lyapunov": F.fig_lyapunov(sig),
+    builders = {
+        "tracking_error": lambda: F.fig_tracking_error(sig),
+        "image_trajectory": lambda: F.fig_image_trajectory(sig),
+        "torques": lambda: F.fig_torques(sig),
     }
+    if controller_ran:  # theta, a_hat and V_r are NaN until the controller's first step (sampled mode)
+        builders.update({
+            "theta": lambda: F.fig_theta(sig, K_p, u_sdu),
+            "a_hat": lambda: F.fig_a_hat(sig, np.asarray(res.a)),
+            "lyapunov": lambda: F.fig_lyapunov(sig),
+        })
+    else:
+        skipped.extend(("theta", "a_hat", "lyapunov"))
     if frames:
-        made[FRAMES_STEM] = F.fig_frames_events(sig, frames, events, latency=float(cfg.vision.latency))
+        builders[FRAMES_STEM] = lambda: F.fig_frames_events(sig, frames, events, latency=float(cfg.vision.latency),
+                                                            t_end=t_reached, stopped_at=stopped_at)
     figs = {}
-    for stem, fig in made.items():
-        path = F.save(fig, out / "figures" / stem, fmt)
+    for stem, build in builders.items():
+        try:
+            fig = build()
+            path = F.save(fig, out / "figures" / stem, fmt)
+        except Exception as e:  # noqa: BLE001 - one figure must not cost the run's other files
+            failed[stem] = _one_line(e)
+            print(f"avservo simulate: warning: figure {stem} not drawn: {failed[stem]}", file=sys.stderr)
+            continue
         rel = f"figures/{path.name}"
         if fmt == "pdf":
             data_b, mime = F.png_bytes(fig), "image/png"
@@ -455,8 +529,8 @@ def _verdict(g, tsec, run: dict, met: dict, samp: Optional[dict]) -> str:
     return ("**Tracking: |e_c| did not decrease** (the last window's rms is not below the first's): " + nums + settle)
 
 
-def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp, stats, wall, figs, files,
-            changed, base, out) -> Any:
+def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp, stats, wall, figs, fig_skipped,
+            fig_failed, files, changed, base, out) -> Any:
     g, tsec = R.g, R.tsec
     d = R.Doc()
     T = run["duration_s"]
@@ -465,37 +539,47 @@ def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp
         "(`avservo simulate config.toml --out DIR` repeats exactly this run).")
     if not run["completed"]:
         d.p(f"**The run stopped early** at t = {g(run['stopped_at_s'])} s of {g(T)} s: {_flat(run['stopped_reason'])}. "
-            f"The files hold the part that was computed ({run['n_samples']} output samples, up to "
-            f"t = {g(run['t_end_s'])} s).")
+            f"The files hold the part that was computed ({_n(run['n_samples'], 'output sample')} up to "
+            f"t = {g(run['t_end_s'])} s; frames and events up to the stop).")
     d.p(_loop_sentence(g, cfg, stats, samp, T, wall))
 
     d.h(2, "Result")
     if met is None:
-        d.p(f"Only {run['n_samples']} output sample was recorded, too few for metrics or figures.")
+        d.p(f"Only {_n(run['n_samples'], 'output sample')} {'was' if run['n_samples'] == 1 else 'were'} recorded, "
+            "too few for metrics or figures.")
     else:
         items = [_verdict(g, tsec, run, met, samp)]
         W = met["window_s"]
         items.append(f"Peak |τ|: {g(met['peak_tau_Nm'])} N m (joints 1, 2) over the run; over the last {g(W)} s the "
                      f"peak is {g(bounds['tau']['sup_last'])} N m.")
         V = met["V_r"]
-        vtxt = (f"V_r of eq. (11) ranged over [{g(V['min'])}, {g(V['max'])}]; its largest rise between successive "
-                f"samples was {g(V['max_rise'])} ({g(V['max_rise_rel'])} of its maximum)")
-        if samp is None and run["completed"]:
-            vtxt += (", consistent with Theorem 2's dV_r/dt ≤ 0 to integration accuracy." if V["max_rise_rel"] < 1e-6
-                     else ", more than integration error would explain: Theorem 2's dV_r/dt ≤ 0 is not borne out here.")
-            vtxt += (f" The largest |â_i - a_i| was {g(max(a_bound['max_abs_a_tilde']))}, "
-                     + ("within" if a_bound["holds"] else "**outside**")
-                     + f" the bound (2Γ_i V_r(0))^½ = {g(max(a_bound['bound']))} that a non-increasing V_r implies.")
-        else:
-            vtxt += (" (Theorem 2's dV_r/dt ≤ 0 is a statement about the continuous loop; "
-                     + ("a sampled loop has no such guarantee)." if samp is not None else "this run did not complete).")
-                     )
-        items.append(vtxt)
+        cs = met.get("controller_signals_from_s")
         th = met["theta"]
-        items.append(f"The arm kept |sin q2| ≥ {g(met['min_abs_sin_q2'])} (q2 = 0 or π is the Jacobian singularity). "
-                     f"Final visual-servo parameters: |θ₂ - θ₂∗| = {g(th['err_theta_2'])} m/px "
-                     f"({g(100 * th['rel_err_theta_2'])} % of |θ₂∗|); entries 1-2 of θ₁ differ from the closest member "
-                     f"of the matching family by {g(th['err_theta_1_closest'])} m/px.")
+        if cs is None:
+            items.append("The controller never ran within the run (it starts at the first tick with a good frame, and "
+                         "not after a safe stop), so V_r, θ and â are undefined (NaN in the signals). The arm kept "
+                         f"|sin q2| ≥ {g(met['min_abs_sin_q2'])}.")
+        else:
+            since = (f" (from t = {g(cs)} s, the first output sample after the controller started)"
+                     if cs > met["windows"][0]["t0"] else "")
+            vtxt = (f"V_r of eq. (11){since} ranged over [{g(V['min'])}, {g(V['max'])}]; its largest rise between "
+                    f"successive samples was {g(V['max_rise'])} ({g(V['max_rise_rel'])} of its maximum)")
+            if samp is None and run["completed"] and a_bound is not None:
+                vtxt += (", consistent with Theorem 2's dV_r/dt ≤ 0 to integration accuracy." if V["max_rise_rel"] < 1e-6
+                         else ", more than integration error would explain: Theorem 2's dV_r/dt ≤ 0 is not borne out "
+                         "here.")
+                vtxt += (f" The largest |â_i - a_i| was {g(max(a_bound['max_abs_a_tilde']))}, "
+                         + ("within" if a_bound["holds"] else "**outside**")
+                         + f" the bound (2Γ_i V_r(0))^½ = {g(max(a_bound['bound']))} that a non-increasing V_r implies.")
+            elif samp is not None:
+                vtxt += " (Theorem 2's dV_r/dt ≤ 0 is proved for the continuous loop only)."
+            else:
+                vtxt += "."
+            items.append(vtxt)
+            items.append(f"The arm kept |sin q2| ≥ {g(met['min_abs_sin_q2'])} (q2 = 0 or π is the Jacobian "
+                         f"singularity). Final visual-servo parameters: |θ₂ - θ₂∗| = {g(th['err_theta_2'])} m/px "
+                         f"({g(100 * th['rel_err_theta_2'])} % of |θ₂∗|); entries 1-2 of θ₁ differ from the closest "
+                         f"member of the matching family by {g(th['err_theta_1_closest'])} m/px.")
         d.ul(items)
         d.table(["metric", "value"], [
             (f"rms |e_c|, last {g(W)} s", f"{g(met['rms_e_c_last_px'])} px"),
@@ -509,10 +593,15 @@ def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp
     if samp is not None:
         _sampled_section(d, g, samp, cfg, run)
 
-    if figs:
+    if figs or fig_skipped or fig_failed:
         d.h(2, "Figures")
         for f in figs.values():
             d.fig(f)
+        if fig_skipped:
+            d.p("Not drawn because the controller never ran (its signals are NaN): "
+                + ", ".join(f"`{k}`" for k in fig_skipped) + ".")
+        for k, why in fig_failed.items():
+            d.p(f"Figure `{k}` could not be drawn: {why}.")
 
     d.h(2, "Configuration")
     if changed:
@@ -544,17 +633,22 @@ def _sampled_section(d, g, samp: dict, cfg, run: dict) -> None:
     d.h(2, "Sampled-data loop: frames and supervisor")
     items = []
     if fr["exposed"]:
-        txt = (f"The camera exposed {fr['exposed']} frames; {fr['dropped']} were dropped ({_pct(fr['drop_fraction'])}; "
-               f"configured drop rate {g(cfg.vision.drop_rate)})")
+        txt = f"The camera exposed {fr['exposed']} frames; " + (
+            f"{fr['dropped']} {'was' if fr['dropped'] == 1 else 'were'} dropped ({_pct(fr['drop_fraction'])}; "
+            f"configured drop rate {g(cfg.vision.drop_rate)}, {cfg.vision.drop_model})" if fr["dropped"] else
+            f"none was dropped (configured drop rate {g(cfg.vision.drop_rate)})")
         txt += (f", at most {fr['max_consecutive_dropped']} in a row (the supervisor holds the last good frame for up "
                 f"to {cfg.supervisor.hold_frames})" if fr["dropped"] else "")
-        txt += f"; {fr['delivered']} were delivered"
-        txt += (f" and {fr['in_flight_at_end']} were still in flight at the end" if fr["in_flight_at_end"] else "")
+        txt += f"; {fr['delivered']} {'was' if fr['delivered'] == 1 else 'were'} delivered"
+        txt += (f" and {fr['in_flight_at_end']} {'was' if fr['in_flight_at_end'] == 1 else 'were'} still in flight at "
+                "the end" if fr["in_flight_at_end"] else "")
         txt += "."
         if fr["first_delivery_s"] is not None:
-            txt += (f" The first frame arrived at t = {g(fr['first_delivery_s'])} s (before it the supervisor sends the "
-                    f"stop torque); the longest time without a new good frame was {g(fr['longest_gap_s'])} s "
-                    f"({g(fr['longest_gap_s'] * cfg.vision.rate)} camera periods).")
+            per = fr["longest_gap_s"] * cfg.vision.rate
+            txt += (f" The first frame arrived at t = {g(fr['first_delivery_s'])} s"
+                    + (" (until then the supervisor sends the stop torque)" if fr["first_delivery_s"] > 0 else "")
+                    + f"; the longest time without a new good frame was {g(fr['longest_gap_s'])} s "
+                    f"({g(per)} camera period{'' if abs(per - 1) < 1e-9 else 's'}).")
         else:
             txt += " No frame was delivered, so the controller never ran."
         items.append(txt)
@@ -562,13 +656,17 @@ def _sampled_section(d, g, samp: dict, cfg, run: dict) -> None:
             if fr["meas_error_max_px"] == 0:
                 items.append("Every delivered frame equals the true image point (no noise, outliers or quantization).")
             else:
+                o = fr["outliers"]
                 items.append(f"Delivered frames differ from the true image point by {g(fr['meas_error_rms_px'])} px rms "
-                             f"and at most {g(fr['meas_error_max_px'])} px; {fr['outliers']} of them carry an outlier.")
+                             f"and at most {g(fr['meas_error_max_px'])} px; "
+                             + ("none carries an outlier." if o == 0 else
+                                f"{o} of them {'carries' if o == 1 else 'carry'} an outlier."))
     else:
         items.append("The camera exposed no frame.")
     if ev["total"]:
         items.append(f"The supervisor logged {ev['total']} events: "
-                     + ", ".join(f"{k} ×{n} (first at t = {g(ev['first_s_by_kind'][k])} s)" for k, n in ev["by_kind"].items())
+                     + ", ".join(f"{k} ×{n} (first at t = {g(ev['first_s_by_kind'][k])} s)" for k, n in
+                                 sorted(ev["by_kind"].items(), key=lambda kv: ev["first_s_by_kind"][kv[0]]))
                      + ".")
     else:
         items.append("The supervisor logged no event.")
@@ -581,8 +679,8 @@ def _sampled_section(d, g, samp: dict, cfg, run: dict) -> None:
     else:
         items.append("No safe stop" + (" before the run stopped." if not run["completed"] else "."))
     if sat["intervals"]:
-        items.append(f"The actuator saturated in {sat['intervals']} intervals, {g(sat['time_s'])} s in total, the first "
-                     f"from t = {g(sat['first_s'])} s.")
+        items.append(f"The actuator saturated in {sat['intervals']} interval{'s' if sat['intervals'] != 1 else ''}, "
+                     f"{g(sat['time_s'])} s in total, the first from t = {g(sat['first_s'])} s.")
     elif cfg.actuator.tau_max is not None:
         items.append(f"The torque never reached the saturation limit {g(list(cfg.actuator.tau_max))} N m.")
     d.ul(items)

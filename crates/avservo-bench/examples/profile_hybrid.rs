@@ -6,6 +6,7 @@
 //! (HybridLoop::run with a no-op recorder), `continuous` (simulate() of the continuous loop).
 //! The hybrid config is avservo_bench::hybrid_config (noise 0.3 px, quantization 0.1 px).
 
+use avservo::blocks::SteppedPlant;
 use avservo::config::Config;
 use avservo::simulate::{hybrid_loop, output_grid};
 use avservo::{simulate, ClosedLoop};

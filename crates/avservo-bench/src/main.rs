@@ -1,4 +1,5 @@
-//! Rust-side bench: core ClosedLoop vs the fused limit, and the sampled controller step.
+//! Rust-side bench: core ClosedLoop vs the fused limit, the sampled controller step, and the
+//! hybrid (sampled) 100 s run against the continuous one with a breakdown of where its time goes.
 //!
 //!   cargo run --release -p avservo-bench -- [--quick] [--json out.json]
 //!
@@ -8,18 +9,23 @@
 //! JSON (--json): rhs_ns_core, rhs_ns_fused [ns per RHS, thread CPU time], rhs_ratio (ratio of
 //! medians); run100_s_core, run100_s_fused [s, wall] and run100_cpu_s_* [s, thread CPU] for the
 //! 100 s dopri5 run; ctrl_step_ns_median, ctrl_step_ns_p90, ctrl_step_ns_p99 [ns per call, timer
-//! included]. Each median X has X_min, X_max, X_q1, X_q3, X_iqr, X_n; *_wall and *_paired
+//! included]; hybrid_cpu_s, continuous_cpu_s [s, thread CPU of simulate()], hybrid_ratio_cpu,
+//! hybrid_ratio_wall, hybrid_n_rhs, hybrid_ticks and the hybrid_part_* breakdown (section (d)).
+//! Each median X has X_min, X_max, X_q1, X_q3, X_iqr, X_n; *_wall and *_paired
 //! variants and run metadata sit beside them. Thread CPU time leaves out the time a shared
 //! machine makes the thread wait for a core.
 
-use avservo::config::Config;
+use avservo::blocks::{Plant, SteppedPlant};
+use avservo::config::{schedule_ns, Config};
 use avservo::controller::CtrlState;
 use avservo::integrate::{Dopri5, Integrator, OdeSystem, Stats};
-use avservo::simulate::output_grid;
+use avservo::plant::{ArmPlant, Integrated};
+use avservo::simulate::{hybrid_loop, output_grid};
 use avservo::{simulate, ClosedLoop, State, N_STATE};
 use avservo_bench::fused::Fused;
+use avservo_bench::hybrid::{replay_ctrl, replay_plant, tick_log, LinearPlant, TickLog};
 use avservo_bench::{states_near, trajectory_states};
-use nalgebra::Vector2;
+use nalgebra::{Vector2, Vector4};
 use serde_json::{json, Map, Value};
 use std::hint::black_box;
 use std::time::Instant;
@@ -28,6 +34,8 @@ use std::time::Instant;
 const RHS_RATIO_TARGET: f64 = 1.3;
 /// Target of issue 4: controller step median [ns].
 const CTRL_STEP_TARGET_NS: f64 = 1000.0;
+/// Target of the hybrid loop: its 100 s run at most this many times the continuous one.
+const HYBRID_RATIO_TARGET: f64 = 3.0;
 
 /// (t, controller state, q, qdot, y_c)
 type CtrlInput = (f64, CtrlState, Vector2<f64>, Vector2<f64>, Vector2<f64>);
@@ -39,10 +47,13 @@ struct Sizes {
     run_repeats: usize,
     ctrl_calls: usize,
     ctrl_repeats: usize,
+    /// (d): horizon of the hybrid and continuous runs [s], repeats of each part
+    hy_duration: f64,
+    hy_repeats: usize,
 }
 
-const FULL: Sizes = Sizes { rhs_states: 1024, rhs_repeats: 41, rhs_min_pass_s: 0.02, run_repeats: 21, ctrl_calls: 200_000, ctrl_repeats: 5 };
-const QUICK: Sizes = Sizes { rhs_states: 256, rhs_repeats: 7, rhs_min_pass_s: 0.003, run_repeats: 3, ctrl_calls: 20_000, ctrl_repeats: 2 };
+const FULL: Sizes = Sizes { rhs_states: 1024, rhs_repeats: 41, rhs_min_pass_s: 0.02, run_repeats: 21, ctrl_calls: 200_000, ctrl_repeats: 5, hy_duration: 100.0, hy_repeats: 15 };
+const QUICK: Sizes = Sizes { rhs_states: 256, rhs_repeats: 7, rhs_min_pass_s: 0.003, run_repeats: 3, ctrl_calls: 20_000, ctrl_repeats: 2, hy_duration: 10.0, hy_repeats: 3 };
 
 /// Order statistics of a sample.
 #[derive(Debug, Clone, Copy)]
@@ -153,6 +164,233 @@ fn alternate<T>(repeats: usize, mut a: impl FnMut() -> T, mut b: impl FnMut() ->
     (va, vb)
 }
 
+/// [`replay_plant`] timed: (n_rhs, time).
+#[inline(never)]
+fn plant_replay<P: Plant<4>>(cfg: &Config, p: P, log: &TickLog) -> (usize, Wc) {
+    let (st, w) = timed(|| replay_plant(cfg, p, log));
+    (st.n_rhs, w)
+}
+
+/// [`replay_ctrl`] timed: (torques bit-identical to the run's, time).
+#[inline(never)]
+fn ctrl_replay(cfg: &Config, log: &TickLog, taus: &mut [Vector2<f64>]) -> (bool, Wc) {
+    timed(|| replay_ctrl(cfg, log, taus))
+}
+
+/// The whole hybrid loop without recording (a no-op recorder on the output grid).
+#[inline(never)]
+fn hybrid_norecord(cfg: &Config, cl: &ClosedLoop, grid: &[f64]) -> Wc {
+    let mut lp = hybrid_loop(cfg, cl).expect("hybrid config");
+    let t_end = (cfg.solver.duration * 1e9).round() as u64;
+    let (r, w) = timed(|| lp.run(t_end, grid, &mut |r| { black_box(r.q); }, &mut |_| true));
+    r.expect("hybrid run");
+    w
+}
+
+/// ns per ArmPlant::derivative (the hybrid loop's plant RHS) over the run's tick states and
+/// torques. `chained`: each evaluation starts from the previous one's result (x += 1e-6 dx), as
+/// the stages of a Runge-Kutta step do, so its latency counts; otherwise independent states
+/// (throughput, as in (a)).
+#[inline(never)]
+fn plant_rhs_pass(p: &ArmPlant, xs: &[(Vector4<f64>, Vector2<f64>)], inner: usize, chained: bool) -> Wc {
+    let p = black_box(p);
+    let mut dx = Vector4::zeros();
+    let ((), w) = timed(|| {
+        if chained {
+            for (x0, tau) in xs {
+                let mut x = *x0;
+                for _ in 0..inner {
+                    p.derivative(0.0, &x, tau, &mut dx);
+                    x += 1e-6 * dx;
+                }
+                black_box(&x);
+            }
+        } else {
+            for _ in 0..inner {
+                for (x, tau) in xs {
+                    p.derivative(0.0, black_box(x), black_box(tau), &mut dx);
+                    black_box(&mut dx);
+                }
+            }
+        }
+    });
+    let k = 1e9 / (inner * xs.len()) as f64;
+    Wc { wall: w.wall * k, cpu: w.cpu * k }
+}
+
+/// Several contenders, one call each per repeat; the order rotates every repeat.
+fn rotate(repeats: usize, fs: &mut [&mut dyn FnMut() -> Wc]) -> Vec<Vec<Wc>> {
+    let n = fs.len();
+    let mut out = vec![Vec::with_capacity(repeats); n];
+    for r in 0..repeats {
+        for i in 0..n {
+            let j = (i + r) % n;
+            out[j].push(fs[j]());
+        }
+    }
+    out
+}
+
+/// (d) The hybrid 100 s run against the continuous one, both through simulate(), and the parts
+/// of the hybrid run timed alone (plant + Dopri5, controller, plant RHS). Prints and fills `out`.
+fn hybrid_section(sz: &Sizes, out: &mut Map<String, Value>) {
+    let mut hy = avservo_bench::hybrid_config();
+    let mut cont = Config::default_preset();
+    hy.solver.duration = sz.hy_duration;
+    cont.solver.duration = sz.hy_duration;
+    let cl = ClosedLoop::new(&hy).expect("hybrid config");
+    let grid = output_grid(&hy);
+    let log = tick_log(&hy);
+    let n_ticks = log.t_ns.len();
+    let mut taus = vec![Vector2::zeros(); n_ticks];
+    // one run of each for the statistics and the checks
+    let th = simulate(&hy, &mut |_| true);
+    let tc = simulate(&cont, &mut |_| true).expect("continuous run");
+    let (hy_ok, hy_stats, hy_ticks, hy_frames, hy_events, hy_ec) = match &th {
+        Ok(t) => {
+            let n = t.t.len();
+            let last = &t.signals[n - n / 10..];
+            let ec = last.iter().map(|r| r[10].abs().max(r[11].abs())).fold(0.0, f64::max);
+            (t.signals.iter().all(|r| r.iter().all(|v| v.is_finite())), t.stats, t.ticks, t.frames.len(), t.events.len(), ec)
+        }
+        Err(e) => die(&format!("hybrid run failed: {e}")),
+    };
+    let nc = tc.t.len();
+    let cont_ec = tc.signals[nc - nc / 10..].iter().map(|r| r[10].abs().max(r[11].abs())).fold(0.0, f64::max);
+    // plant RHS cost over the run's tick states
+    let plant = ArmPlant { arm: cl.arm, singular_tol: hy.solver.singular_tol };
+    let step = (n_ticks / 1024).max(1);
+    let xs: Vec<(Vector4<f64>, Vector2<f64>)> = (0..n_ticks)
+        .step_by(step)
+        .map(|k| (Vector4::new(log.q[k][0], log.q[k][1], log.qdot[k][0], log.qdot[k][1]), log.tau[k]))
+        .collect();
+    let probe = plant_rhs_pass(&plant, &xs, 1, false).cpu.max(1.0);
+    let inner = ((sz.rhs_min_pass_s * 1e9 / (probe * xs.len() as f64)).ceil() as usize).max(1);
+    plant_rhs_pass(&plant, &xs, inner, false);
+    plant_rhs_pass(&plant, &xs, inner, true);
+    let (mut v_thr, mut v_chn) = (Vec::new(), Vec::new());
+    for _ in 0..sz.rhs_repeats {
+        v_thr.push(plant_rhs_pass(&plant, &xs, inner, false).cpu);
+        v_chn.push(plant_rhs_pass(&plant, &xs, inner, true).cpu);
+    }
+    let (rhs_thr, rhs_chn) = (summary(&v_thr), summary(&v_chn));
+
+    let (mut replay_rhs, mut replay_rhs_lin, mut identical) = (0usize, 0usize, true);
+    let mut f_cont = || timed(|| black_box(simulate(&cont, &mut |_| true).expect("continuous run"))).1;
+    let mut f_hy = || timed(|| black_box(simulate(&hy, &mut |_| true).expect("hybrid run"))).1;
+    let mut f_norec = || hybrid_norecord(&hy, &cl, &grid);
+    let mut f_plant = || {
+        let (n, w) = plant_replay(&hy, plant, &log);
+        replay_rhs = n;
+        w
+    };
+    let mut f_lin = || {
+        let (n, w) = plant_replay(&hy, LinearPlant, &log);
+        replay_rhs_lin = n;
+        w
+    };
+    let mut f_ctrl = || {
+        let (same, w) = ctrl_replay(&hy, &log, &mut taus);
+        identical &= same;
+        w
+    };
+    // warm-up, then the measured rounds
+    rotate(1, &mut [&mut f_cont, &mut f_hy, &mut f_norec, &mut f_plant, &mut f_ctrl, &mut f_lin]);
+    let m = rotate(sz.hy_repeats, &mut [&mut f_cont, &mut f_hy, &mut f_norec, &mut f_plant, &mut f_ctrl, &mut f_lin]);
+    let cpu = |v: &[Wc]| v.iter().map(|w| w.cpu).collect::<Vec<_>>();
+    let wall = |v: &[Wc]| v.iter().map(|w| w.wall).collect::<Vec<_>>();
+    let names = ["continuous", "hybrid", "hybrid_norecord", "plant_replay", "ctrl_replay", "linear_plant_replay"];
+    let sc: Vec<Summary> = m.iter().map(|v| summary(&cpu(v))).collect();
+    let sw: Vec<Summary> = m.iter().map(|v| summary(&wall(v))).collect();
+    let paired_cpu = summary(&m[1].iter().zip(&m[0]).map(|(h, c)| h.cpu / c.cpu).collect::<Vec<_>>());
+    let paired_wall = summary(&m[1].iter().zip(&m[0]).map(|(h, c)| h.wall / c.wall).collect::<Vec<_>>());
+    let (r_cpu, r_wall) = (sc[1].median / sc[0].median, sw[1].median / sw[0].median);
+    for (i, n) in names.iter().enumerate() {
+        put_summary(out, &format!("{n}_cpu_s"), &sc[i]);
+        put_summary(out, &format!("{n}_s"), &sw[i]);
+    }
+    out.insert("hybrid_duration_s".into(), json!(hy.solver.duration));
+    out.insert("hybrid_ratio_cpu".into(), json!(r_cpu));
+    out.insert("hybrid_ratio_wall".into(), json!(r_wall));
+    put_summary(out, "hybrid_ratio_cpu_paired", &paired_cpu);
+    put_summary(out, "hybrid_ratio_wall_paired", &paired_wall);
+    out.insert("target_hybrid_ratio".into(), json!(HYBRID_RATIO_TARGET));
+    out.insert("target_hybrid_ratio_met".into(), json!(r_cpu <= HYBRID_RATIO_TARGET && r_wall <= HYBRID_RATIO_TARGET));
+    out.insert("hybrid_completed".into(), json!(hy_ok));
+    out.insert("hybrid_n_rhs".into(), json!(hy_stats.n_rhs));
+    out.insert("hybrid_n_accepted".into(), json!(hy_stats.n_accepted));
+    out.insert("hybrid_n_rejected".into(), json!(hy_stats.n_rejected));
+    out.insert("hybrid_ticks".into(), json!(hy_ticks));
+    out.insert("hybrid_frames".into(), json!(hy_frames));
+    out.insert("hybrid_events".into(), json!(hy_events));
+    out.insert("hybrid_max_abs_e_c_last_tenth".into(), json!(hy_ec));
+    out.insert("continuous_n_rhs".into(), json!(tc.stats.n_rhs));
+    out.insert("continuous_max_abs_e_c_last_tenth".into(), json!(cont_ec));
+    out.insert("hybrid_plant_replay_n_rhs".into(), json!(replay_rhs));
+    out.insert("hybrid_linear_plant_replay_n_rhs".into(), json!(replay_rhs_lin));
+    out.insert("hybrid_ctrl_replay_identical".into(), json!(identical));
+    put_summary(out, "hybrid_plant_rhs_ns", &rhs_thr);
+    put_summary(out, "hybrid_plant_rhs_chained_ns", &rhs_chn);
+    let ms = |s: &Summary| s.median * 1e3;
+    let p_rhs = sc[3].median - sc[5].median;
+    let parts = [
+        ("plant", p_rhs),
+        ("dopri5", sc[5].median),
+        ("controller", sc[4].median),
+        ("sensors_events", sc[2].median - sc[3].median - sc[4].median),
+        ("recording", sc[1].median - sc[2].median),
+    ];
+    for (k, v) in parts {
+        out.insert(format!("hybrid_part_{k}_cpu_s"), json!(v));
+    }
+
+    let row = |name: &str, s: &Summary| {
+        println!(
+            "{name:<44} {:>8.3} ms [min {:>8.3}, q1 {:>8.3}, q3 {:>8.3}, max {:>8.3}]  n={}",
+            ms(s), s.min * 1e3, s.q1 * 1e3, s.q3 * 1e3, s.max * 1e3, s.n
+        )
+    };
+    let tot = sc[1].median;
+    println!(
+        "(d) hybrid loop, {} s: preset default, sampling.mode = sampled ({} Hz controller, {} Hz camera), noise_std {} px, quantization {} px",
+        hy.solver.duration, hy.sampling.controller_rate, hy.vision.rate, hy.vision.noise_std, hy.vision.quantization
+    );
+    println!(
+        "  hybrid: {} ({} output rows all finite: {}), n_rhs {} ({} steps, {} rejected), {} ticks, {} exposures, {} supervisor events; max |e_c| over the last tenth {:.3} px",
+        if hy_ok { "completed" } else { "NOT FINITE" }, grid.len(), hy_ok, hy_stats.n_rhs, hy_stats.n_accepted, hy_stats.n_rejected, hy_ticks, hy_frames, hy_events, hy_ec
+    );
+    println!("  continuous: n_rhs {} ({} steps); max |e_c| over the last tenth {:.3} px", tc.stats.n_rhs, tc.stats.n_accepted, cont_ec);
+    println!("  thread CPU time, {} rounds in rotating order:", sz.hy_repeats);
+    row("  simulate() continuous", &sc[0]);
+    row("  simulate() hybrid", &sc[1]);
+    row("  hybrid loop without recording", &sc[2]);
+    row("  plant + Dopri5 alone (replayed torques)", &sc[3]);
+    row("  Supervised<SampledPaper>::step, all ticks", &sc[4]);
+    row("  Dopri5 alone (same events, trivial plant)", &sc[5]);
+    println!("  wall time: continuous {:.3} ms, hybrid {:.3} ms", ms(&sw[0]), ms(&sw[1]));
+    println!(
+        "  ratio hybrid/continuous: CPU {:.2} (paired {:.2} [{:.2} - {:.2}]), wall {:.2} (paired {:.2}); target <= {HYBRID_RATIO_TARGET}: {}",
+        r_cpu, paired_cpu.median, paired_cpu.min, paired_cpu.max, r_wall, paired_wall.median,
+        if r_cpu <= HYBRID_RATIO_TARGET && r_wall <= HYBRID_RATIO_TARGET { "met" } else { "MISSED" }
+    );
+    println!("  where the hybrid run's CPU time goes (medians; parts timed alone):");
+    let pr = |name: &str, v: f64, how: String| println!("    {name:<38} {:>7.3} ms {:>5.1} %  {how}", v * 1e3, 100.0 * v / tot);
+    pr("plant (ArmPlant RHS and check)", p_rhs, format!(
+        "arm replay - trivial-plant replay = {:.1} ns per RHS; alone {:.1} ns (independent states), {:.1} ns (chained)",
+        p_rhs * 1e9 / hy_stats.n_rhs as f64, rhs_thr.median, rhs_chn.median));
+    pr("Dopri5 (stages, error, step control)", sc[5].median, format!(
+        "{} steps, {:.1} ns per step; n_rhs of the replays: arm {} (the run's: {}), trivial plant {}",
+        hy_stats.n_accepted + hy_stats.n_rejected, sc[5].median * 1e9 / (hy_stats.n_accepted + hy_stats.n_rejected) as f64,
+        replay_rhs, if replay_rhs == hy_stats.n_rhs { "identical" } else { "DIFFERENT" }, replay_rhs_lin));
+    pr("controller (supervisor, SampledPaper)", sc[4].median, format!("{} ticks x {:.1} ns; torques bit-identical to the run: {}", n_ticks, sc[4].median * 1e9 / n_ticks as f64, identical));
+    pr("sensors, schedule, events (rest of run)", sc[2].median - sc[3].median - sc[4].median, "run without recording - plant+Dopri5 - controller".into());
+    pr("recording rows + Trajectory", sc[1].median - sc[2].median, format!("simulate() - run without recording; {} rows", grid.len()));
+    println!(
+        "  continuous for comparison: {} RHS of the 26-state loop in {:.3} ms = {:.1} ns per RHS with integrator and output",
+        tc.stats.n_rhs, ms(&sc[0]), sc[0].median * 1e9 / tc.stats.n_rhs as f64
+    );
+}
+
 fn pct(r: f64) -> String {
     format!("{:+.1}%", 100.0 * (r - 1.0))
 }
@@ -171,6 +409,8 @@ fn main() {
             }
             "-h" | "--help" => {
                 println!("usage: avservo-bench [--quick] [--json out.json]");
+                println!("  (a) RHS core vs fused, (b) 100 s run core vs fused, (c) controller step, (d) hybrid vs continuous 100 s run");
+                println!("  --quick: small sizes (10 s hybrid/continuous runs); numbers not meaningful");
                 return;
             }
             a => die(&format!("unknown argument {a:?}; usage: avservo-bench [--quick] [--json out.json]")),
@@ -377,6 +617,8 @@ fn main() {
         "  target median <= {CTRL_STEP_TARGET_NS} ns: {}",
         if spc.median <= CTRL_STEP_TARGET_NS { "met" } else { "MISSED" }
     );
+
+    hybrid_section(sz, &mut out);
 
     if let Some(path) = json_out {
         let s = serde_json::to_string_pretty(&Value::Object(out)).expect("json");

@@ -163,6 +163,132 @@ fn simulate<'py>(py: Python<'py>, config_json: &str, progress: Option<Py<PyAny>>
     })
 }
 
+/// A plant written in Python, driven by the core's hybrid loop once per event (docs/architecture.md):
+/// `state() -> (4,)` [q, qdot]; `advance(t1, tau, t_out) -> (len(t_out) + 1, 4)` integrates to t1
+/// with tau held and returns the states at the times t_out (inside the segment) and at t1;
+/// optional `image(t, q) -> (2,) or None` (its own camera). An exception stops the run.
+struct PyPlant<'py> {
+    obj: Bound<'py, PyAny>,
+    t: f64,
+    x: [f64; 4],
+    has_image: bool,
+    err: Option<PyErr>,
+}
+
+impl<'py> PyPlant<'py> {
+    fn new(obj: Bound<'py, PyAny>) -> PyResult<Self> {
+        let x = Self::row4(&obj.call_method0("state")?, "plant.state()")?;
+        let has_image = obj.hasattr("image")?;
+        Ok(PyPlant { obj, t: 0.0, x, has_image, err: None })
+    }
+
+    fn row4(v: &Bound<'py, PyAny>, what: &str) -> PyResult<[f64; 4]> {
+        let v: Vec<f64> = v.extract().map_err(|_| cfg_err(AvError::Shape { field: what.into(), expected: "4 numbers [q1, q2, qdot1, qdot2]".into(), got: v.repr().map(|r| r.to_string()).unwrap_or_default() }))?;
+        v.try_into().map_err(|v: Vec<f64>| cfg_err(AvError::Shape { field: what.into(), expected: "4 numbers".into(), got: v.len().to_string() }))
+    }
+
+    fn fail(&mut self, e: PyErr) -> avservo::integrate::Stopped {
+        let msg = e.to_string();
+        self.err = Some(e);
+        avservo::integrate::Stopped { reason: avservo::Divergence::Plant(msg), t: self.t, stats: Default::default() }
+    }
+}
+
+impl avservo::blocks::SteppedPlant for PyPlant<'_> {
+    fn time(&self) -> f64 {
+        self.t
+    }
+    fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>) {
+        (Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]))
+    }
+    fn advance(
+        &mut self,
+        t1: f64,
+        tau: &Vector2<f64>,
+        t_out: &[f64],
+        next_out: &mut usize,
+        observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
+    ) -> Result<(), avservo::integrate::Stopped> {
+        let py = self.obj.py();
+        let times = &t_out[*next_out..];
+        let r = self.obj.call_method1("advance", (t1, vec1(py, tau.as_slice()), vec1(py, times)));
+        let rows: Vec<Vec<f64>> = match r.and_then(|v| v.extract()) {
+            Ok(v) => v,
+            Err(e) => return Err(self.fail(e)),
+        };
+        if rows.len() != times.len() + 1 || rows.iter().any(|r| r.len() != 4) {
+            let e = cfg_err(AvError::Shape { field: "plant.advance()".into(), expected: format!("({}, 4) states", times.len() + 1), got: format!("{} rows", rows.len()) });
+            return Err(self.fail(e));
+        }
+        for (k, (row, &t)) in rows.iter().zip(times).enumerate() {
+            observe(*next_out + k, t, &Vector2::new(row[0], row[1]), &Vector2::new(row[2], row[3]));
+        }
+        *next_out += times.len();
+        let last = &rows[times.len()];
+        self.x = [last[0], last[1], last[2], last[3]];
+        self.t = t1;
+        if !self.x.iter().all(|v| v.is_finite()) {
+            return Err(avservo::integrate::Stopped { reason: avservo::Divergence::NonFinite, t: t1, stats: Default::default() });
+        }
+        Ok(())
+    }
+    fn image(&mut self, t: f64, q: &Vector2<f64>) -> Option<Vector2<f64>> {
+        if !self.has_image || self.err.is_some() {
+            return None;
+        }
+        let py = self.obj.py();
+        match self.obj.call_method1("image", (t, vec1(py, q.as_slice()))) {
+            Ok(v) if v.is_none() => Some(Vector2::repeat(f64::NAN)),
+            Ok(v) => match v.extract::<[f64; 2]>() {
+                Ok(a) => Some(Vector2::from(a)),
+                Err(e) => {
+                    self.err = Some(e);
+                    Some(Vector2::repeat(f64::NAN))
+                }
+            },
+            Err(e) => {
+                self.err = Some(e);
+                Some(Vector2::repeat(f64::NAN))
+            }
+        }
+    }
+}
+
+/// simulate_plant(config_json, plant, progress=None) -> dict: the sampled loop of the config on a
+/// plant written in Python (see PyPlant). The GIL is held: the plant is called at every event.
+#[pyfunction]
+#[pyo3(signature = (config_json, plant, progress=None))]
+fn simulate_plant<'py>(py: Python<'py>, config_json: &str, plant: Bound<'py, PyAny>, progress: Option<Py<PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+    guard(|| {
+        let cfg = parse(config_json)?;
+        let mut pp = PyPlant::new(plant)?;
+        let mut cb_err: Option<PyErr> = None;
+        let mut last = -1.0f64;
+        let mut cb = |frac: f64| -> bool {
+            if frac - last < 0.005 && frac < 1.0 {
+                return true;
+            }
+            last = frac;
+            if let Err(e) = py.check_signals() {
+                cb_err = Some(e);
+                return false;
+            }
+            if let Some(p) = &progress {
+                if let Err(e) = p.call1(py, (frac.min(1.0),)) {
+                    cb_err = Some(e);
+                    return false;
+                }
+            }
+            true
+        };
+        let res = avservo::simulate::simulate_with_plant(&cfg, &mut pp, &mut cb);
+        if let Some(e) = cb_err.or(pp.err.take()) {
+            return Err(e);
+        }
+        outcome(py, res)
+    })
+}
+
 /// simulate_many(config_jsons, workers=None) -> list of dicts (input order); a bad config gives
 /// {"config_error": message} in its slot.
 #[pyfunction]
@@ -430,6 +556,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyController>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_plant, m)?)?;
     m.add_function(wrap_pyfunction!(preset_json, m)?)?;
     m.add_function(wrap_pyfunction!(presets, m)?)?;
     m.add_function(wrap_pyfunction!(validate, m)?)?;

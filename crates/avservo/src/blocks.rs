@@ -33,9 +33,14 @@ pub trait SteppedPlant {
         next_out: &mut usize,
         observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
     ) -> Result<(), Stopped>;
-    /// Right-hand-side evaluations so far (0 if the plant does not count them).
-    fn n_rhs(&self) -> usize {
-        0
+    /// Integration statistics so far (zeros if the plant does not keep them).
+    fn stats(&self) -> crate::integrate::Stats {
+        Default::default()
+    }
+    /// The image point its own camera sees at an exposure (a rendered camera); None: the loop
+    /// projects q with the analytic camera (1)-(2).
+    fn image(&mut self, _t: f64, _q: &Vector2<f64>) -> Option<Vector2<f64>> {
+        None
     }
 }
 
@@ -100,5 +105,30 @@ impl Default for CtrlSignals {
             y_c_meas: n2,
             state: [f64::NAN; crate::controller::N_CTRL],
         }
+    }
+}
+
+impl<P: SteppedPlant + ?Sized> SteppedPlant for &mut P {
+    fn time(&self) -> f64 {
+        (**self).time()
+    }
+    fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>) {
+        (**self).q_qdot()
+    }
+    fn advance(
+        &mut self,
+        t1: f64,
+        tau: &Vector2<f64>,
+        t_out: &[f64],
+        next_out: &mut usize,
+        observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
+    ) -> Result<(), Stopped> {
+        (**self).advance(t1, tau, t_out, next_out, observe)
+    }
+    fn stats(&self) -> crate::integrate::Stats {
+        (**self).stats()
+    }
+    fn image(&mut self, t: f64, q: &Vector2<f64>) -> Option<Vector2<f64>> {
+        (**self).image(t, q)
     }
 }

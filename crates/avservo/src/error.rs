@@ -36,6 +36,8 @@ pub enum Divergence {
     SingularJacobian { sin_q2: f64 },
     MaxSteps { steps: usize },
     Interrupted,
+    /// an external plant stopped the run (its own message)
+    Plant(String),
 }
 
 impl std::fmt::Display for Divergence {
@@ -48,6 +50,7 @@ impl std::fmt::Display for Divergence {
             }
             Divergence::MaxSteps { steps } => write!(f, "step budget of {steps} steps exhausted"),
             Divergence::Interrupted => write!(f, "interrupted"),
+            Divergence::Plant(m) => write!(f, "plant: {m}"),
         }
     }
 }

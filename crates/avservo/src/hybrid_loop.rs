@@ -63,7 +63,8 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
             let (q, qdot) = self.plant.q_qdot();
             // 1. exposure
             if t == next_exp {
-                let y_c = self.camera.project(&self.kinematics.forward_kinematics(&q));
+                let (cam, kin) = (&self.camera, &self.kinematics);
+                let y_c = self.plant.image(t as f64 / 1e9, &q).unwrap_or_else(|| cam.project(&kin.forward_kinematics(&q)));
                 let f = self.sensor.expose(t, &y_c);
                 self.frames.push(f);
                 j += 1;

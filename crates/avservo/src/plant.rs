@@ -70,9 +70,6 @@ impl<P: Plant<NX>, const NX: usize> Integrated<P, NX> {
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.run.x
     }
-    pub fn stats(&self) -> crate::integrate::Stats {
-        self.run.stats
-    }
 }
 
 impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
@@ -102,7 +99,7 @@ impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
         };
         self.run.advance(&self.solver, &sys, t1, t_out, next_out, false, &mut obs, &mut |_| true)
     }
-    fn n_rhs(&self) -> usize {
-        self.run.stats.n_rhs
+    fn stats(&self) -> crate::integrate::Stats {
+        self.run.stats
     }
 }

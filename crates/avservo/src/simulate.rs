@@ -3,6 +3,7 @@
 use crate::blocks::{Controller, CtrlSignals};
 use crate::closed_loop::{ClosedLoop, State, N_SIGNALS, N_STATE};
 use crate::config::{Config, LoopMode, Method};
+use crate::blocks::SteppedPlant;
 use crate::hybrid_loop::{HybridLoop, Row};
 use crate::plant::{ArmPlant, Integrated};
 use crate::sampled::{supervised_paper, SampledPaper};
@@ -81,27 +82,34 @@ pub fn output_grid(cfg: &Config) -> Vec<f64> {
     t
 }
 
-/// Runs the closed loop of `cfg`. `progress(fraction)` is called as the run advances; returning
-/// false interrupts it (the partial result is kept).
-pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
-    let start = std::time::Instant::now();
-    let sys = ClosedLoop::new(cfg)?;
+/// A trajectory with room for `n` rows and the setup `sys` resolved from `cfg`.
+fn empty_trajectory(sys: &ClosedLoop, cfg: &Config, n: usize) -> Trajectory {
     let x0 = sys.initial_state(cfg);
     let setup = Setup { k_p: sys.camera.k_p, y_c0: sys.camera.y_c0, sgn_d: sys.controller.visual_servo.sgn_d, a: sys.arm.a, x0 };
-    let grid = output_grid(cfg);
-    let mut traj = Trajectory {
-        t: Vec::with_capacity(grid.len()),
-        signals: Vec::with_capacity(grid.len()),
-        states: Vec::with_capacity(grid.len()),
+    Trajectory {
+        t: Vec::with_capacity(n),
+        signals: Vec::with_capacity(n),
+        states: Vec::with_capacity(n),
         stats: Stats::default(),
         setup,
         wall_time_s: 0.0,
         frames: Vec::new(),
         events: Vec::new(),
         ticks: 0,
-    };
+    }
+}
+
+/// Runs the closed loop of `cfg`. `progress(fraction)` is called as the run advances; returning
+/// false interrupts it (the partial result is kept).
+pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
+    let start = std::time::Instant::now();
+    let sys = ClosedLoop::new(cfg)?;
+    let grid = output_grid(cfg);
+    let mut traj = empty_trajectory(&sys, cfg, grid.len());
+    let x0 = traj.setup.x0;
     if cfg.sampling.mode == LoopMode::Sampled {
-        return simulate_sampled(cfg, &sys, &grid, traj, start, progress);
+        let lp = hybrid_loop(cfg, &sys)?;
+        return simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress);
     }
     let duration = cfg.solver.duration;
     let mut observe = |_k: usize, t: f64, x: &nalgebra::SVector<f64, N_STATE>| {
@@ -140,6 +148,11 @@ pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrat
     let i = &cfg.initial;
     let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
     let plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver_of(cfg), 0.0, &x0);
+    hybrid_loop_with(cfg, sys, plant)
+}
+
+/// The hybrid loop of `cfg` on another plant (e.g. a physics engine driven from Python).
+pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: P) -> Result<HybridLoop<P, SampledPaper>, AvError> {
     Ok(HybridLoop {
         plant,
         camera: sys.camera,
@@ -153,15 +166,26 @@ pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrat
     })
 }
 
-fn simulate_sampled(
+/// The sampled loop of `cfg` on `plant` instead of the analytic arm (`sampling.mode` is ignored:
+/// a stepped plant needs the hybrid loop).
+pub fn simulate_with_plant<P: SteppedPlant>(cfg: &Config, plant: P, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
+    let start = std::time::Instant::now();
+    let sys = ClosedLoop::new(cfg)?;
+    let grid = output_grid(cfg);
+    let traj = empty_trajectory(&sys, cfg, grid.len());
+    let lp = hybrid_loop_with(cfg, &sys, plant)?;
+    simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
+}
+
+fn simulate_sampled<P: SteppedPlant>(
     cfg: &Config,
     sys: &ClosedLoop,
     grid: &[f64],
     mut traj: Trajectory,
     start: std::time::Instant,
+    mut lp: HybridLoop<P, SampledPaper>,
     progress: &mut dyn FnMut(f64) -> bool,
 ) -> Result<Trajectory, SimError> {
-    let mut lp = hybrid_loop(cfg, sys)?;
     let (arm, sl) = (sys.arm, sys.controller.slotine_li);
     let mut record = |r: &Row<SampledPaper>| {
         let mut c = CtrlSignals::default();
