@@ -82,7 +82,7 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
                 k += 1;
                 next_tick = crate::config::schedule_ns(k, self.rate_c);
                 self.ticks += 1;
-                if self.ticks % 1000 == 0 && !progress(t as f64 / 1e9) {
+                if self.ticks % 100 == 0 && !progress(t as f64 / 1e9) {
                     return Err(self.stopped(Divergence::Interrupted, t));
                 }
             }
@@ -93,6 +93,7 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
                 next_out += 1;
             }
             if t >= t_end {
+                progress(t as f64 / 1e9);
                 return Ok(());
             }
             let mut t_next = next_tick.min(next_exp).min(t_end);

@@ -173,13 +173,13 @@ impl<C: Controller> Supervised<C> {
                 self.log(t, EventKind::FrameInvalid, f64::NAN);
             }
         }
-        if !new_frame {
+        if !new_frame && !self.stopped {
             let m = ((t - t_good) as f64 / 1e9 * self.sup.rate_v + 1e-6).floor() as u64;
             while self.missed < m {
                 self.missed += 1;
                 self.log(t, EventKind::FrameMissing, self.missed as f64);
             }
-            if m > self.sup.hold_frames as u64 && !self.stopped {
+            if m > self.sup.hold_frames as u64 {
                 self.stop(t, EventKind::HoldExpired, m as f64);
             }
         }
