@@ -189,3 +189,19 @@ def test_a_python_plant_errors_and_lost_features_are_reported():
     assert 0.2 < t_stop < 0.2 + 5 / 62.5
     with pytest.raises(avservo.ConfigError, match="no method state"):
         avservo.simulate(cfg, plant=object())
+
+
+def test_arm_open_loop_matches_scipy_on_the_paper_arm():
+    cfg = avservo.preset("default", {"solver": {"rtol": 1e-12, "atol": 1e-12}})
+    tk = np.linspace(0.0, 2.0, 201)
+    tau = np.column_stack([30 * np.sin(3 * tk[:-1]), 2 * np.cos(5 * tk[:-1])])
+    t_out = np.linspace(0.0025, 1.9975, 40)  # between knots
+    x = avservo.arm_open_loop(cfg, tk, tau, t_out)
+    plant = ScipyArm(cfg)
+    ref = []
+    for k in range(200):
+        inside = t_out[(t_out > tk[k]) & (t_out < tk[k + 1])]
+        ref.extend(plant.advance(tk[k + 1], tau[k], inside)[:-1])
+    assert np.max(np.abs(x - np.array(ref))) < 1e-9
+    with pytest.raises(avservo.ConfigError, match="tau"):
+        avservo.arm_open_loop(cfg, tk, tau[:-1], t_out)

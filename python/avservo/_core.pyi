@@ -158,3 +158,8 @@ def simulate_plant(config_json: str, plant: Any, progress: Optional[Callable[[fl
     """The sampled loop of the config on a plant written in Python: ``plant.state()`` (4,),
     ``plant.advance(t1, tau, t_out)`` (len(t_out) + 1, 4), optional ``plant.image(t, q)``. Holds
     the GIL; an exception raised by the plant propagates."""
+
+def arm_open_loop(config_json: str, t_knots: F64, tau: F64, t_out: F64) -> F64:
+    """The core's plant driven open loop: the arm (3) of the config from its initial q, qdot, by
+    Dopri5 at the config's solver tolerances, with tau[k] (n - 1, 2) held on
+    [t_knots[k], t_knots[k + 1]); returns the states [q1, q2, qdot1, qdot2] at t_out (m, 4)."""

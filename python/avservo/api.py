@@ -184,3 +184,13 @@ def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = Non
     return out
 
 
+
+
+def arm_open_loop(config: Config | dict, t_knots, tau, t_out) -> np.ndarray:
+    """The core's plant driven open loop, for cross-checks against other engines: the arm (3) of
+    ``config`` from its initial q, qdot, integrated as in the sampled loop (Dopri5 at the config's
+    solver tolerances) with ``tau[k]`` (n - 1, 2) held on [t_knots[k], t_knots[k + 1]).
+    Returns [q1, q2, qdot1, qdot2] at ``t_out`` (m, 4), nondecreasing within the knots."""
+    cfg = _as_config(config)
+    f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (t_knots, tau, t_out)]
+    return _core.arm_open_loop(cfg.to_json(), *f64)

@@ -289,6 +289,49 @@ fn simulate_plant<'py>(py: Python<'py>, config_json: &str, plant: Bound<'py, PyA
     })
 }
 
+/// arm_open_loop(config_json, t_knots, tau, t_out) -> (len(t_out), 4): the core's plant (the arm (3)
+/// by Dopri5 with the config's solver tolerances) driven open loop by tau[k] held on
+/// [t_knots[k], t_knots[k+1]); states [q, qdot] at t_out (within [t_knots[0], t_knots[-1]]).
+#[pyfunction]
+fn arm_open_loop<'py>(
+    py: Python<'py>,
+    config_json: &str,
+    t_knots: PyReadonlyArray1<'py, f64>,
+    tau: PyReadonlyArray2<'py, f64>,
+    t_out: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    guard(|| {
+        let cfg = parse(config_json)?;
+        let (tk, tau, to) = (t_knots.as_array(), tau.as_array(), t_out.as_array());
+        if tk.len() < 2 || tau.shape() != [tk.len() - 1, 2] {
+            return Err(cfg_err(AvError::Shape { field: "tau".into(), expected: format!("({}, 2) for {} knots", tk.len().saturating_sub(1), tk.len()), got: format!("{:?}", tau.shape()) }));
+        }
+        for w in tk.windows(2) {
+            if !(w[1] > w[0]) {
+                return Err(cfg_err(AvError::range("t_knots", w[1], "strictly increasing")));
+            }
+        }
+        let grid: Vec<f64> = to.iter().copied().collect();
+        for w in grid.windows(2) {
+            if !(w[1] >= w[0]) {
+                return Err(cfg_err(AvError::range("t_out", w[1], "nondecreasing")));
+            }
+        }
+        if grid.first().is_some_and(|&t| t < tk[0]) || grid.last().is_some_and(|&t| t > tk[tk.len() - 1]) {
+            return Err(cfg_err(AvError::range("t_out", "outside", "within [t_knots[0], t_knots[-1]]")));
+        }
+        let taus: Vec<Vector2<f64>> = (0..tk.len() - 1).map(|k| Vector2::new(tau[(k, 0)], tau[(k, 1)])).collect();
+        let knots: Vec<f64> = tk.iter().copied().collect();
+        let rows = avservo::plant::arm_open_loop(&cfg, &knots, &taus, &grid)
+            .map_err(|e| match e {
+                SimError::Config(e) => cfg_err(e),
+                other => PyRuntimeError::new_err(format!("arm_open_loop: {other}")),
+            })?;
+        let out = Array2::from_shape_vec((grid.len(), 4), rows.into_flattened()).expect("shape");
+        Ok(out.into_pyarray(py))
+    })
+}
+
 /// simulate_many(config_jsons, workers=None) -> list of dicts (input order); a bad config gives
 /// {"config_error": message} in its slot.
 #[pyfunction]
@@ -557,6 +600,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_plant, m)?)?;
+    m.add_function(wrap_pyfunction!(arm_open_loop, m)?)?;
     m.add_function(wrap_pyfunction!(preset_json, m)?)?;
     m.add_function(wrap_pyfunction!(presets, m)?)?;
     m.add_function(wrap_pyfunction!(validate, m)?)?;

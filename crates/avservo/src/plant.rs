@@ -103,3 +103,36 @@ impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
         self.run.stats
     }
 }
+
+/// The arm of `cfg` from its initial state, driven open loop: `tau[k]` held on
+/// [t_knots[k], t_knots[k+1]), integrated as in the hybrid loop; states [q, qdot] at `t_out`
+/// (nondecreasing, within the knots). For cross-checks against other engines.
+pub fn arm_open_loop(cfg: &crate::Config, t_knots: &[f64], tau: &[Vector2<f64>], t_out: &[f64]) -> Result<Vec<[f64; 4]>, crate::SimError> {
+    let sys = crate::ClosedLoop::new(cfg)?;
+    let i = &cfg.initial;
+    let x0 = Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
+    let solver = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
+    let mut plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: 0.0 }, solver, t_knots[0], &x0);
+    let mut out = vec![[f64::NAN; 4]; t_out.len()];
+    let mut next = 0usize;
+    let row = |q: &Vector2<f64>, qd: &Vector2<f64>| [q[0], q[1], qd[0], qd[1]];
+    for (k, u) in tau.iter().enumerate() {
+        let (q, qd) = plant.q_qdot();
+        while next < t_out.len() && t_out[next] <= t_knots[k] {
+            out[next] = row(&q, &qd);
+            next += 1;
+        }
+        let n_inside = next + t_out[next..].partition_point(|&g| g < t_knots[k + 1]);
+        let mut obs = |j: usize, _t: f64, q: &Vector2<f64>, qd: &Vector2<f64>| out[j] = row(q, qd);
+        plant.advance(t_knots[k + 1], u, &t_out[..n_inside], &mut next, &mut obs).map_err(|s| crate::SimError::Diverged {
+            reason: s.reason,
+            t: s.t,
+            partial: Box::new(crate::simulate::Trajectory::default()),
+        })?;
+    }
+    let (q, qd) = plant.q_qdot();
+    for r in out.iter_mut().skip(next) {
+        *r = row(&q, &qd);
+    }
+    Ok(out)
+}

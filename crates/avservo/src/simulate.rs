@@ -14,7 +14,7 @@ use crate::integrate::{Dopri5, Integrator, Rk4, Stats, Stopped};
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 /// What a run resolved from its config.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Setup {
     pub k_p: Matrix2<f64>,
     pub y_c0: Vector2<f64>,
@@ -24,7 +24,7 @@ pub struct Setup {
 }
 
 /// Recorded run: `signals` holds one row of N_SIGNALS values (SIGNAL_LAYOUT) per output time.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Trajectory {
     pub t: Vec<f64>,
     pub signals: Vec<[f64; N_SIGNALS]>,
