@@ -126,37 +126,50 @@ fn outcome<'py>(py: Python<'py>, r: Result<Trajectory, SimError>) -> PyResult<Bo
     }
 }
 
+/// The progress callback of a run: called at most every 0.5 % and at the end; Ctrl-C (a pending
+/// signal) or an exception in the callback stops the run, and the error is kept for the caller.
+struct Progress {
+    callback: Option<Py<PyAny>>,
+    last: f64,
+    err: Option<PyErr>,
+}
+
+impl Progress {
+    fn new(callback: Option<Py<PyAny>>) -> Self {
+        Progress { callback, last: -1.0, err: None }
+    }
+    /// Time to call: 0.5 % since the last call, or the end.
+    fn due(&mut self, frac: f64) -> bool {
+        if frac - self.last < 0.005 && frac < 1.0 {
+            return false;
+        }
+        self.last = frac;
+        true
+    }
+    fn call(&mut self, py: Python<'_>, frac: f64) -> bool {
+        let r = py.check_signals().and_then(|_| match &self.callback {
+            Some(p) => p.call1(py, (frac.min(1.0),)).map(|_| ()),
+            None => Ok(()),
+        });
+        match r {
+            Ok(()) => true,
+            Err(e) => {
+                self.err = Some(e);
+                false
+            }
+        }
+    }
+}
+
 /// simulate(config_json, progress=None) -> dict. progress(fraction) is called about 200 times.
 #[pyfunction]
 #[pyo3(signature = (config_json, progress=None))]
 fn simulate<'py>(py: Python<'py>, config_json: &str, progress: Option<Py<PyAny>>) -> PyResult<Bound<'py, PyDict>> {
     guard(|| {
         let cfg = parse(config_json)?;
-        let mut cb_err: Option<PyErr> = None;
-        let res = py.detach(|| {
-            let mut last = -1.0f64;
-            let mut cb = |frac: f64| -> bool {
-                if frac - last < 0.005 && frac < 1.0 {
-                    return true;
-                }
-                last = frac;
-                Python::attach(|py| {
-                    if let Err(e) = py.check_signals() {
-                        cb_err = Some(e);
-                        return false;
-                    }
-                    if let Some(p) = &progress {
-                        if let Err(e) = p.call1(py, (frac.min(1.0),)) {
-                            cb_err = Some(e);
-                            return false;
-                        }
-                    }
-                    true
-                })
-            };
-            avservo::simulate(&cfg, &mut cb)
-        });
-        if let Some(e) = cb_err {
+        let mut prog = Progress::new(progress);
+        let res = py.detach(|| avservo::simulate(&cfg, &mut |frac| !prog.due(frac) || Python::attach(|py| prog.call(py, frac))));
+        if let Some(e) = prog.err {
             return Err(e);
         }
         outcome(py, res)
@@ -262,27 +275,9 @@ fn simulate_plant<'py>(py: Python<'py>, config_json: &str, plant: Bound<'py, PyA
     guard(|| {
         let cfg = parse(config_json)?;
         let mut pp = PyPlant::new(plant)?;
-        let mut cb_err: Option<PyErr> = None;
-        let mut last = -1.0f64;
-        let mut cb = |frac: f64| -> bool {
-            if frac - last < 0.005 && frac < 1.0 {
-                return true;
-            }
-            last = frac;
-            if let Err(e) = py.check_signals() {
-                cb_err = Some(e);
-                return false;
-            }
-            if let Some(p) = &progress {
-                if let Err(e) = p.call1(py, (frac.min(1.0),)) {
-                    cb_err = Some(e);
-                    return false;
-                }
-            }
-            true
-        };
-        let res = avservo::simulate::simulate_with_plant(&cfg, &mut pp, &mut cb);
-        if let Some(e) = cb_err.or(pp.err.take()) {
+        let mut prog = Progress::new(progress);
+        let res = avservo::simulate::simulate_with_plant(&cfg, &mut pp, &mut |frac| !prog.due(frac) || prog.call(py, frac));
+        if let Some(e) = prog.err.or(pp.err.take()) {
             return Err(e);
         }
         outcome(py, res)
