@@ -103,8 +103,8 @@ def test_a_broken_cell_is_reported_as_broken(study):
 def test_a_latched_safe_stop_counts_as_broken():
     base = avservo.preset("default")
     plan = _tiny_plan()
-    # measured: gamma / 10 at 60 Hz makes the supervisor latch a singularity stop at t = 0.603 s
-    cfg = SS._sampled(base, plan, noise=0.0, rate=60.0, lat_frames=0.0, drop=0.0, gf=0.1, duration=1.0)
+    # measured: gamma / 10 at 60 Hz (every_tick) makes the supervisor latch a singularity stop at t = 0.603 s
+    cfg = SS._sampled(base, plan, noise=0.0, rate=60.0, lat_frames=0.0, drop=0.0, gf=0.1, vs="every_tick", duration=1.0)
     res = avservo.simulate(cfg)
     assert res.completed and any(e.kind == "safe_stop" for e in res.events)
     s = SS.summarize_run("x", cfg, res, 0.5)

@@ -380,9 +380,11 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
             captions["sensing_convergence"] = ("convergence of the sampled loop (controller = camera period T, exact "
                                                "sensing) to the continuous loop: max |e_c difference| against T")
             made["sensing_vs_update"] = F.fig_vs_update(se["vs_update"], cont)
-            captions["sensing_vs_update"] = ("visual servo at every tick on the held frame (default) against only at "
-                                             f"frames: rms |e_c| over the last {se['vs_update']['window_s']:g} s against "
-                                             "the camera rate; x at the top: every run stopped")
+            dflt = se.get("vs_default", "on_frame")
+            captions["sensing_vs_update"] = (f"visual servo at every tick on the held frame (`every_tick`) against only at "
+                                             f"frames (`on_frame`; default: `{dflt}`): rms |e_c| over the last "
+                                             f"{se['vs_update']['window_s']:g} s against the camera rate; x at the top: "
+                                             "every run stopped")
     for stem, fig in made.items():
         path = F.save(fig, out / "figures" / stem, fmt)
         rel = f"figures/{path.name}"

@@ -194,11 +194,12 @@ class Solver(_Section):
 
 class Sampling(_Section):
     """Which loop runs: 'continuous' (one ODE, Sec. 6) or 'sampled' (hybrid loop of
-    docs/architecture.md). controller_rate [Hz]; vs_update 'every_tick' or 'on_frame'; seed of the run."""
+    docs/architecture.md). controller_rate [Hz]; vs_update 'on_frame' (visual servo at frames) or
+    'every_tick' (at every tick on the held frame); seed of the run."""
 
     mode: Literal["continuous", "sampled"] = "continuous"
     controller_rate: float = 1000.0
-    vs_update: Literal["every_tick", "on_frame"] = "every_tick"
+    vs_update: Literal["every_tick", "on_frame"] = "on_frame"
     seed: int = Field(0, ge=0, le=2**64 - 1)
 
 
@@ -386,7 +387,7 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "solver.singular_tol": ("unspecified", "stop when |sin q2| < tol, assumption (A2)"),
     "sampling.mode": ("unspecified", "the paper simulates in continuous time; 'sampled' is the hybrid loop of docs/architecture.md"),
     "sampling.controller_rate": ("choice", "1 kHz, a typical torque-loop rate (sampled mode only)"),
-    "sampling.vs_update": ("choice", "every_tick: the visual servo runs at the controller rate on the held frame (docs/architecture.md)"),
+    "sampling.vs_update": ("choice", "on_frame: the visual servo runs at the frames, v held between them; it tracks better than every_tick below the controller rate (sensing study of the reproduction report)"),
     "sampling.seed": ("choice", "seed of the run's random streams"),
     **{f"vision.{k}": ("choice", "sensor model, not in the paper (sampled mode only)") for k in (
         "rate", "latency", "noise_std", "quantization", "drop_rate", "drop_model", "burst_length", "outlier_rate", "outlier_std")},

@@ -801,14 +801,12 @@ def _diagnostic_text(se: dict) -> str:
                 + (" (default → diagnostic); the smaller gains delay the stop but do not prevent it. " if later and not earlier
                    else " (default → diagnostic). "))
     if new_break:
-        txt += ("Without the latency that breaks the default, the smaller gains stop too: "
+        txt += ("Even without latency the smaller gains stop: "
                 + ", ".join(f"{_fval('latency', c['value'], base_rate)}: {_cell_phrase(c)}" for _, c in new_break)
                 + ", where the default gains complete. ")
     if not fixed:
-        txt += (f"So adaptation {g(1 / gf)} times slower does not make the loop tolerate latency; the fast adaptation is "
-                "not what makes it latency-sensitive"
-                + (", and without latency the default γ completes where the slower adaptation does not." if new_break
-                   else "."))
+        txt += (f"So adaptation {g(1 / gf)} times slower does not make the loop tolerate latency: the fast adaptation "
+                "changes how fast the runs break, not whether they do.")
     return txt
 
 
@@ -853,11 +851,12 @@ def _vs_text(se: dict) -> str:
         parts.append("their intervals overlap at " + ", ".join(f"{g(r)} Hz" for r in overlap))
     txt = "; ".join(parts) + "." if parts else "No rate compared."
     txt = txt[0].upper() + txt[1:]
-    if better_on and not better_every:
-        txt += (" **By this measure the data do not support the default `every_tick`:** where the two differ, the "
-                "visual servo run only at frames tracks better.")
-    elif better_every and not better_on:
-        txt += " Where the two differ, the default `every_tick` tracks better."
+    default = se.get("vs_default", "on_frame")
+    winner = "on_frame" if better_on and not better_every else "every_tick" if better_every and not better_on else None
+    if winner == default:
+        txt += f" Where the two differ, the default `{default}` tracks better: the data support the default."
+    elif winner is not None:
+        txt += f" **By this measure the data do not support the default `{default}`:** where the two differ, `{winner}` tracks better."
     chk = (se.get("convergence") or {}).get("on_frame_check")
     if chk and chk.get("max_diff_e_c_px") is not None:
         diff = chk["max_diff_e_c_px"]
@@ -902,8 +901,10 @@ def _sensing_section(d: Doc, inp: ReportInputs):
     W, T = se["window_s"], se["duration_s"]
     d.h(2, "Sensing study: the controller in the sampled-data loop")
     d.p(f"Beyond the paper (which is continuous-time): the main configuration in `sampling.mode = \"sampled\"` "
-        f"(docs/architecture.md) with a {g(se['controller_rate_hz'])} Hz controller, the visual servo at every tick on "
-        f"the held frame (`vs_update = \"every_tick\"`) and exact encoders; {g(T)} s per run, metric: rms |e_c| over the "
+        f"(docs/architecture.md) with a {g(se['controller_rate_hz'])} Hz controller, "
+        + ("the visual servo at every tick on the held frame" if se.get("vs_default") == "every_tick"
+           else "the visual servo at the frames, v held between them")
+        + f" (`vs_update = \"{se.get('vs_default', 'on_frame')}\"`, the default) and exact encoders; {g(T)} s per run, metric: rms |e_c| over the "
         f"last {g(W)} s (true y_c on the output grid). One factor at a time, the others at their base: no pixel noise, "
         f"{g(base_rate)} Hz camera, no latency, no drops (and never quantization or outliers). Same gains, supervisor "
         "and actuator settings as the main run; nothing was tuned.")
@@ -967,8 +968,12 @@ def _sensing_section(d: Doc, inp: ReportInputs):
                else "")
             + f"Peak |τ| on the output grid before the stop: median {g(br['peak_tau_Nm_median'])} N m, largest "
             f"{g(br['peak_tau_Nm_max'])} N m (`actuator.tau_max` = "
-            f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}): the loop goes "
-            "unstable, it does not drift slowly into the singularity.")
+            f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}), against a peak of "
+            f"{g(max(inp.metrics['peak_tau_Nm']))} N m in the main run: the loop goes unstable (most runs within a "
+            "fraction of a second); it does not drift slowly into the singularity."
+            if (br.get("t_stop_median_s") or 0) < 1.0 else
+            f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}), against a peak of "
+            f"{g(max(inp.metrics['peak_tau_Nm']))} N m in the main run.")
 
     cv = se["convergence"]
     d.h(3, "Convergence to the continuous loop")
@@ -991,8 +996,10 @@ def _sensing_section(d: Doc, inp: ReportInputs):
 
     vs = se["vs_update"]
     d.h(3, "The visual servo between frames: `every_tick` against `on_frame`")
-    d.p(f"`vs_update = \"every_tick\"` (default) runs the visual servo at {g(se['controller_rate_hz'])} Hz on the held "
-        "frame; `\"on_frame\"` runs it only at steps with a new frame and holds v in between. "
+    dflt = se.get("vs_default", "on_frame")
+    d.p(f"`vs_update = \"every_tick\"`{' (default)' if dflt == 'every_tick' else ''} runs the visual servo at "
+        f"{g(se['controller_rate_hz'])} Hz on the held frame; `\"on_frame\"`{' (default)' if dflt == 'on_frame' else ''} "
+        "runs it only at steps with a new frame and holds v in between. "
         f"{g(vs['duration_s'])} s runs, pixel noise σ = {g(vs['noise_px'])} px, {vs['seeds']} seeds per cell, rms |e_c| "
         f"over the last {g(vs['window_s'])} s, other sensing at its base.")
     rows = []

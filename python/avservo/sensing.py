@@ -52,8 +52,10 @@ def _cell_key(noise: float, rate: float, lat_frames: float, drop: float, gf: flo
 
 
 def _sampled(base: Any, plan: Any, *, noise: float, rate: float, lat_frames: float, drop: float, gf: float = 1.0,
-             vs: str = "every_tick", seed: int = 0, duration: Optional[float] = None) -> Any:
-    """The main config in sampled mode with the given camera; latency in frames of the *base* rate."""
+             vs: Optional[str] = None, seed: int = 0, duration: Optional[float] = None) -> Any:
+    """The main config in sampled mode with the given camera; latency in frames of the *base* rate.
+    vs: sampling.vs_update (None: the main config's)."""
+    vs = vs or base.sampling.vs_update
     over: dict[str, Any] = {
         "sampling": {"mode": "sampled", "controller_rate": plan.sensing_controller_rate, "vs_update": vs,
                      "seed": int(seed)},
@@ -87,11 +89,13 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
     A cell without randomness (no noise, no drops, no outliers) is run with one seed only.
     """
     cfgs: dict[str, Any] = {}
-    layout: dict[str, Any] = {"factors": {}, "diagnostic": None, "convergence": None, "vs_update": None}
+    layout: dict[str, Any] = {"factors": {}, "diagnostic": None, "convergence": None, "vs_update": None,
+                              "vs_default": base.sampling.vs_update}
     b = dict(noise=0.0, rate=plan.sensing_base_rate_hz, lat_frames=0.0, drop=0.0)
 
-    def cell(gf: float = 1.0, vs: str = "every_tick", nseeds: int = plan.sensing_seeds, duration=None, **kw) -> list[str]:
+    def cell(gf: float = 1.0, vs: Optional[str] = None, nseeds: int = plan.sensing_seeds, duration=None, **kw) -> list[str]:
         p = {**b, **kw}
+        vs = vs or base.sampling.vs_update
         c0 = _sampled(base, plan, gf=gf, vs=vs, duration=duration, **p)
         names = []
         for s in _seeds(c0, nseeds):
@@ -303,6 +307,7 @@ def analyse_sensing(runs: dict[str, dict], layout: dict, plan: Any) -> dict[str,
         "interval": INTERVAL,
         "duration_s": float(plan.sensing_duration), "window_s": sensing_window(plan),
         "seeds": int(plan.sensing_seeds), "controller_rate_hz": float(plan.sensing_controller_rate),
+        "vs_default": layout.get("vs_default", "on_frame"),
         "base": {"noise_px": 0.0, "rate_hz": float(plan.sensing_base_rate_hz), "latency_frames": 0.0, "drop_rate": 0.0},
         "base_rate_hz": float(plan.sensing_base_rate_hz),
         "factors": {f: {**FACTOR_INFO[f], "cells": cells(layout["factors"][f])} for f in FACTORS},

@@ -154,9 +154,10 @@ pub enum LoopMode {
 #[serde(rename_all = "snake_case")]
 pub enum VsUpdate {
     /// runs at every controller tick on the held frame
-    #[default]
     EveryTick,
-    /// advanced and evaluated only at ticks with a new frame; v held in between
+    /// advanced and evaluated only at ticks with a new frame; v held in between (the default:
+    /// it tracks better at camera rates below the controller rate, docs/architecture.md)
+    #[default]
     OnFrame,
 }
 
@@ -172,7 +173,7 @@ pub struct SamplingConfig {
 }
 impl Default for SamplingConfig {
     fn default() -> Self {
-        SamplingConfig { mode: LoopMode::Continuous, controller_rate: 1000.0, vs_update: VsUpdate::EveryTick, seed: 0 }
+        SamplingConfig { mode: LoopMode::Continuous, controller_rate: 1000.0, vs_update: VsUpdate::OnFrame, seed: 0 }
     }
 }
 
