@@ -10,8 +10,10 @@ Modelling choices shared with the core (from docs/choices.md and the spec):
   with the torque held (ZOH); here scipy solve_ivp DOP853 (the core: its own Dopri5);
 - camera (1)-(2): y_c = K_p k(q) + y_c0; y_c0 auto = y_cd(0) - K_p k(q(0)) (initial q);
   sgn(d) from K_p's leading principal minors (d_1 = D1, d_2 = D2/D1) unless control.sgn_d;
-- schedule in integer ns, periods rounded half away from zero; ticks k T_c, exposures j T_v,
-  deliveries e_j + L, all <= duration; order at an instant: exposure, delivery, tick;
+- schedule in integer ns that never accumulates: t_k = round(k 1e9 / controller_rate),
+  e_j = round(j 1e9 / vision.rate), d_j = e_j + L, L = round(1e9 latency), all <= duration,
+  rounding half away from zero; seconds = ns / 1e9; T_c = 1/controller_rate and
+  T_v = 1/vision.rate [s] are the nominal periods; order at an instant: exposure, delivery, tick;
 - frame at a tick: the newest non-dropped frame delivered since the previous tick;
 - camera error: measured = quantize(y_c + noise + outlier), quantize(x) = Q floor(x/Q + 1/2);
   random numbers from ChaCha8 (seed_from_u64(seed), stream 1), six uniforms per exposure
@@ -27,19 +29,26 @@ Modelling choices shared with the core (from docs/choices.md and the spec):
   at r(t_{k-1})); vs_update "every_tick" (frame held) or "on_frame";
 - initialization at the first step with a frame: steady_state filters zeta_y = y~_c/lambda_0,
   zeta_v = 0, omega_f = lambda_c (y_cd(0) - y~_c), x_r = J(q~) qdot~; or "zero";
-- supervisor: finite guards, frame hold with m = floor((t_k - t_g)/T_v), safe stop latched
-  (tau = -K_s qdot~, controller frozen), |sin q~2| guard, stop torque before the first frame;
-- actuator: rate limit |tau - tau_{k-1}| <= R T_c (none at the first tick), then saturation;
-  freeze_on_saturation freezes a_hat, theta_1, theta_2 over the next interval;
+- supervisor: finite guards (encoders: last finite reading, safe stop "hold_expired" after more
+  than hold_frames bad ticks or at a bad first reading), frame hold with
+  m = floor((t_k - t_g) 1e-9 vision.rate + 1e-6), safe stop latched (tau = -K_s qdot~,
+  controller frozen), |sin q~2| guard, stop torque before the first frame;
+- actuator: rate limit |tau - tau_{k-1}| <= R (t_k - t_{k-1}) (none at the first tick), then
+  saturation; freeze_on_saturation freezes a_hat, theta_1, theta_2 over the next interval;
 - recording: q, qdot from the dense output; controller signals held from the last tick; y_cd
   propagated exactly from the last controller step (r held); e_c = true y_c - y_cd.
 
-Readings chosen where the spec is open (see the notes in simulate_hybrid):
-- before the controller's first step, y_cd is recorded at initial.y_cd (model at rest);
+Readings of the spec (the last two settled in docs/architecture.md after a first reading of
+this reference disagreed with the core; the other readings remain options):
+- before the controller's first step y_cd is recorded at initial.y_cd (model at rest), the other
+  controller signals (r, v, theta, a_hat, y_c_meas) are NaN and tau is the stop torque;
 - after a safe stop, y_cd is propagated from the controller's last step (its state is frozen);
-- "clipped" (saturation events, anti-windup) means clipped by tau_max, not by the rate limit;
-- vs_update = "on_frame": theta does not move at a frame step if the adaptation was frozen at
-  the previous tick.
+- "clipped" (saturation events, anti-windup) means changed by tau_max or by the rate limit
+  (rate_limit_clips=False: by tau_max only);
+- vs_update = "on_frame": theta holds at a visual-servo step if any tick since the previous
+  visual-servo step was clipped (on_frame_freeze="any"); options: "previous_tick", "vs_step",
+  "fraction" (theta moves over the unfrozen part of the interval only);
+- no frame_missing events after a latched safe stop.
 """
 from __future__ import annotations
 
@@ -52,7 +61,9 @@ from reference_loop import (arm_parameters, camera_matrix, coriolis, gravity, ja
                             jacobian_dot, kinematics, make_reference, mass_matrix, regressor,
                             sgn_d)
 
-NS = 1e-9  # seconds per schedule unit
+def sec(t_ns):
+    """Schedule ns to seconds (by division, correctly rounded)."""
+    return t_ns / 1e9
 
 
 def round_half_away(x):
@@ -249,8 +260,13 @@ VS_STATES = ("zeta_y", "zeta_v", "omega_f", "theta_1", "theta_2")
 class SampledPaper:
     """The paper's law at the controller's steps, exact ZOH per state."""
 
-    def __init__(self, P, on_frame=False):
+    def __init__(self, P, on_frame=False, on_frame_freeze="any"):
         self.P, self.on_frame = P, on_frame
+        self.on_frame_freeze = on_frame_freeze
+        self.vs_frozen_any = False  # on_frame: some interval since the last VS step was frozen
+        self.vs_free_time = 0.0     # on_frame: unfrozen time since the last VS step [s]
+        self.vs_frozen_at_step = False  # on_frame: the tick of the last VS step was clipped
+        self.vs_step_now = False
         self.x = None              # state dict, None before the first step
         self.t = None              # time of the previous step [s]
         self.f = None              # derivatives of the previous step
@@ -262,6 +278,8 @@ class SampledPaper:
 
     def freeze_adaptation(self):
         self.freeze_next = True
+        if self.vs_step_now:
+            self.vs_frozen_at_step = True
 
     def _initialize(self, q, qdot, y_c):
         P = self.P
@@ -277,12 +295,13 @@ class SampledPaper:
             raise ValueError(f"unknown filters {P.filters!r}")
         self.x = x
 
-    def _advance(self, names, f, h, frozen):
+    def _advance(self, names, f, h, frozen, h_theta=None):
         P, x = self.P, self.x
         for n in names:
             if n in ("a_hat", "theta_1", "theta_2"):
                 if not frozen:
-                    x[n] = x[n] + h * f[n]                           # integrators (10), (41)
+                    hh = h if (h_theta is None or n == "a_hat") else h_theta
+                    x[n] = x[n] + hh * f[n]                          # integrators (10), (41)
             elif n == "x_r":
                 x[n] = x[n] + h * f[n]                               # (14)/(16)
             elif n in ("zeta_y", "zeta_v"):
@@ -294,6 +313,7 @@ class SampledPaper:
         """One step at t [s]; y_c the newest good frame (held). Returns tau."""
         P = self.P
         frozen, self.freeze_next = self.freeze_next, False
+        self.vs_step_now = False
         first = self.x is None
         if first:
             self._initialize(q, qdot, y_c)
@@ -303,16 +323,26 @@ class SampledPaper:
             x["y_cd"], x["ydot_cd"] = reference_model_advance(x["y_cd"], x["ydot_cd"],
                                                               self.r_prev, P.lc, h)
             self._advance(("a_hat", "x_r"), self.f, h, frozen)
+            self.vs_frozen_any |= frozen
+            self.vs_free_time += 0.0 if frozen else h
             if not self.on_frame:
                 self._advance(VS_STATES, self.f, h, frozen)
             elif new_frame:
-                self._advance(VS_STATES, self.f_vs, t - self.t_vs, frozen)
+                # docs/architecture.md: theta holds if any tick since the previous VS step was clipped
+                mode, h_vs, h_th = self.on_frame_freeze, t - self.t_vs, None
+                fr = {"previous_tick": frozen, "any": self.vs_frozen_any,
+                      "vs_step": self.vs_frozen_at_step, "fraction": False}[mode]
+                if mode == "fraction":
+                    h_th = self.vs_free_time
+                self._advance(VS_STATES, self.f_vs, h_vs, fr, h_th)
         x = self.x
         r = np.array(P.r(t))
         if not self.on_frame or first or new_frame:
             v, d_vs = visual_servo(P, x["zeta_y"], x["zeta_v"], x["omega_f"], x["theta_1"],
                                    x["theta_2"], y_c, x["y_cd"], r)
             self.v, self.f_vs, self.t_vs = v, d_vs, t
+            self.vs_frozen_any, self.vs_free_time = False, 0.0
+            self.vs_frozen_at_step, self.vs_step_now = False, True
         v = self.v
         tau, dx_r, da_hat = cascade_slotine_li(P, q, qdot, x["x_r"], x["a_hat"], v)
         self.f = dict(self.f_vs, x_r=dx_r, a_hat=da_hat)
@@ -332,10 +362,11 @@ class SampledPaper:
 class Supervised:
     """Supervisor and actuator around SampledPaper, one call per tick."""
 
-    def __init__(self, cfg, ctrl, T_c_ns, T_v_ns):
+    def __init__(self, cfg, ctrl, rate_limit_clips=True):
         sup, act = cfg["supervisor"], cfg["actuator"]
         self.ctrl = ctrl
-        self.T_c_ns, self.T_v_ns = T_c_ns, T_v_ns
+        self.rate_limit_clips = rate_limit_clips
+        self.rate_v = float(cfg["vision"]["rate"])
         self.hold = int(sup["hold_frames"])
         self.sin_min = float(sup["sin_q2_min"])
         self.freeze_on_sat = bool(sup["freeze_on_saturation"])
@@ -351,11 +382,13 @@ class Supervised:
         self.t_g = None            # tick [ns] at which the last good frame arrived
         self.m = 0
         self.tau_prev = None
+        self.t_prev = None         # previous tick [ns]
+        self.n_rate_limited = 0    # ticks at which the rate limit acted (diagnostic)
         self.clipped = False
         self.y_c_used = np.full(2, np.nan)
 
     def _event(self, t_ns, kind):
-        self.events.append((t_ns * NS, kind))
+        self.events.append((sec(t_ns), kind))
 
     def _stop(self, t_ns, cause):
         if cause:
@@ -372,10 +405,11 @@ class Supervised:
         else:
             self._event(t_ns, "encoder_invalid")
             self.n_bad_enc += 1
-            q = self.last_q if self.last_q is not None else np.zeros(2)
-            qdot = self.last_qd if self.last_qd is not None else np.zeros(2)
-            if self.n_bad_enc > self.hold:
-                self._stop(t_ns, None)
+            first = self.last_q is None
+            q = np.zeros(2) if first else self.last_q
+            qdot = np.zeros(2) if first else self.last_qd
+            if (self.n_bad_enc > self.hold or first) and not self.stopped:
+                self._stop(t_ns, "hold_expired")
         # 2. frame
         new_frame = False
         if frame is not None and not np.isfinite(frame).all():
@@ -385,8 +419,8 @@ class Supervised:
             self.t_g = t_ns                      # before the first good frame: the first tick
         if frame is not None:
             self.frame, self.t_g, new_frame = frame, t_ns, True
-        m = (t_ns - self.t_g) // self.T_v_ns
-        if m > self.m:
+        m = math.floor((t_ns - self.t_g) * 1e-9 * self.rate_v + 1e-6)
+        if m > self.m and not self.stopped:
             self._event(t_ns, "frame_missing")
         self.m = m
         if m > self.hold and not self.stopped:
@@ -397,7 +431,7 @@ class Supervised:
         # 4. controller
         tau = None
         if not self.stopped and self.frame is not None:
-            tau = self.ctrl.step(t_ns * NS, q, qdot, self.frame, new_frame)
+            tau = self.ctrl.step(sec(t_ns), q, qdot, self.frame, new_frame)
             self.y_c_used = self.frame
             if not np.isfinite(tau).all():
                 self._stop(t_ns, "nonfinite_torque")
@@ -406,12 +440,16 @@ class Supervised:
         if tau is None:
             tau = -self.K_s * qdot
         # 6. actuator: rate limit, then saturation
+        rate_limited = False
         if self.rate_max is not None and self.tau_prev is not None:
-            dmax = self.rate_max * (self.T_c_ns * NS)
-            tau = np.clip(tau, self.tau_prev - dmax, self.tau_prev + dmax)
-        clipped = False
+            dmax = self.rate_max * sec(t_ns - self.t_prev)
+            limited = np.clip(tau, self.tau_prev - dmax, self.tau_prev + dmax)
+            rate_limited = bool((limited != tau).any())
+            self.n_rate_limited += rate_limited
+            tau = limited
+        clipped = rate_limited and self.rate_limit_clips
         if self.tau_max is not None:
-            clipped = bool((np.abs(tau) > self.tau_max).any())
+            clipped = clipped or bool((np.abs(tau) > self.tau_max).any())
             tau = np.clip(tau, -self.tau_max, self.tau_max)
         if clipped != self.clipped:
             self._event(t_ns, "saturation_start" if clipped else "saturation_end")
@@ -423,16 +461,16 @@ class Supervised:
         if not np.isfinite(tau).all():
             self._event(t_ns, "nonfinite_torque")
             tau = np.where(np.isfinite(tau), tau, 0.0)
-        self.tau_prev = tau
+        self.tau_prev, self.t_prev = tau, t_ns
         return tau
 
 
 class Encoders:
-    def __init__(self, enc, T_c_ns):
+    def __init__(self, enc, T_c):
         n = int(enc["counts_per_rev"])
         self.D = 2 * math.pi / n if n > 0 else 0.0
         self.mode = enc["velocity"]
-        self.T_c = T_c_ns * NS
+        self.T_c = T_c                      # nominal period [s]
         fc = float(enc["velocity_cutoff"])
         self.b = math.exp(-2 * math.pi * fc * self.T_c) if fc > 0 else 0.0
         self.q_prev = None
@@ -464,17 +502,24 @@ def plant_rhs(P):
 
 # ---------------------------------------------------------------- the loop
 def schedule(cfg):
-    """(T_c, T_v, L, duration) in ns."""
-    s, vis = cfg["sampling"], cfg["vision"]
-    T_c = round_half_away(1e9 / float(s["controller_rate"]))
-    T_v = round_half_away(1e9 / float(vis["rate"]))
-    L = round_half_away(1e9 * float(vis["latency"]))
+    """Ticks, exposures (lists of ns, <= duration), latency L and duration D [ns]."""
+    fc, fv = float(cfg["sampling"]["controller_rate"]), float(cfg["vision"]["rate"])
+    L = round_half_away(1e9 * float(cfg["vision"]["latency"]))
     D = round_half_away(1e9 * float(cfg["solver"]["duration"]))
-    return T_c, T_v, L, D
+
+    def times(rate):
+        out, k = [], 0
+        while True:
+            t = round_half_away(k * 1e9 / rate)
+            if t > D:
+                return out
+            out.append(t)
+            k += 1
+    return times(fc), times(fv), L, D
 
 
 DEFAULT_SECTIONS = dict(
-    sampling=dict(mode="sampled", controller_rate=1000.0, vs_update="every_tick", seed=0),
+    sampling=dict(mode="sampled", controller_rate=1000.0, vs_update="on_frame", seed=0),
     vision=dict(rate=60.0, latency=0.0, noise_std=0.0, quantization=0.0, drop_rate=0.0,
                 drop_model="bernoulli", burst_length=5.0, outlier_rate=0.0, outlier_std=50.0),
     encoder=dict(counts_per_rev=0, velocity="exact", velocity_cutoff=0.0),
@@ -486,26 +531,29 @@ DEFAULT_SECTIONS = dict(
 def with_defaults(cfg, **section_overrides):
     """cfg with the sampled-loop sections filled from DEFAULT_SECTIONS, then updated shallowly."""
     d = {k: dict(v) if isinstance(v, dict) else v for k, v in cfg.items()}
-    for sec, vals in DEFAULT_SECTIONS.items():
-        d[sec] = {**vals, **(d.get(sec) or {})}
-    for sec, upd in section_overrides.items():
-        d[sec] = {**d[sec], **upd}
+    for name, vals in DEFAULT_SECTIONS.items():
+        d[name] = {**vals, **(d.get(name) or {})}
+    for name, upd in section_overrides.items():
+        d[name] = {**d[name], **upd}
     return d
 
 
-def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors="none"):
+def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors="none",
+                    rate_limit_clips=True, on_frame_freeze="any"):
     """Sampled loop of docs/architecture.md.
 
     cfg: config dict (model_dump() form). frames: recorded per-exposure errors (dropped (n,),
     noise (n,2), outlier (n,2)) to replay; if None, errors="none" gives exact exposures and
     errors="chacha" draws them from the spec's ChaCha8 stream. t_out: output times [s]
-    (default: 0, output_dt, ..., duration).
+    (default: 0, output_dt, ..., duration). rate_limit_clips: a tick at which the rate limit acted
+    also counts as clipped (saturation events, anti-windup); the spec is open on this (default:
+    only tau_max clips).
     """
     P = Params(cfg)
-    T_c, T_v, L, D = schedule(cfg)
+    ticks, exposures, L, D = schedule(cfg)
     vis = cfg["vision"]
     Q = float(vis["quantization"])
-    n_exp = D // T_v + 1
+    n_exp = len(exposures)
     if frames is None:
         if errors == "chacha":
             frames = camera_errors(vis, cfg["sampling"]["seed"], n_exp)
@@ -523,13 +571,14 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
     row_ns = np.array([round_half_away(t * 1e9) for t in t_out])
 
     # event times: ticks, exposures, deliveries (ns, <= duration)
-    ticks = set(range(0, D + 1, T_c))
-    exposures = set(range(0, D + 1, T_v))
-    events = sorted(ticks | exposures | {e + L for e in exposures if e + L <= D})
+    exposure_index = {e: j for j, e in enumerate(exposures)}
+    tick_set = set(ticks)
+    events = sorted(tick_set | set(exposures) | {e + L for e in exposures if e + L <= D})
 
-    ctrl = SampledPaper(P, on_frame=cfg["sampling"]["vs_update"] == "on_frame")
-    sup = Supervised(cfg, ctrl, T_c, T_v)
-    enc = Encoders(cfg["encoder"], T_c)
+    ctrl = SampledPaper(P, on_frame=cfg["sampling"]["vs_update"] == "on_frame",
+                        on_frame_freeze=on_frame_freeze)
+    sup = Supervised(cfg, ctrl, rate_limit_clips)
+    enc = Encoders(cfg["encoder"], 1.0 / float(cfg["sampling"]["controller_rate"]))
     f = plant_rhs(P)
 
     x = np.concatenate([P.q0, P.qdot0])
@@ -562,16 +611,18 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
         if t_ns > t_prev:
             inside = (row_ns > t_prev) & (row_ns < t_ns)
             t_eval = t_out[inside]
-            sol = solve_ivp(f, (t_prev * NS, t_ns * NS), x, method="DOP853", rtol=rtol,
+            sol = solve_ivp(f, (sec(t_prev), sec(t_ns)), x, method="DOP853", rtol=rtol,
                             atol=atol, args=(tau.copy(),), dense_output=t_eval.size > 0)
             if not sol.success:
-                raise RuntimeError(f"plant integration failed at {t_prev * NS}: {sol.message}")
+                raise RuntimeError(f"plant integration failed at {sec(t_prev)}: {sol.message}")
             for i in np.nonzero(inside)[0]:
                 record(i, t_out[i], sol.sol(t_out[i]))
             x = sol.y[:, -1]
+            if not np.isfinite(x).all() or np.abs(x[2:]).max() > 1e4:
+                raise RuntimeError(f"plant diverged at t = {sec(t_ns)} s: q, qdot = {x}")
         # 1. exposure
-        if t_ns % T_v == 0:
-            j = t_ns // T_v
+        if t_ns in exposure_index:
+            j = exposure_index[t_ns]
             y_true = P.y_c(x[:2])
             meas = quantize(y_true + noise[j] + outl[j], Q)
             fr_true[j], fr_meas[j] = y_true, meas
@@ -582,7 +633,7 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
             if not drop:
                 newest = meas
         # 3. tick
-        if t_ns % T_c == 0:
+        if t_ns in tick_set:
             q_m, qd_m = enc.read(x[:2], x[2:])
             tau = sup.tick(t_ns, q_m, qd_m, newest)
             newest = None
@@ -591,10 +642,10 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
             record(i, t_out[i], x)
         t_prev = t_ns
 
-    t_exp = np.arange(n_exp) * T_v
-    out.update(t=t_out, events=sup.events,
-               frames=dict(t_exposure=t_exp * NS, t_delivery=(t_exp + L) * NS, dropped=dropped[:n_exp],
+    t_exp = np.array(exposures, dtype=np.int64)
+    out.update(t=t_out, events=sup.events, n_rate_limited=sup.n_rate_limited,
+               frames=dict(t_exposure=t_exp / 1e9, t_delivery=(t_exp + L) / 1e9, dropped=dropped[:n_exp],
                            noise=noise[:n_exp], outlier=outl[:n_exp], y_c_true=fr_true,
                            y_c_meas=fr_meas),
-               K_p=P.K, y_c0=P.y_c0, sgn_d=P.sgn_d, schedule_ns=dict(T_c=T_c, T_v=T_v, L=L, D=D))
+               K_p=P.K, y_c0=P.y_c0, sgn_d=P.sgn_d, schedule_ns=dict(ticks=ticks, exposures=exposures, L=L, D=D))
     return out
