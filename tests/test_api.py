@@ -497,3 +497,16 @@ def test_divergence_non_finite_state_rk4_paper_gamma():
     assert len(p.t) >= 2 and p.t[-1] <= e.t
     assert np.all(np.isfinite(p.e_c)) and np.all(np.isfinite(p.tau))
 
+
+
+def test_importing_the_package_leaves_the_matplotlib_backend_alone():
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; before = matplotlib.rcParams['backend']; import avservo, avservo.figures, "
+            "avservo.cli, avservo.report; assert matplotlib.rcParams['backend'] == before, "
+            "(before, matplotlib.rcParams['backend']); print(before)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**__import__('os').environ,
+                         "MPLBACKEND": "svg"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "svg"
