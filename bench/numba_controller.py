@@ -9,8 +9,8 @@ itself written from the paper), not from avservo. It does not import avservo.
     step(P, S, t, q, qdot, y_c_or_None, out)        # -> out (tau, 2)
 
 Scope: what the benchmark runs. Reference kind "paper"; cascade "consistent" or "literal"; motion
-"joint" or "cartesian"; filters "steady_state" or "zero"; vs_update "every_tick"; no actuator
-limits (tau_max = tau_rate_max = None). The supervisor's guards (finite encoders and frames, frame
+"joint" or "cartesian"; filters "steady_state" or "zero"; vs_update "on_frame" or "every_tick"; no
+actuator limits (tau_max = tau_rate_max = None). The supervisor's guards (finite encoders and frames, frame
 hold and hold_expired, |sin q2|, finite torque, latched safe stop with -K_s qdot) are all there;
 its events are counted in S[EVENTS], not listed.
 """
@@ -26,24 +26,24 @@ from reference_hybrid import Params
 
 # ---- constants P
 (L1, L2, KD1, KD2, LAM, GAM0, LC, L0, G1, G2, SG1, SG2, WR, C1, C2, C3, C4, S5, K5, CONSIST,
- CART, STEADY, HOLD, SINMIN, KS1, KS2, RATEV, A0, TH10, TH20, YCD0, YDCD0) = (
+ CART, STEADY, HOLD, SINMIN, KS1, KS2, RATEV, A0, TH10, TH20, YCD0, YDCD0, ONFRAME) = (
     0, 1, 2, 3, 4, 5, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23,
-    24, 25, 26, 27, 28, 29, 30, 31, 36, 39, 41, 43)
-NP = 45
+    24, 25, 26, 27, 28, 29, 30, 31, 36, 39, 41, 43, 45)
+NP = 46
 # ---- state S: controller state x (22) and its derivative f (22) in avservo's STATE_LAYOUT order
 # after (q, qdot): a_hat 0:5, x_r 5:7, zeta_y 7:9, zeta_v 9:11, omega_f 11:13, theta_1 13:16,
-# theta_2 16:18, y_cd 18:20, ydot_cd 20:22; then the step's and the supervisor's memory
+# theta_2 16:18, y_cd 18:20, ydot_cd 20:22; then the step's and the supervisor's memory; on_frame:
+# the visual servo's own derivative FVS, step time TVS, held output VH and pending freeze
 X, F, RLAST, TLAST, STARTED, FROZEN = 0, 22, 44, 46, 47, 48
 GQ, HASGQ, BADENC, FR, HASFR, TGOOD, MISSED, STOPPED, EVENTS = 49, 53, 54, 55, 57, 58, 59, 60, 61
-NS = 62
+FVS, TVS, VH, FROZENVS = 62, 84, 85, 87
+NS = 88
 
 
 def make(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     """(P, S) for a config dict (Config.model_dump() form)."""
     if cfg["reference"]["kind"] != "paper":
         raise NotImplementedError("reference kind 'paper' only")
-    if cfg["sampling"]["vs_update"] != "every_tick":
-        raise NotImplementedError("vs_update 'every_tick' only")
     if cfg["actuator"]["tau_max"] is not None or cfg["actuator"]["tau_rate_max"] is not None:
         raise NotImplementedError("no actuator limits")
     p = Params(cfg)
@@ -64,6 +64,7 @@ def make(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     P[HOLD], P[SINMIN] = sup["hold_frames"], sup["sin_q2_min"]
     P[KS1], P[KS2] = sup["stop_damping"]
     P[RATEV] = cfg["vision"]["rate"]
+    P[ONFRAME] = cfg["sampling"]["vs_update"] == "on_frame"
     P[A0:A0 + 5] = p.a_hat0
     P[TH10:TH10 + 3], P[TH20:TH20 + 2] = p.theta_1_0, p.theta_2_0
     P[YCD0:YCD0 + 2], P[YDCD0:YDCD0 + 2] = p.y_cd0, p.ydot_cd0
@@ -78,10 +79,25 @@ def _solve2(m00, m01, m10, m11, b0, b1):
     return (m11 * b0 - m01 * b1) / det, (m00 * b1 - m10 * b0) / det
 
 
+@njit(cache=True, inline="always")
+def _advance_vs(P, x, f, h, frozen):
+    """Visual-servo states over h with derivative f: filters by (1 - e^{-l h}) / l, theta by h."""
+    w0 = -math.expm1(-P[L0] * h) / P[L0]
+    wc = -math.expm1(-P[LC] * h) / P[LC]
+    for i in range(7, 11):
+        x[i] += w0 * f[i]
+    x[11] += wc * f[11]
+    x[12] += wc * f[12]
+    if not frozen:
+        for i in range(13, 18):
+            x[i] += h * f[i]
+
+
 @njit(cache=True)
 def _ctrl(P, S, t, q1, q2, w1, w2, y1, y2, new_frame, out):
     """SampledPaper.step: advance by the exact ZOH, evaluate the law; False: no output yet."""
-    x, f = S[X:X + 22], S[F:F + 22]
+    x, f, fvs = S[X:X + 22], S[F:F + 22], S[FVS:FVS + 22]
+    on_frame = P[ONFRAME] != 0.0
     lc, l0, l1, l2 = P[LC], P[L0], P[L1], P[L2]
     s1, c1 = math.sin(q1), math.cos(q1)
     s2, c2 = math.sin(q2), math.cos(q2)
@@ -106,6 +122,7 @@ def _ctrl(P, S, t, q1, q2, w1, w2, y1, y2, new_frame, out):
             x[12] = (k * x[8] - m * y2 + lc * lc * P[YCD0 + 1]) / lc
             x[5], x[6] = j00 * w1 + j01 * w2, j10 * w1 + j11 * w2
         S[STARTED] = 1.0
+        S[TVS] = t
     else:
         h = t - S[TLAST]
         frozen = S[FROZEN] != 0.0
@@ -122,16 +139,15 @@ def _ctrl(P, S, t, q1, q2, w1, w2, y1, y2, new_frame, out):
             yd = x[20 + i]
             x[18 + i] = S[RLAST + i] + e * ((1.0 + lh) * z + h * yd)
             x[20 + i] = e * (-lc * lc * h * z + (1.0 - lh) * yd)
-        # visual servo: filters by (1 - e^{-l h}) / l, theta integrators
-        w0 = -math.expm1(-l0 * h) / l0
-        wc = -math.expm1(-lc * h) / lc
-        for i in range(7, 11):
-            x[i] += w0 * f[i]
-        x[11] += wc * f[11]
-        x[12] += wc * f[12]
-        if not frozen:
-            for i in range(13, 18):
-                x[i] += h * f[i]
+        # visual servo: at every tick, or (on_frame) at a frame over the time since the last one
+        if not on_frame:
+            _advance_vs(P, x, f, h, frozen)
+        else:
+            if frozen:
+                S[FROZENVS] = 1.0
+            if new_frame:
+                _advance_vs(P, x, fvs, t - S[TVS], S[FROZENVS] != 0.0)
+                S[FROZENVS] = 0.0
     S[FROZEN] = 0.0
     S[TLAST] = t
     # reference (48)-(49)
@@ -139,19 +155,32 @@ def _ctrl(P, S, t, q1, q2, w1, w2, y1, y2, new_frame, out):
     sb, cb = math.sin(1.5 * P[WR] * t), math.cos(1.5 * P[WR] * t)
     r1 = P[C1] * sa + P[C2] + P[C4] * sb
     r2 = P[C1] * (sa * P[K5] + ca * P[S5]) + P[C3] + P[C4] * (sb * P[K5] + cb * P[S5])
-    # visual servo (24)-(43)
-    e1, e2 = y1 - x[18], y2 - x[19]
-    om1 = 2.0 * lc * l0 * l0 * x[7] - (lc * lc + 2.0 * lc * l0) * y1 + lc * lc * r1
-    om2 = 2.0 * lc * l0 * l0 * x[8] - (lc * lc + 2.0 * lc * l0) * y2 + lc * lc * r2
-    pf1, pf2 = x[11], x[12]
-    vhf2 = x[16] * pf1 + x[17] * pf2
-    g2 = -P[G2] * P[SG2] * e2
-    dth21, dth22 = g2 * pf1, g2 * pf2
-    vh2 = dth21 * pf1 + dth22 * pf2 + x[16] * om1 + x[17] * om2
-    g1 = -P[G1] * P[SG1] * e1
-    dth11, dth12, dth13 = g1 * pf1, g1 * pf2, g1 * vhf2
-    vh1 = dth11 * pf1 + dth12 * pf2 + dth13 * vhf2 + x[13] * om1 + x[14] * om2 + x[15] * vh2
-    v1, v2 = vh1 - 2.0 * lc * x[9], vh2 - 2.0 * lc * x[10]
+    # visual servo (24)-(43): at every tick, or (on_frame) only at a frame, v held in between
+    vs_now = (not on_frame) or new_frame
+    if vs_now:
+        e1, e2 = y1 - x[18], y2 - x[19]
+        om1 = 2.0 * lc * l0 * l0 * x[7] - (lc * lc + 2.0 * lc * l0) * y1 + lc * lc * r1
+        om2 = 2.0 * lc * l0 * l0 * x[8] - (lc * lc + 2.0 * lc * l0) * y2 + lc * lc * r2
+        pf1, pf2 = x[11], x[12]
+        vhf2 = x[16] * pf1 + x[17] * pf2
+        g2 = -P[G2] * P[SG2] * e2
+        dth21, dth22 = g2 * pf1, g2 * pf2
+        vh2 = dth21 * pf1 + dth22 * pf2 + x[16] * om1 + x[17] * om2
+        g1 = -P[G1] * P[SG1] * e1
+        dth11, dth12, dth13 = g1 * pf1, g1 * pf2, g1 * vhf2
+        vh1 = dth11 * pf1 + dth12 * pf2 + dth13 * vhf2 + x[13] * om1 + x[14] * om2 + x[15] * vh2
+        v1, v2 = vh1 - 2.0 * lc * x[9], vh2 - 2.0 * lc * x[10]
+        fv = fvs if on_frame else f
+        fv[7], fv[8] = -l0 * x[7] + y1, -l0 * x[8] + y2
+        fv[9], fv[10] = -l0 * x[9] + v1, -l0 * x[10] + v2
+        fv[11], fv[12] = -lc * pf1 + om1, -lc * pf2 + om2
+        fv[13], fv[14], fv[15] = dth11, dth12, dth13
+        fv[16], fv[17] = dth21, dth22
+        if on_frame:
+            S[TVS] = t
+            S[VH], S[VH + 1] = v1, v2
+    else:
+        v1, v2 = S[VH], S[VH + 1]
     # cascade (14)/(16)
     w12 = w1 + w2
     jd00 = -l1 * c1 * w1 - l2 * c12 * w12
@@ -186,11 +215,6 @@ def _ctrl(P, S, t, q1, q2, w1, w2, y1, y2, new_frame, out):
     f[3] = -P[GAM0 + 3] * (s1 * sg1)
     f[4] = -P[GAM0 + 4] * (s12 * sg1 + s12 * sg2)
     f[5], f[6] = dxr1, dxr2
-    f[7], f[8] = -l0 * x[7] + y1, -l0 * x[8] + y2
-    f[9], f[10] = -l0 * x[9] + v1, -l0 * x[10] + v2
-    f[11], f[12] = -lc * pf1 + om1, -lc * pf2 + om2
-    f[13], f[14], f[15] = dth11, dth12, dth13
-    f[16], f[17] = dth21, dth22
     f[18], f[19] = x[20], x[21]
     f[20] = lc * lc * (r1 - x[18]) - 2.0 * lc * x[20]
     f[21] = lc * lc * (r2 - x[19]) - 2.0 * lc * x[21]

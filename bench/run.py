@@ -63,7 +63,7 @@ SIZES = {
     # the input run [s] (one call per 1 kHz tick), rounds, ticks given to the numpy reference.
     "full": dict(T=100.0, tols=(1e-6, 1e-8, 1e-10), rounds=5, budget=120.0,
                  many_n=1000, many_T=20.0, many_out_dt=0.1, many_rounds=3,
-                 hy_T=100.0, hy_rounds=11, cs_T=100.0, cs_rounds=5, cs_numpy_ticks=3000),
+                 hy_T=100.0, hy_rounds=15, cs_T=100.0, cs_rounds=7, cs_numpy_ticks=3000),
     "quick": dict(T=1.0, tols=(1e-6, 1e-8, 1e-10), rounds=2, budget=2.0,
                   many_n=16, many_T=1.0, many_out_dt=0.1, many_rounds=1,
                   hy_T=2.0, hy_rounds=2, cs_T=1.0, cs_rounds=1, cs_numpy_ticks=100),
@@ -576,6 +576,17 @@ except Exception as e:  # numba not installed: the row says so
     NUMBA, NUMBA_ERR = None, f"{type(e).__name__}: {e}"
 
 
+def numpy_reference(d: dict):
+    """The supervised sampled controller of tests/reference_hybrid.py for config dict d."""
+    import reference_hybrid as RH
+    ctrl = RH.SampledPaper(RH.Params(d), on_frame=d["sampling"]["vs_update"] == "on_frame")
+    try:
+        return RH.Supervised(d, ctrl)
+    except TypeError:  # the earlier signature, with the periods in ns
+        T_c, T_v, _, _ = RH.schedule(d)
+        return RH.Supervised(d, ctrl, T_c, T_v)
+
+
 def pct(d: list[int], p: float) -> float:
     return float(np.percentile(d, p))
 
@@ -587,14 +598,12 @@ def section_step(S: dict, lines: list[str]) -> dict:
     if avservo is None:
         lines += [f"Not run: avservo not importable ({AVSERVO_ERR}).", ""]
         return {}
-    import reference_hybrid
     cfg, ts, qs, qds, ys, tau_run, tick_ns = step_inputs(T)
     n = len(ts)
     ql = [[float(v) for v in q] for q in qs]
     qdl = [[float(v) for v in q] for q in qds]
     yl = [None if y is None else [float(v) for v in y] for y in ys]
     d = cfg.model_dump()
-    T_c, T_v, _, _ = reference_hybrid.schedule(d)
     n_np = min(n, S["cs_numpy_ticks"])
     numba_note = ""
     if NUMBA is not None:
@@ -613,8 +622,7 @@ def section_step(S: dict, lines: list[str]) -> dict:
     if NUMBA is not None:
         jobs["numba @njit, arrays, out"] = (lambda: NUMBA.make(d), _pc_numba, _b_numba, arr, n)
     jobs["numpy reference (tests/reference_hybrid.py)"] = (
-        lambda: reference_hybrid.Supervised(d, reference_hybrid.SampledPaper(reference_hybrid.Params(d)), T_c, T_v),
-        _pc_numpy, _b_numpy, (tick_ns, qs, qds, ys), n_np)
+        lambda: numpy_reference(d), _pc_numpy, _b_numpy, (tick_ns, qs, qds, ys), n_np)
     names = list(jobs)
     per = {m: [] for m in names}
     bat = {m: [] for m in names}

@@ -111,6 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_reproduce)
     from .simulate_cmd import register as _register_simulate  # `avservo simulate` (python/avservo/simulate_cmd.py)
     _register_simulate(sub)
+    from .study_cmd import register as _register_sweep  # `avservo sweep` (python/avservo/study_cmd.py)
+    _register_sweep(sub)
+    from .mujoco_cmd import register as _register_mujoco  # `avservo mujoco` (python/avservo/mujoco_cmd.py)
+    _register_mujoco(sub)
     return p
 
 

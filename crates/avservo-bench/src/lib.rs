@@ -2,6 +2,7 @@
 //! for the bench binary and the tests.
 
 pub mod fused;
+pub mod hybrid;
 
 use avservo::{simulate, Config, State, N_STATE};
 

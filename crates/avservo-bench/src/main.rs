@@ -15,11 +15,11 @@
 //! variants and run metadata sit beside them. Thread CPU time leaves out the time a shared
 //! machine makes the thread wait for a core.
 
-use avservo::blocks::{Plant, SteppedPlant};
-use avservo::config::{schedule_ns, Config};
+use avservo::blocks::Plant;
+use avservo::config::Config;
 use avservo::controller::CtrlState;
 use avservo::integrate::{Dopri5, Integrator, OdeSystem, Stats};
-use avservo::plant::{ArmPlant, Integrated};
+use avservo::plant::ArmPlant;
 use avservo::simulate::{hybrid_loop, output_grid};
 use avservo::{simulate, ClosedLoop, State, N_STATE};
 use avservo_bench::fused::Fused;

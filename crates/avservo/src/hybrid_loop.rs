@@ -102,7 +102,11 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
             }
             // 4. the plant with tau held, rows strictly inside the segment by dense output
             let t1 = t_next as f64 / 1e9;
-            let n_inside = next_out + grid[next_out..].partition_point(|&g| g < t1 - SNAP);
+            // a forward scan, not a binary search of the rest of the grid: a segment holds few rows
+            let mut n_inside = next_out;
+            while n_inside < grid.len() && grid[n_inside] < t1 - SNAP {
+                n_inside += 1;
+            }
             let ctrl = &self.ctrl;
             let mut obs = |_k: usize, tr: f64, q: &Vector2<f64>, qdot: &Vector2<f64>| {
                 record(&Row { t: tr, q: *q, qdot: *qdot, tau, ctrl });

@@ -174,13 +174,19 @@ impl<const N: usize> Dopri5Run<N> {
                 let scale = x.zip_map(&x_new, |a, b| cfg.atol + a.abs().max(b.abs()) * cfg.rtol);
                 let err_norm = rms_scaled(&err, &scale);
                 if err_norm < 1.0 && err_norm.is_finite() {
-                    let mut factor = if err_norm == 0.0 { MAX_FACTOR } else { MAX_FACTOR.min(SAFETY * err_norm.powf(-0.2)) };
-                    if rejected {
-                        factor = factor.min(1.0);
-                    }
                     stats.record(h_try);
-                    // a step cut short by t_end keeps the step size it would have had
-                    h = if h_try < h { h.max(h_try * factor) } else { h_try * factor };
+                    // a step cut short by t_end keeps the step size it would have had; when even
+                    // the largest factor cannot lift h_try above h that is h, and the factor (a
+                    // powf) is not needed (the hybrid loop's steps, cut by its events)
+                    h = if h_try < h && h_try * MAX_FACTOR <= h {
+                        h
+                    } else {
+                        let mut factor = if err_norm == 0.0 { MAX_FACTOR } else { MAX_FACTOR.min(SAFETY * err_norm.powf(-0.2)) };
+                        if rejected {
+                            factor = factor.min(1.0);
+                        }
+                        if h_try < h { h.max(h_try * factor) } else { h_try * factor }
+                    };
                     break (x_new, t_new);
                 }
                 stats.n_rejected += 1;
