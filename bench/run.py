@@ -25,6 +25,7 @@ import gc
 import glob
 import os
 import platform
+import re
 import statistics
 import subprocess
 import sys
@@ -727,6 +728,14 @@ def summary(S: dict, table: dict, lines: list[str], hyb: dict | None = None,
     lines += ["Targets, the profile and why the scipy target (200x) is missed: `bench/profile.md`.", ""]
 
 
+def foreign_sections(old: str) -> str:
+    """Sections other scripts keep in the same file between `<!-- NAME:start -->` and
+    `<!-- NAME:end -->` (e.g. bench/sweep_bench.py): carried over unchanged when this script
+    rewrites the file."""
+    found = [m.group(0) for m in re.finditer(r"<!-- ([\w-]+):start -->.*?<!-- \1:end -->", old, flags=re.S)]
+    return "\n".join(b + "\n" for b in found)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes for a CI smoke run")
@@ -758,7 +767,14 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t_start
     lines += [f"Total benchmark time: {wall:.0f} s. Other processes used {load_all.cores():.2f} CPU "
               "cores on average during the run (from /proc/stat; 0 = quiet machine).", ""]
-    Path(args.out).write_text("\n".join(lines))
+    out = Path(args.out)
+    text = "\n".join(lines)
+    kept = foreign_sections(out.read_text() if out.exists() else "")
+    if kept:
+        text = text.rstrip() + "\n\n" + kept
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out)  # readers never see a half-written file
     print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
     return 0
 
