@@ -241,14 +241,24 @@ def section_mujoco(quick: bool, lines: list[str]) -> dict | None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=None, help="write the markdown here (default: print it)")
+    ap.add_argument("--out", default=None, help="put the section into this markdown file between "
+                    "<!-- mujoco:start --> and <!-- mujoco:end --> (bench/run.py keeps it); default: print it")
     a = ap.parse_args(argv)
     lines: list[str] = []
     section_mujoco(a.quick, lines)
     text = "\n".join(lines)
     if a.out:
-        Path(a.out).write_text(text + "\n")
-        print(f"wrote {a.out}")
+        import os
+        import re
+        out = Path(a.out)
+        block = f"<!-- mujoco:start -->\nCommand: `python bench/mujoco_bench.py --out {a.out}`\n\n{text}\n<!-- mujoco:end -->"
+        old = out.read_text() if out.exists() else ""
+        pat = re.compile(r"<!-- mujoco:start -->.*?<!-- mujoco:end -->", re.S)
+        new = pat.sub(lambda _: block, old) if pat.search(old) else old.rstrip() + "\n\n" + block + "\n"
+        tmp = out.with_name(f".{out.name}.tmp")
+        tmp.write_text(new)
+        os.replace(tmp, out)
+        print(f"wrote the MuJoCo section of {a.out}")
     else:
         print(text)
     return 0

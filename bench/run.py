@@ -761,6 +761,8 @@ def main(argv=None) -> int:
     tail: list[str] = []
     hyb = section_hybrid(S, tail)
     step = section_step(S, tail)
+    # MuJoCo (issue 10) and sweeps keep their own marked sections in results.md:
+    # `python bench/mujoco_bench.py --out bench/results.md`, `python bench/sweep_bench.py`
     section_rust(args.quick, body)
     summary(S, table, lines, hyb, step)
     lines += body + tail
