@@ -16,7 +16,8 @@ from avservo.sweep import StudyPlan
 
 FIG_STEMS = ("fig2_tracking_error", "fig3_image_trajectory", "fig4_torques", "fig5_theta", "fig6_a_hat",
              "fig7_lyapunov", "gamma_sweep", "filters", "cascade", "sign", "long", "sensing_noise", "sensing_rate",
-             "sensing_latency", "sensing_drops", "sensing_convergence", "sensing_vs_update")
+             "sensing_latency", "sensing_drops", "sensing_convergence", "sensing_vs_update",
+             "map_phi_scale", "map_phi_limit", "map_ahat_gamma", "map_theta_gamma")  # robustness maps
 
 
 @pytest.fixture(scope="module")

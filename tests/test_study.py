@@ -277,7 +277,7 @@ def test_failures_signals_and_recorded_invalid_points(tmp_path, capsys):
 
 def test_chunk_size_rule():
     assert S.chunk_size(10_000, 2, None) == S.CHUNK_FIRST
-    assert S.chunk_size(10_000, 2, 1e-3) == 500          # 0.5 s of work at 1 ms per run
+    assert S.chunk_size(10_000, 2, 1e-3) == 1000         # 1 s of work at 1 ms per run
     assert S.chunk_size(10_000, 2, 1e-6) == S.CHUNK_MAX
     assert S.chunk_size(100, 2, 1e-4) == 25              # at most remaining / (2 workers)
     assert S.chunk_size(3, 2, 1e-4) == 1 and S.chunk_size(1, 8, 10.0) == 1

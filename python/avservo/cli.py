@@ -282,6 +282,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     outs: dict = {}
     wall_studies = 0.0
     plan = S.StudyPlan.quick_plan() if args.quick else S.StudyPlan.full()
+    maps_figs: dict = {}  # robustness maps (python/avservo/robustness.py)
     if not args.no_studies:
         n = len(S.build_configs(cfg, plan))
         with console.status(f"[bold]running {n} study runs in parallel[/] (gamma sweep, filters, gamma = 10 probe, "
@@ -306,6 +307,14 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
             br = studies["sensing"]["breakage"]
             console.print(f"sensing study: {n_s} runs in {wall_sensing:.1f} s; {br['n_broken']} of "
                           f"{br['n_runs']} factor runs stopped")
+        from . import robustness as RB  # robustness maps, run as sweeps (python/avservo/robustness.py)
+        n_maps, t_maps = (RB.MapPlan.quick_plan() if args.quick else RB.MapPlan()).n_runs(), time.perf_counter()
+        with console.status(f"[bold]robustness maps[/] ({n_maps} runs: camera rotation x scale, a_hat(0) x gamma, "
+                            "theta(0) x gamma)"):
+            studies["robustness"], maps_figs = RB.reproduce_maps(cfg, out, quick=args.quick, workers=args.workers,
+                                                                 fmt=args.format, res_main=res)
+        wall_studies += time.perf_counter() - t_maps
+        console.print(f"robustness maps: {n_maps} runs in {time.perf_counter() - t_maps:.1f} s")
 
     # ---- data
     files: list[tuple[str, str]] = []
@@ -399,6 +408,10 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         figs[stem] = R.Figure(rel, captions.get(stem, stem), data_b, mime)
         files.append((rel, captions.get(stem, "")))
 
+    files += [(f.path, f.caption) for f in maps_figs.values()]  # robustness maps: drawn in their own section
+    if maps_figs:
+        files.append(("maps/", "the robustness maps as sweeps: maps/NAME/results.parquet, one row per run"))
+
     # ---- metrics.json
     metrics_doc = {"main": met, "bounds": bounds, "a_tilde_bound": a_bound, "stats": dict(res.stats), "main_failed": main_failed,
                    "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
@@ -427,7 +440,10 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
                                             "total": wall_total},
         gamma_used=(float(cfg.control.gamma_1), float(cfg.control.gamma_2)),
         filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade))
-    R.write(R.build(inp), out)
+    doc = R.build(inp)
+    if maps_figs:
+        RB.insert_section(doc, studies["robustness"], cfg, maps_figs)
+    R.write(doc, out)
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 

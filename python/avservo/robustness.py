@@ -37,13 +37,13 @@ RMS_OK_PX = 1.0       # a cell "tracks" when the rms |e_c| over the last window 
 
 @dataclass(frozen=True)
 class MapPlan:
-    """Sizes of the maps. The default (about 350 runs of 20 s, a few seconds on 2 cores) keeps the default
-    `avservo reproduce` near 30 s; ``quick`` is for smoke tests."""
+    """Sizes of the maps. The default (355 runs of 20 s, about 6 s of `avservo reproduce` on 2 idle cores with
+    the figures) keeps the default `avservo reproduce` well under 30 s; ``quick`` is for smoke tests."""
     duration: float = 20.0
     window: float = 5.0
     max_steps: int = 30_000          # step budget per run: stiff runs near phi = +-pi/2 stop instead of stalling
-    phi_n: int = 13                  # interior points of (-pi/2, pi/2)
-    scales: tuple = tuple(float(x) for x in np.geomspace(0.25, 4.0, 9))
+    phi_n: int = 17                  # cells tiling (-pi/2, pi/2)
+    scales: tuple = tuple(float(x) for x in np.geomspace(0.25, 4.0, 11))
     near_deltas: tuple = (0.3, 0.1, 3e-2, 1e-2, 1e-3, 1e-4, 1e-6)
     ahat_ratios: tuple = tuple(float(x) for x in np.linspace(0.25, 1.75, 11))
     gammas: tuple = (1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4)
@@ -83,7 +83,8 @@ def _base(cfg: Any, mp: MapPlan) -> Any:
 
 def phis(mp: MapPlan) -> list[float]:
     """Centres of phi_n equal cells that tile (-pi/2, pi/2) (so the map's cells end on the limits)."""
-    return [float(-HALF_PI + (k + 0.5) * math.pi / mp.phi_n) for k in range(mp.phi_n)]
+    out = [float(-HALF_PI + (k + 0.5) * math.pi / mp.phi_n) for k in range(mp.phi_n)]
+    return [0.0 if abs(x) < 1e-12 else x for x in out]
 
 
 def near_phis(mp: MapPlan) -> list[float]:
@@ -515,12 +516,12 @@ def section_blocks(an: Mapping[str, Any], cfg: Any) -> list[tuple]:
         if reach:
             items.append(f"Reachability: the desired path's pre-image y_m = K_p⁻¹(y_cd − y_c0) = k(q(0)) + "
                          "K_p⁻¹(y_cd − y_cd(0)) (y_c0 auto) moves away from the arm's start by 1/s; at s = 1 it "
-                         f"reaches a radius of {g(reach['radius_max_m'])} m against l1 + l2 = {g(reach['outer_m'])} m, "
-                         "and it leaves the annulus |l1 − l2| < |y_m| < l1 + l2 below "
-                         f"s ≈ {g(reach['s_min_main'])} the arm cannot follow it at φ = {g(cfg.camera.phi)} (the "
-                         "dotted line is this limit for every φ)"
-                         + (": " + ", ".join(f"s = {s_}: {v['singular']} of {v['n']} runs stopped at the singular "
-                                             "arm" for s_, v in sing) if sing else "") + ".")
+                         f"reaches a radius of {g(reach['radius_max_m'])} m against l1 + l2 = {g(reach['outer_m'])} m; "
+                         f"at φ = {g(cfg.camera.phi)} it leaves the annulus |l1 − l2| < |y_m| < l1 + l2, so that no "
+                         f"arm can follow it, for s below ≈ {g(reach['s_min_main'])} (the dotted line is this limit "
+                         "for every φ). Runs stopped at the singular arm"
+                         + (": " + ", ".join(f"{v['singular']} of {v['n']} at s = {s_}" for s_, v in sing)
+                            if sing else ": none") + ".")
         B.append(("ul", items))
         B.append(("fig", "map_phi_scale"))
     if "phi_limit" in an:

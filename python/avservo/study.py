@@ -40,7 +40,7 @@ import numpy as np
 FORMAT = 1
 DESIGNS = ("grid", "random", "lhs")
 STATUSES = ("ok", "diverged", "config_error", "error")
-CHUNK_TARGET_S = 0.5       # wall seconds of work per chunk (see chunk_size())
+CHUNK_TARGET_S = 1.0       # wall seconds of work per chunk (see chunk_size())
 CHUNK_FIRST = 4            # runs per chunk before any cost is measured
 CHUNK_MAX = 2000
 INFLIGHT_PER_WORKER = 2
@@ -1078,15 +1078,28 @@ class DaskRunner:
     def __init__(self, client: Any, cluster: Any = None, label: str = ""):
         self.client, self.cluster, self.label = client, cluster, label
 
+    # Dask's own background work on an idle LocalCluster of 2 workers (measured here, client + nannies +
+    # workers): 156 ms of CPU per second by default, 8 % of a 2-core machine, mostly the workers' statistical
+    # profiler (every 10 ms), the event loops' 20 ms tick and the 100 ms memory monitors. With these settings
+    # 28 ms/s. Chunks are few and long, so none of it is needed; no work stealing either (two chunks in flight
+    # per worker already balance the load).
+    LOCAL_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                    "distributed.scheduler.work-stealing": False, "distributed.admin.system-monitor.interval": "2s",
+                    "distributed.worker.memory.monitor-interval": "1s",
+                    "distributed.scheduler.active-memory-manager.start": False}
+
     @classmethod
     def local(cls, workers: Optional[int] = None) -> "DaskRunner":
         import logging
 
+        import dask
         from dask.distributed import Client, LocalCluster
         n = int(workers or os.cpu_count() or 1)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
-        return cls(Client(cluster), cluster, f"dask LocalCluster, {n} worker process{'es' if n != 1 else ''}")
+        with dask.config.set(cls.LOCAL_CONFIG):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
+            client = Client(cluster)
+        return cls(client, cluster, f"dask LocalCluster, {n} worker process{'es' if n != 1 else ''}")
 
     @classmethod
     def connect(cls, address: str, timeout: float = 10.0) -> "DaskRunner":
@@ -1134,10 +1147,11 @@ def chunk_size(remaining: int, workers: int, per_run_s: Optional[float], fixed: 
     """Runs in the next chunk.
 
     - before any chunk has finished: CHUNK_FIRST runs (the first wave measures the cost per run);
-    - then about CHUNK_TARGET_S (0.5 s) of one worker's time at the measured cost per run (an exponential
-      average of finished chunks' wall time / runs): Dask's ~1-5 ms per task is then under 1 %, a kill
-      loses at most INFLIGHT_PER_WORKER chunks per worker (about a second of work each), and the progress
-      bar moves about twice a second per worker;
+    - then about CHUNK_TARGET_S (1 s) of one worker's time at the measured cost per run (an exponential
+      average of finished chunks' wall time / runs). What a chunk costs besides its runs, measured here: about
+      10 ms of the client's CPU on Dask (task, transfer, the scheduler's share; 5 ms of it the Parquet part,
+      also in-process), so about 1 %; a kill loses at most INFLIGHT_PER_WORKER chunks per worker (about 2 s of
+      work), and the progress bar moves about once a second per worker;
     - never more than remaining / (2 workers), so the end of the sweep still keeps every worker busy,
       and never more than CHUNK_MAX (2000) runs, so a chunk's result stays small.
     ``fixed`` (--chunk-size) overrides all of this."""

@@ -43,26 +43,31 @@ metrics = ["rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px"]
 
 def register(sub) -> argparse.ArgumentParser:
     """Add the `sweep` subcommand to the subparsers of ``avservo``."""
+    import textwrap
+
     from .study import DEFAULT_METRICS, METRICS
+
+    def para(text: str) -> str:
+        return textwrap.fill(text, 100)
 
     s = sub.add_parser(
         "sweep", help="run a parameter study from a TOML spec (resumable; in-process or on a Dask cluster)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
-            "Run every point of a sweep spec and store one row per run in DIR/results.parquet: the swept values, the "
+            para("Run every point of a sweep spec and store one row per run in DIR/results.parquet: the swept values, the "
             "seed, the status (ok, diverged with the reason, config_error), the metrics, the wall time. Every point "
             "is validated before anything runs. Results are written as each chunk of runs finishes (DIR/parts/, each "
             "file written to a temporary name, then renamed), so re-running the same command after a crash, a kill "
             "or Ctrl-C runs only what is missing.  At the end: a summary table (also DIR/summary.md and "
-            "summary.json) and figures (one axis: line plots; two: heatmaps; failed runs marked).\n\n"
+            "summary.json) and figures (one axis: line plots; two: heatmaps; failed runs marked).") + "\n\n"
             "A spec:\n\n" + "\n".join("    " + ln for ln in SPEC_EXAMPLE.splitlines()) + "\n\n"
-            "Axes: field = a dotted config path (e.g. camera.phi, control.gamma_1, initial.q[1]) or a list of paths "
+            + para("Axes: field = a dotted config path (e.g. camera.phi, control.gamma_1, initial.q[1]) or a list of paths "
             "set to the same value; values = [...], linspace = [start, stop, num] or logspace = [start, stop, num] "
             "(endpoints are values, not exponents). [sweep]: design = \"grid\" (product, last axis fastest), "
             "\"random\" or \"lhs\" (Latin hypercube) with samples = N and seed = S, the axes then give range = "
             "[lo, hi] (scale = \"log\" for log-uniform) or a set of values; seeds = N (or a list) noise seeds per "
             "point, set as sampling.seed (sampled mode); window = S, the metrics window (default min(10 s, half the "
-            "run)); invalid = \"error\" (default) or \"record\" (keep invalid points as config_error rows).\n\n"
+            "run)); invalid = \"error\" (default) or \"record\" (keep invalid points as config_error rows).") + "\n\n"
             f"Metrics (default: {', '.join(DEFAULT_METRICS)}):\n"
             + "\n".join(f"  {m.name:<16} [{m.unit}] {m.doc}" for m in METRICS.values())),
         epilog=(
@@ -88,7 +93,7 @@ def register(sub) -> argparse.ArgumentParser:
                    "list column per component: t, e_c_1, e_c_2, ...): all of them, or a comma-separated list such as "
                    "e_c,tau. Read one back with avservo.study.load_signals(DIR, run_id)")
     s.add_argument("--chunk-size", metavar="N", type=_workers, default=None,
-                   help="runs per chunk (default: about 0.5 s of work per chunk from the measured cost per run)")
+                   help="runs per chunk (default: about 1 s of work per chunk from the measured cost per run)")
     s.add_argument("--force", action="store_true",
                    help="start over: remove the sweep files of DIR (sweep.json, parts/, signals/, results.parquet, "
                    "summary, figures/) and run everything again")
@@ -189,11 +194,16 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
             what = _difference(prev, plan, sig)
             raise UsageError(f"output directory '{out}' holds another sweep ({what}); use --force to discard it and "
                              "start over, or choose another --out")
+    runner = None
+    if prev is None or args.force:
+        # a fresh sweep: start or reach the cluster before anything is written (a bad --scheduler leaves no trace)
+        runner = _runner(args, console)
     try:
         store.lock()
     except S.StoreError as e:
+        if runner is not None:
+            runner.close()
         raise UsageError(str(e)) from None
-    runner = None
     try:
         if args.force and out.is_dir():
             store.clear()
@@ -212,7 +222,7 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
         ex = None
         wall_exec = 0.0
         if todo:
-            runner = _runner(args, console)
+            runner = runner or _runner(args, console)
             console.print(f"running {len(todo)} of {plan.n_runs} runs ({plan.n_points} points x {plan.spec.n_seeds} "
                           f"seed{'s' if plan.spec.n_seeds != 1 else ''}) on {runner.describe()}", soft_wrap=True)
             ex, status = _run_with_progress(console, S, plan, store, runner, todo, done, sig, args.chunk_size)
