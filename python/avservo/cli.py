@@ -210,6 +210,28 @@ class _ProgressCallback:
             self.p.update(self.task, completed=min(max(f, 0.0), 1.0) * 1000)
 
 
+def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Optional[str], float]:
+    """avservo.simulate under a progress bar: (result or partial result, reason it stopped or None,
+    time it stopped). A ConfigError raised at run time propagates."""
+    import avservo
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    failed: Optional[str] = None
+    t_fail = float("nan")
+    with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                  TimeElapsedColumn(), console=console, transient=False) as prog:
+        task = prog.add_task(label, total=1000)
+        try:
+            res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task), **simulate_kw)
+        except avservo.DivergenceError as e:
+            res = getattr(e, "partial", None)
+            failed = str(getattr(e, "reason", e))
+            t_fail = float(getattr(e, "t", float("nan")))
+        if failed is None:
+            prog.update(task, completed=1000)
+    return res, failed, t_fail
+
+
 # ---------------------------------------------------------------- reproduce
 
 def cmd_reproduce(args, argv: Sequence[str]) -> int:
@@ -230,20 +252,9 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     console = Console(highlight=False)
 
     # ---- main run
-    main_failed: Optional[str] = None
     T = float(cfg.solver.duration)
     t0 = time.perf_counter()
-    with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                  TimeElapsedColumn(), console=console, transient=False) as prog:
-        task = prog.add_task(f"{T:g} s", total=1000)
-        try:
-            res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task))
-        except avservo.DivergenceError as e:
-            res = getattr(e, "partial", None)
-            main_failed = str(getattr(e, "reason", e))
-            t_fail = float(getattr(e, "t", float("nan")))
-        if main_failed is None:
-            prog.update(task, completed=1000)
+    res, main_failed, t_fail = run_with_progress(console, cfg, f"{T:g} s")
     wall_main = time.perf_counter() - t0
     if main_failed is not None and (res is None or len(res.t) < 2):
         g1 = float(cfg.control.gamma_1)

@@ -27,7 +27,7 @@ from .cli import (
     _positive_seconds,
     _preset_names,
     _prepare_out,
-    _ProgressCallback,
+    run_with_progress,
 )
 
 DEFAULT_OUT = "avservo-sim"
@@ -123,7 +123,6 @@ def _run(args, argv: list[str]) -> int:
 
     import numpy as np
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     import avservo
     from . import atomic as IO
@@ -132,22 +131,11 @@ def _run(args, argv: list[str]) -> int:
     console = Console(highlight=False)
     mode = str(cfg.sampling.mode)
     T = float(cfg.solver.duration)
-    failed: Optional[str] = None
-    t_fail = float("nan")
     t0 = time.perf_counter()
-    with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                  TimeElapsedColumn(), console=console, transient=False) as prog:
-        task = prog.add_task(f"{T:g} s ({mode})", total=1000)
-        try:
-            res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task))
-        except avservo.DivergenceError as e:
-            res = getattr(e, "partial", None)
-            failed = str(getattr(e, "reason", e))
-            t_fail = float(getattr(e, "t", float("nan")))
-        except ValueError as e:  # ConfigError the core raises at run time
-            raise UsageError(_one_line(e)) from None
-        if failed is None:
-            prog.update(task, completed=1000)
+    try:
+        res, failed, t_fail = run_with_progress(console, cfg, f"{T:g} s ({mode})")
+    except ValueError as e:  # ConfigError the core raises at run time
+        raise UsageError(_one_line(e)) from None
     wall_run = time.perf_counter() - t0
     if res is None or len(res.t) == 0:
         print(f"avservo simulate: error: the run stopped at t = {t_fail:g} s of {T:g} s: {_flat(failed)}; "
