@@ -72,6 +72,11 @@ def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
     return write_with(path, w)
 
 
+def write_csv(path: str | Path, names: list[str], data: np.ndarray) -> Path:
+    """A table as CSV: one header line of names, full float precision."""
+    return savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+
+
 def savefig(fig: Any, path: str | Path, **kw: Any) -> Path:
     """A matplotlib figure, format from ``path``'s extension."""
     path = Path(path)

@@ -336,7 +336,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
              sdu_U=np.asarray(sd.U))
     files.append(("signals.npz", "all signals of the main run (numpy), plus K_p, y_c0, sgn_d, a, sdu_U"))
     names, data = M.flatten_columns(sig)
-    IO.savetxt(out / "signals.csv", data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    IO.write_csv(out / "signals.csv", names, data)
     files.append(("signals.csv", "the same signals as CSV, one column per component"))
 
     # ---- figures

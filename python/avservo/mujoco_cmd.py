@@ -356,11 +356,11 @@ def _run(args, argv: list[str]) -> int:
     files.append(("signals.npz", "per run (avservo_, mujoco_" + (", rendered_" if frames else "") + "): t, q, qdot, e_c, "
                   "tau, y_c, y_cd, y_c_meas; K_p, y_c0" + ("; frames_* (every exposure of the rendered run)" if frames else "")))
     names, data = M.flatten_columns(sig)
-    IO.savetxt(out / "signals.csv", data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    IO.write_csv(out / "signals.csv", names, data)
     files.append(("signals.csv", "t, q, e_c and tau of each run on the common output grid (and y_cd)"))
     if frames is not None:
         fn, fd = M.flatten_columns({k: frames[k] for k in ("t", "q", "y_c_detected", "y_c_true", "render_s", "detect_s")})
-        IO.savetxt(out / "frames.csv", fd, delimiter=",", header=",".join(fn), comments="", fmt="%.17g")
+        IO.write_csv(out / "frames.csv", fn, fd)
         files.append(("frames.csv", "every exposure of the rendered run: t, q, detected and true y_c [px] (NaN: marker "
                       "not seen), render and detection times [s]"))
 

@@ -169,11 +169,11 @@ def _run(args, argv: list[str]) -> int:
     files.append(("signals.npz", "all signals and t (numpy), plus K_p, y_c0, sgn_d, a, sdu_U"
                   + ("; frames_* (one row per exposure) and events_t, events_kind, events_value" if sampled else "")))
     names, data = M.flatten_columns(sig)
-    IO.savetxt(out / "signals.csv", data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    IO.write_csv(out / "signals.csv", names, data)
     files.append(("signals.csv", "the same signals as CSV, one column per component"))
     if sampled:
         fnames, fdata = _frames_columns(frames)
-        IO.savetxt(out / "frames.csv", fdata, delimiter=",", header=",".join(fnames), comments="", fmt="%.17g")
+        IO.write_csv(out / "frames.csv", fnames, fdata)
         files.append(("frames.csv", "one row per camera exposure: times, dropped (0/1), noise, outlier offset, true "
                       "and measured image point"))
         IO.write_text(out / "events.csv", _events_csv(events))

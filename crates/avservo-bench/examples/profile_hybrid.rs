@@ -29,7 +29,7 @@ fn main() {
         }
         "hybrid-norecord" => {
             let cl = ClosedLoop::new(&hy).unwrap();
-            let mut lp = hybrid_loop(&hy, &cl).unwrap();
+            let mut lp = hybrid_loop(&hy, &cl);
             let grid = output_grid(&hy);
             let t_end = (hy.solver.duration * 1e9).round() as u64;
             lp.run(t_end, &grid, &mut |r| { black_box(r.q); }, &mut |_| true).expect("100 s run");

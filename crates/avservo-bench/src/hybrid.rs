@@ -30,7 +30,7 @@ pub struct TickLog {
 pub fn tick_log(cfg: &Config) -> TickLog {
     assert!(cfg.encoder.counts_per_rev == 0 && cfg.encoder.velocity == avservo::config::VelocitySource::Exact, "exact encoders only");
     let cl = ClosedLoop::new(cfg).expect("hybrid config");
-    let mut lp = hybrid_loop(cfg, &cl).expect("hybrid config");
+    let mut lp = hybrid_loop(cfg, &cl);
     let t_end = (cfg.solver.duration * 1e9).round() as u64;
     let rate = cfg.sampling.controller_rate;
     let t_ns: Vec<u64> = (0..).map(|k| schedule_ns(k, rate)).take_while(|&t| t <= t_end).collect();

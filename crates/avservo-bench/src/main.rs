@@ -180,7 +180,7 @@ fn ctrl_replay(cfg: &Config, log: &TickLog, taus: &mut [Vector2<f64>]) -> (bool,
 /// The whole hybrid loop without recording (a no-op recorder on the output grid).
 #[inline(never)]
 fn hybrid_norecord(cfg: &Config, cl: &ClosedLoop, grid: &[f64]) -> Wc {
-    let mut lp = hybrid_loop(cfg, cl).expect("hybrid config");
+    let mut lp = hybrid_loop(cfg, cl);
     let t_end = (cfg.solver.duration * 1e9).round() as u64;
     let (r, w) = timed(|| lp.run(t_end, grid, &mut |r| { black_box(r.q); }, &mut |_| true));
     r.expect("hybrid run");

@@ -208,9 +208,6 @@ impl<'py> PyPlant<'py> {
 }
 
 impl avservo::blocks::SteppedPlant for PyPlant<'_> {
-    fn time(&self) -> f64 {
-        self.t
-    }
     fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>) {
         (Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]))
     }
@@ -301,20 +298,7 @@ fn arm_open_loop<'py>(
         if tk.len() < 2 || tau.shape() != [tk.len() - 1, 2] {
             return Err(cfg_err(AvError::Shape { field: "tau".into(), expected: format!("({}, 2) for {} knots", tk.len().saturating_sub(1), tk.len()), got: format!("{:?}", tau.shape()) }));
         }
-        for w in tk.windows(2) {
-            if !(w[1] > w[0]) {
-                return Err(cfg_err(AvError::range("t_knots", w[1], "strictly increasing")));
-            }
-        }
         let grid: Vec<f64> = to.iter().copied().collect();
-        for w in grid.windows(2) {
-            if !(w[1] >= w[0]) {
-                return Err(cfg_err(AvError::range("t_out", w[1], "nondecreasing")));
-            }
-        }
-        if grid.first().is_some_and(|&t| t < tk[0]) || grid.last().is_some_and(|&t| t > tk[tk.len() - 1]) {
-            return Err(cfg_err(AvError::range("t_out", "outside", "within [t_knots[0], t_knots[-1]]")));
-        }
         let taus: Vec<Vector2<f64>> = (0..tk.len() - 1).map(|k| Vector2::new(tau[(k, 0)], tau[(k, 1)])).collect();
         let knots: Vec<f64> = tk.iter().copied().collect();
         let rows = avservo::plant::arm_open_loop(&cfg, &knots, &taus, &grid)

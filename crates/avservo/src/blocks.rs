@@ -21,7 +21,6 @@ pub trait Plant<const NX: usize> {
 /// What the hybrid loop drives: a plant that can advance itself to a time with a held torque.
 /// The analytic arm is `plant::Integrated<Arm>`; a physics engine implements this directly.
 pub trait SteppedPlant {
-    fn time(&self) -> f64;
     fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>);
     /// Advances to `t1` with `tau` held. Output times `t_out[*next_out..]` in (t, t1) are served by
     /// `observe(k, t, q, qdot)` (dense output), never t1 itself.
@@ -76,7 +75,6 @@ pub trait Controller {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CtrlSignals {
     pub r: Vector2<f64>,
-    pub tau: Vector2<f64>,
     pub v: Vector2<f64>,
     pub sigma: Vector2<f64>,
     pub theta_1: Vector3<f64>,
@@ -94,7 +92,6 @@ impl Default for CtrlSignals {
         let n2 = Vector2::repeat(f64::NAN);
         CtrlSignals {
             r: n2,
-            tau: n2,
             v: n2,
             sigma: n2,
             theta_1: Vector3::repeat(f64::NAN),
@@ -109,9 +106,6 @@ impl Default for CtrlSignals {
 }
 
 impl<P: SteppedPlant + ?Sized> SteppedPlant for &mut P {
-    fn time(&self) -> f64 {
-        (**self).time()
-    }
     fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>) {
         (**self).q_qdot()
     }

@@ -73,9 +73,6 @@ impl<P: Plant<NX>, const NX: usize> Integrated<P, NX> {
 }
 
 impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
-    fn time(&self) -> f64 {
-        self.run.t
-    }
     fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>) {
         P::q_qdot(&self.run.x)
     }
@@ -108,6 +105,24 @@ impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
 /// [t_knots[k], t_knots[k+1]), integrated as in the hybrid loop; states [q, qdot] at `t_out`
 /// (nondecreasing, within the knots). For cross-checks against other engines.
 pub fn arm_open_loop(cfg: &crate::Config, t_knots: &[f64], tau: &[Vector2<f64>], t_out: &[f64]) -> Result<Vec<[f64; 4]>, crate::SimError> {
+    use crate::AvError;
+    if t_knots.len() < 2 || tau.len() != t_knots.len() - 1 {
+        return Err(AvError::Shape { field: "tau".into(), expected: format!("{} torques for {} knots", t_knots.len().saturating_sub(1), t_knots.len()), got: tau.len().to_string() }.into());
+    }
+    for w in t_knots.windows(2) {
+        if !(w[1] > w[0]) {
+            return Err(AvError::range("t_knots", w[1], "strictly increasing").into());
+        }
+    }
+    for w in t_out.windows(2) {
+        if !(w[1] >= w[0]) {
+            return Err(AvError::range("t_out", w[1], "nondecreasing").into());
+        }
+    }
+    let (t0, t1) = (t_knots[0], t_knots[t_knots.len() - 1]);
+    if let Some(&t) = t_out.iter().find(|&&t| !(t >= t0 && t <= t1)) {
+        return Err(AvError::range("t_out", t, &format!("within [t_knots[0], t_knots[-1]] = [{t0}, {t1}]")).into());
+    }
     let sys = crate::ClosedLoop::new(cfg)?;
     let i = &cfg.initial;
     let x0 = Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);

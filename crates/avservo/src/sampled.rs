@@ -93,9 +93,6 @@ impl SampledPaper {
     pub fn started(&self) -> bool {
         self.t_last.is_some()
     }
-    pub fn last(&self) -> &CtrlEval {
-        &self.last
-    }
 
     /// The visual-servo states advanced over h with their derivative f.
     #[inline]
@@ -192,7 +189,8 @@ impl Controller for SampledPaper {
     }
 
     fn reset(&mut self) {
-        *self = SampledPaper::new(self.law.clone(), self.period, self.vs_update, &self.initial.clone(), self.a_hat0);
+        let fresh = SampledPaper::new(self.law.clone(), self.period, self.vs_update, &self.initial, self.a_hat0);
+        *self = fresh;
     }
 
     fn period(&self) -> f64 {
@@ -202,7 +200,6 @@ impl Controller for SampledPaper {
     fn record(&self, out: &mut CtrlSignals) {
         let x = &self.x;
         out.r = self.last.r;
-        out.tau = self.last.tau;
         out.v = self.last.v;
         out.sigma = self.last.sigma;
         out.theta_1 = Vector3::new(x[cidx::THETA_1], x[cidx::THETA_1 + 1], x[cidx::THETA_1 + 2]);
@@ -227,8 +224,12 @@ impl Controller for SampledPaper {
 /// The paper's controller as a robot runs it: sampled at `sampling.controller_rate`, behind the
 /// supervisor and the actuator limits of `cfg`. Resolves y_c0 and sgn(d) as the continuous loop.
 pub fn supervised_paper(cfg: &crate::config::Config) -> Result<crate::supervisor::Supervised<SampledPaper>, crate::AvError> {
-    let cl = crate::ClosedLoop::new(cfg)?;
+    Ok(supervised_paper_of(&crate::ClosedLoop::new(cfg)?, cfg))
+}
+
+/// [`supervised_paper`] from a loop already resolved from `cfg`.
+pub fn supervised_paper_of(cl: &crate::ClosedLoop, cfg: &crate::config::Config) -> crate::supervisor::Supervised<SampledPaper> {
     let t_c = 1.0 / cfg.sampling.controller_rate;
     let ctrl = SampledPaper::new(cl.controller.clone(), t_c, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
-    Ok(crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator)))
+    crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator))
 }

@@ -6,7 +6,7 @@ use crate::config::{Config, LoopMode, Method};
 use crate::blocks::SteppedPlant;
 use crate::hybrid_loop::{HybridLoop, Row};
 use crate::plant::{ArmPlant, Integrated};
-use crate::sampled::{supervised_paper, SampledPaper};
+use crate::sampled::{supervised_paper_of, SampledPaper};
 use crate::sensors::{CameraSensor, Encoders, Frame};
 use crate::supervisor::Event;
 use crate::error::{AvError, Divergence};
@@ -108,7 +108,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     let mut traj = empty_trajectory(&sys, cfg, grid.len());
     let x0 = traj.setup.x0;
     if cfg.sampling.mode == LoopMode::Sampled {
-        let lp = hybrid_loop(cfg, &sys)?;
+        let lp = hybrid_loop(cfg, &sys);
         return simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress);
     }
     let duration = cfg.solver.duration;
@@ -142,9 +142,9 @@ fn solver_of(cfg: &Config) -> Dopri5 {
     Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None }
 }
 
-/// The hybrid loop of `cfg` (docs/architecture.md): the analytic arm, the camera sensor, the
+/// The hybrid loop of `cfg`, resolved as `sys` (docs/architecture.md): the analytic arm, the camera sensor, the
 /// encoders and the supervised sampled paper controller.
-pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrated<ArmPlant, 4>, SampledPaper>, AvError> {
+pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> HybridLoop<Integrated<ArmPlant, 4>, SampledPaper> {
     let i = &cfg.initial;
     let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
     let plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver_of(cfg), 0.0, &x0);
@@ -152,18 +152,18 @@ pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> Result<HybridLoop<Integrat
 }
 
 /// The hybrid loop of `cfg` on another plant (e.g. a physics engine driven from Python).
-pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: P) -> Result<HybridLoop<P, SampledPaper>, AvError> {
-    Ok(HybridLoop {
+pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: P) -> HybridLoop<P, SampledPaper> {
+    HybridLoop {
         plant,
         camera: sys.camera,
         kinematics: sys.arm,
         sensor: CameraSensor::new(&cfg.vision, cfg.sampling.seed),
         encoders: Encoders::new(&cfg.encoder, 1.0 / cfg.sampling.controller_rate),
-        ctrl: supervised_paper(cfg)?,
+        ctrl: supervised_paper_of(sys, cfg),
         rate_c: cfg.sampling.controller_rate,
         frames: Vec::new(),
         ticks: 0,
-    })
+    }
 }
 
 /// The sampled loop of `cfg` on `plant` instead of the analytic arm (`sampling.mode` is ignored:
@@ -173,7 +173,7 @@ pub fn simulate_with_plant<P: SteppedPlant>(cfg: &Config, plant: P, progress: &m
     let sys = ClosedLoop::new(cfg)?;
     let grid = output_grid(cfg);
     let traj = empty_trajectory(&sys, cfg, grid.len());
-    let lp = hybrid_loop_with(cfg, &sys, plant)?;
+    let lp = hybrid_loop_with(cfg, &sys, plant);
     simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
 }
 

@@ -184,8 +184,9 @@ impl<C: Controller> Supervised<C> {
             }
         }
         // 3. singularity
-        if !self.stopped && q[1].sin().abs() < self.sup.sin_q2_min {
-            self.stop(t, EventKind::Singular, q[1].sin().abs());
+        let sin_q2 = q[1].sin().abs();
+        if !self.stopped && sin_q2 < self.sup.sin_q2_min {
+            self.stop(t, EventKind::Singular, sin_q2);
         }
         // 4. the controller
         let mut tau = None;

@@ -110,7 +110,7 @@ fn hybrid_run_allocates_nothing_after_setup() {
     cfg.encoder.velocity = avservo::config::VelocitySource::Difference;
     cfg.encoder.velocity_cutoff = 100.0;
     let cl = ClosedLoop::new(&cfg).unwrap();
-    let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl).unwrap();
+    let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl);
     let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
     lp.frames.reserve(300);
     let (r, n) = count_allocs(|| lp.run(1_000_000_000, &grid, &mut |row| { black_box(row.q); }, &mut |_| true));
