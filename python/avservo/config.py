@@ -245,6 +245,77 @@ class Supervisor(_Section):
     stop_damping: Pair = (50.0, 5.0)
 
 
+class ControllerChoice(_Section):
+    """Which controller runs (docs/baselines.md): 'paper' (the default, with the options of
+    ``robust``), 'kelly', 'ibvs', 'broyden' or 'adaptive_jacobian' (these need sampling.mode =
+    'sampled')."""
+
+    kind: Literal["paper", "kelly", "ibvs", "broyden", "adaptive_jacobian"] = "paper"
+
+
+class Calibration(_Section):
+    """What the baselines believe of the camera: (1 + scale_error) times the true scale, phi +
+    phi_error [rad], y_c0 + offset_error [px] (eq. (B1) of docs/baselines.md)."""
+
+    scale_error: float = 0.0
+    phi_error: float = 0.0
+    offset_error: Pair = (0.0, 0.0)
+
+
+class Kelly(_Section):
+    """Kelly (1996) image PD with gravity compensation: K_p [N/px], K_v [N m s/rad], desired-velocity
+    feedforward on/off."""
+
+    K_p: Pair = (2.0, 2.0)
+    K_v: Pair = (200.0, 20.0)
+    feedforward: bool = True
+
+
+class Ibvs(_Section):
+    """Calibrated IBVS: image rate lambda_ [1/s], computed-torque velocity gain K_v [1/s]
+    (also the loops of 'broyden')."""
+
+    lambda_: float = 10.0
+    K_v: Pair = (50.0, 50.0)
+
+
+class Broyden(_Section):
+    """Broyden image-Jacobian update: step alpha in (0, 1], least joint motion min_step [rad]."""
+
+    alpha: float = 1.0
+    min_step: float = 2e-3
+
+
+class AdaptiveJacobian(_Section):
+    """Cheah, Liu and Slotine (2006) in image space: alpha [1/s], K_p, K_v, K [N m s/rad], L_k, L_d,
+    velocity_cutoff [Hz] of the frame-difference filter (0: none)."""
+
+    alpha: float = 10.0
+    K_p: Pair = (2e-3, 2e-3)
+    K_v: Pair = (2e-4, 2e-4)
+    K: Pair = (200.0, 20.0)
+    L_k: float = 10.0
+    L_d: Five = (20.0, 20.0, 20.0, 20.0, 20.0)
+    velocity_cutoff: float = 20.0
+
+
+class Robust(_Section):
+    """Robust modifications of the paper's adaptation laws (10) and (41) (docs/baselines.md):
+    leakage 'none' | 'sigma' | 'e1' with rates sigma_theta, sigma_a [1/s]; dead zones dead_zone_e
+    [px] and dead_zone_sigma [rad/s]; projection boxes theta_min/max (theta_1, theta_2) and a_min/max
+    (None: none)."""
+
+    leakage: Literal["none", "sigma", "e1"] = "none"
+    sigma_theta: float = 0.0
+    sigma_a: float = 0.0
+    dead_zone_e: float = 0.0
+    dead_zone_sigma: float = 0.0
+    theta_min: Annotated[Optional[Five], BeforeValidator(_auto)] = None
+    theta_max: Annotated[Optional[Five], BeforeValidator(_auto)] = None
+    a_min: Annotated[Optional[Five], BeforeValidator(_auto)] = None
+    a_max: Annotated[Optional[Five], BeforeValidator(_auto)] = None
+
+
 class Config(_Section):
     """A complete closed-loop simulation config. Build it with :func:`preset`."""
 
@@ -259,6 +330,13 @@ class Config(_Section):
     encoder: Encoder = Field(default_factory=Encoder)
     actuator: Actuator = Field(default_factory=Actuator)
     supervisor: Supervisor = Field(default_factory=Supervisor)
+    controller: ControllerChoice = Field(default_factory=ControllerChoice)
+    calibration: Calibration = Field(default_factory=Calibration)
+    kelly: Kelly = Field(default_factory=Kelly)
+    ibvs: Ibvs = Field(default_factory=Ibvs)
+    broyden: Broyden = Field(default_factory=Broyden)
+    adaptive_jacobian: AdaptiveJacobian = Field(default_factory=AdaptiveJacobian)
+    robust: Robust = Field(default_factory=Robust)
 
     def to_json(self) -> str:
         """The JSON document the core reads; non-finite numbers are refused by field name
@@ -395,6 +473,16 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     **{f"actuator.{k}": ("choice", "actuator limits, not in the paper (sampled mode only)") for k in ("tau_max", "tau_rate_max")},
     **{f"supervisor.{k}": ("choice", "safety supervisor, not in the paper (sampled mode only)") for k in (
         "hold_frames", "sin_q2_min", "freeze_on_saturation", "stop_damping")},
+    "controller.kind": ("choice", "the paper's scheme; the baselines of docs/baselines.md are options (sampled mode only)"),
+    **{f"calibration.{k}": ("choice", "what the baselines believe of the camera, not in the paper (docs/baselines.md)") for k in (
+        "scale_error", "phi_error", "offset_error")},
+    **{f"kelly.{k}": ("choice", "Kelly (1996) baseline gains, ours (docs/baselines.md)") for k in ("K_p", "K_v", "feedforward")},
+    **{f"ibvs.{k}": ("choice", "IBVS baseline gains, ours (docs/baselines.md)") for k in ("lambda_", "K_v")},
+    **{f"broyden.{k}": ("choice", "Broyden baseline settings, ours (docs/baselines.md)") for k in ("alpha", "min_step")},
+    **{f"adaptive_jacobian.{k}": ("choice", "Cheah-Liu-Slotine (2006) baseline gains, ours (docs/baselines.md)") for k in (
+        "alpha", "K_p", "K_v", "K", "L_k", "L_d", "velocity_cutoff")},
+    **{f"robust.{k}": ("choice", "robust modification of (10) and (41), not in the paper (Ioannou and Sun 1996; docs/baselines.md)") for k in (
+        "leakage", "sigma_theta", "sigma_a", "dead_zone_e", "dead_zone_sigma", "theta_min", "theta_max", "a_min", "a_max")},
 }
 _DEFAULT_CHOICES = {
     "control.gamma_1": ("choice", "paper: 10, numerically intractable in pixel units; chosen from the gamma sweep of the reproduction report (pitfalls 4)"),
@@ -424,7 +512,8 @@ def flatten(cfg: Config) -> dict[str, Any]:
 
 __all__ = [
     "Config", "Camera", "Arm", "Control", "Initial", "Solver", "Sampling", "Vision", "Encoder", "Actuator",
-    "Supervisor", "PaperReference", "ConstantReference",
+    "Supervisor", "ControllerChoice", "Calibration", "Kelly", "Ibvs", "Broyden", "AdaptiveJacobian", "Robust",
+    "PaperReference", "ConstantReference",
     "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
     "dump_config", "load_config", "provenance", "flatten", "ConfigError",
 ]

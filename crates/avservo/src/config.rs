@@ -277,6 +277,177 @@ impl Default for SupervisorConfig {
     }
 }
 
+/// Which controller runs (docs/baselines.md). Every kind but `paper` runs in the sampled loop only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// the paper's scheme (Fig. 1), with the options of `robust`
+    #[default]
+    Paper,
+    /// Kelly (1996): image-based PD with gravity compensation, plus a desired-velocity feedforward
+    Kelly,
+    /// calibrated IBVS with a computed-torque velocity loop
+    Ibvs,
+    /// uncalibrated IBVS with a Broyden image-Jacobian estimate, same inner loop as `ibvs`
+    Broyden,
+    /// Cheah, Liu and Slotine (2006): adaptive Jacobian tracking with the image velocity
+    AdaptiveJacobian,
+}
+
+impl ControllerKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ControllerKind::Paper => "paper",
+            ControllerKind::Kelly => "kelly",
+            ControllerKind::Ibvs => "ibvs",
+            ControllerKind::Broyden => "broyden",
+            ControllerKind::AdaptiveJacobian => "adaptive_jacobian",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub kind: ControllerKind,
+}
+
+/// What the baselines believe of the camera: the true camera with these errors
+/// (K_p_hat = (1 + scale_error) f/Z diag(-alpha_1, alpha_2) R(phi + phi_error)).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationConfig {
+    /// relative error of the scale f alpha_i / Z, > -1
+    pub scale_error: f64,
+    /// error of the rotation phi [rad]
+    pub phi_error: f64,
+    /// error of the image offset y_c0 [px]
+    pub offset_error: [f64; 2],
+}
+
+/// Kelly (1996), with the feedforward of docs/baselines.md.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KellyConfig {
+    /// image gain K_p [N/px], diagonal
+    #[serde(rename = "K_p")]
+    pub k_p: [f64; 2],
+    /// joint damping K_v [N m s/rad], diagonal
+    #[serde(rename = "K_v")]
+    pub k_v: [f64; 2],
+    /// add K_v qdot_d, qdot_d = (K_p_hat J)^-1 ydot_cd (0 in regulation)
+    pub feedforward: bool,
+}
+impl Default for KellyConfig {
+    fn default() -> Self {
+        KellyConfig { k_p: [2.0, 2.0], k_v: [200.0, 20.0], feedforward: true }
+    }
+}
+
+/// Image-based outer loop and computed-torque velocity loop (`ibvs`, and `broyden`'s loops).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IbvsConfig {
+    /// image error rate lambda [1/s]
+    #[serde(rename = "lambda_")]
+    pub lambda: f64,
+    /// velocity loop gain K_v [1/s], diagonal
+    #[serde(rename = "K_v")]
+    pub k_v: [f64; 2],
+}
+impl Default for IbvsConfig {
+    fn default() -> Self {
+        IbvsConfig { lambda: 10.0, k_v: [50.0, 50.0] }
+    }
+}
+
+/// Broyden's image-Jacobian estimate (Jagersand 1997; Piepmeier et al. 2004).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BroydenConfig {
+    /// update step alpha in (0, 1] (1: the secant condition holds after each update)
+    pub alpha: f64,
+    /// least joint motion |dq| between updates [rad]
+    pub min_step: f64,
+}
+impl Default for BroydenConfig {
+    fn default() -> Self {
+        BroydenConfig { alpha: 1.0, min_step: 2e-3 }
+    }
+}
+
+/// Cheah, Liu and Slotine (2006), image space, with the image velocity from filtered frame
+/// differences.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveJacobianConfig {
+    /// alpha [1/s] of ydot_r = ydot_cd - alpha dy
+    pub alpha: f64,
+    /// image position gain K_p [N m/(rad px) per px/rad], diagonal
+    #[serde(rename = "K_p")]
+    pub k_p: [f64; 2],
+    /// image velocity gain K_v, diagonal
+    #[serde(rename = "K_v")]
+    pub k_v: [f64; 2],
+    /// joint damping K on s [N m s/rad], diagonal
+    #[serde(rename = "K")]
+    pub k: [f64; 2],
+    /// kinematic adaptation gain L_k (scalar times I)
+    #[serde(rename = "L_k")]
+    pub l_k: f64,
+    /// dynamic adaptation gain L_d, diagonal
+    #[serde(rename = "L_d")]
+    pub l_d: [f64; 5],
+    /// cutoff of the first-order filter on frame differences [Hz]; 0: none
+    pub velocity_cutoff: f64,
+}
+impl Default for AdaptiveJacobianConfig {
+    fn default() -> Self {
+        AdaptiveJacobianConfig {
+            alpha: 10.0,
+            k_p: [2e-3, 2e-3],
+            k_v: [2e-4, 2e-4],
+            k: [200.0, 20.0],
+            l_k: 10.0,
+            l_d: [20.0; 5],
+            velocity_cutoff: 20.0,
+        }
+    }
+}
+
+/// Leakage of the paper's adaptation laws (10) and (41).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Leakage {
+    #[default]
+    None,
+    /// sigma-modification: - sigma (x - x(0))
+    Sigma,
+    /// e1-modification: - sigma |e| (x - x(0))
+    E1,
+}
+
+/// Robust modifications of the paper's adaptation laws (docs/baselines.md, Ioannou and Sun 1996).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobustConfig {
+    pub leakage: Leakage,
+    /// leakage rate of theta (41) [1/s] (e1: per px)
+    pub sigma_theta: f64,
+    /// leakage rate of a_hat (10) [1/s] (e1: per rad/s)
+    pub sigma_a: f64,
+    /// dead zone of (41) on |e_ci| [px]; 0: none
+    pub dead_zone_e: f64,
+    /// dead zone of (10) on |sigma| [rad/s]; 0: none
+    pub dead_zone_sigma: f64,
+    /// projection box of theta = (theta_1, theta_2); None: none
+    pub theta_min: Option<[f64; 5]>,
+    pub theta_max: Option<[f64; 5]>,
+    /// projection box of a_hat; None: none
+    pub a_min: Option<[f64; 5]>,
+    pub a_max: Option<[f64; 5]>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
@@ -296,6 +467,20 @@ pub struct Config {
     pub actuator: ActuatorConfig,
     #[serde(default)]
     pub supervisor: SupervisorConfig,
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    #[serde(default)]
+    pub calibration: CalibrationConfig,
+    #[serde(default)]
+    pub kelly: KellyConfig,
+    #[serde(default)]
+    pub ibvs: IbvsConfig,
+    #[serde(default)]
+    pub broyden: BroydenConfig,
+    #[serde(default)]
+    pub adaptive_jacobian: AdaptiveJacobianConfig,
+    #[serde(default)]
+    pub robust: RobustConfig,
 }
 
 /// Longest latency, in camera periods (the delivery ring holds LATENCY_RING frames).
@@ -450,7 +635,85 @@ impl Config {
                 }
             }
         }
-        self.validate_sampling()
+        self.validate_sampling()?;
+        self.validate_controllers()
+    }
+
+    /// The baselines' and the robust modifications' ranges (docs/baselines.md).
+    fn validate_controllers(&self) -> Result<(), AvError> {
+        let kind = self.controller.kind;
+        if kind != ControllerKind::Paper && self.sampling.mode != LoopMode::Sampled {
+            return Err(AvError::range(
+                "controller.kind",
+                kind.as_str(),
+                "\"paper\" in sampling.mode = \"continuous\" (the baselines run in the sampled loop: set sampling.mode = \"sampled\")",
+            ));
+        }
+        let c = &self.calibration;
+        if !(c.scale_error.is_finite() && c.scale_error > -1.0) {
+            return Err(AvError::range("calibration.scale_error", c.scale_error, "finite and > -1"));
+        }
+        finite("calibration.phi_error", c.phi_error)?;
+        let phi = self.camera.phi + c.phi_error;
+        if !(phi > -std::f64::consts::FRAC_PI_2 && phi < std::f64::consts::FRAC_PI_2) {
+            return Err(AvError::range("calibration.phi_error", c.phi_error, &format!("such that camera.phi + phi_error is in (-pi/2, pi/2) (camera.phi = {})", self.camera.phi)));
+        }
+        all("calibration.offset_error", &c.offset_error, finite)?;
+        let k = &self.kelly;
+        all("kelly.K_p", &k.k_p, positive)?;
+        all("kelly.K_v", &k.k_v, positive)?;
+        let b = &self.ibvs;
+        positive("ibvs.lambda_", b.lambda)?;
+        all("ibvs.K_v", &b.k_v, positive)?;
+        let br = &self.broyden;
+        if !(br.alpha.is_finite() && br.alpha > 0.0 && br.alpha <= 1.0) {
+            return Err(AvError::range("broyden.alpha", br.alpha, "in (0, 1]"));
+        }
+        positive("broyden.min_step", br.min_step)?;
+        let a = &self.adaptive_jacobian;
+        positive("adaptive_jacobian.alpha", a.alpha)?;
+        all("adaptive_jacobian.K_p", &a.k_p, positive)?;
+        all("adaptive_jacobian.K_v", &a.k_v, nonneg)?;
+        all("adaptive_jacobian.K", &a.k, positive)?;
+        nonneg("adaptive_jacobian.L_k", a.l_k)?;
+        all("adaptive_jacobian.L_d", &a.l_d, nonneg)?;
+        nonneg("adaptive_jacobian.velocity_cutoff", a.velocity_cutoff)?;
+        let r = &self.robust;
+        nonneg("robust.sigma_theta", r.sigma_theta)?;
+        nonneg("robust.sigma_a", r.sigma_a)?;
+        if r.leakage != Leakage::None && r.sigma_theta == 0.0 && r.sigma_a == 0.0 {
+            return Err(AvError::range("robust.sigma_theta", 0.0, "> 0 (or robust.sigma_a > 0) when robust.leakage is not \"none\""));
+        }
+        nonneg("robust.dead_zone_e", r.dead_zone_e)?;
+        nonneg("robust.dead_zone_sigma", r.dead_zone_sigma)?;
+        let boxed = |name: &str, lo: &Option<[f64; 5]>, hi: &Option<[f64; 5]>, x0: &[f64; 5]| -> Result<(), AvError> {
+            match (lo, hi) {
+                (None, None) => Ok(()),
+                (Some(_), None) | (None, Some(_)) => Err(AvError::Parse(format!("robust.{name}_min and robust.{name}_max must be given together"))),
+                (Some(lo), Some(hi)) => {
+                    all(&format!("robust.{name}_min"), lo, finite)?;
+                    all(&format!("robust.{name}_max"), hi, finite)?;
+                    for i in 0..5 {
+                        if lo[i] > hi[i] {
+                            return Err(AvError::range(&format!("robust.{name}_min[{i}]"), lo[i], &format!("<= robust.{name}_max[{i}] = {}", hi[i])));
+                        }
+                        if !(x0[i] >= lo[i] && x0[i] <= hi[i]) {
+                            return Err(AvError::range(&format!("robust.{name}_min[{i}]"), lo[i], &format!("such that the initial value {} lies in [{name}_min, {name}_max] = [{}, {}]", x0[i], lo[i], hi[i])));
+                        }
+                    }
+                    Ok(())
+                }
+            }
+        };
+        let i = &self.initial;
+        let theta0 = [i.theta_1[0], i.theta_1[1], i.theta_1[2], i.theta_2[0], i.theta_2[1]];
+        boxed("theta", &r.theta_min, &r.theta_max, &theta0)?;
+        if let Some(a0) = &i.a_hat {
+            boxed("a", &r.a_min, &r.a_max, a0)?;
+        } else if r.a_min.is_some() != r.a_max.is_some() {
+            return Err(AvError::Parse("robust.a_min and robust.a_max must be given together".into()));
+        }
+        Ok(())
     }
 
     fn validate_sampling(&self) -> Result<(), AvError> {
@@ -601,6 +864,13 @@ impl Config {
             encoder: EncoderConfig::default(),
             actuator: ActuatorConfig::default(),
             supervisor: SupervisorConfig::default(),
+            controller: ControllerConfig::default(),
+            calibration: CalibrationConfig::default(),
+            kelly: KellyConfig::default(),
+            ibvs: IbvsConfig::default(),
+            broyden: BroydenConfig::default(),
+            adaptive_jacobian: AdaptiveJacobianConfig::default(),
+            robust: RobustConfig::default(),
         }
     }
 
