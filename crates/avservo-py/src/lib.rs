@@ -2,7 +2,7 @@
 
 use avservo::config::{ArmConfig, CameraConfig, Config};
 use avservo::blocks::Controller as _;
-use avservo::sampled::{supervised_paper, SampledPaper};
+use avservo::any_controller::{supervised, AnyController};
 use avservo::sensors::Frame;
 use avservo::simulate::{SimError, Trajectory};
 use avservo::supervisor::Supervised;
@@ -477,11 +477,11 @@ fn pair(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vector2<f64>> {
     Ok(Vector2::new(v[0], v[1]))
 }
 
-/// The paper's controller as a robot runs it: sampled, supervised, actuator limits applied.
-/// The same Rust object the hybrid loop steps.
+/// The controller of the config (`controller.kind`) as a robot runs it: sampled, supervised,
+/// actuator limits applied. The same Rust object the hybrid loop steps.
 #[pyclass(name = "Controller", subclass, module = "avservo._core")]
 struct PyController {
-    inner: Supervised<SampledPaper>,
+    inner: Supervised<AnyController>,
     t_last: Option<u64>,
 }
 
@@ -489,7 +489,7 @@ struct PyController {
 impl PyController {
     #[new]
     fn new(config_json: &str) -> PyResult<Self> {
-        guard(|| Ok(PyController { inner: supervised_paper(&parse(config_json)?).map_err(cfg_err)?, t_last: None }))
+        guard(|| Ok(PyController { inner: supervised(&parse(config_json)?).map_err(cfg_err)?, t_last: None }))
     }
 
     /// step(t, q, qdot, y_c=None, out=None) -> tau (2,). y_c: the frame that arrived since the
@@ -542,9 +542,13 @@ impl PyController {
         self.t_last = None;
     }
 
-    /// The 22 controller states (STATE_LAYOUT after q, qdot) at the last step; NaN before the first frame.
-    fn state_vector<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.ctrl.state().as_slice())
+    /// The paper controller's 22 states (STATE_LAYOUT after q, qdot) at the last step; NaN before
+    /// the first frame. A baseline (controller.kind != "paper") has no such state: ValueError.
+    fn state_vector<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        match self.inner.ctrl.paper_state() {
+            Some(x) => Ok(PyArray1::from_slice(py, x.as_slice())),
+            None => Err(cfg_err(AvError::range("controller.kind", self.inner.ctrl.kind().as_str(), "\"paper\" for state_vector() (a baseline has no paper state)"))),
+        }
     }
 
     /// Supervisor events so far: (t [s], kind, value).

@@ -127,22 +127,31 @@ impl ClosedLoop {
                 .sgn_d,
         };
         let k = &cfg.control;
+        let i = &cfg.initial;
+        let theta0 = Vector5::new(i.theta_1[0], i.theta_1[1], i.theta_1[2], i.theta_2[0], i.theta_2[1]);
+        let a_hat0 = match i.a_hat {
+            Some(a) => Vector5::from(a),
+            None => i.a_hat_ratio * arm.a,
+        };
+        check_robust(cfg, &sgn_d, &a_hat0)?;
+        let (theta_mod, a_mod) = crate::robust::from_config(&cfg.robust, &theta0, &a_hat0);
         let controller = PaperController {
             kinematics: Arm { a: Vector5::zeros(), ..arm },
-            slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a), space: k.motion },
+            slotine_li: SlotineLi { k_d: Vector2::from(k.k_d), gamma: Vector5::from(k.gamma_a), space: k.motion, robust: a_mod },
             cascade: Cascade { lambda: k.lambda, reading: k.cascade },
             visual_servo: VisualServo {
                 lambda_c: k.lambda_c,
                 lambda_0: k.lambda_0,
                 gamma: Vector2::new(k.gamma_1, k.gamma_2),
                 sgn_d,
+                robust: theta_mod,
             },
             reference: Reference::new(&cfg.reference),
         };
         Ok(ClosedLoop { arm, camera: Camera::new(k_p, y_c0), controller, singular_tol: cfg.solver.singular_tol })
     }
 
-    /// a_hat(0): `initial.a_hat`, or `a_hat_ratio` times the true a.
+    /// a_hat(0): `initial.a_hat`, or `a_hat_ratio` times the true a (as [`ClosedLoop::new`] resolves it).
     pub fn a_hat0(&self, cfg: &Config) -> Vector5<f64> {
         match cfg.initial.a_hat {
             Some(a) => Vector5::from(a),
@@ -231,4 +240,27 @@ impl OdeSystem<N_STATE> for ClosedLoop {
         }
         None
     }
+}
+
+/// The projection boxes of `robust` against what the loop resolved: the a box holds a_hat(0), and the
+/// theta box keeps theta_1[0] on the side of sgn(d_1) and theta_2[1] on the side of sgn(d_2).
+fn check_robust(cfg: &Config, sgn_d: &Vector2<f64>, a_hat0: &Vector5<f64>) -> Result<(), AvError> {
+    let r = &cfg.robust;
+    if let (Some(lo), Some(hi)) = (&r.a_min, &r.a_max) {
+        for i in 0..5 {
+            if !(a_hat0[i] >= lo[i] && a_hat0[i] <= hi[i]) {
+                return Err(AvError::range(&format!("robust.a_min[{i}]"), lo[i], &format!("such that a_hat(0)[{i}] = {} lies in [a_min, a_max] = [{}, {}]", a_hat0[i], lo[i], hi[i])));
+            }
+        }
+    }
+    if let (Some(lo), Some(hi)) = (&r.theta_min, &r.theta_max) {
+        for (i, s, name) in [(0usize, sgn_d[0], "theta_1[0]"), (4usize, sgn_d[1], "theta_2[1]")] {
+            let ok = if s > 0.0 { lo[i] > 0.0 } else { hi[i] < 0.0 };
+            if !ok {
+                let (field, v) = if s > 0.0 { ("theta_min", lo[i]) } else { ("theta_max", hi[i]) };
+                return Err(AvError::range(&format!("robust.{field}[{i}]"), v, &format!("{} 0: {name} carries sgn(d) = {s:+} (the box may not contain 0 there)", if s > 0.0 { ">" } else { "<" })));
+            }
+        }
+    }
+    Ok(())
 }

@@ -6,7 +6,9 @@
 //! integrated by [`integrate`], driven by [`simulate`].
 
 pub mod actuator;
+pub mod any_controller;
 pub mod arm;
+pub mod baselines;
 pub mod blocks;
 pub mod camera;
 pub mod cascade;
@@ -19,6 +21,7 @@ pub mod integrate;
 pub mod plant;
 pub mod reference;
 pub mod regressor;
+pub mod robust;
 pub mod sampled;
 pub mod sdu;
 pub mod sensors;

@@ -10,7 +10,8 @@
 //!       y_cd+ = r + E ((1 + lambda_c h) z + h ydot_cd),  ydot_cd+ = E (-lambda_c^2 h z + (1 - lambda_c h) ydot_cd)
 //!
 //! The adaptation laws are integrators of a gradient held over the interval, i.e. forward Euler
-//! of (10) and (41); frozen, they do not move.
+//! of (10) and (41); frozen, they do not move. With a projection box (`robust`), each update is
+//! clipped to the box (docs/baselines.md, Sec. 5).
 
 use crate::arm::Trig;
 use crate::blocks::{Controller, CtrlSignals, Measurements};
@@ -105,6 +106,12 @@ impl SampledPaper {
         add(&mut self.x, f, cidx::OMEGA_F, 2, wc);
         if !frozen {
             add(&mut self.x, f, cidx::THETA_1, 5, h);
+            let m = &self.law.visual_servo.robust;
+            if m.bounds.is_some() {
+                for i in 0..5 {
+                    self.x[cidx::THETA_1 + i] = m.clip(self.x[cidx::THETA_1 + i], i);
+                }
+            }
         }
     }
 
@@ -114,6 +121,12 @@ impl SampledPaper {
         let f = self.f;
         if !self.frozen {
             add(&mut self.x, &f, cidx::A_HAT, 5, h);
+            let m = &self.law.slotine_li.robust;
+            if m.bounds.is_some() {
+                for i in 0..5 {
+                    self.x[cidx::A_HAT + i] = m.clip(self.x[cidx::A_HAT + i], i);
+                }
+            }
         }
         add(&mut self.x, &f, cidx::X_R, 2, h);
         let (y, yd) = reference_model_zoh(self.law.visual_servo.lambda_c, h, &v2(&self.x, cidx::Y_CD), &v2(&self.x, cidx::YDOT_CD), &self.r_last);
@@ -223,13 +236,9 @@ impl Controller for SampledPaper {
 
 /// The paper's controller as a robot runs it: sampled at `sampling.controller_rate`, behind the
 /// supervisor and the actuator limits of `cfg`. Resolves y_c0 and sgn(d) as the continuous loop.
+/// (`any_controller::supervised` gives the controller of `controller.kind`.)
 pub fn supervised_paper(cfg: &crate::config::Config) -> Result<crate::supervisor::Supervised<SampledPaper>, crate::AvError> {
-    Ok(supervised_paper_of(&crate::ClosedLoop::new(cfg)?, cfg))
-}
-
-/// [`supervised_paper`] from a loop already resolved from `cfg`.
-pub fn supervised_paper_of(cl: &crate::ClosedLoop, cfg: &crate::config::Config) -> crate::supervisor::Supervised<SampledPaper> {
-    let t_c = 1.0 / cfg.sampling.controller_rate;
-    let ctrl = SampledPaper::new(cl.controller.clone(), t_c, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
-    crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator))
+    let cl = crate::ClosedLoop::new(cfg)?;
+    let ctrl = SampledPaper::new(cl.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
+    Ok(crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator)))
 }

@@ -6,7 +6,7 @@ use crate::config::{Config, LoopMode, Method};
 use crate::blocks::SteppedPlant;
 use crate::hybrid_loop::{HybridLoop, Row};
 use crate::plant::{ArmPlant, Integrated};
-use crate::sampled::{supervised_paper_of, SampledPaper};
+use crate::any_controller::{supervised_of, AnyController};
 use crate::sensors::{CameraSensor, Encoders, Frame};
 use crate::supervisor::Event;
 use crate::error::{AvError, Divergence};
@@ -143,8 +143,8 @@ fn solver_of(cfg: &Config) -> Dopri5 {
 }
 
 /// The hybrid loop of `cfg`, resolved as `sys` (docs/architecture.md): the analytic arm, the camera sensor, the
-/// encoders and the supervised sampled paper controller.
-pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> HybridLoop<Integrated<ArmPlant, 4>, SampledPaper> {
+/// encoders and the supervised controller of `controller.kind`.
+pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> HybridLoop<Integrated<ArmPlant, 4>, AnyController> {
     let i = &cfg.initial;
     let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
     let plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver_of(cfg), 0.0, &x0);
@@ -152,14 +152,14 @@ pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> HybridLoop<Integrated<ArmP
 }
 
 /// The hybrid loop of `cfg` on another plant (e.g. a physics engine driven from Python).
-pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: P) -> HybridLoop<P, SampledPaper> {
+pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: P) -> HybridLoop<P, AnyController> {
     HybridLoop {
         plant,
         camera: sys.camera,
         kinematics: sys.arm,
         sensor: CameraSensor::new(&cfg.vision, cfg.sampling.seed),
         encoders: Encoders::new(&cfg.encoder, 1.0 / cfg.sampling.controller_rate),
-        ctrl: supervised_paper_of(sys, cfg),
+        ctrl: supervised_of(sys, cfg),
         rate_c: cfg.sampling.controller_rate,
         frames: Vec::new(),
         ticks: 0,
@@ -183,18 +183,20 @@ fn simulate_sampled<P: SteppedPlant>(
     grid: &[f64],
     mut traj: Trajectory,
     start: std::time::Instant,
-    mut lp: HybridLoop<P, SampledPaper>,
+    mut lp: HybridLoop<P, AnyController>,
     progress: &mut dyn FnMut(f64) -> bool,
 ) -> Result<Trajectory, SimError> {
     let (arm, sl) = (sys.arm, sys.controller.slotine_li);
-    let mut record = |r: &Row<SampledPaper>| {
+    let paper = cfg.controller.kind == crate::config::ControllerKind::Paper;
+    let mut record = |r: &Row<AnyController>| {
         let mut c = CtrlSignals::default();
         r.ctrl.ctrl.record(&mut c);
         let y = arm.forward_kinematics(&r.q);
         let y_c = sys.camera.project(&y);
         let y_cd = r.ctrl.ctrl.y_cd_at(r.t);
         let e_c = y_c - y_cd;
-        let v_r = sl.lyapunov(&c.sigma, &arm.inertia(&r.q), &c.a_hat, &arm.a);
+        // V_r (11) is the paper's Lyapunov function; a baseline has its own
+        let v_r = if paper { sl.lyapunov(&c.sigma, &arm.inertia(&r.q), &c.a_hat, &arm.a) } else { f64::NAN };
         let mut row = [0.0; N_SIGNALS];
         let mut k = 0;
         let mut push = |s: &[f64]| {

@@ -11,10 +11,12 @@
 //! tau = J^T F = Y a_hat - J^T K_D J sigma and da_hat/dt = -Gamma Ybar^T sigma_c = -Gamma Y^T sigma:
 //! only the damping changes. V_r is the same number (sigma_c^T Mbar sigma_c = sigma^T M sigma),
 //! with dV_r/dt = -sigma_c^T K_D sigma_c (13).
+//! With `robust` set, (10) becomes (10') of [`crate::robust`].
 
 use crate::arm::Trig;
 use crate::config::MotionSpace;
 use crate::regressor::regressor_t;
+use crate::robust::Modification;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,6 +26,7 @@ pub struct SlotineLi {
     /// diagonal of Gamma
     pub gamma: Vector5<f64>,
     pub space: MotionSpace,
+    pub robust: Modification<5>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,7 +53,16 @@ impl SlotineLi {
             MotionSpace::Cartesian => j.transpose() * self.k_d.component_mul(&(j * sigma)),
         };
         let tau = y * a_hat - damping;
-        let da_hat = -(y.transpose() * sigma).component_mul(&self.gamma);
+        let mut da_hat = -(y.transpose() * sigma).component_mul(&self.gamma);
+        if !self.robust.is_none() {
+            let m = &self.robust;
+            let s_dz = m.dead_zone_vec(sigma);
+            let g = -(y.transpose() * s_dz).component_mul(&self.gamma);
+            let n = sigma.norm();
+            for i in 0..5 {
+                da_hat[i] = m.project(a_hat[i], i, g[i] - m.leak(a_hat[i], i, n));
+            }
+        }
         SlotineLiOut { tau, da_hat }
     }
 

@@ -8,8 +8,10 @@
 //!   v_hat_i = dtheta_i^T Psi_i + theta_i^T Omega_i,  Omega_2 = omega,  Omega_1 = [omega; v_hat_2]       (42)-(43)
 //!   v = v_hat - 2 lambda_c Lambda^{-1} v,  Lambda(s) = s + lambda_0                                     (28)
 //! v_hat_2 is computed first: Psi_1 and Omega_1 contain it; there is no algebraic loop.
+//! With `robust` set, (41) becomes (41') of [`crate::robust`]; (42) uses the modified rate.
 //! State: zeta_y = Lambda^{-1} y_c, zeta_v = Lambda^{-1} v, omega_f, theta_1 (3), theta_2 (2).
 
+use crate::robust::Modification;
 use nalgebra::{Vector2, Vector3};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,6 +20,8 @@ pub struct VisualServo {
     pub lambda_0: f64,
     pub gamma: Vector2<f64>,
     pub sgn_d: Vector2<f64>,
+    /// of theta = (theta_1, theta_2)
+    pub robust: Modification<5>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -52,10 +56,25 @@ impl VisualServo {
         let psi_2 = s.omega_f;
         let v_hat_f2 = s.theta_2.dot(&psi_2);
         let psi_1 = Vector3::new(s.omega_f[0], s.omega_f[1], v_hat_f2);
-        let dtheta_2 = (-self.gamma[1] * self.sgn_d[1] * e_c[1]) * psi_2;
+        let plain = self.robust.is_none();
+        let mut dtheta_2 = (-self.gamma[1] * self.sgn_d[1] * e_c[1]) * psi_2;
+        if !plain {
+            let e = self.robust.dead_zone_scalar(e_c[1]);
+            for k in 0..2 {
+                let rate = -self.gamma[1] * self.sgn_d[1] * e * psi_2[k] - self.robust.leak(s.theta_2[k], 3 + k, e_c[1].abs());
+                dtheta_2[k] = self.robust.project(s.theta_2[k], 3 + k, rate);
+            }
+        }
         let v_hat_2 = dtheta_2.dot(&psi_2) + s.theta_2.dot(&omega);
         let omega_1 = Vector3::new(omega[0], omega[1], v_hat_2);
-        let dtheta_1 = (-self.gamma[0] * self.sgn_d[0] * e_c[0]) * psi_1;
+        let mut dtheta_1 = (-self.gamma[0] * self.sgn_d[0] * e_c[0]) * psi_1;
+        if !plain {
+            let e = self.robust.dead_zone_scalar(e_c[0]);
+            for k in 0..3 {
+                let rate = -self.gamma[0] * self.sgn_d[0] * e * psi_1[k] - self.robust.leak(s.theta_1[k], k, e_c[0].abs());
+                dtheta_1[k] = self.robust.project(s.theta_1[k], k, rate);
+            }
+        }
         let v_hat_1 = dtheta_1.dot(&psi_1) + s.theta_1.dot(&omega_1);
         let v_hat = Vector2::new(v_hat_1, v_hat_2);
         let v = v_hat - 2.0 * self.lambda_c * s.zeta_v;
