@@ -258,7 +258,14 @@ VS_STATES = ("zeta_y", "zeta_v", "omega_f", "theta_1", "theta_2")
 
 
 class SampledPaper:
-    """The paper's law at the controller's steps, exact ZOH per state."""
+    """The paper's law at the controller's steps, exact ZOH per state.
+
+    visual_servo and cascade_slotine_li are looked up on the instance, so a subclass can replace
+    the laws (tests/reference_baselines.py: the robust modifications) and keep the stepping.
+    """
+
+    visual_servo = staticmethod(visual_servo)
+    cascade_slotine_li = staticmethod(cascade_slotine_li)
 
     def __init__(self, P, on_frame=False, on_frame_freeze="any"):
         self.P, self.on_frame = P, on_frame
@@ -338,13 +345,13 @@ class SampledPaper:
         x = self.x
         r = np.array(P.r(t))
         if not self.on_frame or first or new_frame:
-            v, d_vs = visual_servo(P, x["zeta_y"], x["zeta_v"], x["omega_f"], x["theta_1"],
+            v, d_vs = self.visual_servo(P, x["zeta_y"], x["zeta_v"], x["omega_f"], x["theta_1"],
                                    x["theta_2"], y_c, x["y_cd"], r)
             self.v, self.f_vs, self.t_vs = v, d_vs, t
             self.vs_frozen_any, self.vs_free_time = False, 0.0
             self.vs_frozen_at_step, self.vs_step_now = False, True
         v = self.v
-        tau, dx_r, da_hat = cascade_slotine_li(P, q, qdot, x["x_r"], x["a_hat"], v)
+        tau, dx_r, da_hat = self.cascade_slotine_li(P, q, qdot, x["x_r"], x["a_hat"], v)
         self.f = dict(self.f_vs, x_r=dx_r, a_hat=da_hat)
         self.t, self.r_prev = t, r
         self.last = dict(r=r, v=v, tau=tau)
@@ -539,7 +546,7 @@ def with_defaults(cfg, **section_overrides):
 
 
 def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors="none",
-                    rate_limit_clips=True, on_frame_freeze="any"):
+                    rate_limit_clips=True, on_frame_freeze="any", controller=None, plant=None):
     """Sampled loop of docs/architecture.md.
 
     cfg: config dict (model_dump() form). frames: recorded per-exposure errors (dropped (n,),
@@ -548,6 +555,10 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
     (default: 0, output_dt, ..., duration). rate_limit_clips: a tick at which the rate limit acted
     also counts as clipped (saturation events, anti-windup); the spec is open on this (default:
     only tau_max clips).
+    controller: None (the paper's SampledPaper) or a factory (P, cfg) -> controller with the
+    interface of SampledPaper (step, freeze_adaptation, y_cd_at, x (None before the first step;
+    its a_hat, theta_1, theta_2 are recorded when present), last (r, v recorded when present)).
+    plant: None (plant_rhs) or a factory P -> f(t, x, tau) of the same arm.
     """
     P = Params(cfg)
     ticks, exposures, L, D = schedule(cfg)
@@ -575,11 +586,14 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
     tick_set = set(ticks)
     events = sorted(tick_set | set(exposures) | {e + L for e in exposures if e + L <= D})
 
-    ctrl = SampledPaper(P, on_frame=cfg["sampling"]["vs_update"] == "on_frame",
-                        on_frame_freeze=on_frame_freeze)
+    if controller is None:
+        ctrl = SampledPaper(P, on_frame=cfg["sampling"]["vs_update"] == "on_frame",
+                            on_frame_freeze=on_frame_freeze)
+    else:
+        ctrl = controller(P, cfg)
     sup = Supervised(cfg, ctrl, rate_limit_clips)
     enc = Encoders(cfg["encoder"], 1.0 / float(cfg["sampling"]["controller_rate"]))
-    f = plant_rhs(P)
+    f = plant_rhs(P) if plant is None else plant(P)
 
     x = np.concatenate([P.q0, P.qdot0])
     tau = np.zeros(2)
@@ -601,9 +615,12 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
         out["y_c"][i], out["y_cd"][i], out["e_c"][i] = y_c, y_cd, y_c - y_cd
         out["y_c_meas"][i] = sup.y_c_used
         if ctrl.x is not None:
-            out["r"][i], out["v"][i] = ctrl.last["r"], ctrl.last["v"]
-            out["a_hat"][i] = ctrl.x["a_hat"]
-            out["theta_1"][i], out["theta_2"][i] = ctrl.x["theta_1"], ctrl.x["theta_2"]
+            for k in ("r", "v"):
+                if k in ctrl.last:
+                    out[k][i] = ctrl.last[k]
+            for k in ("a_hat", "theta_1", "theta_2"):
+                if k in ctrl.x:
+                    out[k][i] = ctrl.x[k]
 
     t_prev = 0
     for t_ns in events:

@@ -15,6 +15,7 @@ counted per cell and excluded from the cell's mean. Runs are executed in chunks 
 """
 from __future__ import annotations
 
+import functools
 import math
 import re
 import time
@@ -266,9 +267,14 @@ def t_interval(x: Sequence[float], level: float = 0.95) -> tuple[Optional[float]
     m = float(a.mean())
     if a.size < 2:
         return m, None, None
-    from scipy.stats import t as student_t
-    half = float(student_t.ppf(0.5 + level / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
+    half = float(_t_quantile(0.5 + level / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
     return m, m - half, m + half
+
+
+@functools.lru_cache(maxsize=256)
+def _t_quantile(p: float, dof: int) -> float:
+    from scipy.stats import t as student_t
+    return float(student_t.ppf(p, dof))
 
 
 def cell_stats(runs: Sequence[dict]) -> dict[str, Any]:

@@ -117,6 +117,43 @@ def _tau_norm(r: _Run) -> np.ndarray:
     return np.sqrt(a * a + b * b)
 
 
+def _tau_rate(r: _Run) -> tuple[np.ndarray, np.ndarray]:
+    """|tau(t_i+1) - tau(t_i)| / (t_i+1 - t_i) between successive output rows, and the mask of the rows
+    (their later sample) in the last window. With solver.output_dt = the controller period, the rows are
+    the ticks and this is |d tau/dt| of the held (zero-order-hold) torque, tick by tick."""
+    dt = np.diff(r.t)
+    da, db = np.diff(r.tau(0)), np.diff(r.tau(1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.sqrt(da * da + db * db) / dt
+    return rate, r.last[1:]
+
+
+def _tau_rate_last(r: _Run) -> np.ndarray:
+    rate, last = _tau_rate(r)
+    return rate[last]
+
+
+def _first_safe_stop(r: _Run) -> float:
+    ts = [float(e.t) for e in getattr(r.res, "events", ()) if e.kind == "safe_stop"]
+    return min(ts) if ts else math.nan
+
+
+def _n_nonfinite(r: _Run) -> float:
+    """Output rows with a non-finite q, qdot or e_c, or a non-finite tau after the controller's first
+    finite one (before its first frame the controller's signals are NaN by design)."""
+    sig = r.res.signals
+
+    def finite(x) -> np.ndarray:  # column by column (a reduction over a 2-wide axis is slow)
+        x = np.asarray(x, dtype=float)
+        return np.isfinite(x[:, 0]) & np.isfinite(x[:, 1])
+
+    bad = ~(np.isfinite(r.e) & finite(sig["q"]) & finite(sig["qdot"]))
+    tf = finite(sig["tau"])
+    first = int(np.argmax(tf)) if tf.any() else tf.size
+    bad[first:] |= ~tf[first:]
+    return float(np.count_nonzero(bad))
+
+
 METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("rms_e_c_last", "px", "rms |e_c| over the last window", lambda r: _rms(r.e[r.last]), log=True),
     Metric("max_e_c_last", "px", "max |e_c| over the last window", lambda r: _nanmax(r.e[r.last]), log=True),
@@ -137,6 +174,15 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("rel_err_theta_2", "-", "|theta_2(T) - theta_2*| / |theta_2*| at the end (theta_2* = row 2 of K_p^-1)",
            _rel_err_theta_2, log=True),
     Metric("t_end", "s", "last output time reached", lambda r: float(r.t[-1]), partial=True),
+    Metric("rms_tau", "N m", "rms |tau| over the run (control effort)", lambda r: _rms(_tau_norm(r)), log=True),
+    Metric("chatter", "N m/s", "rms |d tau/dt| between output rows over the run (with output_dt = the controller "
+           "period: of the held torque, tick by tick)", lambda r: _rms(_tau_rate(r)[0]), log=True),
+    Metric("chatter_last", "N m/s", "rms |d tau/dt| between output rows over the last window (see chatter)",
+           lambda r: _rms(_tau_rate_last(r)), log=True),
+    Metric("safe_stop_t", "s", "time of the supervisor's first safe stop (null: none; sampled mode)",
+           _first_safe_stop, partial=True),
+    Metric("n_nonfinite", "-", "output rows with a non-finite q, qdot, e_c, or tau after its first finite row",
+           _n_nonfinite, partial=True),
 )}
 DEFAULT_METRICS = ("rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px")
 
@@ -425,18 +471,17 @@ def _parse_axis(i: int, ax: Any, base: Mapping[str, Any], design: str) -> Axis:
     return Axis(name, tuple(fields), tuple(out), None, scale, src, integer)
 
 
-def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name: str = "sweep") -> Spec:
-    """A Spec from the parsed TOML document (paths in it relative to base_dir)."""
+def parse_base(b: Any, base_dir: Optional[Path] = None, where: str = "[base]") -> tuple[Any, str]:
+    """The base config of a [base] table (preset = NAME or config = FILE, and set = {field = value}) and a
+    description of its source. Also the [base] of `avservo compare --config`."""
     import avservo
     from .config import ConfigError
 
-    _unknown(doc, tuple(_SPEC_KEYS), "spec")
-    b = doc.get("base", {})
     if not isinstance(b, dict):
-        raise SpecError(f"[base]: expected a table, got {b!r}")
-    _unknown(b, _BASE_KEYS, "[base]")
+        raise SpecError(f"{where}: expected a table, got {b!r}")
+    _unknown(b, _BASE_KEYS, where)
     if "preset" in b and "config" in b:
-        raise SpecError("[base]: give preset or config, not both")
+        raise SpecError(f"{where}: give preset or config, not both")
     try:
         if "config" in b:
             p = Path(b["config"])
@@ -449,23 +494,30 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
             base = avservo.preset(pname)
             source = f"preset {pname!r}"
     except FileNotFoundError as e:
-        raise SpecError(f"[base] config: {e}") from None
+        raise SpecError(f"{where} config: {e}") from None
     except ValueError as e:
-        raise SpecError(f"[base]: {' '.join(str(e).split())}") from None
+        raise SpecError(f"{where}: {' '.join(str(e).split())}") from None
     sets = b.get("set", {})
     if not isinstance(sets, dict):
-        raise SpecError(f"[base] set: expected a table of field = value, got {sets!r}")
+        raise SpecError(f"{where} set: expected a table of field = value, got {sets!r}")
     if sets:
         bd = base.model_dump()
         over: dict = {}
         for path, v in _flatten_set(sets).items():
-            sec, key, idx = _parse_path(path, bd, "[base] set")
-            _set_path(over, bd, sec, key, idx, _coerce(v, _field_value(path, bd, sec, key, idx), f"[base] set {path}"))
+            sec, key, idx = _parse_path(path, bd, f"{where} set")
+            _set_path(over, bd, sec, key, idx, _coerce(v, _field_value(path, bd, sec, key, idx), f"{where} set {path}"))
         try:
             base = avservo.with_overrides(base, over)
         except ConfigError as e:
-            raise SpecError(f"[base] set: {' '.join(str(e).split())}") from None
+            raise SpecError(f"{where} set: {' '.join(str(e).split())}") from None
         source += ", with " + ", ".join(f"{k} = {v!r}" for k, v in _flatten_set(sets).items())
+    return base, source
+
+
+def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name: str = "sweep") -> Spec:
+    """A Spec from the parsed TOML document (paths in it relative to base_dir)."""
+    _unknown(doc, tuple(_SPEC_KEYS), "spec")
+    base, source = parse_base(doc.get("base", {}), base_dir)
 
     sw = doc.get("sweep", {})
     if not isinstance(sw, dict):

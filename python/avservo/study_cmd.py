@@ -306,8 +306,9 @@ def _runner(args, console):
     return S.ThreadRunner(args.workers)
 
 
-def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk):
-    """execute() under a progress bar; returns (ExecStats, exit status or None when finished)."""
+def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk, command: str = "sweep"):
+    """execute() under a progress bar; returns (ExecStats, exit status or None when finished). ``command``
+    names the avservo command in the bar and the messages (`avservo compare` runs its grid through this too)."""
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
@@ -321,10 +322,10 @@ def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk):
     t0 = time.perf_counter()
     state = {"ran": 0}
     with _Stop(console) as stop, Progress(
-            TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
+            TextColumn(f"[bold]{command}[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
             TextColumn("[red]{task.fields[failed]} failed[/]"), TextColumn("{task.fields[rate]}"),
             TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console) as prog:
-        task = prog.add_task("sweep", total=plan.n_runs, completed=len(done), failed=prior_failed, rate="")
+        task = prog.add_task(command, total=plan.n_runs, completed=len(done), failed=prior_failed, rate="")
 
         def on_chunk(n, nf):
             state["ran"] += n
@@ -338,20 +339,20 @@ def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk):
         except KeyboardInterrupt:
             prog.stop()
             n = len(store.done_ids())
-            print(f"avservo sweep: interrupted: {n} of {plan.n_runs} runs done and kept in '{store.out}'; re-run the "
+            print(f"avservo {command}: interrupted: {n} of {plan.n_runs} runs done and kept in '{store.out}'; re-run the "
                   "same command to run the rest", file=sys.stderr)
             runner.close(wait=False)
             return None, 130
         except Exception as e:  # noqa: BLE001 - a crashed chunk (worker lost, ...): keep what finished
             prog.stop()
             n = len(store.done_ids())
-            print(f"avservo sweep: error: a chunk failed outside the simulation ({type(e).__name__}: {_one_line(e)}); "
+            print(f"avservo {command}: error: a chunk failed outside the simulation ({type(e).__name__}: {_one_line(e)}); "
                   f"{n} of {plan.n_runs} runs done and kept in '{store.out}'; re-run the same command to resume",
                   file=sys.stderr)
             return None, 1
     if ex.stopped:
         n = len(store.done_ids())
-        print(f"avservo sweep: interrupted: {n} of {plan.n_runs} runs done and kept in '{store.out}'; re-run the "
+        print(f"avservo {command}: interrupted: {n} of {plan.n_runs} runs done and kept in '{store.out}'; re-run the "
               "same command to run the rest", file=sys.stderr)
         return ex, 130
     return ex, None

@@ -97,6 +97,33 @@ fn sampled_controller_step_allocates_nothing() {
 }
 
 #[test]
+fn every_controller_kind_steps_without_allocating() {
+    use avservo::config::ControllerKind::*;
+    for kind in [Paper, Kelly, Ibvs, Broyden, AdaptiveJacobian] {
+        let (mut cfg, cl, x0) = setup();
+        cfg.sampling.mode = avservo::config::LoopMode::Sampled;
+        cfg.controller.kind = kind;
+        cfg.robust.leakage = avservo::config::Leakage::Sigma;
+        cfg.robust.sigma_theta = 0.1;
+        cfg.robust.dead_zone_e = 0.5;
+        let q = Vector2::new(x0[0], x0[1]);
+        let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
+        let mut ctrl = avservo::any_controller::supervised(&cfg).unwrap();
+        let (tau, n) = count_allocs(|| {
+            let mut tau = Vector2::zeros();
+            for k in 0..10_000u64 {
+                let qk = q + Vector2::new(1e-5 * k as f64, -1e-5 * k as f64);
+                let frame = (k % 16 == 0).then_some(&y_c);
+                tau += ctrl.step(black_box(k * 1_000_000), black_box(&qk), black_box(&Vector2::new(0.01, -0.01)), frame);
+            }
+            tau
+        });
+        assert!(tau.iter().all(|v| v.is_finite()), "{kind:?}");
+        assert_eq!(n, 0, "10,000 steps of {kind:?} allocated {n} times");
+    }
+}
+
+#[test]
 fn hybrid_run_allocates_nothing_after_setup() {
     // 1 s of the sampled loop with noise, drops and latency; the output grid and the frame log
     // are reserved before the run, the recorder is a no-op
