@@ -248,16 +248,8 @@ def main(argv=None) -> int:
     section_mujoco(a.quick, lines)
     text = "\n".join(lines)
     if a.out:
-        import os
-        import re
-        out = Path(a.out)
-        block = f"<!-- mujoco:start -->\nCommand: `python bench/mujoco_bench.py --out {a.out}`\n\n{text}\n<!-- mujoco:end -->"
-        old = out.read_text() if out.exists() else ""
-        pat = re.compile(r"<!-- mujoco:start -->.*?<!-- mujoco:end -->", re.S)
-        new = pat.sub(lambda _: block, old) if pat.search(old) else old.rstrip() + "\n\n" + block + "\n"
-        tmp = out.with_name(f".{out.name}.tmp")
-        tmp.write_text(new)
-        os.replace(tmp, out)
+        from sections import replace_section
+        replace_section(Path(a.out), "mujoco", f"Command: `python bench/mujoco_bench.py --out {a.out}`\n\n{text}")
         print(f"wrote the MuJoCo section of {a.out}")
     else:
         print(text)

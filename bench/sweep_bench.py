@@ -35,7 +35,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-START, END = "<!-- sweep_bench:start -->", "<!-- sweep_bench:end -->"
 
 
 def cpu_busy_s() -> float:
@@ -307,24 +306,16 @@ def main() -> int:
         body = throughput(args.runs, args.rounds, tmp) + maps(args.map_side, tmp)
     import avservo
     cmd = "`.venv/bin/python bench/sweep_bench.py" + ("" if len(sys.argv) == 1 else " " + " ".join(sys.argv[1:])) + "`"
-    head = [START, "## Sweeps: `avservo sweep` (bench/sweep_bench.py)", "",
+    head = ["", "## Sweeps: `avservo sweep` (bench/sweep_bench.py)", "",
             f"Command: {cmd} ({time.perf_counter() - t0:.0f} s). avservo {avservo.__version__}, Python "
             f"{platform.python_version()}, {os.cpu_count()} logical cores; other processes used {load.cores():.2f} "
             "cores on average over the whole benchmark (0 = quiet machine).", ""]
-    text = "\n".join(head + body + [END]) + "\n"
+    text = "\n".join(head[1:] + body)
     print(text)
     if not args.no_write:
+        from sections import replace_section
         p = Path(args.out)
-        old = p.read_text() if p.exists() else ""
-        if START in old and END in old:
-            a, rest = old.split(START, 1)
-            _, b = rest.split(END, 1)
-            new = a.rstrip() + "\n\n" + text + b.lstrip("\n")
-        else:
-            new = old.rstrip() + "\n\n" + text
-        tmpf = p.with_name(f".{p.name}.tmp")
-        tmpf.write_text(new)
-        os.replace(tmpf, p)
+        replace_section(p, "sweep_bench", text)
         print(f"wrote {p}", file=sys.stderr)
     return 0
 
