@@ -128,7 +128,7 @@ def theta_star(k_p: F64, u: float) -> tuple[F64, F64]:
     Raises :class:`ConfigError` when K_p is singular or not (2, 2)."""
 
 class Controller:
-    """The paper's controller sampled at ``sampling.controller_rate`` behind the supervisor and
+    """The controller of ``controller.kind`` sampled at ``sampling.controller_rate`` behind the supervisor and
     the actuator limits (docs/architecture.md); the object the hybrid loop steps. Built from a
     config JSON document; :class:`avservo.Controller` wraps it with a Config."""
 
@@ -140,7 +140,8 @@ class Controller:
     def reset(self) -> None:
         """Back to the state before the first step; the event log is cleared."""
     def state_vector(self) -> F64:
-        """The 22 controller states (STATE_LAYOUT after q, qdot) at the last step; NaN before the first frame."""
+        """The paper controller's 22 states (STATE_LAYOUT after q, qdot) at the last step; NaN before the
+        first frame. ConfigError for a baseline (controller.kind != "paper")."""
     @property
     def events(self) -> list[tuple[float, str, float]]:
         """Supervisor events so far as (t [s], kind, value)."""

@@ -1,4 +1,5 @@
-"""avservo.Controller: the paper's controller as a robot runs it, driven from Python.
+"""avservo.Controller: the controller of a config (``controller.kind``: the paper's by default, or a
+baseline of docs/baselines.md) as a robot runs it, driven from Python.
 
 It is the same Rust object that the sampled loop of ``simulate`` steps (docs/architecture.md):
 the controller sampled at ``sampling.controller_rate`` with exact zero-order-hold updates, behind
@@ -43,8 +44,9 @@ class Controller(_core.Controller):
 
     @property
     def state(self) -> dict[str, np.ndarray]:
-        """The controller's states at the last step by name (a_hat, x_r, zeta_y, zeta_v, omega_f,
-        theta_1, theta_2, y_cd, ydot_cd); NaN before the first frame."""
+        """The paper controller's states at the last step by name (a_hat, x_r, zeta_y, zeta_v, omega_f,
+        theta_1, theta_2, y_cd, ydot_cd); NaN before the first frame. A baseline has none
+        (ConfigError naming ``controller.kind``)."""
         x = self.state_vector()
         return {n: x[o : o + w].copy() for n, o, w in _CTRL_LAYOUT}
 
@@ -54,7 +56,7 @@ class Controller(_core.Controller):
         return [Event(*e) for e in super().events]
 
     def __repr__(self) -> str:
-        return (f"avservo.Controller(rate={1.0 / self.period:g} Hz, started={self.started}, "
+        return (f"avservo.Controller(kind={self.config.controller.kind!r}, rate={1.0 / self.period:g} Hz, started={self.started}, "
                 f"safe_stopped={self.safe_stopped}, events={len(super().events)})")
 
 # step() is inherited from the Rust class unchanged: it is the hot path (a Python-level
