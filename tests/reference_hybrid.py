@@ -3,7 +3,9 @@
 Written from docs/architecture.md, section "The sampling model (specification)", docs/choices.md
 and the paper (eq. (1)-(49), Table 1); not from the Rust code (crates/) nor from the avservo
 package. Never imports avservo. Arm, camera and regressor helpers come from tests/reference_loop.py
-(itself written from the paper).
+(itself written from the paper). simulate_hybrid takes another controller (a factory), plant
+right-hand side or between-event integrator as options (tests/reference_baselines.py); the
+defaults are the paper's SampledPaper, plant_rhs and scipy's solve_ivp.
 
 Modelling choices shared with the core (from docs/choices.md and the spec):
 - plant: arm (3) in joint space, M, C, g of Sec. 6 with gravity; integrated between event times
@@ -546,7 +548,8 @@ def with_defaults(cfg, **section_overrides):
 
 
 def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors="none",
-                    rate_limit_clips=True, on_frame_freeze="any", controller=None, plant=None):
+                    rate_limit_clips=True, on_frame_freeze="any", controller=None, plant=None,
+                    ivp=None):
     """Sampled loop of docs/architecture.md.
 
     cfg: config dict (model_dump() form). frames: recorded per-exposure errors (dropped (n,),
@@ -557,8 +560,11 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
     only tau_max clips).
     controller: None (the paper's SampledPaper) or a factory (P, cfg) -> controller with the
     interface of SampledPaper (step, freeze_adaptation, y_cd_at, x (None before the first step;
-    its a_hat, theta_1, theta_2 are recorded when present), last (r, v recorded when present)).
+    its a_hat, theta_1, theta_2 are recorded when present), last (r, v, sigma recorded when
+    present; SampledPaper records no sigma: NaN)).
     plant: None (plant_rhs) or a factory P -> f(t, x, tau) of the same arm.
+    ivp: None (scipy's solve_ivp) or a drop-in replacement with its signature and result fields
+    (success, message, y, sol) used between events.
     """
     P = Params(cfg)
     ticks, exposures, L, D = schedule(cfg)
@@ -603,7 +609,7 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
 
     n = len(t_out)
     out = {k: np.full((n, 2), np.nan) for k in ("q", "qdot", "tau", "y_cd", "e_c", "y_c",
-                                               "y_c_meas", "r", "v")}
+                                               "y_c_meas", "r", "v", "sigma")}
     out["a_hat"], out["theta_1"], out["theta_2"] = (np.full((n, 5), np.nan),
                                                     np.full((n, 3), np.nan), np.full((n, 2), np.nan))
     row = 0
@@ -615,7 +621,7 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
         out["y_c"][i], out["y_cd"][i], out["e_c"][i] = y_c, y_cd, y_c - y_cd
         out["y_c_meas"][i] = sup.y_c_used
         if ctrl.x is not None:
-            for k in ("r", "v"):
+            for k in ("r", "v", "sigma"):
                 if k in ctrl.last:
                     out[k][i] = ctrl.last[k]
             for k in ("a_hat", "theta_1", "theta_2"):
@@ -628,8 +634,9 @@ def simulate_hybrid(cfg, frames=None, t_out=None, rtol=1e-12, atol=1e-12, errors
         if t_ns > t_prev:
             inside = (row_ns > t_prev) & (row_ns < t_ns)
             t_eval = t_out[inside]
-            sol = solve_ivp(f, (sec(t_prev), sec(t_ns)), x, method="DOP853", rtol=rtol,
-                            atol=atol, args=(tau.copy(),), dense_output=t_eval.size > 0)
+            sol = (solve_ivp if ivp is None else ivp)(
+                f, (sec(t_prev), sec(t_ns)), x, method="DOP853", rtol=rtol, atol=atol,
+                args=(tau.copy(),), dense_output=t_eval.size > 0)
             if not sol.success:
                 raise RuntimeError(f"plant integration failed at {sec(t_prev)}: {sol.message}")
             for i in np.nonzero(inside)[0]:

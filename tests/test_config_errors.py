@@ -133,8 +133,8 @@ RANGE_CASES = [
     ("solver.duration", -1.0, "solver.duration", POS),
     ("solver.rtol", 0.0, "solver.rtol", POS),
     ("solver.atol", -1e-8, "solver.atol", POS),
-    ("solver.singular_tol", 1.0, "solver.singular_tol", ("[0, 1)",)),
-    ("solver.singular_tol", -0.1, "solver.singular_tol", NONNEG),
+    ("solver.singular_tol", 1.0, "solver.singular_tol", ("in (0, 1)",)),
+    ("solver.singular_tol", -0.1, "solver.singular_tol", ("in (0, 1)",)),
     ("solver.max_steps", 0, "solver.max_steps", ("1",)),
     # sgn_d not +-1
     ("control.sgn_d", (1.0, 0.0), "control.sgn_d[1]", ("+1 or -1",)),

@@ -95,7 +95,7 @@ pub fn replay_plant<P: Plant<4>>(cfg: &Config, p: P, log: &TickLog) -> Stats {
             tau = log.tau[k];
             k += 1;
         }
-        plant.advance(win[1] as f64 / 1e9, &tau, &[], &mut next_out, &mut |_, _, _, _| {}).expect("plant replay");
+        plant.advance(win[1] as f64 / 1e9, &tau, &[], &mut next_out, &mut |_, _, _, _| {}, &mut |_| true).expect("plant replay");
     }
     std::hint::black_box(plant.state());
     plant.stats()

@@ -33,6 +33,14 @@ fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     }
 }
 
+/// Loads numpy's C API while no signal is pending: loading it later, after a Ctrl-C arrived
+/// during a run, fails (and rust-numpy would panic).
+fn numpy_ready(py: Python<'_>) -> PyResult<()> {
+    py.check_signals()?;
+    let _ = PyArray1::<f64>::zeros(py, 0, false);
+    Ok(())
+}
+
 fn parse(config_json: &str) -> PyResult<Config> {
     Config::from_json(config_json).map_err(cfg_err)
 }
@@ -126,24 +134,34 @@ fn outcome<'py>(py: Python<'py>, r: Result<Trajectory, SimError>) -> PyResult<Bo
     }
 }
 
-/// The progress callback of a run: called at most every 0.5 % and at the end; Ctrl-C (a pending
+/// The progress callback of a run: called every 0.5 % of the run, at the end, and at least every
+/// CHECK_EVERY of wall time (a run that hardly advances still sees Ctrl-C); Ctrl-C (a pending
 /// signal) or an exception in the callback stops the run, and the error is kept for the caller.
 struct Progress {
     callback: Option<Py<PyAny>>,
     last: f64,
+    calls: u32,
+    checked: std::time::Instant,
     err: Option<PyErr>,
 }
 
+/// Longest wall time between two interrupt checks of a run.
+const CHECK_EVERY: std::time::Duration = std::time::Duration::from_millis(100);
+
 impl Progress {
     fn new(callback: Option<Py<PyAny>>) -> Self {
-        Progress { callback, last: -1.0, err: None }
+        Progress { callback, last: -1.0, calls: 0, checked: std::time::Instant::now(), err: None }
     }
-    /// Time to call: 0.5 % since the last call, or the end.
+    /// Time to call: 0.5 % since the last call, the end, or CHECK_EVERY since the last call (the
+    /// clock is read every 64th query).
     fn due(&mut self, frac: f64) -> bool {
-        if frac - self.last < 0.005 && frac < 1.0 {
+        self.calls = self.calls.wrapping_add(1);
+        let late = self.calls % 64 == 0 && self.checked.elapsed() >= CHECK_EVERY;
+        if frac - self.last < 0.005 && frac < 1.0 && !late {
             return false;
         }
-        self.last = frac;
+        self.last = self.last.max(frac);
+        self.checked = std::time::Instant::now();
         true
     }
     fn call(&mut self, py: Python<'_>, frac: f64) -> bool {
@@ -167,6 +185,7 @@ impl Progress {
 fn simulate<'py>(py: Python<'py>, config_json: &str, progress: Option<Py<PyAny>>) -> PyResult<Bound<'py, PyDict>> {
     guard(|| {
         let cfg = parse(config_json)?;
+        numpy_ready(py)?;
         let mut prog = Progress::new(progress);
         let res = py.detach(|| avservo::simulate(&cfg, &mut |frac| !prog.due(frac) || Python::attach(|py| prog.call(py, frac))));
         if let Some(e) = prog.err {
@@ -218,6 +237,7 @@ impl avservo::blocks::SteppedPlant for PyPlant<'_> {
         t_out: &[f64],
         next_out: &mut usize,
         observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
+        _progress: &mut dyn FnMut(f64) -> bool,
     ) -> Result<(), avservo::integrate::Stopped> {
         let py = self.obj.py();
         let times = &t_out[*next_out..];
@@ -319,7 +339,29 @@ fn simulate_many<'py>(py: Python<'py>, config_jsons: Vec<String>, workers: Optio
     guard(|| {
         let parsed: Vec<Result<Config, AvError>> = config_jsons.iter().map(|s| Config::from_json(s)).collect();
         let good: Vec<Config> = parsed.iter().filter_map(|r| r.as_ref().ok().cloned()).collect();
-        let results = py.detach(|| avservo::simulate_many(&good, workers)).map_err(cfg_err)?;
+        numpy_ready(py)?;
+        // the batch runs on its own threads; this one checks for Ctrl-C every 20 ms meanwhile
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let (results, interrupt) = py.detach(|| {
+            std::thread::scope(|s| {
+                let batch = s.spawn(|| avservo::simulate::simulate_many_with(&good, workers, &stop));
+                let mut interrupt = None;
+                while !batch.is_finished() {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                    if interrupt.is_none() {
+                        if let Err(e) = Python::attach(|py| py.check_signals()) {
+                            interrupt = Some(e);
+                            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                        }
+                    }
+                }
+                (batch.join(), interrupt)
+            })
+        });
+        if let Some(e) = interrupt {
+            return Err(e);
+        }
+        let results = results.map_err(|_| PyRuntimeError::new_err("internal error in avservo core: the batch thread panicked"))?.map_err(cfg_err)?;
         let mut it = results.into_iter();
         let mut out = Vec::with_capacity(parsed.len());
         for p in parsed {

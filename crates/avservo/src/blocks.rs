@@ -23,7 +23,8 @@ pub trait Plant<const NX: usize> {
 pub trait SteppedPlant {
     fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>);
     /// Advances to `t1` with `tau` held. Output times `t_out[*next_out..]` in (t, t1) are served by
-    /// `observe(k, t, q, qdot)` (dense output), never t1 itself.
+    /// `observe(k, t, q, qdot)` (dense output), never t1 itself. `progress(t)` may be called
+    /// inside the segment; false stops it (`Interrupted`).
     fn advance(
         &mut self,
         t1: f64,
@@ -31,6 +32,7 @@ pub trait SteppedPlant {
         t_out: &[f64],
         next_out: &mut usize,
         observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
+        progress: &mut dyn FnMut(f64) -> bool,
     ) -> Result<(), Stopped>;
     /// Integration statistics so far (zeros if the plant does not keep them).
     fn stats(&self) -> crate::integrate::Stats {
@@ -116,8 +118,9 @@ impl<P: SteppedPlant + ?Sized> SteppedPlant for &mut P {
         t_out: &[f64],
         next_out: &mut usize,
         observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
+        progress: &mut dyn FnMut(f64) -> bool,
     ) -> Result<(), Stopped> {
-        (**self).advance(t1, tau, t_out, next_out, observe)
+        (**self).advance(t1, tau, t_out, next_out, observe, progress)
     }
     fn stats(&self) -> crate::integrate::Stats {
         (**self).stats()

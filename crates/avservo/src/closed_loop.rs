@@ -249,7 +249,8 @@ fn check_robust(cfg: &Config, sgn_d: &Vector2<f64>, a_hat0: &Vector5<f64>) -> Re
     if let (Some(lo), Some(hi)) = (&r.a_min, &r.a_max) {
         for i in 0..5 {
             if !(a_hat0[i] >= lo[i] && a_hat0[i] <= hi[i]) {
-                return Err(AvError::range(&format!("robust.a_min[{i}]"), lo[i], &format!("such that a_hat(0)[{i}] = {} lies in [a_min, a_max] = [{}, {}]", a_hat0[i], lo[i], hi[i])));
+                let (side, v) = if a_hat0[i] < lo[i] { ("min", lo[i]) } else { ("max", hi[i]) };
+                return Err(AvError::range(&format!("robust.a_{side}[{i}]"), v, &format!("such that a_hat(0)[{i}] = {} lies in [a_min, a_max] = [{}, {}]", a_hat0[i], lo[i], hi[i])));
             }
         }
     }

@@ -560,7 +560,12 @@ impl ArmConfig {
 
 impl Config {
     pub fn from_json(s: &str) -> Result<Config, AvError> {
-        let c: Config = serde_json::from_str(s).map_err(|e| AvError::Parse(e.to_string()))?;
+        // serde_path_to_error: the error names the field (e.g. `controller.kind: unknown variant ...`)
+        let c: Config = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(s)).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            AvError::Parse(if path == "." { inner.to_string() } else { format!("{path}: {inner}") })
+        })?;
         c.validate()?;
         Ok(c)
     }
@@ -615,9 +620,9 @@ impl Config {
         if s.max_steps == 0 {
             return Err(AvError::range("solver.max_steps", 0, ">= 1"));
         }
-        nonneg("solver.singular_tol", s.singular_tol)?;
-        if s.singular_tol >= 1.0 {
-            return Err(AvError::range("solver.singular_tol", s.singular_tol, "in [0, 1)"));
+        // 0 would let a run pass q2 = 0, where J is singular and tau unbounded (assumption A2)
+        if !(s.singular_tol > 0.0 && s.singular_tol < 1.0) {
+            return Err(AvError::range("solver.singular_tol", s.singular_tol, "in (0, 1): 0 lets the arm reach the singular q2 = 0 (assumption A2)"));
         }
         if let Some(te) = &s.t_eval {
             if te.len() > MAX_OUTPUT_SAMPLES {
@@ -679,6 +684,9 @@ impl Config {
         all("adaptive_jacobian.L_d", &a.l_d, nonneg)?;
         nonneg("adaptive_jacobian.velocity_cutoff", a.velocity_cutoff)?;
         let r = &self.robust;
+        if kind != ControllerKind::Paper && *r != RobustConfig::default() {
+            return Err(AvError::range("controller.kind", kind.as_str(), "\"paper\" when a robust.* modification is set (they modify the paper's laws (10) and (41) only)"));
+        }
         nonneg("robust.sigma_theta", r.sigma_theta)?;
         nonneg("robust.sigma_a", r.sigma_a)?;
         if r.leakage != Leakage::None && r.sigma_theta == 0.0 && r.sigma_a == 0.0 {
@@ -698,7 +706,8 @@ impl Config {
                             return Err(AvError::range(&format!("robust.{name}_min[{i}]"), lo[i], &format!("<= robust.{name}_max[{i}] = {}", hi[i])));
                         }
                         if !(x0[i] >= lo[i] && x0[i] <= hi[i]) {
-                            return Err(AvError::range(&format!("robust.{name}_min[{i}]"), lo[i], &format!("such that the initial value {} lies in [{name}_min, {name}_max] = [{}, {}]", x0[i], lo[i], hi[i])));
+                            let (side, v) = if x0[i] < lo[i] { ("min", lo[i]) } else { ("max", hi[i]) };
+                            return Err(AvError::range(&format!("robust.{name}_{side}[{i}]"), v, &format!("such that the initial value {} lies in [{name}_min, {name}_max] = [{}, {}]", x0[i], lo[i], hi[i])));
                         }
                     }
                     Ok(())

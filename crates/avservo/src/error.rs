@@ -38,6 +38,8 @@ pub enum Divergence {
     Interrupted,
     /// an external plant stopped the run (its own message)
     Plant(String),
+    /// a recorded signal (e.g. V_r) is infinite, or NaN where it cannot be by design
+    NonFiniteSignal { name: &'static str },
 }
 
 impl std::fmt::Display for Divergence {
@@ -51,6 +53,7 @@ impl std::fmt::Display for Divergence {
             Divergence::MaxSteps { steps } => write!(f, "step budget of {steps} steps exhausted"),
             Divergence::Interrupted => write!(f, "interrupted"),
             Divergence::Plant(m) => write!(f, "plant: {m}"),
+            Divergence::NonFiniteSignal { name } => write!(f, "signal {name} became non-finite (the states stayed finite)"),
         }
     }
 }

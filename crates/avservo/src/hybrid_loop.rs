@@ -58,7 +58,8 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
         let mut tau = Vector2::zeros();
         let mut pending: Option<Frame> = None;
         let mut next_out = 0usize;
-        self.frames.reserve((t_end as f64 / 1e9 * self.sensor.rate) as usize + 2);
+        // reserved up front by the caller when it can be (simulate); else grown as needed
+        let _ = self.frames.try_reserve((t_end as f64 / 1e9 * self.sensor.rate) as usize + 2);
         loop {
             let (q, qdot) = self.plant.q_qdot();
             // 1. exposure
@@ -111,7 +112,7 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
             let mut obs = |_k: usize, tr: f64, q: &Vector2<f64>, qdot: &Vector2<f64>| {
                 record(&Row { t: tr, q: *q, qdot: *qdot, tau, ctrl });
             };
-            self.plant.advance(t1, &tau, &grid[..n_inside], &mut next_out, &mut obs)?;
+            self.plant.advance(t1, &tau, &grid[..n_inside], &mut next_out, &mut obs, progress)?;
             t = t_next;
         }
     }

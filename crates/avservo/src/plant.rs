@@ -84,6 +84,7 @@ impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
         t_out: &[f64],
         next_out: &mut usize,
         observe: &mut dyn FnMut(usize, f64, &Vector2<f64>, &Vector2<f64>),
+        progress: &mut dyn FnMut(f64) -> bool,
     ) -> Result<(), Stopped> {
         let sys = Held { plant: &self.plant, tau: *tau };
         if *tau != self.tau {
@@ -94,7 +95,7 @@ impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
             let (q, qdot) = P::q_qdot(x);
             observe(k, t, &q, &qdot)
         };
-        self.run.advance(&self.solver, &sys, t1, t_out, next_out, false, &mut obs, &mut |_| true)
+        self.run.advance(&self.solver, &sys, t1, t_out, next_out, false, &mut obs, progress)
     }
     fn stats(&self) -> crate::integrate::Stats {
         self.run.stats
@@ -139,7 +140,7 @@ pub fn arm_open_loop(cfg: &crate::Config, t_knots: &[f64], tau: &[Vector2<f64>],
         }
         let n_inside = next + t_out[next..].partition_point(|&g| g < t_knots[k + 1]);
         let mut obs = |j: usize, _t: f64, q: &Vector2<f64>, qd: &Vector2<f64>| out[j] = row(q, qd);
-        plant.advance(t_knots[k + 1], u, &t_out[..n_inside], &mut next, &mut obs).map_err(|s| crate::SimError::Diverged {
+        plant.advance(t_knots[k + 1], u, &t_out[..n_inside], &mut next, &mut obs, &mut |_| true).map_err(|s| crate::SimError::Diverged {
             reason: s.reason,
             t: s.t,
             partial: Box::new(crate::simulate::Trajectory::default()),

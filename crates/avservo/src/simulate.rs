@@ -82,21 +82,51 @@ pub fn output_grid(cfg: &Config) -> Vec<f64> {
     t
 }
 
-/// A trajectory with room for `n` rows and the setup `sys` resolved from `cfg`.
-fn empty_trajectory(sys: &ClosedLoop, cfg: &Config, n: usize) -> Trajectory {
+/// Bytes a run reserves before it starts: per output row its time, signals and states; in sampled
+/// mode the frame log.
+pub fn memory_needed(cfg: &Config, n_rows: usize) -> usize {
+    let row = std::mem::size_of::<f64>() * 2 + std::mem::size_of::<[f64; N_SIGNALS]>() + std::mem::size_of::<[f64; N_STATE]>();
+    let frames = if cfg.sampling.mode == LoopMode::Sampled { (cfg.solver.duration * cfg.vision.rate) as usize + 2 } else { 0 };
+    n_rows.saturating_mul(row).saturating_add(frames.saturating_mul(std::mem::size_of::<Frame>()))
+}
+
+/// A trajectory with room for `n` rows (and the frame log) and the setup `sys` resolved from
+/// `cfg`; a config error naming the output grid when the memory cannot be had (instead of an abort).
+fn empty_trajectory(sys: &ClosedLoop, cfg: &Config, n: usize) -> Result<Trajectory, AvError> {
     let x0 = sys.initial_state(cfg);
     let setup = Setup { k_p: sys.camera.k_p, y_c0: sys.camera.y_c0, sgn_d: sys.controller.visual_servo.sgn_d, a: sys.arm.a, x0 };
-    Trajectory {
-        t: Vec::with_capacity(n),
-        signals: Vec::with_capacity(n),
-        states: Vec::with_capacity(n),
-        stats: Stats::default(),
-        setup,
-        wall_time_s: 0.0,
-        frames: Vec::new(),
-        events: Vec::new(),
-        ticks: 0,
+    let mut traj = Trajectory { setup, ..Default::default() };
+    let n_frames = if cfg.sampling.mode == LoopMode::Sampled { (cfg.solver.duration * cfg.vision.rate) as usize + 2 } else { 0 };
+    let ok = traj.t.try_reserve_exact(n).is_ok()
+        && traj.signals.try_reserve_exact(n).is_ok()
+        && traj.states.try_reserve_exact(n).is_ok()
+        && traj.frames.try_reserve_exact(n_frames).is_ok();
+    if !ok {
+        return Err(out_of_memory(cfg, n));
     }
+    Ok(traj)
+}
+
+fn out_of_memory(cfg: &Config, n: usize) -> AvError {
+    let (field, value) = match &cfg.solver.t_eval {
+        Some(te) => ("solver.t_eval", format!("{} times", te.len())),
+        None => ("solver.output_dt", cfg.solver.output_dt.to_string()),
+    };
+    AvError::range(field, value, &format!("small enough for memory: {n} output rows need {:.3e} bytes, which could not be allocated", memory_needed(cfg, n) as f64))
+}
+
+/// The output grid of `cfg`, or a config error when it cannot be allocated.
+fn try_output_grid(cfg: &Config) -> Result<Vec<f64>, AvError> {
+    let n = match &cfg.solver.t_eval {
+        Some(te) => te.len(),
+        None => (cfg.solver.duration / cfg.solver.output_dt + 1e-9).floor() as usize + 2,
+    };
+    let mut probe: Vec<f64> = Vec::new();
+    if probe.try_reserve_exact(n).is_err() {
+        return Err(out_of_memory(cfg, n));
+    }
+    drop(probe);
+    Ok(output_grid(cfg))
 }
 
 /// Runs the closed loop of `cfg`. `progress(fraction)` is called as the run advances; returning
@@ -104,8 +134,8 @@ fn empty_trajectory(sys: &ClosedLoop, cfg: &Config, n: usize) -> Trajectory {
 pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let start = std::time::Instant::now();
     let sys = ClosedLoop::new(cfg)?;
-    let grid = output_grid(cfg);
-    let mut traj = empty_trajectory(&sys, cfg, grid.len());
+    let grid = try_output_grid(cfg)?;
+    let mut traj = empty_trajectory(&sys, cfg, grid.len())?;
     let x0 = traj.setup.x0;
     if cfg.sampling.mode == LoopMode::Sampled {
         let lp = hybrid_loop(cfg, &sys);
@@ -128,13 +158,39 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
         Ok(stats) => {
             traj.stats = stats;
             traj.wall_time_s = start.elapsed().as_secs_f64();
-            Ok(traj)
+            finished(traj, false)
         }
         Err(Stopped { reason, t, stats }) => {
             traj.stats = stats;
             traj.wall_time_s = start.elapsed().as_secs_f64();
             Err(SimError::Diverged { reason, t, partial: Box::new(traj) })
         }
+    }
+}
+
+/// The first row with a non-finite signal: infinite anywhere, or NaN in the continuous loop (the
+/// sampled loop has NaN by design: controller signals before the first frame, a baseline's absent
+/// signals). Its time and the signal's name.
+fn first_non_finite(traj: &Trajectory, nan_allowed: bool) -> Option<(f64, &'static str)> {
+    for (t, row) in traj.t.iter().zip(&traj.signals) {
+        if let Some(j) = row.iter().position(|v| v.is_infinite() || (!nan_allowed && v.is_nan())) {
+            let mut at = 0;
+            for (name, w) in crate::SIGNAL_LAYOUT {
+                if j < at + w {
+                    return Some((*t, name));
+                }
+                at += w;
+            }
+        }
+    }
+    None
+}
+
+/// A finished run whose signals are not all finite is reported as stopped there.
+fn finished(traj: Trajectory, nan_allowed: bool) -> Result<Trajectory, SimError> {
+    match first_non_finite(&traj, nan_allowed) {
+        None => Ok(traj),
+        Some((t, name)) => Err(SimError::Diverged { reason: Divergence::NonFiniteSignal { name }, t, partial: Box::new(traj) }),
     }
 }
 
@@ -171,8 +227,8 @@ pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: 
 pub fn simulate_with_plant<P: SteppedPlant>(cfg: &Config, plant: P, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let start = std::time::Instant::now();
     let sys = ClosedLoop::new(cfg)?;
-    let grid = output_grid(cfg);
-    let traj = empty_trajectory(&sys, cfg, grid.len());
+    let grid = try_output_grid(cfg)?;
+    let traj = empty_trajectory(&sys, cfg, grid.len())?;
     let lp = hybrid_loop_with(cfg, &sys, plant);
     simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
 }
@@ -186,6 +242,8 @@ fn simulate_sampled<P: SteppedPlant>(
     mut lp: HybridLoop<P, AnyController>,
     progress: &mut dyn FnMut(f64) -> bool,
 ) -> Result<Trajectory, SimError> {
+    // the frame log reserved by empty_trajectory
+    lp.frames = std::mem::take(&mut traj.frames);
     let (arm, sl) = (sys.arm, sys.controller.slotine_li);
     let paper = cfg.controller.kind == crate::config::ControllerKind::Paper;
     let mut record = |r: &Row<AnyController>| {
@@ -239,7 +297,7 @@ fn simulate_sampled<P: SteppedPlant>(
     traj.ticks = lp.ticks;
     traj.wall_time_s = start.elapsed().as_secs_f64();
     match out {
-        Ok(()) => Ok(traj),
+        Ok(()) => finished(traj, true),
         Err(Stopped { reason, t, .. }) => Err(SimError::Diverged { reason, t, partial: Box::new(traj) }),
     }
 }
@@ -250,6 +308,13 @@ pub const MAX_WORKERS: usize = 256;
 /// Runs many configs in parallel on `workers` threads (None: all cores); results in input order.
 /// A panic in one run becomes that run's `SimError::Internal`.
 pub fn simulate_many(cfgs: &[Config], workers: Option<usize>) -> Result<Vec<Result<Trajectory, SimError>>, AvError> {
+    simulate_many_with(cfgs, workers, &std::sync::atomic::AtomicBool::new(false))
+}
+
+/// [`simulate_many`] that stops when `stop` is set: running runs end `Interrupted` at their next
+/// step, runs not started end `Interrupted` at t = 0 with an empty partial result.
+pub fn simulate_many_with(cfgs: &[Config], workers: Option<usize>, stop: &std::sync::atomic::AtomicBool) -> Result<Vec<Result<Trajectory, SimError>>, AvError> {
+    use std::sync::atomic::Ordering::Relaxed;
     use rayon::prelude::*;
     use std::panic::{catch_unwind, AssertUnwindSafe};
     let mut b = rayon::ThreadPoolBuilder::new();
@@ -261,7 +326,10 @@ pub fn simulate_many(cfgs: &[Config], workers: Option<usize>) -> Result<Vec<Resu
     }
     let pool = b.build().map_err(|e| AvError::Parse(e.to_string()))?;
     let one = |c: &Config| {
-        catch_unwind(AssertUnwindSafe(|| simulate(c, &mut |_| true))).unwrap_or_else(|p| {
+        if stop.load(Relaxed) {
+            return Err(SimError::Diverged { reason: Divergence::Interrupted, t: 0.0, partial: Box::default() });
+        }
+        catch_unwind(AssertUnwindSafe(|| simulate(c, &mut |_| !stop.load(Relaxed)))).unwrap_or_else(|p| {
             let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned());
             Err(SimError::Internal(msg.unwrap_or_default()))
         })

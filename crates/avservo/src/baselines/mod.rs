@@ -150,6 +150,10 @@ impl<L: Law> Controller for Baseline<L> {
     }
 
     fn record(&self, out: &mut CtrlSignals) {
+        // before the first step with a frame every controller signal is NaN (docs/architecture.md)
+        if self.t_last.is_none() {
+            return;
+        }
         out.r = self.r_last;
         out.y_c_meas = self.y_c_last;
         self.law.record(out);

@@ -136,7 +136,8 @@ impl<const N: usize> Dopri5Run<N> {
                     self.x = x;
                     return Err(Stopped { reason: Divergence::MaxSteps { steps }, t, stats: *stats });
                 }
-                if h < min_step {
+                // NaN-safe: a NaN step size (non-finite derivatives at the start) collapses too
+                if !(h >= min_step) {
                     self.t = t;
                     self.x = x;
                     return Err(Stopped { reason: Divergence::StepSizeCollapse { h }, t, stats: *stats });
@@ -191,6 +192,12 @@ impl<const N: usize> Dopri5Run<N> {
                 }
                 stats.n_rejected += 1;
                 rejected = true;
+                // a long run of rejections still sees interrupts
+                if stats.n_rejected % 64 == 0 && !progress(t) {
+                    self.t = t;
+                    self.x = x;
+                    return Err(Stopped { reason: Divergence::Interrupted, t, stats: *stats });
+                }
                 h = if err_norm.is_finite() { h_try * MIN_FACTOR.max(SAFETY * err_norm.powf(-0.2)) } else { h_try * MIN_FACTOR };
             };
             // dense output on (t, t_new]
