@@ -370,15 +370,7 @@ class RobustPaper(H.SampledPaper):
 
     def cascade_slotine_li(self, P, q, qdot, x_r, a_hat, v):
         """Cascade (joint-space form) and Slotine-Li (9) with (10')."""
-        J = jacobian(q, P.l1, P.l2)
-        Jd = jacobian_dot(q, qdot, P.l1, P.l2)
-        qdot_r = np.linalg.solve(J, x_r)
-        sigma = qdot - qdot_r
-        dx_r = v + P.lam * (sigma if P.cascade == "literal" else J @ sigma)
-        qddot_r = np.linalg.solve(J, dx_r - Jd @ qdot_r)
-        Y = regressor(q, qdot, qdot_r, qddot_r)
-        damping = P.K_D * sigma if P.motion == "joint" else J.T @ (P.K_D * (J @ sigma))
-        tau = Y @ a_hat - damping
+        tau, dx_r, Y, sigma = H.cascade_motion(P, q, qdot, x_r, a_hat, v)
         da = -P.Gamma * (Y.T @ dead_zone_vec(sigma, self.dz_s))                  # (10')
         if self.leak == "sigma":
             da = da - self.s_a * (a_hat - self.a0)

@@ -241,6 +241,13 @@ def visual_servo(P, zeta_y, zeta_v, omega_f, theta_1, theta_2, y_c, y_cd, r):
 
 def cascade_slotine_li(P, q, qdot, x_r, a_hat, v):
     """Cascade (14)/(16) in joint-space form and Slotine-Li (8)-(10): tau, dx_r, da_hat."""
+    tau, dx_r, Y, sigma = cascade_motion(P, q, qdot, x_r, a_hat, v)
+    da_hat = -P.Gamma * (Y.T @ sigma)                                           # (10)
+    return tau, dx_r, da_hat
+
+
+def cascade_motion(P, q, qdot, x_r, a_hat, v):
+    """Cascade (14)/(16) in joint-space form and Slotine-Li (8)-(9): tau, dx_r, Y, sigma."""
     J = jacobian(q, P.l1, P.l2)
     Jd = jacobian_dot(q, qdot, P.l1, P.l2)
     qdot_r = np.linalg.solve(J, x_r)
@@ -250,8 +257,7 @@ def cascade_slotine_li(P, q, qdot, x_r, a_hat, v):
     Y = regressor(q, qdot, qdot_r, qddot_r)
     damping = P.K_D * sigma if P.motion == "joint" else J.T @ (P.K_D * (J @ sigma))
     tau = Y @ a_hat - damping                                                   # (9)
-    da_hat = -P.Gamma * (Y.T @ sigma)                                           # (10)
-    return tau, dx_r, da_hat
+    return tau, dx_r, Y, sigma
 
 
 # ---------------------------------------------------------------- SampledPaper

@@ -33,27 +33,8 @@ BASELINES = ("kelly", "ibvs", "broyden", "adaptive_jacobian")
 
 
 # ------------------------------------------------------------------ helpers
-def merge(a, b):
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def core_cfg(duration=10.0, **sections):
-    over = {"sampling": {"mode": "sampled"},
-            "solver": {"duration": duration, "rtol": TOL, "atol": TOL, "output_dt": 0.01}}
-    return avservo.preset("default", overrides=merge(over, sections))
-
-
-def rel(a, b):
-    """max |a - b| / max |b| over the finite entries (NaN where both are NaN is equal)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    assert a.shape == b.shape, (a.shape, b.shape)
-    assert np.array_equal(np.isnan(a), np.isnan(b)), "NaN in different places"
-    if np.isnan(b).all():
-        return 0.0
-    return float(np.nanmax(np.abs(a - b)) / max(np.nanmax(np.abs(b)), 1e-300))
+# merge, core_cfg and rel are the ones of the sampled-loop comparison
+from test_hybrid_reference import compare_events, core_cfg, merge, rel  # noqa: E402
 
 
 def compare(res, ref, names, tol=REL):
@@ -180,14 +161,6 @@ def _both(runs, name):
     kind, cfg, res, fut = runs[name]
     assert res.completed, res.error
     return kind, cfg, res, fut.result()
-
-
-def compare_events(res, ref, tol_t=1e-9):
-    core = [(float(e.t), str(e.kind)) for e in res.events]
-    mine = list(ref["events"])
-    assert [k for _, k in core] == [k for _, k in mine], (core[:20], mine[:20])
-    for (tc, kc), (tr, kr) in zip(core, mine):
-        assert abs(tc - tr) <= tol_t, (kc, tc, tr)
 
 
 def _differs(a, b, at_least=1e-4):

@@ -67,8 +67,6 @@ impl AdaptiveJacobian {
 }
 
 impl Law for AdaptiveJacobian {
-    fn start(&mut self, _m: &Measurements) {}
-
     fn advance(&mut self, h: f64) {
         self.k_p_hat += h * self.dk_p_hat;
         self.a_hat += h * self.da_hat;

@@ -73,7 +73,6 @@ impl Law for Broyden {
         self.y_p = m.y_c;
         self.q_p = m.q;
     }
-    fn advance(&mut self, _h: f64) {}
 
     #[inline]
     fn evaluate(&mut self, _t: f64, m: &Measurements, g: &Target, frozen: bool) -> Vector2<f64> {

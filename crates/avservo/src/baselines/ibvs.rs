@@ -36,9 +36,6 @@ pub fn velocity_loop(trig: &Trig, qdot: &Vector2<f64>, qdot_d: &Vector2<f64>, qd
 }
 
 impl Law for Ibvs {
-    fn start(&mut self, _m: &Measurements) {}
-    fn advance(&mut self, _h: f64) {}
-
     #[inline]
     fn evaluate(&mut self, _t: f64, m: &Measurements, g: &Target, _frozen: bool) -> Vector2<f64> {
         let trig = Trig::new(&m.q);

@@ -46,9 +46,6 @@ impl Kelly {
 }
 
 impl Law for Kelly {
-    fn start(&mut self, _m: &Measurements) {}
-    fn advance(&mut self, _h: f64) {}
-
     #[inline]
     fn evaluate(&mut self, _t: f64, m: &Measurements, g: &Target, _frozen: bool) -> Vector2<f64> {
         let trig = Trig::new(&m.q);

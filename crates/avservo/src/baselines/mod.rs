@@ -41,10 +41,11 @@ pub struct Target {
 
 /// One baseline law: its own states and equations; [`Baseline`] does the rest.
 pub trait Law: Clone {
-    /// The first step with a frame.
-    fn start(&mut self, m: &Measurements);
-    /// Forward Euler of the adaptive states over h with the derivative of the last step.
-    fn advance(&mut self, h: f64);
+    /// The first step with a frame (a law without states: nothing).
+    fn start(&mut self, _m: &Measurements) {}
+    /// Forward Euler of the adaptive states over h with the derivative of the last step (a law
+    /// without adaptive states: nothing).
+    fn advance(&mut self, _h: f64) {}
     /// tau at t; keeps the state derivative for the next `advance`. `frozen`: adaptation held.
     fn evaluate(&mut self, t: f64, m: &Measurements, target: &Target, frozen: bool) -> Vector2<f64>;
     /// sigma, a_hat (where the law has them) of the last step.
