@@ -115,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     _register_sweep(sub)
     from .mujoco_cmd import register as _register_mujoco  # `avservo mujoco` (python/avservo/mujoco_cmd.py)
     _register_mujoco(sub)
+    from .compare_cmd import register as _register_compare  # `avservo compare` (python/avservo/compare_cmd.py)
+    _register_compare(sub)
     return p
 
 

@@ -377,9 +377,11 @@ def fig_long(res: Any, window: float):
 
 # ---------------------------------------------------------------- sensing study
 
-def _rms_series(ax, tr, xs, cells, color, label, y_broken, marker="o"):
+def _rms_series(ax, tr, xs, cells, color, label, y_broken, marker="o", annotate=True, describe=True):
     """Mean rms per cell with the interval as error bars; a cell whose runs all stopped is an x at y_broken
-    (axes fraction) with "k/n stopped"; a partly broken cell gets the count next to its point."""
+    (axes fraction) with "k/n stopped"; a partly broken cell gets the count next to its point.
+    annotate=False: no counts written (many series in one panel); describe=False: the legend names the series
+    only (the caption says what the bars are)."""
     xs = np.asarray(xs, dtype=float)
     m = np.array([np.nan if c.get("mean_rms_px") is None else c["mean_rms_px"] for c in cells], dtype=float)
     lo = np.array([np.nan if c.get("ci95_lo_px") is None else c["ci95_lo_px"] for c in cells], dtype=float)
@@ -393,26 +395,42 @@ def _rms_series(ax, tr, xs, cells, color, label, y_broken, marker="o"):
         # a lower bound at or below 0 cannot be drawn on the log axis: the bar stops just above 0
         lower = np.minimum(m[multi] - lo[multi], 0.999 * m[multi])
         ax.errorbar(xs[multi], m[multi], yerr=[lower, hi[multi] - m[multi]], fmt=marker, color=color, ms=5,
-                    capsize=4, lw=1.3, label=f"{label}: mean, 95 % t-interval over seeds")
+                    capsize=4, lw=1.3, label=f"{label}: mean, 95 % t-interval over seeds" if describe else label)
     if np.any(single):
         ax.plot(xs[single], m[single], marker, mfc="white", color=color, ms=6, mew=1.6,
-                label=f"{label}: one run (no randomness in the cell)")
+                label=f"{label}: one run (no randomness in the cell)" if describe or not np.any(multi) else None)
     first = True
     for i, (x, cell) in enumerate(zip(xs, cells)):
         k, n = cell["n_broken"], cell["n_runs"]
         if not k:
+            continue
+        if ok[i] and not annotate:
             continue
         if ok[i]:
             ax.annotate(f"{k}/{n} stopped\n(mean of {n - k})", (x, m[i]), textcoords="offset points", xytext=(6, 4),
                         color=c_red() if color == c(1) else color, fontsize=8)
         else:
             ax.plot([x], [y_broken], "x", color=c_red() if color == c(1) else color, ms=10, mew=2.2, transform=tr,
-                    label=(f"{label}: every run stopped" if first else None))
+                    label=(f"{label}: every run stopped" if first and describe else None))
             first = False
+            if not annotate:
+                continue
             ts = cell.get("t_stop_max_s")
             when = f"\nby t = {ts:.3g} s" if ts is not None else ""
             ax.text(x, y_broken - 0.04, f"{k}/{n} stopped{when}", transform=tr, ha="center", va="top", fontsize=7.5,
                     color=c_red() if color == c(1) else color)
+
+
+def positive_range(cells: Sequence[Mapping[str, Any]],
+                   keys: Sequence[str] = ("ci95_lo_px", "mean_rms_px", "ci95_hi_px")) -> tuple[float, float]:
+    """(smallest, largest) positive value of the given keys over the cells; (inf, 0) when there is none."""
+    lo, hi = math.inf, 0.0
+    for cc in cells:
+        for k in keys:
+            val = cc.get(k)
+            if val is not None and val > 0:
+                lo, hi = min(lo, val), max(hi, val)
+    return lo, hi
 
 
 def c_red() -> str:
@@ -456,12 +474,7 @@ def fig_sensing_factor(factor: str, fac: Mapping[str, Any], window: float, durat
             ax.minorticks_off()
         else:
             ax.set_xticklabels([f"{x:g}" for x in xs])
-        lo, hi = math.inf, 0.0
-        for cc in cells + (list(diagnostic["cells"]) if diagnostic else []):
-            for k in ("ci95_lo_px", "mean_rms_px", "ci95_hi_px"):
-                val = cc.get(k)
-                if val is not None and val > 0:
-                    lo, hi = min(lo, val), max(hi, val)
+        lo, hi = positive_range(cells + (list(diagnostic["cells"]) if diagnostic else []))
         if continuous_rms:
             lo, hi = min(lo, continuous_rms), max(hi, continuous_rms)
         if not math.isfinite(lo):
@@ -528,11 +541,8 @@ def fig_vs_update(vs: Mapping[str, Any], continuous_rms: Optional[float] = None)
             xs = np.array([x["rate_hz"] for x in cells]) * f
             rates = [x["rate_hz"] for x in cells]
             _rms_series(ax, tr, xs, cells, col, f'vs_update = "{mode}"', ymark, marker=mk)
-            for x in cells:
-                for k in ("ci95_lo_px", "mean_rms_px", "ci95_hi_px"):
-                    val = x.get(k)
-                    if val is not None and val > 0:
-                        lo, hi = min(lo, val), max(hi, val)
+            clo, chi = positive_range(cells)
+            lo, hi = min(lo, clo), max(hi, chi)
         if continuous_rms is not None and math.isfinite(continuous_rms):
             ax.axhline(continuous_rms, color=GREY, ls="--", lw=1.0, label=f"continuous loop ({continuous_rms:.3g} px)")
             lo, hi = min(lo, continuous_rms), max(hi, continuous_rms)

@@ -1068,6 +1068,17 @@ def _mat(a) -> str:
     return "[" + "; ".join(", ".join(g(float(x), 4) for x in row) for row in a) + "]"
 
 
+def figure_file(fig: Any, out_dir: Path, stem: str, fmt: str, caption: str) -> Figure:
+    """Save ``fig`` as OUT/figures/STEM.FMT (atomically) and return the Figure that embeds it in a report
+    (for fmt = pdf, a PNG copy is embedded)."""
+    from . import figures as F
+    (Path(out_dir) / "figures").mkdir(parents=True, exist_ok=True)
+    path = F.save(fig, Path(out_dir) / "figures" / stem, fmt)
+    data, mime = ((F.png_bytes(fig), "image/png") if fmt == "pdf" else
+                  (path.read_bytes(), "image/png" if fmt == "png" else "image/svg+xml"))
+    return Figure(f"figures/{path.name}", caption, data, mime)
+
+
 def write(doc: Doc, out_dir: Path, title: str = "avservo reproduction report") -> tuple[Path, Path]:
     md = out_dir / "report.md"
     ht = out_dir / "report.html"

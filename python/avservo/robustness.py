@@ -611,18 +611,12 @@ def reproduce_maps(cfg: Any, out: Path, *, quick: bool = False, workers: Optiona
                    res_main: Any = None) -> tuple[dict, dict]:
     """Everything `avservo reproduce` needs: run the maps into out/maps/, draw their figures into out/figures/,
     and return (numbers for metrics.json, {stem: avservo.report.Figure} for the report)."""
-    from . import figures as F
     from . import report as R
 
     mp = MapPlan.quick_plan() if quick else MapPlan()
     maps = run_maps(cfg, mp, Path(out), workers)
     reach = reach_limit_scale(cfg, res_main)
     an = analyse(maps, cfg, mp, reach)
-    figs = {}
-    (Path(out) / "figures").mkdir(parents=True, exist_ok=True)
-    for stem, fig in figures(maps, cfg, reach).items():
-        path = F.save(fig, Path(out) / "figures" / stem, fmt)
-        data, mime = ((F.png_bytes(fig), "image/png") if fmt == "pdf" else
-                      (path.read_bytes(), "image/png" if fmt == "png" else "image/svg+xml"))
-        figs[stem] = R.Figure(f"figures/{path.name}", FIG_CAPTIONS.get(stem, stem), data, mime)
+    figs = {stem: R.figure_file(fig, out, stem, fmt, FIG_CAPTIONS.get(stem, stem))
+            for stem, fig in figures(maps, cfg, reach).items()}
     return an, figs

@@ -273,8 +273,9 @@ def t_interval(x: Sequence[float], level: float = 0.95) -> tuple[Optional[float]
 
 @functools.lru_cache(maxsize=256)
 def _t_quantile(p: float, dof: int) -> float:
-    from scipy.stats import t as student_t
-    return float(student_t.ppf(p, dof))
+    """Student's t quantile (scipy.stats.t.ppf computes this same stdtrit; scipy.special imports faster)."""
+    from scipy.special import stdtrit
+    return float(stdtrit(dof, p))
 
 
 def cell_stats(runs: Sequence[dict]) -> dict[str, Any]:

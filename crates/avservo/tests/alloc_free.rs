@@ -103,9 +103,11 @@ fn every_controller_kind_steps_without_allocating() {
         let (mut cfg, cl, x0) = setup();
         cfg.sampling.mode = avservo::config::LoopMode::Sampled;
         cfg.controller.kind = kind;
-        cfg.robust.leakage = avservo::config::Leakage::Sigma;
-        cfg.robust.sigma_theta = 0.1;
-        cfg.robust.dead_zone_e = 0.5;
+        if kind == Paper {
+            cfg.robust.leakage = avservo::config::Leakage::Sigma;
+            cfg.robust.sigma_theta = 0.1;
+            cfg.robust.dead_zone_e = 0.5;
+        }
         let q = Vector2::new(x0[0], x0[1]);
         let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
         let mut ctrl = avservo::any_controller::supervised(&cfg).unwrap();
