@@ -1,0 +1,315 @@
+"""`avservo compare`: the quick grid end to end (outputs consistent with the runs table), the CLI's one-line
+errors, and the verdict logic on synthetic cell statistics (every branch)."""
+from __future__ import annotations
+
+import json
+import math
+import re
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+import avservo
+from avservo import compare as C
+from avservo.cli import main
+from avservo.report import g
+
+STEMS = ("compare_noise", "compare_scale_error", "compare_phi_error", "compare_a_hat_ratio", "compare_rate_latency",
+         "compare_effort", "compare_failures")
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cmp") / "out"
+    assert main(["compare", "--quick", "--out", str(out)]) == 0
+    import pyarrow.parquet as pq
+    tab = pq.read_table(out / "runs.parquet").to_pydict()
+    cols = {k: np.array(v, dtype=object if isinstance(v[0], str) or v[0] is None else None) for k, v in tab.items()}
+    summ = json.loads((out / "summary.json").read_text())
+    return out, cols, summ
+
+
+def _md_table(md: str, heading: str) -> list[list[str]]:
+    """Rows of the first table after the heading (cells stripped, header and rule dropped)."""
+    lines = md.split(heading, 1)[1].splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("|"))
+    rows = []
+    for ln in lines[start:]:
+        if not ln.startswith("|"):
+            break
+        rows.append([c.strip() for c in re.split(r"(?<!\\)\|", ln)[1:-1]])
+    return rows[2:]
+
+
+# ---------------------------------------------------------------- the quick run
+
+def test_outputs_exist_and_the_html_is_self_contained(quick):
+    out, cols, summ = quick
+    for f in ("report.md", "report.html", "runs.parquet", "runs.csv", "summary.json", "config.toml", "compare.toml"):
+        assert (out / f).is_file(), f
+    for stem in STEMS:
+        assert (out / "figures" / f"{stem}.png").is_file(), stem
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(STEMS)
+    assert 'src="figures/' not in html
+    assert not list(out.rglob(".*.tmp"))  # every file went through a temporary name and a rename
+
+
+def test_every_cell_has_every_controller_with_20_seeds(quick):
+    out, cols, summ = quick
+    an = summ["analysis"]
+    grid = C.Grid.quick_grid()
+    cells, _ = C.layout(grid)
+    assert len(cols["run_id"]) == len(cells) * len(C.CONTROLLERS) * 20 == an["n_runs"]
+    for c in cells:
+        for k in C.CONTROLLERS:
+            m = (cols["cell"] == c.key) & (cols["controller"] == k)
+            assert sorted(cols["seed"][m].tolist()) == list(range(20))
+    csv_rows = (out / "runs.csv").read_text().strip().splitlines()
+    assert len(csv_rows) == len(cols["run_id"]) + 1
+
+
+def test_failed_is_safe_stop_or_early_stop_or_nonfinite(quick):
+    _, cols, _ = quick
+    ss = np.array([x is not None and math.isfinite(x) for x in cols["safe_stop_t"]])
+    nf = np.array([x is not None and x > 0 for x in cols["n_nonfinite"]])
+    rms_ok = np.array([x is not None and math.isfinite(x) for x in cols["rms_e_c_last"]])
+    expect = (cols["status"] != "ok") | ss | nf | ~rms_ok
+    assert np.array_equal(cols["failed"].astype(bool), expect)
+    assert cols["failed"].astype(bool).any()  # the quick grid has failures (latency 2 frames for the paper)
+
+
+def test_report_failure_rates_match_the_table(quick):
+    out, cols, summ = quick
+    md = (out / "report.md").read_text()
+    rows = _md_table(md, "## Failures")
+    assert len(rows) == len(C.CONTROLLERS)
+    by_label = {C.label(k): k for k in C.CONTROLLERS}
+    for r in rows:
+        k = by_label[r[0]]
+        m = cols["controller"] == k
+        n, nf = int(m.sum()), int(cols["failed"][m].astype(bool).sum())
+        assert (int(r[1]), int(r[2])) == (n, nf)
+        assert r[3] == f"{g(100 * nf / n)} %"
+        kinds = [x for x in cols["fail_kind"][m] if x is not None]
+        assert [int(x) for x in r[4:]] == [kinds.count(x) for x in C.FAIL_KINDS]
+
+
+def test_report_nominal_means_match_the_table(quick):
+    out, cols, summ = quick
+    md = (out / "report.md").read_text()
+    rows = _md_table(md, "## Summary table")
+    nom = C.Grid.quick_grid().nominal.key
+    by_label = {C.label(k): k for k in C.CONTROLLERS}
+    for r in rows:
+        k = by_label[r[0]]
+        m = (cols["cell"] == nom) & (cols["controller"] == k) & ~cols["failed"].astype(bool)
+        vals = np.array(cols["rms_e_c_last"][m], dtype=float)
+        assert r[1].split(" ")[0] == g(float(vals.mean()))
+        assert r[2] == f"{20 - int(m.sum())}/20"
+
+
+def test_verdict_sentences_in_the_report_are_those_of_the_analysis(quick):
+    out, _, summ = quick
+    md = (out / "report.md").read_text()
+    v = summ["analysis"]["verdict"]
+    assert len(v["summary"]) == len(C.CONTROLLERS) - 1
+    for s in v["summary"]:
+        assert s["sentence"] in md
+    for cell in v["cells"].values():
+        for s in cell["sentences"]:
+            assert s in md
+
+
+def test_a_run_of_the_table_is_recomputed_from_a_fresh_simulation(quick):
+    out, cols, _ = quick
+    grid, var = C.Grid.quick_grid(), C.Variants()
+    base = avservo.load_config(out / "config.toml")
+    i = int(np.flatnonzero((cols["controller"] == "paper") & (cols["cell"] == grid.nominal.key) & (cols["seed"] == 3))[0])
+    cell = grid.nominal
+    cfg = avservo.with_overrides(C.prepared_base(base, grid), {**C.cell_overrides(cell),
+                                 **C.controller_overrides("paper", cell, base, var), "sampling": {"seed": 3}})
+    r = avservo.simulate(cfg)
+    t, e, tau = r.t, np.linalg.norm(r.e_c, axis=1), r.tau
+    last = t >= t[-1] - grid.window
+    assert cols["rms_e_c_last"][i] == pytest.approx(np.sqrt(np.mean(e[last] ** 2)), rel=1e-12)
+    fin = np.all(np.isfinite(tau), axis=1)
+    assert cols["rms_tau"][i] == pytest.approx(np.sqrt(np.mean(np.sum(tau[fin] ** 2, axis=1))), rel=1e-12)
+    rate = np.linalg.norm(np.diff(tau, axis=0), axis=1) / np.diff(t)
+    assert np.allclose(np.diff(t), 1.0 / cfg.sampling.controller_rate)  # rows at the ticks: the held torque
+    rl = rate[last[1:]]
+    assert cols["chatter_last"][i] == pytest.approx(np.sqrt(np.mean(rl[np.isfinite(rl)] ** 2)), rel=1e-12)
+
+
+def test_the_paper_ignores_the_calibration_and_a_noise_free_cell_is_deterministic(quick):
+    _, cols, _ = quick
+    grid = C.Grid.quick_grid()
+    nom = grid.nominal
+    from dataclasses import replace
+    for k in C.PAPER_VARIANTS:
+        a = (cols["controller"] == k) & (cols["cell"] == nom.key)
+        b = (cols["controller"] == k) & (cols["cell"] == replace(nom, scale_error=0.5).key)
+        assert np.array_equal(np.array(cols["rms_e_c_last"][a], dtype=float),
+                              np.array(cols["rms_e_c_last"][b], dtype=float))
+    z = replace(nom, noise=0.0).key
+    for k in C.CONTROLLERS:
+        v = np.array(cols["rms_e_c_last"][(cols["controller"] == k) & (cols["cell"] == z)], dtype=float)
+        assert np.all(v == v[0]) or np.all(np.isnan(v))
+
+
+def test_compare_toml_repeats_the_same_plan(quick):
+    out, _, _ = quick
+    doc = tomllib.loads((out / "compare.toml").read_text())
+    base, _, grid, var = C.parse_doc(doc, out)
+    p1, _ = C.make_plan(base, grid, var)
+    p0, _ = C.make_plan(avservo.preset("default"), C.Grid.quick_grid(), C.Variants())
+    assert p1.fingerprint == p0.fingerprint
+
+
+def test_importing_the_compare_modules_leaves_matplotlib_alone():
+    code = ("import matplotlib, sys; b = matplotlib.rcParams._get('backend'); "
+            "import avservo.compare, avservo.compare_cmd, avservo.compare_figures, avservo.compare_report; "
+            "assert matplotlib.rcParams._get('backend') == b; assert 'matplotlib.pyplot' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ---------------------------------------------------------------- CLI errors
+
+def _one_line(capsys, argv) -> str:
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_bad_config_key_is_one_line(capsys, tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[grid]\nnoize = [0.0, 1.0]\n")
+    line = _one_line(capsys, ["compare", "--config", str(f), "--out", str(tmp_path / "o")])
+    assert "noize" in line and "noise" in line and str(f) in line
+    f.write_text("[gird]\nnoise = [0.0]\n")
+    assert "gird" in _one_line(capsys, ["compare", "--config", str(f), "--out", str(tmp_path / "o")])
+    f.write_text("[base]\nset = { \"control.gama_1\" = 1.0 }\n")
+    assert "gama_1" in _one_line(capsys, ["compare", "--config", str(f), "--out", str(tmp_path / "o")])
+    f.write_text("[grid]\nnoise = [-1.0]\n")
+    assert "noise" in _one_line(capsys, ["compare", "--config", str(f), "--out", str(tmp_path / "o")])
+    f.write_text("[grid]\ncontrollers = [\"kelly\"]\n")
+    assert "paper" in _one_line(capsys, ["compare", "--config", str(f), "--out", str(tmp_path / "o")])
+    assert not (tmp_path / "o").exists()
+
+
+def test_out_under_a_regular_file_is_one_line(capsys, tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert "regular file" in _one_line(capsys, ["compare", "--quick", "--out", str(f / "sub")])
+    assert "not a directory" in _one_line(capsys, ["compare", "--quick", "--out", str(f)])
+    d = tmp_path / "full"
+    d.mkdir()
+    (d / "keep.txt").write_text("x")
+    assert "--force" in _one_line(capsys, ["compare", "--quick", "--out", str(d)])
+
+
+# ---------------------------------------------------------------- verdict logic (synthetic statistics)
+
+def _st(mean=None, lo=None, hi=None, n=20, failed=0):
+    fl, fh = C.wilson(failed, n)
+    done = n - failed
+    return {"n_runs": n, "n_broken": failed, "n_completed": done, "failure_rate": failed / n,
+            "failure_lo": fl, "failure_hi": fh, "mean_rms_px": mean if done else None,
+            "ci95_lo_px": lo if done > 1 else None, "ci95_hi_px": hi if done > 1 else None}
+
+
+@pytest.mark.parametrize("a, b, outcome, word", [
+    (_st(1.0, 0.9, 1.1), _st(2.0, 1.8, 2.2), "wins", "**paper wins** against Kelly"),
+    (_st(2.0, 1.8, 2.2), _st(1.0, 0.9, 1.1), "loses", "**paper loses** against Kelly"),
+    (_st(1.0, 0.8, 1.3), _st(1.2, 1.1, 1.4), "indistinguishable", "not distinguishable"),
+    (_st(1.0, n=20, failed=19), _st(2.0, 1.9, 2.1), "indistinguishable", "fewer than two completed runs"),
+    (_st(1.0, 0.9, 1.1), _st(failed=20), "wins_b_failed", "Kelly failed in all 20 runs"),
+    (_st(failed=20), _st(1.0, 0.9, 1.1), "loses_a_failed", "paper failed in all 20 runs"),
+    (_st(failed=20), _st(failed=20), "both_failed", "both failed in every run"),
+    (_st(1.0, 1.0, 1.0), _st(1.0, 1.0, 1.0), "indistinguishable", "ratio paper / Kelly = 1"),
+])
+def test_pair_outcome_every_branch(a, b, outcome, word):
+    o = C.pair_outcome(a, b)
+    assert o["outcome"] == outcome
+    s = C.pair_sentence("paper", "kelly", a, b, o)
+    assert word in s
+    if outcome in ("wins", "loses", "indistinguishable") and a["n_completed"] and b["n_completed"]:
+        assert o["ratio"] == pytest.approx(a["mean_rms_px"] / b["mean_rms_px"])
+        assert f"ratio paper / Kelly = {g(o['ratio'])}" in s
+    if outcome not in ("wins", "wins_b_failed"):
+        assert "wins" not in s
+    if outcome not in ("loses", "loses_a_failed"):
+        assert "loses" not in s
+
+
+def test_failure_rates_are_compared_only_when_their_intervals_separate():
+    a, b = _st(1.0, 0.9, 1.1, failed=0), _st(2.0, 1.9, 2.1, failed=15)
+    o = C.pair_outcome(a, b)
+    assert o["fail"] == "less" and o["outcome"] == "wins"
+    s = C.pair_sentence("paper", "kelly", a, b, o)
+    assert "paper fails less often: 0 of 20 against 15 of 20" in s and "Kelly failed in 15 of 20 runs" in s
+    assert C.pair_outcome(b, a)["fail"] == "more"
+    assert C.pair_outcome(_st(1.0, 0.9, 1.1, failed=1), _st(1.0, 0.9, 1.1, failed=3))["fail"] is None
+
+
+def test_best_outcome_separated_tied_and_all_failed():
+    by = {"paper": _st(1.0, 0.9, 1.1), "kelly": _st(2.0, 1.9, 2.1), "ibvs": _st(failed=20)}
+    o = C.best_outcome(by)
+    assert o == {"best": "paper", "tied": [], "all_failed": ["ibvs"]}
+    s = C.best_sentence(by, o)
+    assert "paper, 1 px [0.9, 1.1]; its interval separates" in s and "IBVS (20 of 20 failed)" in s
+    by["kelly"] = _st(1.05, 1.0, 1.2)
+    o = C.best_outcome(by)
+    assert o["tied"] == ["kelly"] and "not distinguishable from Kelly" in C.best_sentence(by, o)
+    assert C.best_outcome({"paper": _st(failed=20)})["best"] is None
+    assert C.best_sentence({"paper": _st(failed=20)}) == "Every controller failed in every run of this cell."
+
+
+def test_summary_sentence_counts_and_spans():
+    an = {"nominal": "n", "factors": {"noise": {"levels": [{"value": 0.0, "cell": "n"}, {"value": 2.0, "cell": "x"},
+                                                           {"value": 1.0, "cell": "y"}, {"value": 3.0, "cell": "z"}]}}}
+    res = [("n", {"outcome": "wins", "ratio": 0.5}), ("x", {"outcome": "loses", "ratio": 2.0}),
+           ("y", {"outcome": "wins_b_failed", "ratio": None}), ("z", {"outcome": "indistinguishable", "ratio": 1.1})]
+    s = C.summary_sentence("paper", "kelly", res, an)
+    assert s == ("paper against Kelly: **wins in 2 of 4 cells** (ratio 0.5 at the nominal cell; in 1 of them Kelly "
+                 "failed in every run), **loses in 1** (ratio 2 at noise 2 px), is not distinguishable in 1.")
+    res = [("n", {"outcome": "indistinguishable", "ratio": 1.0})]
+    assert C.summary_sentence("paper", "kelly", res, an) == ("paper against Kelly: wins in none of the 1 cells, "
+                                                             "loses in none, is not distinguishable in 1.")
+
+
+def test_failure_kind_and_wilson():
+    nan = math.nan
+    assert C.failure_kind("ok", nan, 0.0, 1.0) is None
+    assert C.failure_kind("diverged", 0.3, 0.0, nan) == "safe_stop"
+    assert C.failure_kind("diverged", nan, 0.0, nan) == "diverged"
+    assert C.failure_kind("error", nan, nan, nan) == "error"
+    assert C.failure_kind("ok", nan, 3.0, 1.0) == "nonfinite"
+    assert C.failure_kind("ok", nan, 0.0, nan) == "nonfinite"
+    lo, hi = C.wilson(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.16113, abs=1e-5)
+    lo, hi = C.wilson(10, 20)
+    assert (lo, hi) == pytest.approx((0.29929, 0.70071), abs=1e-5)
+
+
+def test_projection_box_keeps_the_signs_and_contains_the_start():
+    base = avservo.preset("default")
+    cell = C.Grid().nominal
+    box = C.projection_box(base, cell, 5.0)
+    th0 = list(base.initial.theta_1) + list(base.initial.theta_2)
+    assert all(lo <= x <= hi for lo, x, hi in zip(box["theta_min"], th0, box["theta_max"]))
+    assert box["theta_min"][0] > 0 and box["theta_max"][4] < 0
+    cfg = avservo.with_overrides(base, {"sampling": {"mode": "sampled"}, "robust": box})  # the core accepts it
+    assert cfg.robust.theta_min is not None
+
+
+def test_the_help_example_is_the_default_grid():
+    from avservo.compare_cmd import CONFIG_EXAMPLE
+    base, _, grid, var = C.parse_doc(tomllib.loads(CONFIG_EXAMPLE))
+    assert grid == C.Grid() and var == C.Variants()
+    assert base.model_dump() == avservo.preset("default").model_dump()
