@@ -9,9 +9,10 @@ encoders and camera measured.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional, cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _core
 from .api import STATE_LAYOUT, Event, _as_config
@@ -36,14 +37,15 @@ class Controller(_core.Controller):
 
     config: Config
 
-    def __new__(cls, config: Config | dict):
+    def __new__(cls, config: Config | dict[str, Any]) -> Controller:
         cfg = _as_config(config)
-        obj = super().__new__(cls, cfg.to_json())
+        # the stub's _core.Controller.__new__ returns the base class, not cls
+        obj = cast(Controller, super().__new__(cls, cfg.to_json()))
         obj.config = cfg
         return obj
 
     @property
-    def state(self) -> dict[str, np.ndarray]:
+    def state(self) -> dict[str, NDArray[np.float64]]:
         """The paper controller's states at the last step by name (a_hat, x_r, zeta_y, zeta_v, omega_f,
         theta_1, theta_2, y_cd, ydot_cd); NaN before the first frame. A baseline has none
         (ConfigError naming ``controller.kind``)."""

@@ -7,9 +7,11 @@ read back from ``signals.npz`` / ``signals.csv``), so the CLI and the tests comp
 from __future__ import annotations
 
 import math
+from os import PathLike
 from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 Signals = Mapping[str, np.ndarray]
 
@@ -18,10 +20,11 @@ SIGNAL_ORDER = ("t", "q", "qdot", "y", "y_c", "y_cd", "e_c", "r", "tau", "v", "s
                 "theta_1", "theta_2", "a_hat", "V_r", "x_r", "omega_f")
 
 
-def err_norm(e_c: np.ndarray) -> np.ndarray:
+def err_norm(e_c: np.ndarray) -> NDArray[np.float64]:
     """|e_c| per sample (Euclidean norm over the two image coordinates)."""
     e = np.asarray(e_c, dtype=float)
-    return np.sqrt(np.sum(e * e, axis=1)) if e.ndim == 2 else np.abs(e)
+    n: NDArray[np.float64] = np.sqrt(np.sum(e * e, axis=1)) if e.ndim == 2 else np.abs(e)
+    return n
 
 
 def rms(x: np.ndarray) -> float:
@@ -48,9 +51,10 @@ def window_stats(t: np.ndarray, e: np.ndarray, window: float) -> list[dict[str, 
     return out
 
 
-def last_window_mask(t: np.ndarray, window: float) -> np.ndarray:
+def last_window_mask(t: np.ndarray, window: float) -> NDArray[np.bool_]:
     t = np.asarray(t, dtype=float)
-    return t >= t[-1] - window
+    m: NDArray[np.bool_] = t >= t[-1] - window
+    return m
 
 
 def time_below(t: np.ndarray, e: np.ndarray, threshold: float) -> Optional[float]:
@@ -220,7 +224,7 @@ def columns_to_signals(names: Sequence[str], data: np.ndarray) -> dict[str, np.n
     return out
 
 
-def load_csv(path) -> dict[str, np.ndarray]:
+def load_csv(path: str | PathLike[str]) -> dict[str, np.ndarray]:
     with open(path, encoding="utf-8") as fh:
         names = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)

@@ -25,7 +25,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+from typing import Any, Iterable, Optional, Sequence, TypedDict, Union
 
 
 def _loads(*names: str) -> bool:
@@ -51,10 +51,12 @@ if "mujoco" not in sys.modules and not os.environ.get("MUJOCO_GL"):
 #: The offscreen GL backend in use (the value of MUJOCO_GL when mujoco was imported).
 GL_BACKEND: str = os.environ.get("MUJOCO_GL", "")
 
-import mujoco  # noqa: E402
+import mujoco as mujoco  # noqa: E402  (as: re-exported, avservo.mujoco_cmd uses it)
 import numpy as np  # noqa: E402
+from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from .api import _as_config  # noqa: E402
+from .config import Config  # noqa: E402
 
 __all__ = ["GL_BACKEND", "CameraGeometry", "MujocoArm", "RenderedArm", "Views", "camera_geometry", "detect_marker",
            "mjcf", "resolved_y_c0"]
@@ -63,8 +65,12 @@ __all__ = ["GL_BACKEND", "CameraGeometry", "MujocoArm", "RenderedArm", "Views", 
 #: object in the scene is grey (R = G = B), which the detector relies on.
 MARKER_RGB = (1.0, 0.0, 0.0)
 
+_F64 = NDArray[np.float64]
+_ConfigLike = Union[Config, dict[str, Any]]
+_Vec = Union[Sequence[float], _F64]
 
-def resolved_y_c0(cfg) -> np.ndarray:
+
+def resolved_y_c0(cfg: _ConfigLike) -> _F64:
     """y_c0 as the core resolves it: the config's value, or y_cd(0) - K_p k(q(0)) when auto."""
     from .theory import camera_matrix
 
@@ -74,7 +80,7 @@ def resolved_y_c0(cfg) -> np.ndarray:
     return np.asarray(cfg.initial.y_cd, dtype=float) - camera_matrix(cfg.camera) @ kinematics(cfg, cfg.initial.q)
 
 
-def kinematics(cfg, q) -> np.ndarray:
+def kinematics(cfg: Config, q: _Vec) -> _F64:
     """End effector (46)-(47) [m]."""
     a = cfg.arm
     q1, q2 = float(q[0]), float(q[1])
@@ -101,7 +107,7 @@ class CameraGeometry:
     sensor_m: tuple[float, float]        # sensor size [m] = sensor_px / alpha
     y_c0: tuple[float, float]            # the offset (1) this pose realizes [px]
 
-    def project(self, p) -> np.ndarray:
+    def project(self, p: ArrayLike) -> _F64:
         """The pinhole projection of a point p = (x, y[, z]) [m] in paper pixels (y_c)."""
         p = np.asarray(p, dtype=float)
         p3 = np.array([p[0], p[1], p[2] if len(p) > 2 else 0.0]) - np.asarray(self.pos)
@@ -114,7 +120,8 @@ class CameraGeometry:
                          self.sensor_px[1] / 2 - fy * float(p3 @ ey) / depth])
 
 
-def camera_geometry(cfg, width: int = 320, height: int = 240, sensor_px: Sequence[float] = (640.0, 480.0)) -> CameraGeometry:
+def camera_geometry(cfg: _ConfigLike, width: int = 320, height: int = 240,
+                    sensor_px: Sequence[float] = (640.0, 480.0)) -> CameraGeometry:
     """Pose and intrinsics of the camera (1)-(2) for ``cfg`` (see docs/api.md, "MuJoCo").
 
     K_p = (f/Z) diag(-alpha_1, alpha_2) R(phi). A pinhole at depth d = |Z| above the plane z = 0,
@@ -141,8 +148,9 @@ def camera_geometry(cfg, width: int = 320, height: int = 240, sensor_px: Sequenc
     eyc = (y_c0[1] - Hp / 2) * d / (cam.f * cam.alpha_2)
     cpos = exc * ex + eyc * ey
     return CameraGeometry(width=width, height=height, sensor_px=(Wp, Hp), binning=(Wp / width, Hp / height),
-                          pos=(float(cpos[0]), float(cpos[1]), d), x_axis=tuple(map(float, ex)),
-                          y_axis=tuple(map(float, ey)), focal_m=float(cam.f),
+                          pos=(float(cpos[0]), float(cpos[1]), d),
+                          x_axis=(float(ex[0]), float(ex[1]), float(ex[2])),
+                          y_axis=(float(ey[0]), float(ey[1]), float(ey[2])), focal_m=float(cam.f),
                           sensor_m=(Wp / cam.alpha_1, Hp / cam.alpha_2), y_c0=(float(y_c0[0]), float(y_c0[1])))
 
 
@@ -150,11 +158,11 @@ def _f(x: float) -> str:
     return repr(float(x))
 
 
-def _v(xs) -> str:
+def _v(xs: Iterable[float]) -> str:
     return " ".join(_f(x) for x in xs)
 
 
-def mjcf(cfg, *, width: int = 320, height: int = 240, sensor_px: Sequence[float] = (640.0, 480.0),
+def mjcf(cfg: _ConfigLike, *, width: int = 320, height: int = 240, sensor_px: Sequence[float] = (640.0, 480.0),
          marker_radius: float = 0.012, damping: Sequence[float] = (0.0, 0.0), frictionloss: Sequence[float] = (0.0, 0.0),
          side_view: bool = True) -> str:
     """The MJCF model of the arm of ``cfg`` (an avservo Config or dict).
@@ -253,9 +261,9 @@ class MujocoArm:
     cross-check, docs/api.md) or MuJoCo's "Euler", "implicit", "implicitfast".
     """
 
-    def __init__(self, cfg, *, timestep: float = 1e-3, integrator: str = "RK4", xml: Optional[str] = None,
+    def __init__(self, cfg: _ConfigLike, *, timestep: float = 1e-3, integrator: str = "RK4", xml: Optional[str] = None,
                  damping: Sequence[float] = (0.0, 0.0), frictionloss: Sequence[float] = (0.0, 0.0),
-                 singular_stop: bool = True, **mjcf_kw: Any):
+                 singular_stop: bool = True, **mjcf_kw: Any) -> None:
         self.cfg = _as_config(cfg)
         if not (timestep > 0 and math.isfinite(timestep)):
             raise ValueError(f"timestep = {timestep!r}: must be a finite number > 0 [s]")
@@ -279,8 +287,9 @@ class MujocoArm:
         self.n_calls = 0
         self.stopped: Optional[tuple[float, str]] = None
 
-    def state(self) -> list:
-        return self.data.qpos.tolist() + self.data.qvel.tolist()
+    def state(self) -> list[float]:
+        x: list[float] = self.data.qpos.tolist() + self.data.qvel.tolist()
+        return x
 
     _BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
             mujoco.mjtWarning.mjWARN_BADCTRL)
@@ -314,7 +323,7 @@ class MujocoArm:
                 return False
         return True
 
-    def advance(self, t1: float, tau, t_out) -> list:
+    def advance(self, t1: float, tau: _Vec, t_out: _Vec) -> list[list[float]]:
         """Integrates to t1 with tau held; the states at the times t_out and at t1. After a stop
         (``self.stopped``: a non-finite or huge torque, MuJoCo's instability check, |sin q2| below
         ``solver.singular_tol`` as avservo's own plant does) the rows are NaN: the core then ends the
@@ -330,14 +339,14 @@ class MujocoArm:
             return [nan] * n_rows
         self.data.ctrl[0] = t0
         self.data.ctrl[1] = t1_
-        rows = []
+        rows: list[list[float]] = []
         for t in list(t_out) + [t1]:
             if not self._step_to(float(t)):
                 return rows + [nan] * (n_rows - len(rows))
             rows.append(self.state())
         return rows
 
-    def site_xy(self) -> np.ndarray:
+    def site_xy(self) -> _F64:
         """MuJoCo's own end-effector position [m] at the current state (forward kinematics)."""
         mujoco.mj_kinematics(self.model, self.data)
         return np.array(self.data.site("end_effector").xpos[:2])
@@ -373,7 +382,7 @@ def detect_marker(rgb: np.ndarray, min_weight: float = 3.0) -> Optional[tuple[fl
 class Views:
     """Offscreen renderer of a model's ``camera`` and ``side`` views (created in the calling thread)."""
 
-    def __init__(self, model, width: int, height: int):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
         try:
             self.renderer = mujoco.Renderer(model, height, width)
         except Exception as e:  # noqa: BLE001 - say what to do, on one line
@@ -383,12 +392,23 @@ class Views:
                 "run scripts/setup (it installs Mesa's EGL and libosmesa6)") from None
         self.width, self.height = width, height
 
-    def render(self, data, camera: str = "camera", out: Optional[np.ndarray] = None) -> np.ndarray:
+    def render(self, data: mujoco.MjData, camera: str = "camera",
+               out: Optional[NDArray[np.uint8]] = None) -> NDArray[np.uint8]:
         self.renderer.update_scene(data, camera=camera)
         return self.renderer.render(out=out)
 
     def close(self) -> None:
         self.renderer.close()
+
+
+class FrameLog(TypedDict):
+    """:attr:`RenderedArm.log`: one entry per exposure."""
+
+    t: list[float]
+    q: list[list[float]]
+    y_c: list[list[float]]  # detected [px]; NaN when not seen
+    render_s: list[float]
+    detect_s: list[float]
 
 
 class RenderedArm(MujocoArm):
@@ -397,17 +417,17 @@ class RenderedArm(MujocoArm):
     good frame). Every exposure is logged in ``self.log`` (t, q, detected y_c, render and detect
     times), so detection errors can be measured against the analytic projection afterwards."""
 
-    def __init__(self, cfg, *, width: int = 320, height: int = 240, sensor_px: Sequence[float] = (640.0, 480.0),
-                 keep_frames: bool = False, **kw: Any):
+    def __init__(self, cfg: _ConfigLike, *, width: int = 320, height: int = 240,
+                 sensor_px: Sequence[float] = (640.0, 480.0), keep_frames: bool = False, **kw: Any) -> None:
         super().__init__(cfg, width=width, height=height, sensor_px=sensor_px, **kw)
         self.geometry = camera_geometry(self.cfg, width, height, sensor_px)
         self.views = Views(self.model, width, height)
         self._buf = np.empty((height, width, 3), dtype=np.uint8)
         self.keep_frames = keep_frames
-        self.log: dict[str, list] = {"t": [], "q": [], "y_c": [], "render_s": [], "detect_s": []}
-        self.frames: list[np.ndarray] = []
+        self.log: FrameLog = {"t": [], "q": [], "y_c": [], "render_s": [], "detect_s": []}
+        self.frames: list[NDArray[np.uint8]] = []
 
-    def image(self, t: float, q) -> Optional[list]:
+    def image(self, t: float, q: _Vec) -> Optional[list[float]]:
         import time as _time
 
         t0 = _time.perf_counter()

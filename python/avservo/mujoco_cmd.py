@@ -14,7 +14,8 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, TypedDict
 
 from .cli import (
     FORMATS,
@@ -31,6 +32,37 @@ DEFAULT_OUT = "avservo-mujoco"
 RENDER_DEFAULT_S = 10.0
 VIDEO_FPS = 25.0
 TASKS = ("tracking", "setpoint")
+
+if TYPE_CHECKING:
+    import numpy as np
+    from matplotlib.figure import Figure as MplFigure
+    from numpy.typing import NDArray
+    from rich.console import Console
+
+    from .api import Result
+    from .cli import _Parser
+    from .config import Config
+    from .mujoco import RenderedArm
+    from .report import Doc, Figure
+
+
+class _Run(TypedDict):
+    """One run of the command, as :func:`_progress_run` returns it."""
+
+    res: Optional[Result]  # the result, or the partial one of a stopped run
+    failed: Optional[str]  # why it stopped early; None: completed
+    t_fail: float
+    wall_s: float
+
+
+_Frames = dict[str, "NDArray[np.float64]"]
+
+
+def _res(r: _Run) -> Result:
+    """The run's result, which :func:`_run` has checked every run to have."""
+    res = r["res"]
+    assert res is not None
+    return res
 
 
 def _resolution(s: str) -> tuple[int, int]:
@@ -50,7 +82,7 @@ def _timestep(s: str) -> float:
     return v
 
 
-def register(sub) -> argparse.ArgumentParser:
+def register(sub: argparse._SubParsersAction[_Parser]) -> argparse.ArgumentParser:
     """Add the `mujoco` subcommand to the subparsers of ``avservo``."""
     presets = _preset_names()
     s = sub.add_parser(
@@ -98,7 +130,7 @@ def register(sub) -> argparse.ArgumentParser:
     return s
 
 
-def cmd_mujoco(args, argv: Sequence[str]) -> int:
+def cmd_mujoco(args: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         return _run(args, list(argv))
     except UsageError as e:
@@ -108,29 +140,29 @@ def cmd_mujoco(args, argv: Sequence[str]) -> int:
 
 # ---------------------------------------------------------------- config
 
-def r_at_zero(cfg) -> tuple[float, float]:
+def r_at_zero(cfg: Config) -> tuple[float, float]:
     """The reference r(0) of the config's reference signal."""
     ref = cfg.reference
     k = ref.kind
-    if k == "paper":
+    if ref.kind == "paper":
         return (ref.c2 + ref.c1 * math.sin(0.0) + ref.c4 * math.sin(0.0),
                 ref.c3 + ref.c1 * math.sin(ref.c5) + ref.c4 * math.sin(ref.c5))
-    if k == "constant":
-        return tuple(map(float, ref.value))
-    if k == "sinusoids":
-        return tuple(float(ref.offset[i] + sum(tm.amplitude[i] * math.sin(tm.phase[i]) for tm in ref.terms))
-                     for i in range(2))
-    if k == "sampled":
-        return tuple(map(float, ref.values[0]))
+    if ref.kind == "constant":
+        return float(ref.value[0]), float(ref.value[1])
+    if ref.kind == "sinusoids":
+        r0 = [float(ref.offset[i] + sum(tm.amplitude[i] * math.sin(tm.phase[i]) for tm in ref.terms)) for i in range(2)]
+        return r0[0], r0[1]
+    if ref.kind == "sampled":
+        return float(ref.values[0][0]), float(ref.values[0][1])
     raise UsageError(f"reference.kind = {k!r}: no setpoint defined for it")
 
 
-def _config(args) -> tuple[Any, str, str]:
+def _config(args: argparse.Namespace) -> tuple[Config, str, str]:
     import avservo
 
     duration = args.duration
     cfg, source, base = _load_config(argparse.Namespace(config=args.config, preset=args.preset, duration=duration))
-    over: dict = {"sampling": {"mode": "sampled"}}
+    over: dict[str, Any] = {"sampling": {"mode": "sampled"}}
     if args.render and duration is None and cfg.solver.duration > RENDER_DEFAULT_S:
         over["solver"] = {"duration": RENDER_DEFAULT_S}
         source += f", duration {RENDER_DEFAULT_S:g} s (--render default)"
@@ -147,11 +179,13 @@ def _config(args) -> tuple[Any, str, str]:
 
 # ---------------------------------------------------------------- runs
 
-def _progress_run(console, label: str, T: float, fn):
+def _progress_run(console: Console, label: str, T: float,
+                  fn: Callable[[Callable[[float], object]], Result]) -> _Run:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     import avservo
-    failed = None
+    failed: Optional[str] = None
+    res: Optional[Result]
     t_fail = float("nan")
     t0 = time.perf_counter()
     with Progress(TextColumn("[bold]" + label + "[/] {task.description}"), BarColumn(),
@@ -168,7 +202,7 @@ def _progress_run(console, label: str, T: float, fn):
     return {"res": res, "failed": failed, "t_fail": t_fail, "wall_s": time.perf_counter() - t0}
 
 
-def _rms(x) -> float:
+def _rms(x: NDArray[np.float64]) -> float:
     import numpy as np
     x = np.asarray(x, dtype=float)
     if x.ndim == 2:
@@ -176,16 +210,17 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
 
 
-def _run_info(r: dict, T: float) -> dict:
+def _run_info(r: _Run, T: float) -> dict[str, Any]:
     res = r["res"]
     n = 0 if res is None else len(res.t)
     return {"completed": r["failed"] is None, "stopped_reason": r["failed"],
             "stopped_at_s": None if r["failed"] is None else r["t_fail"], "n_samples": n,
-            "t_end_s": float(res.t[-1]) if n else None, "wall_s": r["wall_s"],
-            "wall_per_simulated_s": r["wall_s"] / T, "events": [(e.t, e.kind, e.value) for e in (res.events if n else [])]}
+            "t_end_s": float(res.t[-1]) if res is not None and n else None, "wall_s": r["wall_s"],
+            "wall_per_simulated_s": r["wall_s"] / T,
+            "events": [(e.t, e.kind, e.value) for e in (res.events if res is not None and n else [])]}
 
 
-def _windows(t, e, T: float) -> tuple[float, list[dict]]:
+def _windows(t: np.ndarray, e: np.ndarray, T: float) -> tuple[float, list[dict[str, float]]]:
     import numpy as np
 
     from . import metrics as M
@@ -193,7 +228,8 @@ def _windows(t, e, T: float) -> tuple[float, list[dict]]:
     return W, M.window_stats(np.asarray(t), M.err_norm(e), W)
 
 
-def _metrics(cfg, runs: dict, T: float, plant_info: dict, frames: Optional[dict]) -> dict:
+def _metrics(cfg: Config, runs: dict[str, _Run], T: float, plant_info: dict[str, Any],
+             frames: Optional[_Frames]) -> dict[str, Any]:
     import numpy as np
 
     from . import metrics as M
@@ -211,7 +247,7 @@ def _metrics(cfg, runs: dict, T: float, plant_info: dict, frames: Optional[dict]
                                "rms_e_c_last_px": ws[-1]["rms"], "max_e_c_px": float(np.max(e)),
                                "final_e_c_px": float(e[-1])})
     n = min(len(a.t), len(b.t)) if a is not None and b is not None else 0
-    if n:
+    if a is not None and b is not None and n:
         dq = np.abs(a.q[:n] - b.q[:n])
         de = np.abs(a.e_c[:n] - b.e_c[:n])
         dt = np.abs(a.tau[:n] - b.tau[:n])
@@ -235,8 +271,8 @@ def _metrics(cfg, runs: dict, T: float, plant_info: dict, frames: Optional[dict]
         fr["render_s_total"] = float(np.sum(frames["render_s"]) + np.sum(frames["detect_s"]))
         out["frames"] = fr
         c = runs["rendered"]["res"]
-        m = min(len(b.t), len(c.t)) if c is not None else 0
-        if m >= 2 and W is not None:
+        m = min(len(b.t), len(c.t)) if c is not None and b is not None else 0
+        if m >= 2 and W is not None and b is not None and c is not None:
             t = np.asarray(c.t[:m])
             last = t >= t[-1] - W + 1e-9
             d = c.e_c[:m] - b.e_c[:m]
@@ -247,7 +283,7 @@ def _metrics(cfg, runs: dict, T: float, plant_info: dict, frames: Optional[dict]
     return out
 
 
-def _verdict(met: dict) -> dict:
+def _verdict(met: dict[str, Any]) -> dict[str, bool]:
     """Three findings about the rendered loop, over the last window:
     - converged: its rms |e_c| is below a tenth of the first window's;
     - at_detector_noise: its rms |e_c| is at most twice the detector's rms error;
@@ -267,7 +303,7 @@ def _verdict(met: dict) -> dict:
 
 # ---------------------------------------------------------------- command
 
-def _run(args, argv: list[str]) -> int:
+def _run(args: argparse.Namespace, argv: list[str]) -> int:
     t_start = time.perf_counter()
     try:
         from . import mujoco as AM
@@ -287,7 +323,7 @@ def _run(args, argv: list[str]) -> int:
     console = Console(highlight=False)
     T = float(cfg.solver.duration)
     W, H = args.resolution
-    runs: dict[str, dict] = {}
+    runs: dict[str, _Run] = {}
     runs["avservo"] = _progress_run(console, "avservo plant", T, lambda pg: avservo.simulate(cfg, progress=pg))
     mj = AM.MujocoArm(cfg, timestep=args.timestep)
     runs["mujoco"] = _progress_run(console, "MuJoCo, exact camera", T, lambda pg: avservo.simulate(cfg, progress=pg, plant=mj))
@@ -300,8 +336,8 @@ def _run(args, argv: list[str]) -> int:
         runs["rendered"] = _progress_run(console, f"MuJoCo, rendered {W}x{H}", T,
                                          lambda pg: avservo.simulate(cfg, progress=pg, plant=rp))
     for k, plant in (("mujoco", mj), ("rendered", rp)):
-        if plant is not None and plant.stopped is not None and runs[k]["failed"] is not None:
-            runs[k]["failed"] += f" (MuJoCo plant at t = {plant.stopped[0]:.6g} s: {plant.stopped[1]})"
+        if plant is not None and plant.stopped is not None and (failed := runs[k]["failed"]) is not None:
+            runs[k]["failed"] = failed + f" (MuJoCo plant at t = {plant.stopped[0]:.6g} s: {plant.stopped[1]})"
     for k, r in runs.items():
         if r["res"] is None or len(r["res"].t) == 0:
             print(f"avservo mujoco: error: the {k} run stopped at t = {r['t_fail']:g} s: {r['failed']}; no output sample, "
@@ -318,7 +354,7 @@ def _run(args, argv: list[str]) -> int:
                   "plant_calls": mj.n_calls, "mujoco_steps": mj.n_steps, "gl_backend": AM.GL_BACKEND if args.render else None,
                   "resolution": [W, H] if args.render else None, "binning": list(geo.binning),
                   "camera_pos_m": list(geo.pos), "camera_x_axis": list(geo.x_axis), "camera_y_axis": list(geo.y_axis)}
-    frames = None
+    frames: Optional[_Frames] = None
     if rp is not None:
         L = rp.log
         q = np.asarray(L["q"], dtype=float).reshape(-1, 2)
@@ -334,23 +370,23 @@ def _run(args, argv: list[str]) -> int:
     files.append(("config.toml", "the configuration run (sampled loop)"))
     IO.write_text(out / "model.xml", mj.xml if rp is None else rp.xml)
     files.append(("model.xml", "the MJCF model MuJoCo ran (generated from the config by avservo.mujoco.mjcf)"))
-    a = runs["avservo"]["res"]
+    a = _res(runs["avservo"])
     sig: dict[str, Any] = {"t": np.asarray(a.t)}
     npz: dict[str, Any] = {"K_p": K_p, "y_c0": y_c0}
     for k, r in runs.items():
-        res = r["res"]
+        res = _res(r)
         for s in ("q", "qdot", "e_c", "tau", "y_c", "y_cd", "y_c_meas"):
             npz[f"{k}_{s}"] = np.asarray(res[s])
         npz[f"{k}_t"] = np.asarray(res.t)
-    n = min(len(r["res"].t) for r in runs.values())
+    n = min(len(_res(r).t) for r in runs.values())
     sig["t"] = np.asarray(a.t[:n])
     for k, r in runs.items():
-        sig[f"{k}_q"] = np.asarray(r["res"].q[:n])
-        sig[f"{k}_e_c"] = np.asarray(r["res"].e_c[:n])
-        sig[f"{k}_tau"] = np.asarray(r["res"].tau[:n])
+        sig[f"{k}_q"] = np.asarray(_res(r).q[:n])
+        sig[f"{k}_e_c"] = np.asarray(_res(r).e_c[:n])
+        sig[f"{k}_tau"] = np.asarray(_res(r).tau[:n])
     sig["y_cd"] = np.asarray(a.y_cd[:n])
     if frames is not None:
-        sig["rendered_y_c_meas"] = np.asarray(runs["rendered"]["res"].y_c_meas[:n])
+        sig["rendered_y_c_meas"] = np.asarray(_res(runs["rendered"]).y_c_meas[:n])
         npz.update({f"frames_{k}": v for k, v in frames.items()})
     IO.savez(out / "signals.npz", **npz)
     files.append(("signals.npz", "per run (avservo_, mujoco_" + (", rendered_" if frames else "") + "): t, q, qdot, e_c, "
@@ -374,7 +410,7 @@ def _run(args, argv: list[str]) -> int:
     video = None
     if rp is not None:
         try:
-            video = _camera_media(out, rp, runs["rendered"]["res"], cfg, args.video, files, figs)
+            video = _camera_media(out, rp, _res(runs["rendered"]), cfg, args.video, files, figs)
         except Exception as e:  # noqa: BLE001 - a video must not cost the run's other files
             fig_failed["video"] = _one_line(e)
             print(f"avservo mujoco: warning: video not written: {fig_failed['video']}", file=sys.stderr)
@@ -402,8 +438,8 @@ def _run(args, argv: list[str]) -> int:
 
 # ---------------------------------------------------------------- figures
 
-def _figures(out: Path, fmt: str, runs: dict, frames: Optional[dict], met: dict, figs: dict, failed: dict,
-             files: list) -> None:
+def _figures(out: Path, fmt: str, runs: dict[str, _Run], frames: Optional[_Frames], met: dict[str, Any],
+             figs: dict[str, Figure], failed: dict[str, str], files: list[tuple[str, str]]) -> None:
     from . import figures as F
     from . import report as R
     caps = {
@@ -413,7 +449,8 @@ def _figures(out: Path, fmt: str, runs: dict, frames: Optional[dict], met: dict,
         "detection": "marker detection error per rendered frame (detected minus the analytic projection (1)-(2)) and "
                      "its distribution",
     }
-    builders = {"mujoco_vs_avservo": lambda: _fig_cross(F, runs), "tracking": lambda: _fig_tracking(F, runs, met)}
+    builders: dict[str, Callable[[], MplFigure]] = {"mujoco_vs_avservo": lambda: _fig_cross(F, runs),
+                                                    "tracking": lambda: _fig_tracking(F, runs, met)}
     if frames is not None:
         builders["detection"] = lambda: _fig_detection(F, frames)
     for stem, build in builders.items():
@@ -431,10 +468,11 @@ def _figures(out: Path, fmt: str, runs: dict, frames: Optional[dict], met: dict,
         files.append((rel, caps[stem]))
 
 
-def _fig_cross(F, runs):
+def _fig_cross(F: ModuleType, runs: dict[str, _Run]) -> MplFigure:
     import numpy as np
-    a, b = runs["avservo"]["res"], runs["mujoco"]["res"]
+    a, b = _res(runs["avservo"]), _res(runs["mujoco"])
     n = min(len(a.t), len(b.t))
+    fig: MplFigure
     fig, axs = F._fig(1, 1, size=(7.4, 3.6))
     ax = axs[0, 0]
     t = np.asarray(a.t[:n])
@@ -445,17 +483,18 @@ def _fig_cross(F, runs):
     return fig
 
 
-def _fig_tracking(F, runs, met):
+def _fig_tracking(F: ModuleType, runs: dict[str, _Run], met: dict[str, Any]) -> MplFigure:
     import numpy as np
 
     from . import metrics as M
+    fig: MplFigure
     fig, axs = F._fig(1, 1, size=(7.4, 3.8))
     ax = axs[0, 0]
     labels = {"avservo": ("avservo plant", F.c(1), "-"), "mujoco": ("MuJoCo, exact camera", F.c(2), "--"),
               "rendered": ("MuJoCo, rendered frames", F.c(4), "-")}
     es, ts = [], []
     for k, r in runs.items():
-        res = r["res"]
+        res = _res(r)
         lab, col, ls = labels[k]
         e = M.err_norm(res.e_c)
         ax.semilogy(res.t, F._log_floor(e, 1e-6), color=col, ls=ls, lw=1.1, label=lab)
@@ -469,10 +508,11 @@ def _fig_tracking(F, runs, met):
     return fig
 
 
-def _fig_detection(F, frames):
+def _fig_detection(F: ModuleType, frames: _Frames) -> MplFigure:
     import numpy as np
     det = frames["y_c_detected"] - frames["y_c_true"]
     ok = np.all(np.isfinite(det), axis=1)
+    fig: MplFigure
     fig, axs = F._fig(1, 2, size=(8.6, 3.4))
     ax = axs[0, 0]
     ax.plot(frames["t"][ok], det[ok, 0], ".", ms=2.5, color=F.c(1), label="u (y_c1)")
@@ -492,7 +532,7 @@ def _fig_detection(F, frames):
 
 # ---------------------------------------------------------------- camera view, side view, video
 
-def _mark(img, u: float, v: float, rgb, kind: str, r: int = 6) -> None:
+def _mark(img: NDArray[np.uint8], u: float, v: float, rgb: tuple[int, int, int], kind: str, r: int = 6) -> None:
     """Draw a cross (kind 'x') or a square outline (kind 'o') centred on pixel coordinates (u, v)."""
     import numpy as np
     h, w = img.shape[:2]
@@ -500,6 +540,7 @@ def _mark(img, u: float, v: float, rgb, kind: str, r: int = 6) -> None:
         return
     j, i = int(round(u - 0.5)), int(round(v - 0.5))
     col = np.array(rgb, dtype=np.uint8)
+    pts: tuple[tuple[int, int], ...]
     for d in range(-r, r + 1):
         if kind == "x":
             pts = ((i, j + d), (i + d, j))
@@ -510,7 +551,8 @@ def _mark(img, u: float, v: float, rgb, kind: str, r: int = 6) -> None:
                 img[ii, jj] = col
 
 
-def _composite(rp, res, k: int, trail: int = 0):
+def _composite(rp: RenderedArm, res: Result, k: int,
+               trail: int = 0) -> tuple[NDArray[np.uint8], NDArray[np.uint8], NDArray[np.uint8]]:
     """Camera view (desired point green cross, detected point blue square, desired path dots) beside the side view."""
     import numpy as np
 
@@ -532,7 +574,8 @@ def _composite(rp, res, k: int, trail: int = 0):
     return np.concatenate([cam, side], axis=1), cam, side
 
 
-def _camera_media(out: Path, rp, res, cfg, fmt: str, files: list, figs: dict) -> Optional[dict]:
+def _camera_media(out: Path, rp: RenderedArm, res: Result, cfg: Config, fmt: str, files: list[tuple[str, str]],
+                  figs: dict[str, Figure]) -> Optional[dict[str, Any]]:
     import numpy as np
 
     from . import atomic as IO
@@ -557,7 +600,7 @@ def _camera_media(out: Path, rp, res, cfg, fmt: str, files: list, figs: dict) ->
     h, w = frame.shape[:2]
     h2, w2 = h - h % 2, w - w % 2
     if fmt == "mp4":
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # type: ignore[import-untyped]  # ships no type hints
 
         def writer(p: Path) -> None:
             gen = imageio_ffmpeg.write_frames(str(p), (w2, h2), fps=fps, codec="libx264", quality=7, macro_block_size=2,
@@ -580,9 +623,10 @@ def _camera_media(out: Path, rp, res, cfg, fmt: str, files: list, figs: dict) ->
 
 # ---------------------------------------------------------------- report
 
-def _report(R, cfg, command: str, source: str, met: dict, figs: dict, fig_failed: dict, files: list, args):
-    g = R.g
-    d = R.Doc()
+def _report(R: ModuleType, cfg: Config, command: str, source: str, met: dict[str, Any], figs: dict[str, Figure],
+            fig_failed: dict[str, str], files: list[tuple[str, str]], args: argparse.Namespace) -> Doc:
+    g: Callable[[Any], str] = R.g
+    d: Doc = R.Doc()
     T = met["duration_s"]
     pl = met["plant"]
     runs = met["runs"]
@@ -648,7 +692,7 @@ def _report(R, cfg, command: str, source: str, met: dict, figs: dict, fig_failed
     return d
 
 
-def _rendered_section(d, g, met: dict, cfg) -> None:
+def _rendered_section(d: Doc, g: Callable[[Any], str], met: dict[str, Any], cfg: Config) -> None:
     fr, pl = met["frames"], met["plant"]
     d.h(2, "Rendered camera")
     W, H = pl["resolution"]
@@ -694,7 +738,7 @@ def _rendered_section(d, g, met: dict, cfg) -> None:
     d.ul(items)
 
 
-def _print_summary(console, met: dict, out: Path) -> None:
+def _print_summary(console: Console, met: dict[str, Any], out: Path) -> None:
     from rich.table import Table
 
     from .report import g

@@ -33,9 +33,18 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, NotRequired, Optional, Sequence, TextIO, TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
+
+    import pyarrow as pa
+
+    from .api import Result
+    from .config import Config, ConfigError
 
 FORMAT = 1
 DESIGNS = ("grid", "random", "lhs")
@@ -44,6 +53,10 @@ CHUNK_TARGET_S = 1.0       # wall seconds of work per chunk (see chunk_size())
 CHUNK_FIRST = 4            # runs per chunk before any cost is measured
 CHUNK_MAX = 2000
 INFLIGHT_PER_WORKER = 2
+
+
+#: nested config overrides: {section: {field: value}}
+_Overrides = dict[str, dict[str, Any]]
 
 
 class SpecError(ValueError):
@@ -65,25 +78,27 @@ class Metric:
 class _Run:
     """What a metric sees of one run (arrays computed once, lazily)."""
 
-    def __init__(self, res: Any, window: float):
+    def __init__(self, res: Result, window: float):
         self.res = res
         self.t = np.asarray(res.t, dtype=float)
         self.window = window
-        self._e: Optional[np.ndarray] = None
+        self._e: Optional[NDArray[np.float64]] = None
 
     @property
-    def e(self) -> np.ndarray:
+    def e(self) -> NDArray[np.float64]:
         """|e_c| per sample (Euclidean norm; column sums, not a reduction over a 2-wide axis)."""
         if self._e is None:
             ec = np.asarray(self.res.signals["e_c"], dtype=float)
-            self._e = np.sqrt(ec[:, 0] * ec[:, 0] + ec[:, 1] * ec[:, 1])
+            e: NDArray[np.float64] = np.sqrt(ec[:, 0] * ec[:, 0] + ec[:, 1] * ec[:, 1])
+            self._e = e
         return self._e
 
     @property
-    def last(self) -> np.ndarray:
-        return self.t >= self.t[-1] - self.window
+    def last(self) -> NDArray[np.bool_]:
+        m: NDArray[np.bool_] = self.t >= self.t[-1] - self.window
+        return m
 
-    def tau(self, j: int) -> np.ndarray:
+    def tau(self, j: int) -> NDArray[np.float64]:
         return np.asarray(self.res.signals["tau"][:, j], dtype=float)
 
 
@@ -112,12 +127,12 @@ def _rel_err_theta_2(r: _Run) -> float:
     return float(np.linalg.norm(th2 - star) / np.linalg.norm(star))
 
 
-def _tau_norm(r: _Run) -> np.ndarray:
+def _tau_norm(r: _Run) -> NDArray[np.float64]:
     a, b = r.tau(0), r.tau(1)
     return np.sqrt(a * a + b * b)
 
 
-def _tau_rate(r: _Run) -> tuple[np.ndarray, np.ndarray]:
+def _tau_rate(r: _Run) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """|tau(t_i+1) - tau(t_i)| / (t_i+1 - t_i) between successive output rows, and the mask of the rows
     (their later sample) in the last window. With solver.output_dt = the controller period, the rows are
     the ticks and this is |d tau/dt| of the held (zero-order-hold) torque, tick by tick."""
@@ -128,9 +143,10 @@ def _tau_rate(r: _Run) -> tuple[np.ndarray, np.ndarray]:
     return rate, r.last[1:]
 
 
-def _tau_rate_last(r: _Run) -> np.ndarray:
+def _tau_rate_last(r: _Run) -> NDArray[np.float64]:
     rate, last = _tau_rate(r)
-    return rate[last]
+    x: NDArray[np.float64] = rate[last]
+    return x
 
 
 def _first_safe_stop(r: _Run) -> float:
@@ -143,9 +159,10 @@ def _n_nonfinite(r: _Run) -> float:
     finite one (before its first frame the controller's signals are NaN by design)."""
     sig = r.res.signals
 
-    def finite(x) -> np.ndarray:  # column by column (a reduction over a 2-wide axis is slow)
-        x = np.asarray(x, dtype=float)
-        return np.isfinite(x[:, 0]) & np.isfinite(x[:, 1])
+    def finite(x: ArrayLike) -> NDArray[np.bool_]:  # column by column (a reduction over a 2-wide axis is slow)
+        a = np.asarray(x, dtype=float)
+        f: NDArray[np.bool_] = np.isfinite(a[:, 0]) & np.isfinite(a[:, 1])
+        return f
 
     bad = ~(np.isfinite(r.e) & finite(sig["q"]) & finite(sig["qdot"]))
     tf = finite(sig["tau"])
@@ -239,7 +256,7 @@ def _coerce(v: Any, ref: Any, path: str) -> Any:
     if isinstance(v, np.generic):
         v = v.item()
 
-    def kind(x):
+    def kind(x: Any) -> str:
         return "a boolean" if isinstance(x, bool) else "an integer" if isinstance(x, int) else (
             "a number" if isinstance(x, float) else "a string" if isinstance(x, str) else
             "a list" if isinstance(x, (list, tuple)) else "a table" if isinstance(x, dict) else type(x).__name__)
@@ -279,7 +296,7 @@ def _coerce(v: Any, ref: Any, path: str) -> Any:
     return v
 
 
-def _set_path(over: dict, base: Mapping[str, Any], sec: str, key: str, idx: Optional[int], v: Any) -> None:
+def _set_path(over: _Overrides, base: Mapping[str, Any], sec: str, key: str, idx: Optional[int], v: Any) -> None:
     """over[sec][key] = v (a whole vector rebuilt from the base, or an earlier override, for an index)."""
     s = over.setdefault(sec, {})
     if idx is None:
@@ -290,7 +307,7 @@ def _set_path(over: dict, base: Mapping[str, Any], sec: str, key: str, idx: Opti
         s[key] = cur
 
 
-def apply_overrides(base: Mapping[str, Any], over: Mapping[str, Mapping[str, Any]]) -> dict:
+def apply_overrides(base: Mapping[str, Any], over: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """A config dict: base with the sections in ``over`` updated (shallow copies; base is not modified)."""
     d = dict(base)
     for sec, vals in over.items():
@@ -324,11 +341,12 @@ class Axis:
     scale: str = "linear"                          # linear | log (log: logspace axes and log ranges)
     source: str = "values"                         # values | linspace | logspace | range
     integer: bool = False                          # the fields are integers (range samples are rounded)
-    derive: Optional[Callable[[Any], dict]] = None  # Python only: value -> nested config overrides (a derived axis)
+    derive: Optional[Callable[[Any], _Overrides]] = None  # Python only: value -> overrides (a derived axis)
 
     @property
     def numeric(self) -> bool:
         vals = self.values if self.values is not None else self.range
+        assert vals is not None  # an axis has values or a range
         return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
 
 
@@ -455,7 +473,7 @@ def _parse_axis(i: int, ax: Any, base: Mapping[str, Any], design: str) -> Axis:
         vals = _space(ax[src], f"{where}.{src}", src == "logspace")
     out = []
     for j, v in enumerate(vals):
-        cv = None
+        cv: Any = None
         for f, ref in zip(fields, refs):
             c = _coerce(v, ref, f"{where}, value {j + 1} of {len(vals)} ({f})")
             cv = c if cv is None else cv
@@ -502,7 +520,7 @@ def parse_base(b: Any, base_dir: Optional[Path] = None, where: str = "[base]") -
         raise SpecError(f"{where} set: expected a table of field = value, got {sets!r}")
     if sets:
         bd = base.model_dump()
-        over: dict = {}
+        over: _Overrides = {}
         for path, v in _flatten_set(sets).items():
             sec, key, idx = _parse_path(path, bd, f"{where} set")
             _set_path(over, bd, sec, key, idx, _coerce(v, _field_value(path, bd, sec, key, idx), f"{where} set {path}"))
@@ -546,8 +564,8 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
             if len(set(seeds)) != len(seeds):
                 raise SpecError(f"[sweep] seeds: repeated seed in {list(seeds)}")
         else:
-            n = _int(s, "[sweep] seeds", 1)
-            seeds = tuple(range(n))
+            ns = _int(s, "[sweep] seeds", 1)
+            seeds = tuple(range(ns))
     metrics = sw.get("metrics", list(DEFAULT_METRICS))
     if not isinstance(metrics, list) or not metrics:
         raise SpecError(f"[sweep] metrics: expected a non-empty list of names, got {metrics!r}")
@@ -620,7 +638,7 @@ _RESERVED = ("run_id", "point", "seed", "status", "reason", "t_stop", "wall_s", 
 class Plan:
     spec: Spec
     points: list[dict[str, Any]]            # axis name -> value, per point
-    overrides: list[dict]                   # nested config overrides, per point
+    overrides: list[_Overrides]             # nested config overrides, per point
     seeds: list[int]                        # sampling.seed per point (the config's own when spec.seeds is None)
     invalid: dict[int, str]                 # point -> config error message (spec.invalid = "record")
     base_json: str
@@ -635,7 +653,7 @@ class Plan:
     def n_runs(self) -> int:
         return len(self.points) * self.spec.n_seeds
 
-    def run(self, run_id: int) -> tuple[int, int, dict]:
+    def run(self, run_id: int) -> tuple[int, int, _Overrides]:
         """(point, seed, overrides) of a run."""
         p, k = divmod(run_id, self.spec.n_seeds)
         ov = self.overrides[p]
@@ -645,12 +663,19 @@ class Plan:
         return p, s, {**ov, "sampling": {**ov.get("sampling", {}), "seed": s}}
 
 
+def _values(a: Axis) -> tuple[Any, ...]:
+    """The discrete values of an axis of a grid, or of a random design's axis without a range."""
+    assert a.values is not None, f"axis {a.name!r} has no values"
+    return a.values
+
+
 def design_points(spec: Spec) -> list[dict[str, Any]]:
     """Axis values per point: the grid (last axis fastest), or random / Latin-hypercube samples."""
     if spec.design == "grid":
         return [dict(zip((a.name for a in spec.axes), combo))
-                for combo in itertools.product(*(a.values for a in spec.axes))]
+                for combo in itertools.product(*(_values(a) for a in spec.axes))]
     rng = np.random.Generator(np.random.PCG64(spec.design_seed))
+    assert spec.samples is not None  # parse_spec requires samples for a random / lhs design
     n, d = int(spec.samples), len(spec.axes)
     if spec.design == "random":
         u = rng.random((n, d))
@@ -660,7 +685,7 @@ def design_points(spec: Spec) -> list[dict[str, Any]]:
             u[:, j] = (rng.permutation(n) + rng.random(n)) / n
     pts = []
     for i in range(n):
-        row = {}
+        row: dict[str, Any] = {}
         for j, a in enumerate(spec.axes):
             x = float(u[i, j])
             if a.range is not None:
@@ -669,13 +694,14 @@ def design_points(spec: Spec) -> list[dict[str, Any]]:
                 v = min(max(v, lo), hi)
                 row[a.name] = int(round(v)) if a.integer else v
             else:
-                row[a.name] = a.values[min(int(x * len(a.values)), len(a.values) - 1)]
+                vals = _values(a)
+                row[a.name] = vals[min(int(x * len(vals)), len(vals) - 1)]
         pts.append(row)
     return pts
 
 
 def _fmt_point(point: Mapping[str, Any]) -> str:
-    def f(v):
+    def f(v: Any) -> str:
         return f"{v:.6g}" if isinstance(v, float) else repr(v) if isinstance(v, str) else str(v)
     return ", ".join(f"{k} = {f(v)}" for k, v in point.items())
 
@@ -698,12 +724,15 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
     paths = {f: _parse_path(f, bd, f"axis {a.name!r}") for a in spec.axes for f in a.fields}
     field_axis = {f: a for a in spec.axes for f in a.fields}
     pts = design_points(spec)
-    overrides, seeds, windows, invalid = [], [], [], {}
+    overrides: list[_Overrides] = []
+    seeds: list[int] = []
+    windows: list[float] = []
+    invalid: dict[int, str] = {}
     n = len(pts)
     first_err: Optional[str] = None
     n_bad = 0
     for i, pt in enumerate(pts):
-        over: dict = {}
+        over: _Overrides = {}
         for a in spec.axes:
             for f in a.fields:
                 _set_path(over, bd, *paths[f], pt[a.name])
@@ -711,7 +740,7 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
                 for sec, vals in a.derive(pt[a.name]).items():
                     over.setdefault(sec, {}).update(vals)
         msg = None
-        cfg = None
+        cfg: Optional[Config] = None
         try:
             cfg = Config.model_validate(apply_overrides(bj, over))
             _core.validate(cfg.to_json())
@@ -722,7 +751,8 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
             msg = f"{loc}: {er['msg']} (got {er.get('input')!r})"
         except (ConfigError, ValueError) as e:
             msg = " ".join(str(e).split())
-        if msg is None and spec.seeds is not None and len(spec.seeds) > 1 and cfg.sampling.mode == "continuous":
+        if msg is None and spec.seeds is not None and len(spec.seeds) > 1 and cfg is not None \
+                and cfg.sampling.mode == "continuous":
             msg = (f"[sweep] seeds = {len(spec.seeds)} noise seeds, but the point runs in sampling.mode = "
                    "'continuous', which has no randomness; set sampling.mode = 'sampled' in [base] set, or drop seeds")
         if msg is not None:
@@ -738,6 +768,7 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
             seeds.append(int(bd["sampling"]["seed"]))
             windows.append(spec.window or default_window(bd["solver"]["duration"]))
         else:
+            assert cfg is not None  # msg is None: cfg validated
             seeds.append(int(cfg.sampling.seed))
             windows.append(spec.window if spec.window is not None else default_window(cfg.solver.duration))
         overrides.append(over)
@@ -757,8 +788,16 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
 
 # ---------------------------------------------------------------- one chunk (runs in a worker)
 
-def run_chunk(base_json: str, items: Sequence[tuple[int, dict, float]], metrics: Sequence[str],
-              signals: Optional[Sequence[str]] = None) -> dict:
+class _ChunkResult(TypedDict):
+    """What :func:`run_chunk` returns."""
+
+    columns: dict[str, Any]
+    elapsed_s: float
+    signals: NotRequired[dict[int, dict[str, NDArray[np.float64]]]]
+
+
+def run_chunk(base_json: str, items: Sequence[tuple[int, _Overrides, float]], metrics: Sequence[str],
+              signals: Optional[Sequence[str]] = None) -> _ChunkResult:
     """Run the given (run_id, overrides, window) items through ``avservo.simulate_many(..., workers=1)``.
 
     Returns plain columns: run_id, status, reason, t_stop, wall_s, n_rhs, one per metric, ``elapsed_s``
@@ -770,7 +809,7 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, dict, float]], metrics:
 
     t0 = time.perf_counter()
     bj = json.loads(base_json)
-    cfgs: list = []
+    cfgs: list[Config | ConfigError] = []
     for _, over, _w in items:
         try:
             cfgs.append(Config.model_validate(apply_overrides(bj, over)))
@@ -784,7 +823,7 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, dict, float]], metrics:
                             "wall_s": np.full(n, np.nan), "n_rhs": np.full(n, -1, dtype=np.int64)}
     for m in metrics:
         cols[m] = np.full(n, np.nan)
-    sig_out: dict[int, dict[str, np.ndarray]] = {}
+    sig_out: dict[int, dict[str, NDArray[np.float64]]] = {}
     for i, ((rid, _over, window), c) in enumerate(zip(items, cfgs)):
         r = c if isinstance(c, Exception) else next(results)
         res = None
@@ -814,13 +853,13 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, dict, float]], metrics:
                             cols[m][i] = math.nan
                 if signals:
                     sig_out[int(rid)] = _signal_columns(res, signals)
-    out = {"columns": cols, "elapsed_s": time.perf_counter() - t0}
+    out: _ChunkResult = {"columns": cols, "elapsed_s": time.perf_counter() - t0}
     if signals:
         out["signals"] = sig_out
     return out
 
 
-def _signal_columns(res: Any, names: Sequence[str]) -> dict[str, np.ndarray]:
+def _signal_columns(res: Result, names: Sequence[str]) -> dict[str, NDArray[np.float64]]:
     """t and the named signals, one float64 array per component (names as in signals.csv: e_c_1, e_c_2)."""
     out = {"t": np.ascontiguousarray(res.t, dtype=float)}
     for k in names:
@@ -833,10 +872,10 @@ def _signal_columns(res: Any, names: Sequence[str]) -> dict[str, np.ndarray]:
     return out
 
 
-_INFO: Optional[dict] = None
+_INFO: Optional[dict[str, str]] = None
 
 
-def worker_info() -> dict:
+def worker_info() -> dict[str, str]:
     """What a worker runs: avservo's version, a hash of the compiled core and numpy's version (checked against
     the client's before a cluster is used)."""
     global _INFO
@@ -850,13 +889,8 @@ def worker_info() -> dict:
 
 # ---------------------------------------------------------------- storage
 
-def _pa():
+def _axis_type(axis: Axis, values: Iterable[Any]) -> pa.DataType:
     import pyarrow as pa
-    import pyarrow.parquet as pq
-    return pa, pq
-
-
-def _axis_type(pa, axis: Axis, values: Iterable[Any]):
     vals = [v for v in values]
     if all(isinstance(v, bool) for v in vals):
         return pa.bool_()
@@ -871,16 +905,17 @@ def _axis_type(pa, axis: Axis, values: Iterable[Any]):
     return pa.string()  # mixed (e.g. "auto" and pairs): stored as JSON text
 
 
-def schema(plan: Plan):
+def schema(plan: Plan) -> pa.Schema:
     """Columns of the results table, in order."""
-    pa, _ = _pa()
-    fields = [pa.field("run_id", pa.int64()), pa.field("point", pa.int64())]
+    import pyarrow as pa
+    fields: list[pa.Field[Any]] = [pa.field("run_id", pa.int64()), pa.field("point", pa.int64())]
     for a in plan.spec.axes:
-        fields.append(pa.field(a.name, _axis_type(pa, a, (p[a.name] for p in plan.points))))
+        fields.append(pa.field(a.name, _axis_type(a, (p[a.name] for p in plan.points))))
     fields += [pa.field("seed", pa.int64()), pa.field("status", pa.string()), pa.field("reason", pa.string()),
                pa.field("t_stop", pa.float64())]
     fields += [pa.field(m, pa.float64()) for m in plan.spec.metrics]
     fields += [pa.field("wall_s", pa.float64()), pa.field("n_rhs", pa.int64())]
+    meta: dict[bytes | str, bytes | str]
     meta = {"avservo.sweep": json.dumps({"format": FORMAT, "fingerprint": plan.fingerprint,
                                          "metrics": {m: {"unit": METRICS[m].unit, "doc": METRICS[m].doc}
                                                      for m in plan.spec.metrics},
@@ -888,9 +923,9 @@ def schema(plan: Plan):
     return pa.schema(fields, metadata=meta)
 
 
-def chunk_table(plan: Plan, cols: Mapping[str, Any], sch=None):
+def chunk_table(plan: Plan, cols: Mapping[str, Any], sch: Optional[pa.Schema] = None) -> pa.Table:
     """A pyarrow table (schema of :func:`schema`) from the columns run_chunk returned."""
-    pa, _ = _pa()
+    import pyarrow as pa
     sch = sch if sch is not None else schema(plan)
     rid = np.asarray(cols["run_id"], dtype=np.int64)
     pts = rid // plan.spec.n_seeds
@@ -917,15 +952,15 @@ class Store:
     """The files of one sweep in DIR (see the module docstring). Only the process that runs the sweep
     writes them; an exclusive lock on DIR/.lock keeps a second process out."""
 
-    def __init__(self, out: str | Path):
+    def __init__(self, out: str | Path) -> None:
         self.out = Path(out)
         self.parts = self.out / "parts"
         self.sigdir = self.out / "signals"
         self.manifest = self.out / "sweep.json"
         self.results = self.out / "results.parquet"
-        self._lock_fh = None
+        self._lock_fh: Optional[TextIO] = None
         self._seq = 0
-        self._schema = None
+        self._schema: Optional[pa.Schema] = None
 
     # -- opening
     def lock(self) -> None:
@@ -954,11 +989,12 @@ class Store:
         return all(p.name in self.OWN or (p.name.startswith(".") and p.name.endswith(".tmp"))
                    for p in self.out.iterdir())
 
-    def existing(self) -> Optional[dict]:
+    def existing(self) -> Optional[dict[str, Any]]:
         if not self.manifest.exists():
             return None
         try:
-            return json.loads(self.manifest.read_text(encoding="utf-8"))
+            man: dict[str, Any] = json.loads(self.manifest.read_text(encoding="utf-8"))
+            return man
         except (OSError, ValueError) as e:
             raise StoreError(f"'{self.manifest}' is unreadable ({e}); use --force to start the sweep over") from None
 
@@ -1007,7 +1043,7 @@ class Store:
         """Run ids in the finished part files; leftover temporary files are removed, an unreadable part is
         set aside (renamed *.bad) so that its runs are run again. With ``fingerprint``, a part written by
         another sweep (its schema metadata) is refused (StoreError)."""
-        _, pq = _pa()
+        import pyarrow.parquet as pq
         for d in (self.parts, self.sigdir):
             if d.is_dir():
                 for tmp in d.glob(".*.tmp"):
@@ -1018,7 +1054,7 @@ class Store:
             seq = max(seq, int(re.sub(r"\D", "", f.stem) or 0))
             try:
                 tab = pq.read_table(f, columns=["run_id"])
-                ids = tab.column("run_id").to_pylist()
+                ids: list[Any] = tab.column("run_id").to_pylist()  # int64, never null (the schema)
                 meta = json.loads((tab.schema.metadata or {}).get(b"avservo.sweep", b"{}"))
             except Exception:  # noqa: BLE001 - a damaged file: its runs are redone
                 f.rename(f.with_suffix(".parquet.bad"))
@@ -1031,7 +1067,8 @@ class Store:
         return done
 
     def write_part(self, plan: Plan, cols: Mapping[str, Any], sig: Optional[Mapping[int, Mapping[str, np.ndarray]]]) -> Path:
-        pa, pq = _pa()
+        import pyarrow as pa
+        import pyarrow.parquet as pq
         from . import atomic as IO
 
         if self._schema is None:
@@ -1048,9 +1085,10 @@ class Store:
         IO.write_with(self.parts / name, lambda p: pq.write_table(tab, p, compression="zstd"), suffix=".parquet")
         return self.parts / name
 
-    def merge(self, plan: Plan):
+    def merge(self, plan: Plan) -> pa.Table:
         """DIR/results.parquet: every part, one row per run, sorted by run_id (duplicates dropped)."""
-        pa, pq = _pa()
+        import pyarrow as pa
+        import pyarrow.parquet as pq
         from . import atomic as IO
 
         sch = schema(plan)
@@ -1061,7 +1099,7 @@ class Store:
         return tab
 
 
-def _dedupe_sorted(tab):
+def _dedupe_sorted(tab: pa.Table) -> pa.Table:
     import pyarrow.compute as pc
     tab = tab.take(pc.sort_indices(tab, sort_keys=[("run_id", "ascending")]))
     rid = tab.column("run_id").to_numpy()
@@ -1071,13 +1109,13 @@ def _dedupe_sorted(tab):
     return tab
 
 
-def load_results(out: str | Path):
+def load_results(out: str | Path) -> pa.Table:
     """The results table of a sweep directory (results.parquet, or the parts of an unfinished sweep)."""
-    _, pq = _pa()
+    import pyarrow.parquet as pq
     out = Path(out)
     if (out / "results.parquet").exists():
         return pq.read_table(out / "results.parquet")
-    pa = _pa()[0]
+    import pyarrow as pa
     tabs = [pq.read_table(f) for f in sorted((out / "parts").glob("part-*.parquet"))]
     if not tabs:
         raise FileNotFoundError(f"no results in '{out}'")
@@ -1087,10 +1125,10 @@ def load_results(out: str | Path):
 def load_signals(out: str | Path, run_id: int) -> dict[str, np.ndarray]:
     """Signals of one run of a sweep run with --signals: {'t': ..., 'e_c_1': ..., ...}."""
     import pyarrow.compute as pc
-    _, pq = _pa()
+    import pyarrow.parquet as pq
     for f in sorted((Path(out) / "signals").glob("part-*.parquet")):
         tab = pq.read_table(f)
-        m = pc.equal(tab.column("run_id"), int(run_id))
+        m = pc.equal(tab.column("run_id"), int(run_id))  # type: ignore[call-overload]  # stubs lack Python scalars
         sub = tab.filter(m)
         if sub.num_rows:
             return {k: np.asarray(sub.column(k)[0].as_py(), dtype=float) for k in sub.column_names if k != "run_id"}
@@ -1106,12 +1144,12 @@ class ThreadRunner:
 
     kind = "in-process"
 
-    def __init__(self, workers: Optional[int] = None):
+    def __init__(self, workers: Optional[int] = None) -> None:
         from concurrent.futures import ThreadPoolExecutor
         self.workers = int(workers or os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="avservo-sweep")
 
-    def submit(self, fn, *args):
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         return self._pool.submit(fn, *args)
 
     def describe(self) -> str:
@@ -1127,7 +1165,7 @@ class DaskRunner:
 
     kind = "dask"
 
-    def __init__(self, client: Any, cluster: Any = None, label: str = ""):
+    def __init__(self, client: Any, cluster: Any = None, label: str = "") -> None:
         self.client, self.cluster, self.label = client, cluster, label
 
     # Dask's own background work on an idle LocalCluster of 2 workers (measured here, client + nannies +
@@ -1148,15 +1186,15 @@ class DaskRunner:
         from dask.distributed import Client, LocalCluster
         n = int(workers or os.cpu_count() or 1)
         with dask.config.set(cls.LOCAL_CONFIG):
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=logging.ERROR)
-            client = Client(cluster)
+            cluster = LocalCluster(  # type: ignore[no-untyped-call]  # distributed leaves it unannotated
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+            client = Client(cluster)  # type: ignore[no-untyped-call]  # as LocalCluster
         return cls(client, cluster, f"dask LocalCluster, {n} worker process{'es' if n != 1 else ''}")
 
     @classmethod
     def connect(cls, address: str, timeout: float = 10.0) -> "DaskRunner":
         from dask.distributed import Client
-        client = Client(address, timeout=timeout)
+        client = Client(address, timeout=timeout)  # type: ignore[no-untyped-call]  # distributed leaves it unannotated
         return cls(client, None, f"dask scheduler {address}")
 
     @property
@@ -1176,7 +1214,7 @@ class DaskRunner:
                 raise StoreError(f"{self.label}: worker {addr} runs {info}, this process {mine}; install the same "
                                  "avservo build on every worker")
 
-    def submit(self, fn, *args):
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:  # a distributed.Future
         return self.client.submit(fn, *args, pure=False)
 
     def describe(self) -> str:
@@ -1223,9 +1261,9 @@ class ExecStats:
     failed: int = 0
     wall_s: float = 0.0
     chunks: int = 0
-    chunk_sizes: list = field(default_factory=list)
+    chunk_sizes: list[int] = field(default_factory=list)
     stopped: bool = False
-    by_status: dict = field(default_factory=dict)
+    by_status: dict[str, int] = field(default_factory=dict)
 
 
 def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signals: Optional[Sequence[str]] = None,
@@ -1249,7 +1287,7 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
     sig = tuple(signals) if signals else None
     error: Optional[BaseException] = None
 
-    def submit_more():
+    def submit_more() -> None:
         nonlocal pos
         while pos < len(pending) and len(inflight) < INFLIGHT_PER_WORKER * workers and not should_stop() \
                 and error is None:
@@ -1322,7 +1360,7 @@ def record_invalid(plan: Plan, store: Store, done: set[int]) -> int:
 
 
 def sweep(spec: Spec | str | Path, out: str | Path, *, runner: Any = None, workers: Optional[int] = None,
-          signals: Optional[Sequence[str]] = None, force: bool = False, chunk: Optional[int] = None):
+          signals: Optional[Sequence[str]] = None, force: bool = False, chunk: Optional[int] = None) -> pa.Table:
     """Run (or resume) a sweep from Python; returns the results table (pyarrow.Table).
 
     ``runner``: a ThreadRunner (default, ``workers`` threads) or a DaskRunner; it is not closed here when
@@ -1357,7 +1395,7 @@ def sweep(spec: Spec | str | Path, out: str | Path, *, runner: Any = None, worke
 
 # ---------------------------------------------------------------- reading a table back
 
-def table_columns(tab) -> dict[str, np.ndarray]:
+def table_columns(tab: pa.Table) -> dict[str, np.ndarray]:
     """Columns of a results table as numpy arrays (null -> NaN for numbers, None for strings)."""
     import pyarrow as pa
     out = {}
@@ -1371,7 +1409,7 @@ def table_columns(tab) -> dict[str, np.ndarray]:
     return out
 
 
-def summarize(tab, spec_metrics: Sequence[str]) -> dict[str, Any]:
+def summarize(tab: pa.Table, spec_metrics: Sequence[str]) -> dict[str, Any]:
     """Counts by status, the most frequent stop reasons, and min / median / max of each metric over ok runs."""
     cols = table_columns(tab)
     st = cols["status"]

@@ -10,13 +10,23 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
 
 import matplotlib
 import numpy as np
+from numpy.typing import NDArray
 
 from . import figures as F
 from .figures import GREY, RC, _fig, _finish, _legend_below, c
+
+if TYPE_CHECKING:
+    from os import PathLike
+    from pathlib import Path
+
+    import pyarrow as pa
+    from matplotlib.axes import Axes
+    from matplotlib.collections import QuadMesh
+    from matplotlib.figure import Figure
 
 FAIL = "#d62728"
 
@@ -35,7 +45,7 @@ def _label(metric: str, metrics: Mapping[str, Any]) -> str:
     return f"{metric} [{m.unit}]" if m is not None and m.unit not in ("", "-") else metric
 
 
-def _edges(v: np.ndarray, log: bool) -> np.ndarray:
+def _edges(v: np.ndarray, log: bool) -> NDArray[np.float64]:
     """Cell edges around sorted centres (geometric midpoints on a log axis)."""
     v = np.asarray(v, dtype=float)
     if v.size == 1:
@@ -43,35 +53,39 @@ def _edges(v: np.ndarray, log: bool) -> np.ndarray:
     if log:
         lv = np.log(v)
         mid = 0.5 * (lv[1:] + lv[:-1])
-        return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
+        e: NDArray[np.float64] = np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
+        return e
     mid = 0.5 * (v[1:] + v[:-1])
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
-def cell_stats(xs: np.ndarray, keys: Sequence[np.ndarray], y: np.ndarray, ok: np.ndarray):
+def cell_stats(xs: np.ndarray, keys: Sequence[np.ndarray], y: np.ndarray,
+               ok: np.ndarray) -> dict[tuple[Any, ...], dict[str, float]]:
     """Median, min, max of y over the completed runs of each cell, and the runs / failures per cell.
     keys: one array per axis (cell coordinates of every run); returns dicts keyed by the cell tuple."""
-    out: dict[tuple, dict[str, float]] = {}
+    out: dict[tuple[Any, ...], dict[str, float]] = {}
+    vals: dict[tuple[Any, ...], list[float]] = {}  # finite y of the completed runs per cell
     for i in range(len(y)):
         k = tuple(kk[i] for kk in keys)
-        d = out.setdefault(k, {"vals": [], "n": 0, "failed": 0})
+        d = out.setdefault(k, {"n": 0, "failed": 0})
+        vk = vals.setdefault(k, [])
         d["n"] += 1
         if ok[i]:
             if np.isfinite(y[i]):
-                d["vals"].append(float(y[i]))
+                vk.append(float(y[i]))
         else:
             d["failed"] += 1
-    for d in out.values():
-        v = np.asarray(d.pop("vals"), dtype=float)
+    for k, d in out.items():
+        v = np.asarray(vals[k], dtype=float)
         d["median"] = float(np.median(v)) if v.size else math.nan
         d["min"] = float(v.min()) if v.size else math.nan
         d["max"] = float(v.max()) if v.size else math.nan
     return out
 
 
-def heatmap(ax, xv: Sequence[Any], yv: Sequence[Any], cells: Mapping[tuple, Mapping[str, float]], *,
+def heatmap(ax: Axes, xv: Sequence[Any], yv: Sequence[Any], cells: Mapping[tuple[Any, ...], Mapping[str, float]], *,
             xlog: bool = False, ylog: bool = False, zlog: bool = False, label: str = "", cmap: str = "viridis",
-            fig=None, vlim: Optional[tuple[float, float]] = None):
+            fig: Optional[Figure] = None, vlim: Optional[tuple[float, float]] = None) -> QuadMesh:
     """A heatmap of cells[(x, y)]["median"] on the grid xv x yv; failures marked (see the module doc)."""
     from matplotlib.colors import LogNorm, Normalize
 
@@ -132,7 +146,7 @@ def heatmap(ax, xv: Sequence[Any], yv: Sequence[Any], cells: Mapping[tuple, Mapp
     return mesh
 
 
-def _fail_marks(ax, x: np.ndarray, failed: np.ndarray, total: np.ndarray, label: bool = True):
+def _fail_marks(ax: Axes, x: np.ndarray, failed: np.ndarray, total: np.ndarray, label: bool = True) -> None:
     from matplotlib.transforms import blended_transform_factory
     tr = blended_transform_factory(ax.transData, ax.transAxes)
     m = failed > 0
@@ -145,7 +159,7 @@ def _fail_marks(ax, x: np.ndarray, failed: np.ndarray, total: np.ndarray, label:
 
 
 def line_plot(tab_cols: Mapping[str, np.ndarray], axis: Any, metrics: Sequence[str], registry: Mapping[str, Any],
-              title: str = ""):
+              title: str = "") -> Figure:
     """Line plots of each metric against one axis (see the module doc)."""
     xv_all = tab_cols[axis.name]
     ok = tab_cols["status"] == "ok"
@@ -154,6 +168,7 @@ def line_plot(tab_cols: Mapping[str, np.ndarray], axis: Any, metrics: Sequence[s
     xs = np.asarray(vals, dtype=float) if num else np.arange(len(vals), dtype=float)
     order = np.argsort(xs)
     n = len(metrics)
+    fig: Figure
     fig, axs = _fig(n, 1, size=(7.4, 2.5 * n + 0.9), sharex=True)
     for k, (m, ax) in enumerate(zip(metrics, axs[:, 0])):
         y = np.asarray(tab_cols[m], dtype=float)
@@ -182,7 +197,7 @@ def line_plot(tab_cols: Mapping[str, np.ndarray], axis: Any, metrics: Sequence[s
 
 
 def heatmaps(tab_cols: Mapping[str, np.ndarray], ax_x: Any, ax_y: Any, metrics: Sequence[str],
-             registry: Mapping[str, Any], title: str = ""):
+             registry: Mapping[str, Any], title: str = "") -> Figure:
     """One heatmap panel per metric over two grid axes (see the module doc)."""
     xv_all, yv_all = tab_cols[ax_x.name], tab_cols[ax_y.name]
     ok = tab_cols["status"] == "ok"
@@ -191,6 +206,7 @@ def heatmaps(tab_cols: Mapping[str, np.ndarray], ax_x: Any, ax_y: Any, metrics: 
     n = len(metrics)
     ncol = 1 if n == 1 else 2
     nrow = math.ceil(n / ncol)
+    fig: Figure
     fig, axs = _fig(nrow, ncol, size=(6.2 * ncol, 4.3 * nrow + 0.4))
     flat = list(axs.ravel())
     for k, (m, ax) in enumerate(zip(metrics, flat)):
@@ -208,10 +224,11 @@ def heatmaps(tab_cols: Mapping[str, np.ndarray], ax_x: Any, ax_y: Any, metrics: 
 
 
 def scatter_plots(tab_cols: Mapping[str, np.ndarray], axes: Sequence[Any], metrics: Sequence[str],
-                  registry: Mapping[str, Any], title: str = ""):
+                  registry: Mapping[str, Any], title: str = "") -> Figure:
     """Each metric against each axis (up to 4 axes), failed runs as red x at the top."""
     axes = list(axes)[:4]
     ok = tab_cols["status"] == "ok"
+    fig: Figure
     fig, axs = _fig(len(metrics), len(axes), size=(3.6 * len(axes) + 0.8, 2.6 * len(metrics) + 0.8))
     from matplotlib.transforms import blended_transform_factory
     for i, m in enumerate(metrics):
@@ -247,7 +264,8 @@ def scatter_plots(tab_cols: Mapping[str, np.ndarray], axes: Sequence[Any], metri
     return fig
 
 
-def sweep_figures(tab, plan: Any, registry: Mapping[str, Any], metrics: Optional[Sequence[str]] = None) -> dict:
+def sweep_figures(tab: pa.Table, plan: Any, registry: Mapping[str, Any],
+                  metrics: Optional[Sequence[str]] = None) -> dict[str, Figure]:
     """The figures of a finished sweep, by file stem."""
     from .study import table_columns
 
@@ -263,7 +281,7 @@ def sweep_figures(tab, plan: Any, registry: Mapping[str, Any], metrics: Optional
     return {"scatter": scatter_plots(cols, axes, mets, registry, title)}
 
 
-def save_all(figs: Mapping[str, Any], out_dir, fmt: str = "png") -> list:
+def save_all(figs: Mapping[str, Figure], out_dir: str | PathLike[str], fmt: str = "png") -> list[Path]:
     from pathlib import Path
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

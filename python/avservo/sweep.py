@@ -315,7 +315,7 @@ def long_rows(outs: dict[str, Outcome], plan: StudyPlan) -> dict[str, Any]:
     return row
 
 
-def tolerance_rows(outs: dict[str, Outcome], main_sig: Optional[dict], window: float) -> dict[str, Any]:
+def tolerance_rows(outs: dict[str, Outcome], main_sig: Optional[M.Signals], window: float) -> dict[str, Any]:
     """Main run against the same run with tightened tolerances: how much of e_c is integration error."""
     o = outs["tol/tight"]
     sv = o.config.solver
@@ -336,7 +336,7 @@ def tolerance_rows(outs: dict[str, Outcome], main_sig: Optional[dict], window: f
 
 
 def analyse(outs: dict[str, Outcome], plan: StudyPlan, *, K_p: np.ndarray, u_sdu: float,
-            main_stats: dict[str, Any], main_duration: float, main_sig: Optional[dict] = None,
+            main_stats: dict[str, Any], main_duration: float, main_sig: Optional[M.Signals] = None,
             window: float = 10.0) -> dict[str, Any]:
     """Every number the report quotes from the studies (JSON-serializable after metrics.json_safe)."""
     return {

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import NamedTuple, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from .config import Arm, Camera, Config, ConfigError
@@ -13,18 +14,18 @@ from .config import Arm, Camera, Config, ConfigError
 class SDU(NamedTuple):
     """K = S D U: S symmetric positive definite, D diagonal, U unit upper triangular."""
 
-    S: np.ndarray
-    D: np.ndarray
-    U: np.ndarray
-    minors: np.ndarray
-    sgn_d: np.ndarray
+    S: NDArray[np.float64]
+    D: NDArray[np.float64]
+    U: NDArray[np.float64]
+    minors: NDArray[np.float64]
+    sgn_d: NDArray[np.float64]
 
 
 class SPR(NamedTuple):
     """Eq. (36) for the minimal realization of the error system: A'P + PA = -2Q, S B'P = C."""
 
-    P: np.ndarray
-    Q: np.ndarray
+    P: NDArray[np.float64]
+    Q: NDArray[np.float64]
     residual: float
     hf_margin: float
     s_min_eig: float
@@ -38,19 +39,19 @@ def _arm(c: Arm | Config) -> Arm:
     return c.arm if isinstance(c, Config) else c
 
 
-def camera_matrix(camera: Camera | Config) -> np.ndarray:
+def camera_matrix(camera: Camera | Config) -> NDArray[np.float64]:
     """K_p of eq. (2) [px/m]."""
     c = _camera(camera)
     return _core.camera_matrix(c.f, c.Z, c.alpha_1, c.alpha_2, c.phi)
 
 
-def arm_parameters(arm: Arm | Config) -> np.ndarray:
+def arm_parameters(arm: Arm | Config) -> NDArray[np.float64]:
     """a = (a1, ..., a5) of Sec. 6."""
     a = _arm(arm)
     return _core.arm_parameters(a.m1, a.m2, a.l1, a.l2, a.lc1, a.lc2, a.I1, a.I2, a.g)
 
 
-def _f64(x, name: str, shape: tuple[int, ...]) -> np.ndarray:
+def _f64(x: ArrayLike, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """x as a contiguous float array of the given shape; ConfigError naming the argument otherwise."""
     try:
         a = np.ascontiguousarray(np.asarray(x, dtype=float))
@@ -61,17 +62,17 @@ def _f64(x, name: str, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
-def sdu(K, rel_tol: float = 1e-12) -> SDU:
+def sdu(K: ArrayLike, rel_tol: float = 1e-12) -> SDU:
     """SDU factorization of a 2x2 matrix; ConfigError (ValueError) if a leading minor is ~0."""
     return SDU(*_core.sdu(_f64(K, "K", (2, 2)), float(rel_tol)))
 
 
-def spr_certificate(S, lambda_c: float) -> SPR:
+def spr_certificate(S: ArrayLike, lambda_c: float) -> SPR:
     """P, Q of eq. (36) for W(s) S = lambda_c^2/(s + lambda_c) S, and the margins."""
     return SPR(*_core.spr_certificate(_f64(S, "S", (2, 2)), float(lambda_c)))
 
 
-def theta_star(K_p, u: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
+def theta_star(K_p: ArrayLike, u: Optional[float] = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Matching parameters: theta_2* = row 2 of K_p^{-1}; theta_1* = [K_p^{-1}[0] + u K_p^{-1}[1], -u].
     u = None takes U[0, 1] of the SDU factorization."""
     K_p = _f64(K_p, "K_p", (2, 2))
@@ -80,13 +81,13 @@ def theta_star(K_p, u: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
     return _core.theta_star(K_p, float(u))
 
 
-def arm_matrices(arm: Arm | Config, q, qdot) -> dict[str, np.ndarray]:
+def arm_matrices(arm: Arm | Config, q: ArrayLike, qdot: ArrayLike) -> dict[str, NDArray[np.float64]]:
     """M, C, g, J, Jdot of the Sec. 6 arm at (q, qdot)."""
     a = _arm(arm)
     M, C, g, J, Jdot = _core.arm_matrices(arm_parameters(a), a.l1, a.l2, _f64(q, "q", (2,)), _f64(qdot, "qdot", (2,)))
     return {"M": M, "C": C, "g": g, "J": J, "Jdot": Jdot}
 
 
-def regressor(q, qdot, qdot_r, qddot_r) -> np.ndarray:
+def regressor(q: ArrayLike, qdot: ArrayLike, qdot_r: ArrayLike, qddot_r: ArrayLike) -> NDArray[np.float64]:
     """Y (2x5) with Y a = M qddot_r + C qdot_r + g."""
     return _core.regressor(_f64(q, "q", (2,)), _f64(qdot, "qdot", (2,)), _f64(qdot_r, "qdot_r", (2,)), _f64(qddot_r, "qddot_r", (2,)))
