@@ -255,3 +255,227 @@ def test_columns_round_trip():
     back = M.columns_to_signals(names, data)
     for k in sig:
         assert np.array_equal(back[k], sig[k]), k
+
+
+# ---------------------------------------------------------------- figures and report (issue 8, item 6)
+
+def _md(run: Path) -> str:
+    return (run / "report.md").read_text(encoding="utf-8")
+
+
+def test_every_figure_is_a_300_dpi_png_and_an_svg(run: Path):
+    from PIL import Image
+    md = _md(run)
+    for stem in FIG_STEMS:
+        png, svg = run / "figures" / f"{stem}.png", run / "figures" / f"{stem}.svg"
+        assert svg.is_file() and svg.read_text(encoding="utf-8").lstrip().startswith("<?xml"), stem
+        im = Image.open(png)
+        assert im.info["dpi"][0] == pytest.approx(300, abs=0.01), stem
+        assert png.stat().st_size < 600_000, stem  # palette PNG: sane sizes although 300 dpi
+        assert f"`figures/{stem}.svg`" in md, stem  # listed under Files
+    html = (run / "report.html").read_text(encoding="utf-8")
+    assert html.count("data:image/png;base64,") == len(FIG_STEMS) and "image/svg+xml" not in html
+
+
+def test_report_cites_nothing_a_reader_cannot_see(run: Path):
+    from avservo.report import cite_items
+    for text in (_md(run), (run / "report.html").read_text(encoding="utf-8")):
+        low = text.lower()
+        for bad in ("pitfall", "core issue", "frequency-domain margin", "or diverged"):
+            assert bad not in low, bad
+    for name in avservo.PRESETS:  # every provenance note as the report prints it
+        for src, note in avservo.provenance(name).values():
+            assert "pitfall" not in cite_items(note).lower(), note
+    assert cite_items("x (pitfalls 4)") == "x (see “4. The adaptation gain γ = 10” above)"
+
+
+def test_log_plots_start_at_the_first_nonzero_sample(run: Path):
+    """|e_c|(0) = 0 exactly (y_c0 auto): the log curves start at the next sample, and the caption says so."""
+    from avservo import figures as F
+    z = np.load(run / "signals.npz")
+    sig = {k: z[k] for k in z.files}
+    e = M.err_norm(sig["e_c"])
+    assert e[0] == 0.0 and e[1] > 0
+    fig = F.fig_tracking_error(sig)
+    ax = fig.axes[2]
+    assert ax.get_yscale() == "log"
+    line = next(ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2)
+    x, y = np.asarray(line.get_xdata(), dtype=float), np.asarray(line.get_ydata(), dtype=float)
+    assert x[0] == sig["t"][1] and y[0] == e[1] and y[0] > 0  # not e_c(0) = 0 floored to a plunge
+    assert np.all(np.isnan(y) | (y > 0))
+    assert ax.get_ylim()[0] <= y[0]  # the first point is inside the axes
+    assert "e_c(0) = 0" in line.get_label()
+    assert "starts at its first nonzero sample, t = " in _md(run)
+    # the same for the other log plots of |e_c| (two runs, the long run)
+    res = avservo.simulate(avservo.load_config(run / "config.toml"))
+    for fig in (F.fig_compare(res, res, "a", "b", "t"), F.fig_long(res, 1.0)):
+        ax = fig.axes[0]
+        for ln in ax.get_lines():
+            yy = np.asarray(ln.get_ydata(), dtype=float)
+            if yy.size > 2:
+                assert yy[0] > 0 and np.all(np.isnan(yy) | (yy > 0))
+        assert "e_c(0) = 0" in ax.get_title() + " ".join(ln.get_label() for ln in ax.get_lines())
+    assert F.log_zero_start(np.arange(3.0), np.array([0.0, 0.0, 2.0])) == 2.0
+    assert F.log_zero_start(np.arange(3.0), np.array([1.0, 0.0, 2.0])) is None
+
+
+def test_gamma_sweep_figure_marks_and_ticks():
+    from avservo import figures as F
+    rows = [{"gamma": 1e-6, "completed": True, "rms_e_c_last_px": 1.2, "max_e_c_px": 30.0, "time_below_1px_s": None,
+             "rhs_per_sim_s": 900.0, "n_output_samples": 10001, "reason": None},
+            {"gamma": 1e-5, "completed": True, "rms_e_c_last_px": 0.3, "max_e_c_px": 33.0, "time_below_1px_s": 70.0,
+             "rhs_per_sim_s": 910.0, "n_output_samples": 10001, "reason": None},
+            {"gamma": 1e-2, "completed": False, "rms_e_c_last_px": None, "max_e_c_px": 95.0, "time_below_1px_s": None,
+             "rhs_per_sim_s": 5e7, "n_output_samples": 4, "reason": "step budget of 300000 steps exhausted"},
+            {"gamma": 10.0, "completed": False, "rms_e_c_last_px": None, "max_e_c_px": 0.0, "time_below_1px_s": None,
+             "rhs_per_sim_s": 2e8, "n_output_samples": 1, "reason": "step budget of 300000 steps exhausted"}]
+    fig = F.fig_gamma_sweep(rows, chosen=1e-5, window=10.0, duration=100.0)
+    fig.canvas.draw()
+    red = matplotlib_color(F.c(4))
+    for ax in fig.axes:
+        for ln in ax.get_lines():
+            if ln.get_marker() in ("x", "s"):  # stopped runs: red in every panel
+                assert matplotlib_color(ln.get_color()) == red
+        for lab in ax.get_xticklabels() + ax.get_yticklabels():
+            if lab.get_text():
+                assert lab.get_text().startswith("$"), lab.get_text()  # every tick label in math text
+    # the stopped run with a value up to the stop is an x at that value; without one, a hollow square
+    peak = fig.axes[1]
+    xs = [ln for ln in peak.get_lines() if ln.get_marker() == "x"]
+    sq = [ln for ln in peak.get_lines() if ln.get_marker() == "s"]
+    assert [float(v) for v in xs[0].get_ydata()] == [95.0] and [float(v) for v in sq[0].get_xdata()] == [10.0]
+    rms = fig.axes[0]
+    assert not [ln for ln in rms.get_lines() if ln.get_marker() == "x"]  # no rms value for a stopped run
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("step budget of 300000 steps exhausted" in t for t in labels)
+
+
+def matplotlib_color(c):
+    from matplotlib.colors import to_hex
+    return to_hex(c)
+
+
+def test_peaks_are_refined_between_output_samples(run: Path):
+    saved = json.loads((run / "metrics.json").read_text())
+    fp = saved["checks"]["fine_peaks"]
+    assert fp and fp["spacing_s"] == pytest.approx(fp["grid_spacing_s"] / fp["factor"])
+    for j, c in enumerate(fp["tau"]):
+        assert c["grid_peak"] == saved["main"]["peak_tau_Nm"][j]      # the output grid's peak, as recomputed above
+        assert c["peak"] >= c["grid_peak"]
+    assert fp["max_rel_diff_shared"] < 1e-6 and fp["n_shared_samples"] >= 3  # the same run, sampled more finely
+    md = _md(run).replace("\\|", "|")
+    from avservo.report import g
+    assert (f"peak |τ₁|, |τ₂| between output samples (refined grid) | {g(fp['tau'][0]['peak'])}, "
+            f"{g(fp['tau'][1]['peak'])} N m") in md
+    assert "peak |τ₁|, |τ₂| on the output grid" in md
+
+
+def test_peak_windows_pick_the_grid_maxima():
+    from avservo.reproduce_checks import peak_windows
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.array([0, 1, 5, 2, 1, 4.5, 1, 0, 0, 1, 0.5])
+    assert peak_windows(t, x) == [pytest.approx((0.1, 0.3)), pytest.approx((0.4, 0.6))]  # 1 at t = 0.9: below half
+    assert peak_windows(t, np.zeros(11)) == []
+
+
+def test_a_hat_bound_is_said_to_be_nearly_circular(run: Path):
+    saved = json.loads((run / "metrics.json").read_text())
+    dr = saved["checks"]["a_hat"]
+    top = max(dr["components"], key=lambda c: c["share_of_V0"])
+    assert top["i"] == 4 and top["share_of_V0"] > 0.9  # V_r(0) is almost all of a_4's initial error
+    assert sum(c["share_of_V0"] for c in dr["components"]) * dr["V_r0"] + dr["sigma_part"] == pytest.approx(dr["V_r0"])
+    md = _md(run)
+    assert "This check is nearly circular" in md and "of V_r(0) = " in md
+    for c in dr["components"]:  # the drift of every estimate is in the table
+        assert f"| {c['i']} | " in md.replace("\\|", "|")
+
+
+def test_a_hat_drift_unit():
+    from avservo.reproduce_checks import a_hat_drift
+    t = np.linspace(0.0, 10.0, 11)
+    a = np.array([1.0, 2.0])
+    ah = np.column_stack([np.full(11, 0.5), np.linspace(1.8, 6.0, 11)])
+    G = np.array([1.0, 4.0])
+    V = np.full(11, 0.5 * 0.25 / 1.0 + 0.5 * 0.04 / 4.0 + 0.1)
+    d = a_hat_drift({"t": t, "a_hat": ah, "V_r": V}, a, G, 2.0)
+    c1, c2 = d["components"]
+    assert c1["share_of_V0"] == pytest.approx(0.125 / V[0]) and d["sigma_part"] == pytest.approx(0.1)
+    assert c2["ratio_0"] == pytest.approx(0.9) and c2["ratio_end"] == pytest.approx(3.0) and c2["drift"] == pytest.approx(2.1)
+    assert c2["max_abs_err"] == pytest.approx(4.0) and c2["t_max_s"] == 10.0
+    assert c1["bound"] == pytest.approx(math.sqrt(2 * V[0]))
+
+
+def test_gamma10_extrapolation_uses_the_wall_time_shown(run: Path):
+    saved = json.loads((run / "metrics.json").read_text())
+    pr = saved["studies"]["gamma10_probe"]
+    assert pr["main"]["wall_time_s"] == saved["wall_time_s"]["main"]
+    d = pr["dopri5"]
+    if d.get("extrapolated_wall_s_for_main_duration"):
+        rate = pr["main"]["n_rhs"] / saved["wall_time_s"]["main"]
+        assert d["extrapolated_wall_s_for_main_duration"] == pytest.approx(d["extrapolated_rhs_for_main_duration"] / rate)
+        from avservo.report import g
+        assert f"{g(pr['main']['n_rhs'])} evaluations in the main run's {g(saved['wall_time_s']['main'])} s" in _md(run)
+
+
+def test_stopped_runs_are_named_by_reason():
+    from avservo.report import stop_kind, stopped_by_kind
+    rows = [{"gamma": 1.0, "completed": False, "reason": "step budget of 300000 steps exhausted"},
+            {"gamma": 10.0, "completed": False, "reason": "state became non-finite"},
+            {"gamma": 0.1, "completed": False, "reason": "step budget of 300000 steps exhausted"},
+            {"gamma": 1e-6, "completed": True, "reason": None}]
+    assert stopped_by_kind(rows) == ("γ ∈ {1, 0.1} stopped early (step budget of 300000 steps exhausted); "
+                                     "γ ∈ {10} stopped early (state became non-finite)")
+    assert stop_kind("arm Jacobian near singular (|sin q2| = 9.998e-04, assumption A2)") == \
+        "arm Jacobian near singular (assumption A2)"
+
+
+def test_integration_artefact_claim_only_for_rerun_runs(run: Path):
+    saved = json.loads((run / "metrics.json").read_text())
+    ck = saved["checks"]
+    names = {r["name"] for r in ck["tolerance"]}
+    st = saved["studies"]
+    done = {f"sweep/gamma={r['gamma']:g}" for r in st["gamma_sweep"] if r["completed"]}
+    assert done <= names and "long/main" in names                   # every completed, quoted run was re-run
+    assert not names & set(ck["not_rechecked"])
+    assert all(not st["gamma_sweep"][i]["completed"] for i, r in enumerate(st["gamma_sweep"])
+               if f"sweep/gamma={r['gamma']:g}" in ck["not_rechecked"])
+    md = _md(run)
+    assert "so the main run's numbers are not integration artefacts" in md
+    assert "their numbers are not integration artefacts either" in md and all(r["agrees"] for r in ck["tolerance"])
+    assert "Not re-run, and covered by no such claim" in md and "the γ = 10 probe (Dormand-Prince)" in md
+    assert len(ck["not_rechecked_stopped"]) == len(ck["not_rechecked"])
+
+
+def test_tolerance_sentence_withholds_the_claim_when_a_rerun_disagrees():
+    from types import SimpleNamespace
+
+    from avservo.report import _tolerance_sentence
+    cfg = avservo.preset("default")
+    tol = {"method": "dopri5", "rtol": 1e-10, "atol": 1e-10, "dt": 1e-4, "max_abs_diff_e_c_px": 1e-7,
+           "rms_last_main_px": 0.3, "rms_last_tight_px": 0.3, "max_abs_diff_tau_Nm": 1e-6}
+    rows = [{"name": "sweep/gamma=1e-05", "method": "dopri5", "rtol": 1e-8, "atol": 1e-8, "dt": 1e-4,
+             "tight_rtol": 1e-10, "tight_atol": 1e-10, "tight_dt": 1e-4, "rel_diff_e_c": 0.2, "rel_diff_tau": 0.001,
+             "agrees": False}]
+    inp = SimpleNamespace(cfg=cfg, studies={"tolerance": tol}, metrics={"peak_tau_Nm": [60.0, 3.0]},
+                          checks={"tolerance": rows, "rel_ok": 0.01, "not_rechecked": ["probe/rk4", "sign/table1"],
+                                  "not_rechecked_stopped": [False, True]})
+    txt = _tolerance_sentence(inp)
+    assert "the main run's numbers are not integration artefacts" in txt
+    assert "either" not in txt and "γ = 1e-05 (20 % in e_c" in txt and "depend on the tolerance" in txt
+    assert ("the runs that stopped early (sgn(d) = (+1, +1); their numbers are up to the stop), the γ = 10 probe (RK4), "
+            "the sensing study and the robustness maps.") in txt
+    inp.checks = None
+    assert "covers the main run only" in _tolerance_sentence(inp)
+
+
+def test_spr_constant_and_provenance_wording(run: Path):
+    md = _md(run)
+    assert "analytic high-frequency constant λ_c³ λ_min(S)" in md
+    sdu = json.loads((run / "metrics.json").read_text())["sdu"]
+    assert sdu["spr_hf_constant"] == pytest.approx(avservo.preset("default").control.lambda_c ** 3 * sdu["spr_s_min_eig"])
+    row = next(ln for ln in md.splitlines() if ln.startswith("| `control.cascade` |"))
+    assert "| literal | choice |" in row  # the paper prints the literal form; ours is a choice
+    g_row = next(ln for ln in md.splitlines() if ln.startswith("| `arm.g` |"))
+    assert "horizontal plane" in g_row
+    for name in avservo.PRESETS:
+        assert avservo.provenance(name)["control.cascade"][0] == "choice"

@@ -101,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated time of the main run in seconds, a finite number > 0 (default: solver.duration "
                    f"of the preset or config file{_default_duration()})")
     r.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
-                   help=f"figure file format, one of: {', '.join(FORMATS)} (default: png; report.html always embeds "
-                   "the figures)")
+                   help=f"figure file format, one of: {', '.join(FORMATS)}. Every figure is always written as a "
+                   "300 dpi PNG and an SVG (report.html embeds the PNGs); pdf adds a PDF of each (default: png)")
     r.add_argument("--quick", action="store_true",
                    help="shorten the studies to a few simulated seconds (smoke tests; numbers are not meaningful)")
     r.add_argument("--no-studies", action="store_true", help="skip the studies; the report covers the main run only")
@@ -249,6 +249,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     from . import figures as F
     from . import metrics as M
     from . import report as R
+    from . import reproduce_checks as X
     from . import sweep as S
 
     console = Console(highlight=False)
@@ -278,7 +279,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     spr = avservo.spr_certificate(np.asarray(sd.S), float(cfg.control.lambda_c))
     sdu_info = {"K_p": K_p.tolist(), "minors": np.asarray(sd.minors).tolist(), "sgn_d": np.asarray(sd.sgn_d).tolist(),
                 "S": np.asarray(sd.S).tolist(), "D": np.asarray(sd.D).tolist(), "U": np.asarray(sd.U).tolist(),
-                "spr_residual": float(spr.residual), "spr_hf_margin": float(spr.hf_margin),
+                "spr_residual": float(spr.residual), "spr_hf_constant": float(spr.hf_margin),
                 "spr_s_min_eig": float(spr.s_min_eig), "sgn_used": np.asarray(res.sgn_d).tolist()}
     y_c0 = np.asarray(res.y_c0, dtype=float)
     arm = cfg.arm
@@ -301,8 +302,9 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         with console.status(f"[bold]running {n} study runs in parallel[/] (gamma sweep, filters, gamma = 10 probe, "
                             "cascade, sign)"):
             outs, wall_studies = S.run_studies(cfg, plan, workers=args.workers)
-        studies = S.analyse(outs, plan, K_p=K_p, u_sdu=u_sdu, main_stats=dict(res.stats), main_duration=T,
-                            main_sig=None if main_failed else sig, window=window)
+        # the main run's wall time as the report shows it (the gamma = 10 probe's extrapolation uses it)
+        studies = S.analyse(outs, plan, K_p=K_p, u_sdu=u_sdu, main_stats={**dict(res.stats), "wall_time_s": wall_main},
+                            main_duration=T, main_sig=None if main_failed else sig, window=window)
         console.print(f"studies: {n} runs in {wall_studies:.1f} s")
         if plan.sensing:
             from . import sensing as SS
@@ -329,6 +331,17 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         wall_studies += time.perf_counter() - t_maps
         console.print(f"robustness maps: {n_maps} runs in {time.perf_counter() - t_maps:.1f} s")
 
+    # ---- checks: peaks between output samples, the studies at tighter tolerances, the gamma = 10 probe's steps
+    with console.status("[bold]checks[/] (peaks between output samples"
+                        + (", studies at tighter tolerances)" if studies else ")")):
+        checks, wall_checks = X.run_checks(cfg, sig, outs if studies else None, plan if studies else None,
+                                           workers=args.workers)
+    checks["wall_s"] = wall_checks
+    if studies:
+        wall_studies += wall_checks
+    lo_res = outs["long/main"].result if studies and "long/main" in outs else None
+    checks["a_hat"] = X.a_hat_drift(sig, np.asarray(res.a), np.asarray(cfg.control.Gamma), window, lo_res)
+
     # ---- data
     files: list[tuple[str, str]] = []
     from . import atomic as IO
@@ -345,6 +358,8 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     fmt = args.format
     figs: dict[str, Any] = {}
     captions = dict(F.FIG_TITLES)
+    t1_main = F.log_zero_start(sig["t"], M.err_norm(sig["e_c"]))
+    captions["fig2_tracking_error"] += F.zero_start_caption(t1_main)
     made = {
         "fig2_tracking_error": F.fig_tracking_error(sig),
         "fig3_image_trajectory": F.fig_image_trajectory(sig),
@@ -364,7 +379,8 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
                    for k in ("zero", "steady_state") if outs[f"filters/{k}"].failed}
         made["filters"] = F.fig_filters(outs["filters/zero"].result, outs["filters/steady_state"].result,
                                         p["filters_horizon"], stopped)
-        captions["filters"] = "initial filter states: \"zero\" (paper's nulls) against \"steady_state\""
+        captions["filters"] = ("initial filter states: \"zero\" (paper's nulls) against \"steady_state\""
+                               + _zero_note(F, M, [outs["filters/zero"].result, outs["filters/steady_state"].result]))
         def why(name):
             o = outs[name]
             return f"t = {o.t_reached:.3g} s, {o.reason}" if o.failed else None
@@ -376,18 +392,21 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         made["cascade"] = F.fig_compare(outs["cascade/consistent"].result, outs["cascade/literal"].result, la, lb,
                                         "Joint-space cascade: consistent against literal reading",
                                         stops([("cascade/consistent", la), ("cascade/literal", lb)]))
-        captions["cascade"] = "joint-space cascade readings, |e_c| on a log scale"
+        captions["cascade"] = ("joint-space cascade readings, |e_c| on a log scale"
+                               + _zero_note(F, M, [outs["cascade/consistent"].result, outs["cascade/literal"].result]))
         la = f"sgn(d) = {tuple(int(x) for x in sd.sgn_d)} (from K_p)"
         lb = "sgn(d) = (+1, +1) (Table 1 as printed)"
         made["sign"] = F.fig_compare(outs["sign/derived"].result, outs["sign/table1"].result, la, lb,
-                                     "Sign of d_i in the adaptation law",
+                                     "Sign of $d_i$ in the adaptation law",
                                      stops([("sign/derived", la), ("sign/table1", lb)]))
-        captions["sign"] = "sign of d_i: derived from K_p's leading minors against Table 1 as printed"
+        captions["sign"] = ("sign of d_i: derived from K_p's leading minors against Table 1 as printed"
+                            + _zero_note(F, M, [outs["sign/derived"].result, outs["sign/table1"].result]))
         lo = studies["long"]
         if outs["long/main"].result is not None and lo.get("windows"):
             made["long"] = F.fig_long(outs["long/main"].result, lo["window_s"])
             captions["long"] = (f"long-horizon check: the main configuration run for {lo['duration_s']:g} s, "
-                                f"|e_c| and its rms per {lo['window_s']:g} s window")
+                                f"|e_c| and its rms per {lo['window_s']:g} s window"
+                                + _zero_note(F, M, [outs["long/main"].result]))
         se = studies.get("sensing")
         if se:
             cont = se["continuous"]["rms_e_c_last_px"]
@@ -411,17 +430,12 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
                                              f"frames (`on_frame`; default: `{dflt}`): rms |e_c| over the last "
                                              f"{se['vs_update']['window_s']:g} s against the camera rate; x at the top: "
                                              "every run stopped")
+    extra = () if fmt in F.REPORT_FORMATS else (fmt,)  # every figure: a 300 dpi PNG and an SVG (+ --format pdf)
     for stem, fig in made.items():
-        path = F.save(fig, out / "figures" / stem, fmt)
-        rel = f"figures/{path.name}"
-        if fmt == "pdf":
-            data_b, mime = F.png_bytes(fig), "image/png"
-        else:
-            data_b, mime = path.read_bytes(), ("image/png" if fmt == "png" else "image/svg+xml")
-        figs[stem] = R.Figure(rel, captions.get(stem, stem), data_b, mime)
-        files.append((rel, captions.get(stem, "")))
+        figs[stem] = R.report_figure(fig, out, stem, captions.get(stem, stem), extra)
+        files.append(([figs[stem].path, *figs[stem].also], captions.get(stem, "")))
 
-    files += [(f.path, f.caption) for f in maps_figs.values()]  # robustness maps: drawn in their own section
+    files += [([f.path, *f.also], f.caption) for f in maps_figs.values()]  # robustness maps: in their own section
     if maps_figs:
         files.append(("maps/", "the robustness maps as sweeps: maps/NAME/results.parquet, one row per run"))
 
@@ -429,6 +443,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     metrics_doc = {"main": met, "bounds": bounds, "a_tilde_bound": a_bound, "stats": dict(res.stats), "main_failed": main_failed,
                    "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
                    "filter_start": filt0,
+                   "checks": checks,
                    "studies": studies,
                    "wall_time_s": {"main": wall_main, "studies": wall_studies}}
     files.append(("metrics.json", "every number of the report (main run, bounds, studies)"))
@@ -452,7 +467,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         files=files, studies=studies, wall={"main": wall_main, "studies": wall_studies if studies else None,
                                             "total": wall_total},
         gamma_used=(float(cfg.control.gamma_1), float(cfg.control.gamma_2)),
-        filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade))
+        filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade), checks=checks)
     doc = R.build(inp)
     if maps_figs:
         RB.insert_section(doc, studies["robustness"], cfg, maps_figs)
@@ -460,11 +475,18 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
-    _print_summary(console, met, studies, out, time.perf_counter() - t_start, main_failed, cfg)
+    _print_summary(console, met, studies, out, time.perf_counter() - t_start, main_failed, cfg, checks)
     return 1 if main_failed else 0
 
 
-def _print_summary(console, met, studies, out: Path, wall: float, main_failed, cfg) -> None:
+def _zero_note(F, M, results) -> str:
+    """Caption note when the |e_c| curves of a log plot start from their first nonzero sample."""
+    t1 = [F.log_zero_start(r.t, M.err_norm(r.e_c)) for r in results if r is not None and len(r.t)]
+    t1 = [x for x in t1 if x is not None]
+    return F.zero_start_caption(max(t1)) if t1 else ""
+
+
+def _print_summary(console, met, studies, out: Path, wall: float, main_failed, cfg, checks=None) -> None:
     from rich.table import Table
 
     from .report import g, tsec
@@ -476,7 +498,11 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
     tb.add_row("max |e_c| (whole run)", f"{g(met['max_e_c_px'])} px")
     for thr, v in met["time_below_px"].items():
         tb.add_row(f"|e_c| stays < {thr} px after", tsec(v, T))
-    tb.add_row("peak |tau_1|, |tau_2|", f"{g(met['peak_tau_Nm'][0])}, {g(met['peak_tau_Nm'][1])} N m")
+    fp = (checks or {}).get("fine_peaks")
+    if fp:
+        tb.add_row("peak |tau_1|, |tau_2| (refined grid)", f"{g(fp['tau'][0]['peak'])}, {g(fp['tau'][1]['peak'])} N m")
+    else:
+        tb.add_row("peak |tau_1|, |tau_2| (output grid)", f"{g(met['peak_tau_Nm'][0])}, {g(met['peak_tau_Nm'][1])} N m")
     th = met["theta"]
     tb.add_row("|theta_2 - theta_2*|", f"{g(th['err_theta_2'])} m/px")
     tb.add_row("|theta_1 - theta_1*(u closest)|, entries 1-2", f"{g(th['err_theta_1_closest'])} m/px")

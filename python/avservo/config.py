@@ -433,7 +433,9 @@ _PAPER = ("paper", "Sec. 6")
 _PROVENANCE: dict[str, tuple[str, str]] = {
     **{f"camera.{k}": _PAPER for k in ("f", "Z", "alpha_1", "alpha_2", "phi")},
     "camera.y_c0": ("unspecified", "auto: y_c0 = y_cd(0) - K_p k(q(0)), the arm starts on the desired image point (pitfalls 2)"),
-    **{f"arm.{k}": ("paper", "Sec. 6, Kelly (1996)") for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
+    **{f"arm.{k}": ("paper", "Sec. 6, Kelly (1996)") for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2")},
+    "arm.g": ("paper", "Sec. 6, Kelly (1996); yet Sec. 6 also says the arm moves on a horizontal plane, where gravity "
+                       "would do no work: kept as printed in a4, a5; g = 0 is the horizontal-plane reading"),
     "control.K_D": _PAPER,
     "control.lambda_": _PAPER,
     "control.Gamma": ("paper", "Sec. 6: Gamma = 20 I"),
@@ -442,7 +444,9 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "control.gamma_1": _PAPER,
     "control.gamma_2": _PAPER,
     "control.sgn_d": ("unspecified", "auto: signs of d_i from K_p's leading principal minors; Table 1 omits sgn(d_i) (pitfalls 1)"),
-    "control.cascade": ("unspecified", "consistent: x_r = J qdot_r, dx_r/dt = v + lambda J sigma (pitfalls 5)"),
+    "control.cascade": ("choice", "paper: literal; Sec. 6 prints v = d/dt(J qdot_r) - lambda sigma, which adds the "
+                                  "joint-space sigma to a Cartesian signal; consistent maps it to J sigma: x_r = J qdot_r, "
+                                  "dx_r/dt = v + lambda J sigma"),
     "control.motion": ("paper", "Sec. 6: Slotine-Li in joint space; 'cartesian' offers (8)-(10) as written"),
     **{f"reference.{k}": ("paper", "eq. (48)-(49), Sec. 6") for k in ("kind", "w_r", "c1", "c2", "c3", "c4", "c5")},
     "initial.q": _PAPER,

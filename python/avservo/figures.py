@@ -76,6 +76,42 @@ def _log_floor(x: np.ndarray, floor: float = 1e-12) -> np.ndarray:
     return np.maximum(np.asarray(x, dtype=float), floor)
 
 
+def log_zero_start(t: np.ndarray, y: np.ndarray) -> Optional[float]:
+    """For a log axis: the time of the first sample after the leading exact zeros of y (e_c(0) = 0 exactly when
+    the arm starts on y_cd(0)); None when y(t_0) is not zero (or y is zero throughout)."""
+    y = np.asarray(y, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if not y.size or y[0] != 0.0:
+        return None
+    nz = np.nonzero(y != 0.0)[0]
+    return float(t[nz[0]]) if nz.size else None
+
+
+def _log_series(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, Optional[float]]:
+    """(t, y) for a log axis: drawn from the first nonzero sample, other non-positive values masked (a gap,
+    not a plunge to a floor); and the time of the first sample drawn when leading zeros were dropped."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    t1 = log_zero_start(t, y)
+    if t1 is not None:
+        k = int(np.searchsorted(t, t1))
+        t, y = t[k:], y[k:]
+    return t, np.where(y > 0, y, np.nan), t1
+
+
+def zero_start_label(t1: Optional[float], what: str = "e_c") -> str:
+    """Legend suffix of a log curve drawn from its first nonzero sample."""
+    return "" if t1 is None else f" (from $t$ = {t1:g} s: ${what}(0) = 0$)"
+
+
+def zero_start_caption(t1: Optional[float], what: str = "|e_c|") -> str:
+    """Caption sentence for the same (empty when the curve starts at a nonzero value)."""
+    if t1 is None:
+        return ""
+    return (f"; the log plot of {what} starts at its first nonzero sample, t = {t1:g} s: {what} = 0 exactly at "
+            "t = 0 (the arm starts on the desired image point), which a log scale cannot show")
+
+
 def _zoom_start(t: np.ndarray, frac: float = 0.05, min_s: float = 1.0) -> float:
     """Start of a 'after the first transient' view."""
     return float(min(max(min_s, frac * t[-1]), 0.5 * t[-1]))
@@ -84,9 +120,10 @@ def _zoom_start(t: np.ndarray, frac: float = 0.05, min_s: float = 1.0) -> float:
 # ---------------------------------------------------------------- main run
 
 def _log_ylim(ax, x: np.ndarray, t: np.ndarray, decades: float = 7.0):
-    """Lower log limit from the data after the first 1 % of the run (ignores an exact zero at t = 0)."""
+    """Log limits from the positive samples, at most ``decades`` below the peak (the log curves start at their
+    first nonzero sample, so their start stays inside the axes unless it is that far below the peak)."""
     x = np.asarray(x, dtype=float)
-    m = (t > t[0] + 0.01 * (t[-1] - t[0])) & np.isfinite(x) & (x > 0)
+    m = np.isfinite(x) & (x > 0)
     if not np.any(m):
         return
     hi = float(np.nanmax(x[np.isfinite(x)]))
@@ -111,7 +148,8 @@ def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds=(1.0, 0.1)):
             if np.isfinite(lim) and lim > 0:
                 a1.set_ylim(-1.1 * lim, 1.1 * lim)
         n = M.err_norm(e)
-        a2.semilogy(t, _log_floor(n), color="k", lw=1.1, label="$|e_c|$")
+        tl, nl, t1 = _log_series(t, n)
+        a2.semilogy(tl, nl, color="k", lw=1.1, label="$|e_c|$" + zero_start_label(t1))
         for thr, ls in zip(thresholds, (":", "-.")):
             a2.axhline(thr, color=GREY, ls=ls, lw=1.0, label=f"{thr:g} px")
         _log_ylim(a2, n, t)
@@ -247,86 +285,158 @@ def fig_lyapunov(sig: Mapping[str, np.ndarray]):
 # ---------------------------------------------------------------- studies
 
 def fig_filters(res_zero: Any, res_ss: Any, horizon: float, stopped: Optional[Mapping[str, str]] = None):
-    """First-second transient of |e_c|, |tau|, |v| for the two filter starts; x marks a run that stopped."""
-    fig, axs = _fig(1, 3, size=(11.5, 3.9))
+    """First-second transient of |e_c|, |tau|, |v| for the two filter starts; x marks a run that stopped. A curve
+    that is exactly 0 at t = 0 starts at its first nonzero sample (said in the panel's title)."""
+    fig, axs = _fig(1, 3, size=(11.5, 4.3))
     styles = {"zero": dict(color=c(4), ls="-"), "steady_state": dict(color=c(1), ls="-")}
     stopped = stopped or {}
+    keys = (("e_c", "e_c", "$|e_c|$", "px"), ("tau", "\\tau", "$|\\tau|$", "N m"), ("v", "v", "$|v|$", "m/s$^2$"))
+    starts: dict[str, list[float]] = {k[0]: [] for k in keys}
+    runs = [(n, r) for n, r in (("zero", res_zero), ("steady_state", res_ss)) if r is not None and len(r.t)]
     with matplotlib.rc_context(RC):
-        for name, r in (("zero", res_zero), ("steady_state", res_ss)):
-            if r is None or not len(r.t):
-                continue
+        for name, r in runs:
             t = np.asarray(r.t)
             m = t <= horizon + 1e-12
-            lab = f'filters = "{name}"' + (" (stopped)" if name in stopped else "")
-            for ax, key in zip(axs[0], ("e_c", "tau", "v")):
+            lab = f'filters = "{name}"' + (" (stopped: x)" if name in stopped else "")
+            for ax, (key, _, _, _) in zip(axs[0], keys):
                 y = M.err_norm(np.asarray(r[key])[m])
-                ax.semilogy(t[m], _log_floor(y, 1e-9), label=lab, **styles[name])
-                if name in stopped and y.size:
-                    ax.plot(t[m][-1], max(y[-1], 1e-9), "x", color=styles[name]["color"], ms=9, mew=2)
-        for ax, key in zip(axs[0], ("e_c", "tau", "v")):
-            ys = [M.err_norm(np.asarray(r[key])) for r in (res_zero, res_ss) if r is not None and len(r.t)]
-            ts = [np.asarray(r.t) for r in (res_zero, res_ss) if r is not None and len(r.t)]
+                tl, yl, t1 = _log_series(t[m], y)
+                if t1 is not None:
+                    starts[key].append(t1)
+                ax.semilogy(tl, yl, label=lab, **styles[name])
+                if name in stopped and y.size and y[-1] > 0:
+                    ax.plot(t[m][-1], y[-1], "x", color=styles[name]["color"], ms=9, mew=2)
+        for ax, (key, _, _, _) in zip(axs[0], keys):
+            ys = [M.err_norm(np.asarray(r[key])[np.asarray(r.t) <= horizon + 1e-12]) for _, r in runs]
             if ys:
-                _log_ylim(ax, np.concatenate(ys), np.concatenate(ts), decades=6)
-    for ax, (lab, unit) in zip(axs[0], (("$|e_c|$", "px"), ("$|\\tau|$", "N m"), ("$|v|$", "m/s$^2$"))):
-        _finish(ax, xlabel="t [s]", ylabel=f"{lab} [{unit}] (log)", title=f"{lab}, first {horizon:g} s",
-                loc="upper right")
+                _log_ylim(ax, np.concatenate(ys), np.zeros(1), decades=6)
+    for ax, (key, sym, lab, unit) in zip(axs[0], keys):
+        t1 = max(starts[key]) if starts[key] else None
+        _finish(ax, xlabel="t [s]", ylabel=f"{lab} [{unit}] (log)",
+                title=f"{lab}, first {horizon:g} s" + ("" if t1 is None else f"\n(from $t$ = {t1:g} s: ${sym}(0) = 0$)"),
+                legend=False)
+    with matplotlib.rc_context(RC):
+        h, lb = axs[0, 0].get_legend_handles_labels()
+        if h:
+            fig.legend(h, lb, loc="outside lower center", ncol=len(h), fontsize=RC["legend.fontsize"],
+                       framealpha=0.85)
     if stopped:
         fig.suptitle("x: run stopped - " + "; ".join(f'"{k}": {v}' for k, v in stopped.items()), fontsize=9)
     return fig
 
 
+def _math_num(v: float) -> str:
+    """A tick value in math text: plain digits, or a power of ten."""
+    if v == 0:
+        return "$0$"
+    k = math.floor(math.log10(abs(v)) + 1e-9)
+    if -3 <= k <= 3:
+        return f"${v:g}$"
+    m = v / 10.0 ** k
+    if abs(m - round(m)) < 1e-9 and round(abs(m)) == 1:
+        return f"${'-' if m < 0 else ''}10^{{{k}}}$"
+    return f"${m:.3g} \\times 10^{{{k}}}$"
+
+
+def _math_log_axis(ax, axis: str = "y", lo: Optional[float] = None, hi: Optional[float] = None) -> None:
+    """A log axis with every tick label in math text: decades as 10^k when the range spans 3 decades or more,
+    else 1, 2, 5 per decade as plain numbers."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    a = ax.yaxis if axis == "y" else ax.xaxis
+    if lo is None or hi is None:
+        lo, hi = (ax.get_ylim() if axis == "y" else ax.get_xlim())
+    wide = lo > 0 and hi / lo >= 1e3
+    a.set_major_locator(LogLocator(base=10.0, subs=(1.0,) if wide else (1.0, 2.0, 5.0)))
+    a.set_major_formatter(FuncFormatter(lambda v, _: f"$10^{{{int(round(math.log10(v)))}}}$" if wide and v > 0
+                                        else _math_num(v)))
+    a.set_minor_formatter(NullFormatter())
+
+
 def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] = None, window: float = 10.0,
                     duration: Optional[float] = None):
-    """Against gamma: rms |e_c| in the last window, peak |e_c|, time to stay below 1 px, and solver cost."""
+    """Against gamma: rms |e_c| in the last window, peak |e_c|, time to stay below 1 px, and solver cost.
+
+    The same marks in every panel: a completed run is a blue dot; a run that stopped early is red, an x at its
+    value where the value exists up to the stop (peak |e_c|, RHS evaluations per simulated second) and a hollow
+    square at the top of the panel where it has none (rms over the last window, settling time, or no output
+    sample after t = 0); a completed run that never stays below 1 px is an orange triangle at the top. One
+    legend for the figure names the stop reason(s) from the rows."""
+    from matplotlib.lines import Line2D
     from matplotlib.transforms import blended_transform_factory
+
+    from .report import stop_kind
 
     g = np.array([r["gamma"] for r in rows], dtype=float)
     ok = np.array([bool(r["completed"]) for r in rows])
+    n_out = np.array([np.inf if r.get("n_output_samples") is None else float(r["n_output_samples"]) for r in rows])
 
     def col(k):
         return np.array([np.nan if r.get(k) is None else float(r[k]) for r in rows])
 
-    fig, axs = _fig(2, 2, size=(10.5, 7.2))
-    specs = ((axs[0, 0], "rms_e_c_last_px", f"rms |e_c| in the last {window:g} s [px]"),
-             (axs[0, 1], "max_e_c_px", "peak |e_c| [px]"),
-             (axs[1, 0], "time_below_1px_s", "|e_c| stays < 1 px after [s]"),
-             (axs[1, 1], "rhs_per_sim_s", "RHS evaluations per simulated second"))
+    kinds = list(dict.fromkeys(stop_kind(r.get("reason")) for r in rows if not r["completed"]))
+    why = kinds[0] if len(kinds) == 1 else "reasons in the table"
+    fig, axs = _fig(2, 2, size=(10.5, 7.6))
+    specs = ((axs[0, 0], "rms_e_c_last_px", f"rms $|e_c|$ over the last {window:g} s [px]", True),
+             (axs[0, 1], "max_e_c_px", "peak $|e_c|$ [px]", True),
+             (axs[1, 0], "time_below_1px_s", "$|e_c|$ stays below 1 px after [s]", False),
+             (axs[1, 1], "rhs_per_sim_s", "RHS evaluations per simulated second", True))
+    top = 0.93
+    s_ok = dict(marker="o", ls="-", color=c(1), ms=5)
+    s_val = dict(marker="x", ls="none", color=c(4), ms=8, mew=2)
+    s_none = dict(marker="s", ls="none", mfc="none", color=c(4), ms=8, mew=1.8)
+    s_never = dict(marker="^", ls="none", color=c(2), ms=7)
+    used: set = set()
     with matplotlib.rc_context(RC):
-        for ax, k, lab in specs:
+        for ax, k, lab, logy in specs:
             y = col(k)
-            good = ok & np.isfinite(y)
-            ax.plot(g[good], y[good], "o-", color=c(1), label="completed run")
             tr = blended_transform_factory(ax.transData, ax.transAxes)
-            if k in ("max_e_c_px", "rhs_per_sim_s"):
-                # a non-positive value cannot be drawn on the log axis
-                nos = ~ok & ~(np.isfinite(y) & (y > 0))
-                if k == "max_e_c_px":
-                    nos |= ~ok & (col("n_output_samples") <= 1)
-                bad = ~ok & np.isfinite(y) & (y > 0) & ~nos
-                if np.any(bad):
-                    ax.plot(g[bad], y[bad], "x", color=c(4), ms=8, mew=2,
-                            label="stopped early (value up to the stop)")
-                if np.any(nos):
-                    ax.plot(g[nos], np.full(nos.sum(), 0.06), "s", mfc="none", color=c(4), ms=8, mew=1.8,
-                            transform=tr, label="stopped before the first output sample (no value)")
-            else:
-                bad = ~ok
-                if np.any(bad):
-                    ax.plot(g[bad], np.full(bad.sum(), 0.94), "x", color=c(4), ms=8, mew=2, transform=tr,
-                            label="stopped early (step budget / divergence)")
-                never = ok & ~np.isfinite(y)
-                if np.any(never):
-                    ax.plot(g[never], np.full(never.sum(), 0.94), "^", color=c(2), ms=7, transform=tr,
-                            label="never stays < 1 px within the run" if k == "time_below_1px_s" else "n/a")
+            good = ok & np.isfinite(y) & ((y > 0) if logy else True)
+            ax.plot(g[good], y[good], **s_ok)
+            used.add("ok")
+            has = np.isfinite(y) & ((y > 0) if logy else True)
+            if k == "max_e_c_px":
+                has &= n_out > 1  # a run stopped before its first output sample after t = 0 has no peak
+            val = ~ok & has
+            none = ~ok & ~has
+            if np.any(val):
+                ax.plot(g[val], y[val], **s_val)
+                used.add("val")
+            if np.any(none):
+                ax.plot(g[none], np.full(int(none.sum()), top), transform=tr, **s_none)
+                used.add("none")
+            never = ok & ~np.isfinite(y)
+            if np.any(never):
+                ax.plot(g[never], np.full(int(never.sum()), top), transform=tr, **s_never)
+                used.add("never")
             if chosen is not None:
-                ax.axvline(chosen, color=GREY, ls="--", lw=1.0, label=f"default $\\gamma$ = {chosen:g}")
+                ax.axvline(chosen, color=GREY, ls="--", lw=1.0)
+                used.add("chosen")
             ax.set_xscale("log")
-            if k != "time_below_1px_s":
-                _plain_log_y(ax)
-            elif duration:
-                ax.set_ylim(0.0, 1.06 * duration)
-            _finish(ax, xlabel="$\\gamma_1 = \\gamma_2$", ylabel=lab, loc="best")
+            if logy:
+                ax.set_yscale("log")
+                fin = y[has]
+                if fin.size:
+                    lo, hi = float(fin.min()), float(fin.max())
+                    ax.set_ylim(lo / 1.6, hi * 3.0)  # room at the top for the marks without a value
+                    _math_log_axis(ax, "y", lo, hi)
+            else:
+                from matplotlib.ticker import FuncFormatter
+                if duration:
+                    ax.set_ylim(0.0, 1.12 * duration)
+                ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: _math_num(v)))
+            _math_log_axis(ax, "x", float(g.min()), float(g.max()))
+            _finish(ax, xlabel="$\\gamma_1 = \\gamma_2$", ylabel=lab, legend=False)
+        handles = {"ok": (Line2D([], [], **s_ok), "completed run"),
+                   "val": (Line2D([], [], **s_val), f"stopped early ({why}): value up to the stop"),
+                   "none": (Line2D([], [], **s_none), f"stopped early ({why}): no value (at the top)"),
+                   "never": (Line2D([], [], **s_never), "completed, never stays below 1 px (at the top)"),
+                   "chosen": (Line2D([], [], color=GREY, ls="--", lw=1.0),
+                              f"default $\\gamma$ = {_math_num(chosen)}" if chosen is not None else "")}
+        hs = [handles[k] for k in ("ok", "val", "none", "never", "chosen") if k in used]
+        fig.legend([h for h, _ in hs], [t for _, t in hs], loc="outside lower center", ncol=2,
+                   fontsize=RC["legend.fontsize"], framealpha=0.85)
+        fig.suptitle(f"$\\gamma$ sweep: {duration:g} s per run, every other setting as in the main run"
+                     if duration else "$\\gamma$ sweep", fontsize=10.5)
     return fig
 
 
@@ -337,6 +447,7 @@ def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
     ax = axs[0, 0]
     stopped = stopped or {}
     es, ts = [], []
+    starts: list[float] = []
     with matplotlib.rc_context(RC):
         for r, lab, col, ls in ((a, label_a, c(1), "-"), (b, label_b, c(4), "--")):
             if r is None or not len(r.t):
@@ -346,13 +457,17 @@ def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
             es.append(e)
             ts.append(t)
             why = stopped.get(lab)
-            ax.semilogy(t, _log_floor(e), color=col, ls=ls, label=lab + (f"\nstopped: {why}" if why else ""))
-            if why:
-                ax.plot(t[-1], max(float(e[-1]), 1e-12), "x", color=col, ms=9, mew=2)
+            tl, el, t1 = _log_series(t, e)
+            if t1 is not None:
+                starts.append(t1)
+            ax.semilogy(tl, el, color=col, ls=ls, label=lab + (f"\nstopped: {why}" if why else ""))
+            if why and e[-1] > 0:
+                ax.plot(t[-1], float(e[-1]), "x", color=col, ms=9, mew=2)
         ax.axhline(1.0, color=GREY, ls=":", lw=1.0, label="1 px")
         if es:
             _log_ylim(ax, np.concatenate(es), np.concatenate(ts))
-    _finish(ax, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", title=title)
+    note = f"\n($|e_c|$ from $t$ = {max(starts):g} s: $e_c(0) = 0$)" if starts else ""
+    _finish(ax, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", title=title + note)
     return fig
 
 
@@ -364,7 +479,8 @@ def fig_long(res: Any, window: float):
     e = M.err_norm(res.e_c)
     ws = M.window_stats(t, e, window)
     with matplotlib.rc_context(RC):
-        ax.semilogy(t, _log_floor(e), color="k", lw=0.7, alpha=0.6, label="$|e_c|$")
+        tl, el, t1 = _log_series(t, e)
+        ax.semilogy(tl, el, color="k", lw=0.7, alpha=0.6, label="$|e_c|$" + zero_start_label(t1))
         ax.step([w["t0"] for w in ws] + [ws[-1]["t1"]], [w["rms"] for w in ws] + [ws[-1]["rms"]], where="post",
                 color=c(1), lw=2.0, label=f"rms per {window:g} s window")
         ax.axhline(1.0, color=GREY, ls=":", lw=1.0, label="1 px")
@@ -568,6 +684,62 @@ def save(fig, path_stem: Path, fmt: str) -> Path:
     with matplotlib.rc_context(RC):
         IO.savefig(fig, path, format=fmt, dpi=RC["savefig.dpi"], metadata=_meta(fmt))
     return path
+
+
+REPORT_DPI = 300
+REPORT_FORMATS = ("png", "svg")  # every figure of a report, always; the HTML embeds the PNG
+
+
+def png_300(fig, dpi: int = REPORT_DPI) -> bytes:
+    """The figure as a PNG at ``dpi``, with a palette of at most 256 colours where Pillow is installed (the
+    plots use a few thousand colours, nearly all antialiasing shades; the palette keeps the file about the
+    size of a 130 dpi full-colour PNG)."""
+    buf = io.BytesIO()
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        with matplotlib.rc_context(RC):
+            fig.savefig(buf, format="png", dpi=dpi, metadata=_meta("png"))
+        return buf.getvalue()
+    with matplotlib.rc_context(RC):
+        fig.savefig(buf, format="raw", dpi=dpi)  # RGBA pixels: no PNG encoded only to be decoded again
+    raw = buf.getvalue()
+    w, h = int(fig.get_figwidth() * dpi), int(fig.get_figheight() * dpi)  # the Agg renderer's size
+    if w * h * 4 != len(raw):  # pragma: no cover - a backend that sizes its canvas otherwise
+        buf = io.BytesIO()
+        with matplotlib.rc_context(RC):
+            fig.savefig(buf, format="png", dpi=dpi, metadata=_meta("png"))
+        im = Image.open(io.BytesIO(buf.getvalue()))
+        im.load()
+    else:
+        im = Image.frombuffer("RGBA", (w, h), raw, "raw", "RGBA", 0, 1)
+    q = im.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    q.save(out, format="png", dpi=(dpi, dpi))
+    return out.getvalue()
+
+
+def save_report(fig, path_stem: Path, extra: Sequence[str] = ()) -> tuple[list[Path], bytes]:
+    """A report figure as STEM.png (300 dpi) and STEM.svg, plus STEM.FMT for each of ``extra`` (e.g. "pdf"),
+    each written atomically; returns the paths (PNG first) and the PNG's bytes (to embed in the HTML)."""
+    path_stem = Path(path_stem)
+    png = png_300(fig)
+    paths = [IO.write_bytes(Path(f"{path_stem}.png"), png)]
+    # The PNG's draw has laid the figure out (constrained layout, in figure fractions: the same at any dpi).
+    # Without a layout engine the other formats keep that layout and draw once, not twice (a layout pass and
+    # the drawing); the engine is put back afterwards.
+    engine = fig.get_layout_engine()
+    with matplotlib.rc_context({**RC, "figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)
+    try:
+        for fmt in ("svg", *[f for f in extra if f not in REPORT_FORMATS]):
+            path = Path(f"{path_stem}.{fmt}")
+            with matplotlib.rc_context({**RC, "svg.hashsalt": "avservo"}):
+                IO.savefig(fig, path, format=fmt, dpi=REPORT_DPI, metadata=_meta(fmt))
+            paths.append(path)
+    finally:
+        fig.set_layout_engine(engine)
+    return paths, png
 
 
 def _meta(fmt: str) -> dict:

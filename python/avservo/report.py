@@ -22,6 +22,7 @@ class Figure:
     caption: str
     data: bytes          # embedded image bytes
     mime: str
+    also: list = field(default_factory=list)  # the other files of the same figure (e.g. its SVG), relative
 
 
 @dataclass
@@ -146,6 +147,27 @@ def g(x: Any, d: int = 3) -> str:
     return str(x)
 
 
+def stop_kind(reason: Optional[str]) -> str:
+    """A stopped run's reason without its run-specific numbers (for legends and grouped sentences)."""
+    if not reason:
+        return "unknown reason"
+    r = re.sub(r"\|sin q2\| = [-+0-9.eE]+,?\s*", "", str(reason))
+    return re.sub(r"\(\s*\)", "", r).strip()
+
+
+def stopped_by_kind(rows: Sequence[dict], key: str = "gamma") -> str:
+    """"γ ∈ {...}: REASON" per reason kind of the rows that did not complete, joined by "; "."""
+    kinds: dict[str, list] = {}
+    for r in rows:
+        if not r["completed"]:
+            kinds.setdefault(stop_kind(r.get("reason")), []).append(r[key])
+    return "; ".join(f"γ ∈ {{{', '.join(g(x) for x in xs)}}} stopped early ({k})" for k, xs in kinds.items())
+
+
+def _frac(a: Optional[float], b: Optional[float]) -> Optional[float]:
+    return None if a is None or not b else a / b
+
+
 def human_s(x: Optional[float]) -> str:
     """Seconds as s / min / h / days."""
     if x is None or not math.isfinite(x):
@@ -190,6 +212,10 @@ class ReportInputs:
     gamma_used: tuple
     filters_used: str
     cascade_used: str
+    checks: Optional[dict] = None        # avservo.reproduce_checks: refined peaks, tolerance re-runs, a_hat drift
+
+
+_IN_STUDIES = ", included in the studies' time"
 
 
 def build(inp: ReportInputs) -> Doc:
@@ -211,6 +237,9 @@ def build(inp: ReportInputs) -> Doc:
         + (f"Studies: {g(inp.wall.get('studies'))} s wall time"
            + (f" (the sensing study {g(s['sensing'].get('wall_s'))} s of it)" if s.get("sensing") else "")
            + ". " if s else "")
+        + (f"Checks (peaks between output samples{', tolerance re-runs' if s else ''}): "
+           f"{g((inp.checks or {}).get('wall_s'))} s{_IN_STUDIES if s else ''}. "
+           if inp.checks else "")
         + f"Total: {g(inp.wall.get('total'))} s.")
 
     _conclusion(d, inp)
@@ -223,7 +252,8 @@ def build(inp: ReportInputs) -> Doc:
     if s:
         _studies_setup(d, inp)
     d.h(2, "Files")
-    d.ul([f"`{f}`" + (f": {desc}" if desc else "") for f, desc in inp.files])
+    d.ul([", ".join(f"`{n}`" for n in (f if isinstance(f, (list, tuple)) else [f])) + (f": {desc}" if desc else "")
+          for f, desc in inp.files])
     return d
 
 
@@ -273,22 +303,24 @@ def _conclusion(d: Doc, inp: ReportInputs):
     items.append(txt)
     ok, grow = _bounded(inp)
     th = m["theta"]
+    decreasing = V["max_rise_rel"] < 1e-6
+    ab = inp.a_bound
+    late = ""
+    if grow:
+        late = (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)}"
+                + (" (â: the drift above, inside the bound of Theorem 2)." if "a_hat" in grow and ab["holds"]
+                   and decreasing else "."))
     items.append(
         ("**All signals bounded: consistent with the run** " if ok else "**Boundedness: the run did not complete** ")
-        + f"(a finite run cannot prove boundedness). Peak |τ| = {g(m['peak_tau_Nm'])} N m; over the last {g(W)} s "
-        f"the peak is {g(inp.bounds['tau']['sup_last'])} N m. V_r of eq. (11) ranged over "
+        + f"(a finite run cannot prove boundedness). {_peak_tau_phrase(inp)}; over the last {g(W)} s "
+        f"the peak is {g(inp.bounds['tau']['sup_last'])} N m (output grid). V_r of eq. (11) ranged over "
         f"[{g(V['min'])}, {g(V['max'])}] and its largest rise between successive samples was {g(V['max_rise'])} "
         f"({g(V['max_rise_rel'])} of its maximum): "
-        + ("Theorem 2's dV_r/dt = -σᵀK_Dσ ≤ 0 holds to integration accuracy. " if V["max_rise_rel"] < 1e-6 else
+        + ("Theorem 2's dV_r/dt = -σᵀK_Dσ ≤ 0 holds to integration accuracy. " if decreasing else
            "**larger than integration error would explain; Theorem 2's dV_r/dt ≤ 0 is not borne out.** ")
-        + f"Hence |â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {g(max(inp.a_bound['bound']))}; the largest |â_i - a_i| reached was "
-        f"{g(max(inp.a_bound['max_abs_a_tilde']))} ("
-        + ("within the bound" if inp.a_bound["holds"] else "**outside the bound**")
-        + "): â drifts (see the â figure) but stays bounded, as the theory says; it need not converge to a. "
+        + _a_hat_sentences(inp, decreasing) + " "
         + f"The arm kept |sin q2| ≥ {g(m['min_abs_sin_q2'])} (away from the singularity, assumption A2). "
-        + (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)} "
-           "(a slow drift, not a divergence, if the V_r bound holds)." if grow else
-           f"No signal reached its largest value in the last {g(W)} s."))
+        + (late or f"No signal reached its largest value in the last {g(W)} s."))
     if s and s.get("sensing"):
         extra_sensing = _sensing_conclusion(s["sensing"])
     else:
@@ -327,13 +359,14 @@ def _conclusion(d: Doc, inp: ReportInputs):
                f"completed the {g(pr['duration_s'])} s probe with {g(pr['rhs_per_sim_s'])} RHS evaluations per "
                "simulated second")
             + (f" (≈ {human_s(pr['extrapolated_wall_s_for_main_duration'])} of wall time for the main run's {g(T)} s "
-               "if that rate held; the steps were still shrinking)" if pr.get("extrapolated_wall_s_for_main_duration") else "")
+               f"if that rate held, {_main_rate(s)}{_shrink_phrase(inp)})"
+               if pr.get("extrapolated_wall_s_for_main_duration") else "")
             + f"; fixed-step RK4 at dt = {g(rk.get('dt'))} s "
             + (f"stopped at t = {g(rk['t_reached_s'])} s ({rk['reason']})." if not rk["completed"]
                else f"completed {g(rk['duration_s'])} s (max |e_c| {g(rk.get('max_e_c_px'))} px).")
             + f" Our runs use γ = {g(gm[0])}, {g(gm[1])}. In the sweep, γ ∈ {{{', '.join(g(x) for x in good) or 'none'}}} "
             f"reached an rms |e_c| below 1 px in the last {g(s['plan']['window'])} s of {g(s['plan']['sweep_duration'])} s"
-            + (f"; γ ∈ {{{', '.join(g(x) for x in stopped)}}} exhausted the step budget or diverged." if stopped else "."))
+            + (f"; {stopped_by_kind(sweep)}." if stopped else "."))
         f = s["filters"]
         only.append(
             f"**The filter start.** We use filters = \"{inp.filters_used}\". With the paper's nulls "
@@ -356,6 +389,89 @@ def _conclusion(d: Doc, inp: ReportInputs):
         f"({g(inp.workspace['inner_m'])}, {g(inp.workspace['outer_m'])}) m: "
         + ("reachable." if inp.workspace["reachable"] else "**NOT reachable**."))
     d.ul(only)
+
+
+SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def _sub(i: int) -> str:
+    return str(i).translate(SUB)
+
+
+def _pct(x: Optional[float]) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{g(100.0 * x)} %"
+
+
+def _peak_tau_phrase(inp: ReportInputs) -> str:
+    """Peak |τ_j|: from the refined grid when the check ran, with the output-grid values beside it."""
+    m = inp.metrics
+    fp = (inp.checks or {}).get("fine_peaks")
+    if not fp or "tau" not in fp:
+        return f"Peak |τ| = {g(m['peak_tau_Nm'])} N m (on the output grid, every {g(inp.cfg.solver.output_dt)} s)"
+    tau = fp["tau"]
+    return (f"Peak |τ| = {g([c['peak'] for c in tau])} N m (at t = {' and '.join(g(c['t_s']) for c in tau)} s, from "
+            f"a refined output grid, see the key metrics; {g([c['grid_peak'] for c in tau])} N m on the output grid)")
+
+
+def _a_hat_sentences(inp: ReportInputs, decreasing: bool) -> str:
+    """Theorem 2's bound on |â_i - a_i|, how much of it is the initial error, and how far each â_i drifts."""
+    ab = inp.a_bound
+    bounds = ab["bound"]
+    bnd = g(bounds[0], 4) if max(bounds) - min(bounds) <= 1e-12 * max(bounds) else g(bounds, 4)
+    dr = (inp.checks or {}).get("a_hat")
+    lead = ("Hence " if decreasing else "A non-increasing V_r would give ")
+    if not dr:
+        return (lead + f"|â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {bnd}; the largest |â_i - a_i| reached was "
+                f"{g(max(ab['max_abs_a_tilde']))} (" + ("within the bound" if ab["holds"] else "**outside the bound**")
+                + ").")
+    cs = dr["components"]
+    big = max(cs, key=lambda c: c["max_abs_err"])
+    i = big["i"]
+    txt = (lead + f"|â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {bnd}; the largest |â_i - a_i| reached was {g(big['max_abs_err'], 4)} "
+           f"(|ã{_sub(i)}| at t = {g(big['t_max_s'])} s, " + ("within the bound" if ab["holds"] else "**outside the bound**")
+           + ").")
+    top = max(cs, key=lambda c: c["share_of_V0"] or 0.0)
+    k = top["i"]
+    if (top["share_of_V0"] or 0.0) >= 0.9:
+        txt += (f" **This check is nearly circular:** {_pct(top['share_of_V0'])} of V_r(0) = {g(dr['V_r0'])} is the "
+                f"initial error of â{_sub(k)} alone (½ã{_sub(k)}(0)²/Γ{_sub(k)} = {g(top['share_of_V0'] * dr['V_r0'])}; "
+                f"the σ part of V_r(0) is {g(dr['sigma_part'])}), so the bound is barely above |ã{_sub(k)}(0)| = {g(top['abs_err_0'], 4)} and holds "
+                f"at t = 0 by construction; the run adds only that |ã{_sub(k)}| stayed within it after t = 0 (largest "
+                f"{g(top['max_abs_err_after_0'], 4)} at t = {g(top['t_max_after_0_s'])} s, "
+                f"{_pct(_frac(top['max_abs_err_after_0'], top['bound']))} of the bound).")
+    drift = sorted((c for c in cs if c["drift"] > 0.5), key=lambda c: -c["drift"])
+    lo = dr.get("long")
+    if drift:
+        txt += (" For the other estimates the bound is loose: "
+                + ", ".join(f"â{_sub(c['i'])} went from {g(c['ratio_0'])} a{_sub(c['i'])} to {g(c['ratio_end'])} "
+                            f"a{_sub(c['i'])} (|ã{_sub(c['i'])}| up to {g(c['max_abs_err'])}, "
+                            f"{_pct(_frac(c['max_abs_err'], c['bound']))} of the bound)" for c in drift)
+                + (f"; over the {g(lo['t_end_s'])} s run " + ", ".join(
+                    f"â{_sub(c['i'])}/a{_sub(c['i'])} ranges over [{g(lo['ratio_min'][c['i'] - 1])}, "
+                    f"{g(lo['ratio_max'][c['i'] - 1])}] and ends at {g(lo['ratio_end'][c['i'] - 1])}" for c in drift)
+                   if lo and lo.get("ratio_min") else "")
+                + ". â drifts but stays bounded, as the theory says; it need not converge to a.")
+    else:
+        txt += " No â_i moved by more than half of a_i over the run; â need not converge to a."
+    return txt
+
+
+def _main_rate(s: dict) -> str:
+    """The main run's evaluation rate the γ = 10 extrapolation uses (its wall time as the report shows it)."""
+    mn = s["gamma10_probe"]["main"]
+    return (f"{g(mn.get('n_rhs'))} evaluations in the main run's {g(mn.get('wall_time_s'))} s of wall time"
+            if mn.get("n_rhs") and mn.get("wall_time_s") else "the main run's rate")
+
+
+def _shrink_phrase(inp: ReportInputs) -> str:
+    """Whether the γ = 10 probe's steps were still shrinking when its budget ran out (from a second, shorter run)."""
+    ps = (inp.checks or {}).get("probe_steps")
+    if not ps:
+        return ""
+    span = (f"from {g(ps['per_step_first_s'])} s per step over the first {g(ps['steps_first'])} steps to "
+            f"{g(ps['per_step_rest_s'])} s over the remaining {g(ps['steps_rest'])}")
+    return (f"; the steps were still shrinking, {span}, so the estimate is optimistic" if ps["shrinking"] else
+            f"; the time advanced per step went {span}: the steps were not shrinking on average")
 
 
 def _settle_phrase(t1, t01, T) -> str:
@@ -405,8 +521,19 @@ def _metrics_section(d: Doc, inp: ReportInputs):
     for thr, v in m["time_below_px"].items():
         rows.append((f"time after which |e_c| stays < {thr} px", tsec(v, T)))
     rows += [
-        ("peak |τ₁|, |τ₂|", f"{g(m['peak_tau_Nm'][0])}, {g(m['peak_tau_Nm'][1])} N m"),
-        ("peak |v₁|, |v₂|", f"{g(m['peak_v_m_s2'][0])}, {g(m['peak_v_m_s2'][1])} m/s²"),
+        ("peak |τ₁|, |τ₂| on the output grid", f"{g(m['peak_tau_Nm'][0])}, {g(m['peak_tau_Nm'][1])} N m"),
+    ]
+    fp = (inp.checks or {}).get("fine_peaks")
+    if fp and "tau" in fp:
+        rows.append(("peak |τ₁|, |τ₂| between output samples (refined grid)",
+                     f"{g(fp['tau'][0]['peak'])}, {g(fp['tau'][1]['peak'])} N m at t = "
+                     f"{g(fp['tau'][0]['t_s'])}, {g(fp['tau'][1]['t_s'])} s"))
+    rows.append(("peak |v₁|, |v₂| on the output grid", f"{g(m['peak_v_m_s2'][0])}, {g(m['peak_v_m_s2'][1])} m/s²"))
+    if fp and "v" in fp:
+        rows.append(("peak |v₁|, |v₂| between output samples (refined grid)",
+                     f"{g(fp['v'][0]['peak'])}, {g(fp['v'][1]['peak'])} m/s² at t = "
+                     f"{g(fp['v'][0]['t_s'])}, {g(fp['v'][1]['t_s'])} s"))
+    rows += [
         ("|θ₂ - θ₂∗| (θ₂∗ = row 2 of K_p⁻¹)", f"{g(th['err_theta_2'])} m/px ({g(100 * th['rel_err_theta_2'])} %)"),
         (f"|θ₁ - θ₁∗(u)| over entries 1-2, closest member u = -θ₁,₃(end) = {g(th['u_closest'])} (entry 3 equal)",
          f"{g(th['err_theta_1_closest'])} m/px ({g(100 * th['rel_err_theta_1_closest'])} %)"),
@@ -417,9 +544,32 @@ def _metrics_section(d: Doc, inp: ReportInputs):
         ("min |sin q₂| along the run", g(m["min_abs_sin_q2"])),
     ]
     d.table(["metric", "value"], rows)
-    d.p(f"Largest absolute value of every signal over the whole run and over the last {g(W)} s (boundedness):")
+    if fp:
+        wins = fp["windows_s"]
+        d.p(f"Peaks between output samples: a dedicated run of the main configuration with an output grid "
+            f"{g(fp['factor'])} times finer (every {g(fp['spacing_s'])} s) over [t_(i-1), t_(i+1)] around every "
+            f"output-grid local maximum of |τ_j| and |v_j| of at least {_pct(fp['rel'])} of its peak (the "
+            f"{g(fp['max_windows'])} largest per component; {len(wins)} window{'s' if len(wins) != 1 else ''} between t = {g(wins[0][0])} and {g(wins[-1][1])} s). "
+            "The integrator's steps do not depend on the output grid (the rows come from its dense output), so this "
+            f"is the main run sampled more finely: at the {g(fp['n_shared_samples'])} times both grids share, the two "
+            f"agree to a relative {g(fp['max_rel_diff_shared'])}. A peak narrower than the output spacing and away "
+            "from every output-grid maximum would still be missed.")
+    d.p(f"Largest absolute value of every signal on the output grid, over the whole run and over the last {g(W)} s "
+        "(boundedness):")
     d.table(["signal", "sup over the run", f"sup over the last {g(W)} s"],
             [(f"`{k}`", g(v["sup"]), g(v["sup_last"])) for k, v in inp.bounds.items()])
+    dr = (inp.checks or {}).get("a_hat")
+    if dr:
+        lo = dr.get("long")
+        d.p("Robot parameter estimates against the truth, and Theorem 2's bound |â_i - a_i| ≤ (2Γ_i V_r(0))^½ "
+            f"with V_r(0) = {g(dr['V_r0'])} (the share of V_r(0) is ½ã_i(0)²/Γ_i / V_r(0); the σ part of V_r(0) is "
+            f"{g(dr['sigma_part'])}):")
+        hdr = ["i", "a_i", "â_i(0)/a_i", "â_i(end)/a_i", "range of â_i/a_i", "max |â_i - a_i| (at t)", "bound",
+               "share of V_r(0)"] + ([f"â_i/a_i at {g(lo['t_end_s'])} s (long run)"] if lo else [])
+        d.table(hdr, [[str(c["i"]), g(c["a"]), g(c["ratio_0"]), g(c["ratio_end"]),
+                       f"[{g(c['ratio_min'])}, {g(c['ratio_max'])}]", f"{g(c['max_abs_err'])} ({g(c['t_max_s'])} s)",
+                       g(c["bound"]), _pct(c["share_of_V0"])]
+                      + ([g(lo["ratio_end"][c["i"] - 1])] if lo else []) for c in dr["components"]])
     d.p(f"rms and max of |e_c| over successive {g(W)} s windows:")
     d.table(["window [s]", "rms |e_c| [px]", "max |e_c| [px]"],
             [(f"{g(w['t0'])}-{g(w['t1'])}", g(w["rms"]), g(w["max"])) for w in m["windows"]])
@@ -433,8 +583,8 @@ def _long_section(d: Doc, inp: ReportInputs):
         + ("" if lo["completed"] else f"; stopped at t = {g(lo['t_reached_s'])} s: {lo['reason']}") + "):")
     d.table(["window [s]", "rms |e_c| [px]", "max |e_c| [px]"],
             [(f"{g(w['t0'])}-{g(w['t1'])}", g(w["rms"]), g(w["max"])) for w in lo["windows"]])
-    d.p(f"Peak |τ| over the whole long run {g(lo.get('peak_tau_Nm'))} N m, over its last window "
-        f"{g(lo.get('peak_tau_last_window_Nm'))} N m; min |sin q2| {g(lo.get('min_abs_sin_q2'))}; final relative error "
+    d.p(f"On its output grid (every {g(lo['output_dt'])} s): peak |τ| over the whole long run "
+        f"{g(lo.get('peak_tau_Nm'))} N m, over its last window {g(lo.get('peak_tau_last_window_Nm'))} N m; min |sin q2| {g(lo.get('min_abs_sin_q2'))}; final relative error "
         f"of θ₂ {g(100 * lo['rel_err_theta_2']) if lo.get('rel_err_theta_2') is not None else 'n/a'} %.")
     if "long" in inp.figures:
         d.fig(inp.figures["long"])
@@ -451,13 +601,35 @@ def _figures_section(d: Doc, inp: ReportInputs):
             d.fig(inp.figures[stem])
 
 
+# The numbered items of "Ambiguities in the paper". Notes elsewhere (config provenance) refer to them as
+# "(pitfalls N)"; the report replaces that by a reference to the item (see cite_items).
+AMBIGUITIES = {
+    1: "1. The sign of d_i (missing from Table 1)",
+    2: "2. The camera offset y_c0 (not given)",
+    3: "3. Initial filter states (\"all other initial states are nulls\")",
+    4: "4. The adaptation gain γ = 10",
+    5: "5. The joint-space cascade mixes spaces",
+    6: "6. Smaller points",
+}
+
+
+def cite_items(note: str) -> str:
+    """A note with its "(pitfalls N)" (a project note the reader cannot see) replaced by the item of this report's
+    "Ambiguities in the paper" section that covers the same point."""
+    def rep(mo: "re.Match[str]") -> str:
+        k = int(mo.group(1))
+        return f"(see “{AMBIGUITIES[k]}” above)" if k in AMBIGUITIES else ""
+    return re.sub(r"\s*\(pitfalls?(?: item)? (\d+)\)", lambda mo: " " + rep(mo) if rep(mo) else "", note)
+
+
 def _ambiguities(d: Doc, inp: ReportInputs):
     s = inp.studies
     sd = inp.sdu
     d.h(2, "Ambiguities in the paper, the reading chosen, and the evidence")
-    d.p("Items 1-6 follow the project's pitfall notes; the remaining ones were found while implementing.")
+    d.p("Each of items 1-5 gives the reading chosen, the alternative and the evidence from our runs; item 6 "
+        "collects smaller points.")
 
-    d.h(3, "1. The sign of d_i (missing from Table 1)")
+    d.h(3, AMBIGUITIES[1])
     d.ul([
         "**Reading chosen:** eq. (41), θ̇_i = -γ_i sgn(d_i) e_ci Ψ_i, with sgn(d_i) from K_p's leading principal minors "
         "(d₁ = Δ₁, d₂ = Δ₂/Δ₁): the sign pattern is the prior knowledge the SDU design needs. "
@@ -468,16 +640,18 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         "SPR certificate of eq. (36) for the minimal realization {A = -λ_c I, B = λ_c² I, C = I} of the error "
         "system's transfer W(s)S = λ_c²/(s + λ_c) S (not the 8-state (A_m, B_m1, C_m) of (36)): residual of "
         f"A'P + PA = -2Q, S B'P = C is {g(sd['spr_residual'])}, smallest eigenvalue of S {g(sd['spr_s_min_eig'])}; "
-        f"plus the frequency-domain margin (Re W(jω) S > 0 for all ω) {g(sd['spr_hf_margin'])} "
-        + ("(S > 0 and the certificate holds: the factorization is SPR-compatible)."
-           if (sd["spr_s_min_eig"] > 0 and sd["spr_hf_margin"] > 0 and sd["spr_residual"] < 1e-9)
-           else "(**the certificate fails**).")
+        f"and the analytic high-frequency constant λ_c³ λ_min(S) = lim ω² λ_min(Re W(jω) S) as ω → ∞ = "
+        f"{g(sd['spr_hf_constant'])}, a closed form from λ_c and S, not a frequency sweep (Re W(jω) S = "
+        "λ_c³/(λ_c² + ω²) S is positive definite at every ω exactly when S is). "
+        + ("S > 0 and the certificate holds: the factorization is SPR-compatible."
+           if (sd["spr_s_min_eig"] > 0 and sd["spr_hf_constant"] > 0 and sd["spr_residual"] < 1e-9)
+           else "**The certificate fails.**")
         + (" " + _sign_sentence(s["sign"]) if s else ""),
     ])
     if s and "sign" in inp.figures:
         d.fig(inp.figures["sign"])
 
-    d.h(3, "2. The camera offset y_c0 (not given)")
+    d.h(3, AMBIGUITIES[2])
     ws, wa = inp.workspace, inp.workspace_alt
     d.ul([
         f"**Reading chosen:** y_c0 = y_cd(0) - K_p k(q(0)) = {g(inp.y_c0)} px, so the arm starts on the desired "
@@ -494,7 +668,7 @@ def _ambiguities(d: Doc, inp: ReportInputs):
         + f", |sin q2| ≥ {g(wa['desired_min_abs_sin_q2'])}), so the choice mainly sets the initial error.",
     ])
 
-    d.h(3, "3. Initial filter states (\"all other initial states are nulls\")")
+    d.h(3, AMBIGUITIES[3])
     desc = {"zero": "\"zero\", the paper's literal nulls: x_r = Λ⁻¹y_c = Λ⁻¹v = L⁻¹ω = 0",
             "steady_state": "\"steady_state\", every filter at the equilibrium of the loop at rest before t = 0: "
                             "Λ⁻¹y_c = y_c(0)/λ₀, Λ⁻¹v = 0, x_r = J q̇(0), L⁻¹ω = ω(0⁻)/λ_c with the reference model "
@@ -525,10 +699,10 @@ def _ambiguities(d: Doc, inp: ReportInputs):
             f"ω_f(0) = {g(f0['omega_f0_used'])} px/s. The config has no switch for the r(0) variant, so no run compares "
             "the two here.")
 
-    d.h(3, "4. The adaptation gain γ = 10")
+    d.h(3, AMBIGUITIES[4])
     gm = inp.gamma_used
     gsrc = next((row for row in inp.params if row[0] == "`control.gamma_1`"), None)
-    why = f" (source: {gsrc[3]}; {gsrc[4]})" if gsrc else ""
+    why = (f" (source: {gsrc[3]}; " + re.sub(r"\s*\(see “[^”]*” above\)", "", gsrc[4]) + ")") if gsrc else ""
     items = [f"**Reading chosen:** γ₁ = {g(gm[0])}, γ₂ = {g(gm[1])} in the unnormalized law (41), pixel units{why}. "
              "The paper's γ = 10 is available as `--preset paper`.",
              "**Alternative:** the paper's γ₁ = γ₂ = 10. Ψ is of order 10³-10⁵ px, so the effective adaptation rate "
@@ -546,7 +720,8 @@ def _ambiguities(d: Doc, inp: ReportInputs):
             f"(steps {g(mn['h_min'])}-{g(mn['h_max'])} s)"
             + (f"; at that rate the main run's {g(inp.metrics['t_end_s'])} s would take about "
                f"{g(a['extrapolated_rhs_for_main_duration'])} evaluations ≈ "
-               f"{human_s(a['extrapolated_wall_s_for_main_duration'])} of wall time at the main run's evaluation rate"
+               f"{human_s(a['extrapolated_wall_s_for_main_duration'])} of wall time at the main run's evaluation rate "
+               f"({_main_rate(s)}){_shrink_phrase(inp)}"
                if a.get("extrapolated_wall_s_for_main_duration") else "")
             + f". Fixed-step RK4, dt = {g(r4.get('dt'))} s: "
             + (f"stopped at t = {g(r4['t_reached_s'])} s ({r4['reason']})." if not r4["completed"] else
@@ -563,7 +738,8 @@ def _ambiguities(d: Doc, inp: ReportInputs):
                 [(g(r["gamma"]), g(r["completed"]), g(r.get("rms_e_c_last_px")), g(r.get("max_e_c_px")),
                   tsec(r.get("time_below_1px_s"), r.get("t_end_s")) if r["completed"] else "n/a",
                   g(r.get("rhs_per_sim_s")), g(r.get("h_min")),
-                  ("" if r["completed"] else f"stopped at t = {g(r['t_reached_s'])} s: {r['reason']}; "
+                  (_tol_note(inp, f"sweep/gamma={r['gamma']:g}") if r["completed"] else
+                   f"stopped at t = {g(r['t_reached_s'])} s: {r['reason']}; "
                    + ("no output sample after t = 0, so no peak" if (r.get("n_output_samples") or 0) <= 1
                       else "peak is up to the stop")))
                  for r in s["gamma_sweep"]])
@@ -571,7 +747,7 @@ def _ambiguities(d: Doc, inp: ReportInputs):
             d.fig(inp.figures["gamma_sweep"])
         d.p(_gamma_choice_text(s, gm))
 
-    d.h(3, "5. The joint-space cascade mixes spaces")
+    d.h(3, AMBIGUITIES[5])
     cdesc = {"consistent": "\"consistent\": x_r = J(q) q̇_r is the state, ẋ_r = v + λ J σ (eq. (14)-(15) with the "
                            "Cartesian σ mapped to J σ), q̇_r = J⁻¹x_r, q̈_r = J⁻¹(ẋ_r - J̇ q̇_r)",
              "literal": "\"literal\": ẋ_r = v + λσ, the joint-space σ added to a Cartesian signal as Section 6 "
@@ -585,7 +761,7 @@ def _ambiguities(d: Doc, inp: ReportInputs):
     if s and "cascade" in inp.figures:
         d.fig(inp.figures["cascade"])
 
-    d.h(3, "6. Smaller points")
+    d.h(3, AMBIGUITIES[6])
     th = inp.metrics["theta"]
     d.ul([
         "**Horizontal plane, yet gravity terms.** Section 6 says the arm moves in a horizontal plane but defines "
@@ -620,26 +796,108 @@ def _refmodel_sentence(inp: ReportInputs) -> str:
             "so y_cd has its own transient from the start; ẏ_cd(0) = 0 is read from \"nulls\".")
 
 
+def _tol_note(inp: ReportInputs, name: str) -> str:
+    """A table note for a run whose re-run at tighter tolerances disagrees (empty otherwise)."""
+    r = next((x for x in ((inp.checks or {}).get("tolerance") or []) if x["name"] == name), None)
+    if r is None or r.get("agrees") is None or r["agrees"]:
+        return ""
+    return (f"depends on the tolerance: at rtol {g(r['tight_rtol'])}, atol {g(r['tight_atol'])} the rms is "
+            f"{g(r.get('rms_last_tight_px'))} px (see “Study setup”)" if r["method"] == "dopri5" else
+            f"depends on the step: at dt = {g(r['tight_dt'])} s the rms is {g(r.get('rms_last_tight_px'))} px")
+
+
+def run_label(name: str) -> str:
+    """A study run's name as the report writes it."""
+    kind, _, what = name.partition("/")
+    if kind == "sweep":
+        return what.replace("gamma=", "γ = ")
+    if kind == "filters":
+        return f'filters = "{what}"'
+    if kind == "cascade":
+        return f'cascade = "{what}"'
+    if kind == "sign":
+        return "sgn(d) derived from K_p" if what == "derived" else "sgn(d) = (+1, +1)"
+    if kind == "long":
+        return "the long run"
+    if kind == "probe":
+        return f"the γ = 10 probe ({'Dormand-Prince' if what == 'dopri5' else 'RK4'})"
+    return name
+
+
+def main_tolerance_row(inp: ReportInputs) -> Optional[dict]:
+    """The main run's tolerance re-run (studies' tol/tight) in the form of reproduce_checks.tolerance_row."""
+    tol = (inp.studies or {}).get("tolerance") or {}
+    if tol.get("max_abs_diff_e_c_px") is None:
+        return None
+    ref = tol.get("rms_last_main_px")
+    peak = max(inp.metrics["peak_tau_Nm"]) if inp.metrics.get("peak_tau_Nm") else None
+    rel_e = tol["max_abs_diff_e_c_px"] / ref if ref else math.inf
+    rel_t = tol["max_abs_diff_tau_Nm"] / peak if peak else math.inf
+    sv = inp.cfg.solver
+    return {"name": "main", "method": sv.method, "rtol": sv.rtol, "atol": sv.atol, "dt": sv.dt,
+            "tight_rtol": tol["rtol"], "tight_atol": tol["atol"], "tight_dt": tol["dt"], "completed": True,
+            "max_abs_diff_e_c_px": tol["max_abs_diff_e_c_px"], "rms_last_px": ref,
+            "rms_last_tight_px": tol["rms_last_tight_px"], "rel_diff_e_c": rel_e, "rel_diff_tau": rel_t,
+            "agrees": bool(rel_e < 0.01 and rel_t < 0.01)}
+
+
 def _tolerance_sentence(inp: ReportInputs) -> str:
     sv = inp.cfg.solver
     txt = (f"**The integrator is not stated.** We use {sv.method}"
            + (f" with rtol {g(sv.rtol)}, atol {g(sv.atol)}" if sv.method == "dopri5" else f" with dt = {g(sv.dt)} s") + ".")
     tol = (inp.studies or {}).get("tolerance") or {}
-    if tol.get("max_abs_diff_e_c_px") is not None:
+    mr = main_tolerance_row(inp)
+    if mr is not None:
         what = (f"rtol {g(tol['rtol'])}, atol {g(tol['atol'])}" if tol["method"] == "dopri5" else f"dt = {g(tol['dt'])} s")
         txt += (f" Re-running the main configuration with {what} changes e_c by at most "
                 f"{g(tol['max_abs_diff_e_c_px'])} px and τ by at most {g(tol['max_abs_diff_tau_Nm'])} N m; the rms of "
                 f"|e_c| in the last window goes from {g(tol['rms_last_main_px'])} to {g(tol['rms_last_tight_px'])} px. ")
-        ref = tol.get("rms_last_main_px")
-        rel = tol["max_abs_diff_e_c_px"] / ref if ref else float("inf")
-        if rel < 0.01:
-            txt += (f"The largest change is {g(100 * rel)} % of that rms, so the numbers above are not integration "
-                    "artefacts (the γ = 10 probe is the exception: there the integrator is the limit).")
+        if mr["agrees"]:
+            txt += (f"The largest change is {_pct(mr['rel_diff_e_c'])} of that rms (and {_pct(mr['rel_diff_tau'])} of "
+                    "the peak |τ| in τ), so the main run's numbers are not integration artefacts.")
         else:
-            txt += (f"The largest change in e_c is {g(100 * rel) if math.isfinite(rel) else 'n/a'} % of the main "
-                    "run's rms |e_c| over the last window.")
+            txt += (f"**The largest change in e_c is {_pct(mr['rel_diff_e_c'])} of the main run's rms |e_c| over the "
+                    f"last window** ({_pct(mr['rel_diff_tau'])} of the peak |τ| in τ).")
     elif tol:
         txt += f" The tightened-tolerance re-run did not complete ({tol.get('reason')})."
+    ck = inp.checks or {}
+    rows = ck.get("tolerance") or []
+    if rows:
+        cmp_ = [r for r in rows if r.get("rel_diff_e_c") is not None]
+        agree = [r for r in cmp_ if r["agrees"]]
+        bad = [r for r in cmp_ if not r["agrees"]]
+        nore = [r for r in rows if r.get("rel_diff_e_c") is None]
+        txt += (f" The same re-run for the {len(rows)} completed study run{'s' if len(rows) != 1 else ''} whose numbers "
+                "the report quotes (table in “Study setup”): ")
+        parts = []
+        if agree:
+            worst = max(agree, key=lambda r: max(r["rel_diff_e_c"], r["rel_diff_tau"]))
+            parts.append(f"{len(agree)} change by less than {_pct(ck.get('rel_ok', 0.01))} of their rms |e_c| over the "
+                         f"last window (in e_c) and of their peak |τ| (in τ), at most "
+                         f"{_pct(max(worst['rel_diff_e_c'], worst['rel_diff_tau']))} ({run_label(worst['name'])}), so "
+                         "their numbers are not integration artefacts either")
+        if bad:
+            one = len(bad) == 1
+            parts.append("**" + ", ".join(f"{run_label(r['name'])} ({_pct(r['rel_diff_e_c'])} in e_c, "
+                                          f"{_pct(r['rel_diff_tau'])} in τ; rms |e_c| over the last window "
+                                          f"{g(r.get('rms_last_px'))} → {g(r.get('rms_last_tight_px'))} px)"
+                                          for r in bad)
+                         + (" changes by more: its numbers depend on the tolerance**" if one else
+                            " change by more: their numbers depend on the tolerance**"))
+        if nore:
+            parts.append(", ".join(f"{run_label(r['name'])}: the re-run did not complete ({r.get('reason')})"
+                                   for r in nore))
+        txt += "; ".join(parts) + "."
+        left = ck.get("not_rechecked") or []
+        stop = ck.get("not_rechecked_stopped") or [False] * len(left)
+        gone = [run_label(n) for n, x in zip(left, stop) if x]
+        kept = [run_label(n) for n, x in zip(left, stop) if not x]
+        what = ([f"the runs that stopped early ({', '.join(gone)}; their numbers are up to the stop)"] if gone else []) \
+            + ([", ".join(kept)] if kept else []) + ["the sensing study", "the robustness maps"]
+        txt += " Not re-run, and covered by no such claim: " + ", ".join(what[:-1]) + " and " + what[-1] + "."
+    elif tol and inp.studies:
+        txt += (" The study runs were not re-run at tighter tolerances, so this covers the main run only "
+                "(not the studies, the sensing study or the robustness maps).")
     return txt
 
 
@@ -674,8 +932,7 @@ def _gamma_trend(sweep: list, cur: Optional[dict]) -> str:
     large_worse = bool(large) and all(worse(r) for r in large)
     stopped = [r for r in large if not r["completed"]]
     if c_rms < 1.0 and small_worse and large_worse:
-        txt = ("Every smaller γ of the sweep ends with a larger rms |e_c| (too slow to remove the initial calibration "
-               "error within the run); every larger γ ends with a larger rms or stops early")
+        txt = "Every smaller γ of the sweep ends with a larger rms |e_c|; every larger γ ends with a larger rms or stops early"
         txt += (" (stopped early: γ = " + ", ".join(g(r["gamma"]) for r in stopped) + ")" if stopped else "")
         return txt + ". The default sits in the range where the error converges and the ODE stays cheap."
     parts = []
@@ -969,11 +1226,11 @@ def _sensing_section(d: Doc, inp: ReportInputs):
             + f"Peak |τ| on the output grid before the stop: median {g(br['peak_tau_Nm_median'])} N m, largest "
             f"{g(br['peak_tau_Nm_max'])} N m (`actuator.tau_max` = "
             f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}), against a peak of "
-            f"{g(max(inp.metrics['peak_tau_Nm']))} N m in the main run: the loop goes unstable (most runs within a "
+            f"{g(max(inp.metrics['peak_tau_Nm']))} N m on the main run's output grid: the loop goes unstable (most runs within a "
             "fraction of a second); it does not drift slowly into the singularity."
             if (br.get("t_stop_median_s") or 0) < 1.0 else
             f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}), against a peak of "
-            f"{g(max(inp.metrics['peak_tau_Nm']))} N m in the main run.")
+            f"{g(max(inp.metrics['peak_tau_Nm']))} N m on the main run's output grid.")
 
     cv = se["convergence"]
     d.h(3, "Convergence to the continuous loop")
@@ -1042,7 +1299,47 @@ def _studies_setup(d: Doc, inp: ReportInputs):
         ("cascade reading", "2", f"{g(p['cascade_duration'])} s", f"{g(p['study_max_steps'])} steps"),
         ("sign of d_i", "2", f"{g(p['sign_duration'])} s", f"{g(p['study_max_steps'])} steps"),
         ("long horizon", "1", f"{g(p['long_factor'])} × the main run", f"{g(p['long_max_steps'])} steps"),
-    ] + _sensing_setup_rows(inp))
+    ] + _sensing_setup_rows(inp) + _check_setup_rows(inp))
+    _tolerance_table(d, inp)
+
+
+def _check_setup_rows(inp: ReportInputs) -> list:
+    ck = inp.checks or {}
+    rows = []
+    fp = ck.get("fine_peaks")
+    if fp:
+        rows.append(("check: peaks between output samples", "1",
+                     f"{g(fp['windows_s'][-1][1])} s (output every {g(fp['spacing_s'])} s in the windows)",
+                     "as the main run"))
+    tr = ck.get("tolerance") or []
+    if tr:
+        rows.append(("check: study runs at tighter tolerances", str(len(tr)), "as each run",
+                     f"rtol, atol ÷ {g(ck.get('tight_factor'))}"))
+    ps = ck.get("probe_steps")
+    if ps:
+        rows.append(("check: γ = 10 probe, shorter budget", "1", "up to its stop", f"{g(ps['steps_first'])} steps"))
+    return rows
+
+
+def _tolerance_table(d: Doc, inp: ReportInputs) -> None:
+    rows = ([r for r in [main_tolerance_row(inp)] if r] + list((inp.checks or {}).get("tolerance") or []))
+    if len(rows) < 2:
+        return
+    d.p("Tolerance check: each run against its re-run at tighter tolerances, on the same output grid; the change "
+        "of e_c relative to the run's rms |e_c| over its last window (the main run's window, or half the run if "
+        "shorter), and of τ relative to its peak |τ|.")
+
+    def tol(r, tight=False):
+        k = "tight_" if tight else ""
+        return (f"{g(r[k + 'rtol'])}, {g(r[k + 'atol'])}" if r["method"] == "dopri5" else f"dt = {g(r[k + 'dt'])} s")
+    d.table(["run", "rtol, atol", "re-run", "max |Δe_c| [px]", "rms |e_c| last window: run → re-run [px]",
+             "Δe_c / rms", "Δτ / peak |τ|", "agrees"],
+            [(("main run" if r["name"] == "main" else run_label(r["name"])), tol(r), tol(r, True),
+              g(r.get("max_abs_diff_e_c_px")),
+              f"{g(r.get('rms_last_px'))} → {g(r.get('rms_last_tight_px'))}" if r.get("rms_last_px") is not None
+              else f"re-run stopped: {r.get('reason')}",
+              _pct(r.get("rel_diff_e_c")), _pct(r.get("rel_diff_tau")),
+              g(r.get("agrees")) if r.get("agrees") is not None else "n/a") for r in rows])
 
 
 def _sensing_setup_rows(inp: ReportInputs) -> list:
@@ -1077,6 +1374,15 @@ def figure_file(fig: Any, out_dir: Path, stem: str, fmt: str, caption: str) -> F
     data, mime = ((F.png_bytes(fig), "image/png") if fmt == "pdf" else
                   (path.read_bytes(), "image/png" if fmt == "png" else "image/svg+xml"))
     return Figure(f"figures/{path.name}", caption, data, mime)
+
+
+def report_figure(fig: Any, out_dir: Path, stem: str, caption: str, extra: Sequence[str] = ()) -> Figure:
+    """Save ``fig`` as OUT/figures/STEM.png (300 dpi) and STEM.svg (plus STEM.FMT for each of ``extra``),
+    atomically, and return the Figure that embeds the PNG in a report."""
+    from . import figures as F
+    (Path(out_dir) / "figures").mkdir(parents=True, exist_ok=True)
+    paths, png = F.save_report(fig, Path(out_dir) / "figures" / stem, extra)
+    return Figure(f"figures/{paths[0].name}", caption, png, "image/png", [f"figures/{p.name}" for p in paths[1:]])
 
 
 def write(doc: Doc, out_dir: Path, title: str = "avservo reproduction report") -> tuple[Path, Path]:
@@ -1131,6 +1437,9 @@ def parameter_rows(cfg: Any, base_name: str, prov_base: dict, prov_paper: dict, 
         src, note = prov_base.get(k, ("-", ""))
         if k not in base or not _same(v, base[k]):
             src, note = "user", f"preset {base_name!r} has {_val(base.get(k))}"
-        pv = _val(paper[k]) if (k in paper and prov_paper.get(k, ("",))[0] == "paper") else "not given"
-        rows.append([f"`{k}`", _val(v), pv, src, note])
+        psrc, pnote = prov_paper.get(k, ("", ""))
+        printed = re.match(r"paper: ([^,;(]+?)\s*[,;(]", pnote) if psrc == "choice" else None
+        pv = (_val(paper[k]) if (k in paper and psrc == "paper") else
+              printed.group(1) if printed else "not given")  # a "choice" note "paper: X, ..." names the printed X
+        rows.append([f"`{k}`", _val(v), pv, src, cite_items(note)])
     return rows

@@ -469,6 +469,23 @@ def _num(v: Any) -> Optional[float]:
     return f if math.isfinite(f) else None
 
 
+def _near_limit_reading(rows: list) -> str:
+    """The reading of the near-limit runs, stated only as far as the rows bear it out: the cost per simulated
+    second grows towards the limit (10 times or more from the largest to the smallest distance) and runs there
+    stop on the step budget."""
+    if not rows:
+        return ""
+    far = [x["rhs_per_sim_s"] for x in rows if x["delta"] == rows[0]["delta"] and x.get("rhs_per_sim_s")]
+    near = [x["rhs_per_sim_s"] for x in rows if x["delta"] == rows[-1]["delta"] and x.get("rhs_per_sim_s")]
+    budget = [x for x in rows if x["status"] != "ok" and "step budget" in str(x.get("reason") or "")]
+    if not (far and near and min(near) >= 10.0 * max(far) and budget):
+        return ""
+    return ("What happens there: the gain the visual servo has to learn grows like |u| while γ and θ(0) stay "
+            "fixed, so the transient grows and the closed loop gets stiff: the evaluations per simulated second grow "
+            f"from {_fmt(max(far))} at δ = {_fmt(rows[0]['delta'])} to {_fmt(min(near))} at δ = "
+            f"{_fmt(rows[-1]['delta'])}, and {len(budget)} of the {len(rows)} runs stop on the step budget. ")
+
+
 def _span(xs: list) -> str:
     if not xs:
         return "none"
@@ -533,11 +550,9 @@ def section_blocks(an: Mapping[str, Any], cfg: Any) -> list[tuple]:
             + (f"rms {g(x['rms_e_c_last'])} px, peak {g(x['peak_e_c'])} px" if x["status"] == "ok" else
                f"stopped at t = {g(x['t_end'])} s ({x['reason']}; peak {g(x['peak_e_c'])} px until then)")
             + f", {g(x['rhs_per_sim_s'])} RHS per simulated s" for x in rows)
-            + ". What happens there: the gain the visual servo has to learn grows like |u| while γ and θ(0) stay "
-              "fixed, so the transient grows and the closed loop gets stiff: the adaptive integrator needs ever more "
-              "evaluations per simulated second until the step budget stops the run. The config accepts every φ "
-              "strictly inside the interval; the core refuses the SDU only when Δ_1 falls below 1e-12 of |K_p|², "
-              "about 1e-12 rad from the limit."))
+            + ". " + _near_limit_reading(rows)
+            + "The config accepts every φ strictly inside the interval; the core refuses the SDU only when Δ_1 falls "
+              "below 1e-12 of |K_p|², about 1e-12 rad from the limit."))
         B.append(("fig", "map_phi_limit"))
     for name, title, what in (("ahat_gamma", "Initial arm-parameter error × γ",
                                "a_hat(0) = r a with r = `initial.a_hat_ratio`"),
@@ -617,6 +632,7 @@ def reproduce_maps(cfg: Any, out: Path, *, quick: bool = False, workers: Optiona
     maps = run_maps(cfg, mp, Path(out), workers)
     reach = reach_limit_scale(cfg, res_main)
     an = analyse(maps, cfg, mp, reach)
-    figs = {stem: R.figure_file(fig, out, stem, fmt, FIG_CAPTIONS.get(stem, stem))
+    extra = () if fmt in ("png", "svg") else (fmt,)  # every figure is a 300 dpi PNG and an SVG
+    figs = {stem: R.report_figure(fig, out, stem, FIG_CAPTIONS.get(stem, stem), extra)
             for stem, fig in figures(maps, cfg, reach).items()}
     return an, figs
