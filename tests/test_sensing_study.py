@@ -181,3 +181,15 @@ def test_no_studies_skips_the_sensing_study(tmp_path: Path):
     assert main(["reproduce", "--out", str(out), "--duration", "0.5", "--no-studies"]) == 0
     md = (out / "report.md").read_text(encoding="utf-8")
     assert "Sensing study" not in md and not (out / "figures" / "sensing_noise.png").exists()
+
+
+def test_t_quantile_matches_scipy_without_importing_it():
+    """The interval's quantile is computed without scipy (a test-only dependency)."""
+    from scipy.stats import t as student_t
+    for df in list(range(1, 40)) + [57, 100, 1000]:
+        for level in (0.5, 0.9, 0.95, 0.99):
+            assert SS.t_quantile_two_sided(level, df) == pytest.approx(student_t.ppf(0.5 + level / 2, df), rel=1e-13)
+    with pytest.raises(ValueError):
+        SS.t_quantile_two_sided(1.0, 3)
+    with pytest.raises(ValueError):
+        SS.t_quantile_two_sided(0.95, 0)

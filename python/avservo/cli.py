@@ -136,6 +136,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"avservo {args.command}: interrupted", file=sys.stderr)
         return 130
+    except ImportError as e:  # an optional dependency the command needs: name its extra
+        from ._extras import missing_optional
+        msg = missing_optional(e)
+        if msg is None:
+            raise
+        print(f"avservo {args.command}: error: {msg}", file=sys.stderr)
+        return 2
 
 
 # ---------------------------------------------------------------- helpers

@@ -11,7 +11,10 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
-import matplotlib
+from ._extras import need as _need
+
+_need("matplotlib", "avservo.figures")
+import matplotlib  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 

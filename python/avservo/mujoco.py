@@ -51,6 +51,9 @@ if "mujoco" not in sys.modules and not os.environ.get("MUJOCO_GL"):
 #: The offscreen GL backend in use (the value of MUJOCO_GL when mujoco was imported).
 GL_BACKEND: str = os.environ.get("MUJOCO_GL", "")
 
+from ._extras import need as _need  # noqa: E402
+
+_need("mujoco", "avservo.mujoco")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 

@@ -37,6 +37,8 @@ from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 
+from ._extras import need as _need
+
 FORMAT = 1
 DESIGNS = ("grid", "random", "lhs")
 STATUSES = ("ok", "diverged", "config_error", "error")
@@ -799,8 +801,8 @@ def worker_info() -> dict:
 # ---------------------------------------------------------------- storage
 
 def _pa():
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    pa = _need("pyarrow", "avservo.study")
+    pq = _need("pyarrow.parquet", "avservo.study")
     return pa, pq
 
 
@@ -1010,7 +1012,7 @@ class Store:
 
 
 def _dedupe_sorted(tab):
-    import pyarrow.compute as pc
+    pc = _need("pyarrow.compute", "avservo.study")
     tab = tab.take(pc.sort_indices(tab, sort_keys=[("run_id", "ascending")]))
     rid = tab.column("run_id").to_numpy()
     if rid.size > 1 and np.any(rid[1:] == rid[:-1]):
@@ -1034,7 +1036,7 @@ def load_results(out: str | Path):
 
 def load_signals(out: str | Path, run_id: int) -> dict[str, np.ndarray]:
     """Signals of one run of a sweep run with --signals: {'t': ..., 'e_c_1': ..., ...}."""
-    import pyarrow.compute as pc
+    pc = _need("pyarrow.compute", "avservo.study")
     _, pq = _pa()
     for f in sorted((Path(out) / "signals").glob("part-*.parquet")):
         tab = pq.read_table(f)
@@ -1307,7 +1309,7 @@ def sweep(spec: Spec | str | Path, out: str | Path, *, runner: Any = None, worke
 
 def table_columns(tab) -> dict[str, np.ndarray]:
     """Columns of a results table as numpy arrays (null -> NaN for numbers, None for strings)."""
-    import pyarrow as pa
+    pa = _need("pyarrow", "avservo.study")
     out = {}
     for name in tab.column_names:
         col = tab.column(name)

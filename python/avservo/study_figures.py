@@ -12,8 +12,11 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Optional, Sequence
 
-import matplotlib
-import numpy as np
+from ._extras import need as _need
+
+_need("matplotlib", "avservo.study_figures")
+import matplotlib  # noqa: E402
+import numpy as np  # noqa: E402
 
 from . import figures as F
 from .figures import GREY, RC, _fig, _finish, _legend_below, c
