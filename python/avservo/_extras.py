@@ -32,9 +32,10 @@ class MissingExtraError(ImportError):
 def message(module: str, feature: Optional[str] = None) -> str:
     root = module.split(".")[0]
     extra = EXTRA_OF.get(root)
-    what = f"{feature} needs {root}" if feature else f"{root} is not installed"
     how = f"pip install 'avservo[{extra}]'" if extra else f"pip install {root}"
-    return f"{what}, which is not installed: {how}"
+    if feature:
+        return f"{feature} needs {root}, which is not installed: {how}"
+    return f"{root} is not installed: {how}"
 
 
 def need(module: str, feature: Optional[str] = None) -> ModuleType:
@@ -48,10 +49,10 @@ def need(module: str, feature: Optional[str] = None) -> ModuleType:
         raise MissingExtraError(message(module, feature), name=root) from None
 
 
-def missing_optional(e: BaseException) -> Optional[str]:
+def missing_optional(e: BaseException, feature: Optional[str] = None) -> Optional[str]:
     """The one-line message for an ImportError of an optional dependency, else None."""
     if isinstance(e, MissingExtraError):
         return str(e)
     if isinstance(e, ModuleNotFoundError) and e.name and e.name.split(".")[0] in EXTRA_OF:
-        return message(e.name)
+        return message(e.name, feature)
     return None

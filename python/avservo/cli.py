@@ -138,7 +138,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 130
     except ImportError as e:  # an optional dependency the command needs: name its extra
         from ._extras import missing_optional
-        msg = missing_optional(e)
+        msg = missing_optional(e, f"avservo {args.command}")
         if msg is None:
             raise
         print(f"avservo {args.command}: error: {msg}", file=sys.stderr)
