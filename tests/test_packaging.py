@@ -55,6 +55,8 @@ def test_core_api_imports_and_runs_with_numpy_and_pydantic_alone():
 
 @pytest.mark.parametrize("module, extra, code", [
     ("matplotlib", "plot", "import avservo.figures"),
+    ("matplotlib", "plot", "import avservo; avservo.simulate(avservo.preset('default', {'solver': {'duration': 0.1}})).plot()"),
+    ("pandas", "pandas", "import avservo; avservo.simulate(avservo.preset('default', {'solver': {'duration': 0.1}})).to_pandas()"),
     ("pyarrow", "report", "import avservo.study as S; S.load_results('nowhere')"),
     ("mujoco", "mujoco", "import avservo.mujoco"),
 ])

@@ -7,7 +7,7 @@ Quick start::
     res.e_c, res.tau, res.theta_1, res.V_r
 """
 
-from .api import SIGNAL_NAMES, DivergenceError, Event, Result, arm_open_loop, simulate, simulate_many
+from .api import SIGNAL_NAMES, DivergenceError, Event, Result, arm_open_loop, load_result, simulate, simulate_many
 from .controller import Controller
 from .config import (
     PRESETS,
@@ -25,7 +25,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Config", "ConfigError", "Controller", "DivergenceError", "Event", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",
-    "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "dump_config", "load_config", "preset",
+    "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "dump_config", "load_config", "load_result", "preset",
     "provenance", "regressor", "sdu", "simulate", "simulate_many", "spr_certificate", "theta_star",
     "with_overrides",
 ]

@@ -1,13 +1,15 @@
-"""simulate(), simulate_many() and the Result they return."""
+"""simulate(), simulate_many(), the Result they return, and load_result()."""
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple, Optional, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable, Literal, NamedTuple, Optional, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _core
 from .config import Config, ConfigError
@@ -26,56 +28,171 @@ class Event(NamedTuple):
     value: float
 
 
-@dataclass(frozen=True, eq=False)
-class Result:
-    """A closed-loop run: every signal by name as numpy arrays, plus the config that produced it.
+F64 = NDArray[np.float64]
 
-    Signals (rows = output times ``t``): q, qdot [rad, rad/s], y [m], y_c, y_cd, e_c, r [px],
-    tau [N m], v [m/s^2], sigma [rad/s], theta_1 (3), theta_2 (2), a_hat (5), V_r (eq. (11)),
+#: Format tag of the files Result.save writes.
+RESULT_FORMAT = "avservo.Result/1"
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Result:
+    """A closed-loop run: every signal as a typed numpy array, plus the config that produced it.
+
+    Signals (rows = output times ``t`` [s]): q, qdot [rad, rad/s], y [m], y_c, y_cd, e_c, r [px],
+    tau [N m], v [m/s^2], sigma [rad/s], theta_1 (3), theta_2 (2), a_hat (5), V_r (eq. (11), 1-D),
     x_r [m/s], omega_f [px/s], y_c_meas [px] (the frame the controller used; = y_c in continuous mode).
+    ``res.signals`` is the dict of them by name (the same arrays), ``res["e_c"]`` one by name.
 
     Sampled mode (docs/architecture.md) also fills ``frames`` (every camera exposure: t_exposure,
     t_delivery [s], dropped, noise, outlier, y_c_true, y_c_meas [px]), ``events`` (supervisor
     events as (t [s], kind, value)) and ``ticks`` (controller steps).
+
+    ``completed`` is False for a run that stopped early (``error`` says when and why; see
+    ``simulate(..., on_divergence=...)``). ``save(path)`` / :func:`load_result` round-trip it,
+    ``to_pandas()`` gives a table, ``plot()`` a matplotlib Figure.
     """
 
-    t: np.ndarray
-    signals: dict[str, np.ndarray]
-    states: dict[str, np.ndarray]
+    t: F64
+    q: F64
+    qdot: F64
+    y: F64
+    y_c: F64
+    y_cd: F64
+    e_c: F64
+    r: F64
+    tau: F64
+    v: F64
+    sigma: F64
+    theta_1: F64
+    theta_2: F64
+    a_hat: F64
+    V_r: F64
+    x_r: F64
+    omega_f: F64
+    y_c_meas: F64
+    states: dict[str, F64]
     config: Config
-    stats: dict
-    K_p: np.ndarray
-    y_c0: np.ndarray
-    sgn_d: np.ndarray
-    a: np.ndarray
-    x0: np.ndarray
+    stats: dict[str, Any]
+    K_p: F64
+    y_c0: F64
+    sgn_d: F64
+    a: F64
+    x0: F64
     completed: bool = True
     error: Optional[str] = None
-    frames: dict = field(default_factory=dict)
-    events: list = field(default_factory=list)
+    frames: dict[str, np.ndarray] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
     ticks: int = 0
-    _extra: dict = field(default_factory=dict, repr=False)
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    @property
+    def signals(self) -> dict[str, F64]:
+        """Every signal except t by name, in the core's order (the arrays themselves, not copies)."""
+        return {name: getattr(self, name) for name in SIGNAL_NAMES}
+
+    def __getitem__(self, name: str) -> F64:
         if name == "t":
             return self.t
-        try:
-            return self.signals[name]
-        except KeyError:
-            raise KeyError(f"unknown signal {name!r}; signals: t, {', '.join(self.signals)}") from None
-
-    def __getattr__(self, name: str) -> np.ndarray:
-        sig = object.__getattribute__(self, "signals")
-        if name in sig:
-            return sig[name]
-        raise AttributeError(name)
-
-    def __dir__(self):
-        return list(super().__dir__()) + list(self.signals)
+        if name in SIGNAL_NAMES:
+            return getattr(self, name)  # type: ignore[no-any-return]
+        raise KeyError(f"unknown signal {name!r}; signals: t, {', '.join(SIGNAL_NAMES)}")
 
     @property
     def names(self) -> tuple[str, ...]:
-        return ("t",) + tuple(self.signals)
+        return ("t",) + SIGNAL_NAMES
+
+    def __repr__(self) -> str:
+        n = len(self.t)
+        span = f"t = {self.t[0]:.6g}..{self.t[-1]:.6g} s ({n} samples)" if n else "no samples"
+        state = "completed" if self.completed else f"stopped at {self.error}"
+        e = f", |e_c| at the end {np.linalg.norm(self.e_c[-1]):.4g} px" if n else ""
+        sampled = (f", {len(self.frames.get('t_exposure', ()))} frames, {len(self.events)} events"
+                   if self.config.sampling.mode == "sampled" else "")
+        return f"<avservo.Result {self.config.sampling.mode}, {span}, {state}{e}{sampled}, {len(SIGNAL_NAMES)} signals>"
+
+    def to_pandas(self) -> Any:
+        """The signals as a pandas DataFrame indexed by t [s], one column per component (``e_c_1``,
+        ``e_c_2``, ..., ``V_r``: the columns of signals.csv). Needs pandas (``avservo[pandas]``)."""
+        from ._extras import need
+
+        pd = need("pandas", "Result.to_pandas()")
+        cols: dict[str, F64] = {}
+        for name in SIGNAL_NAMES:
+            x = getattr(self, name)
+            if x.ndim == 1:
+                cols[name] = x
+            else:
+                cols.update({f"{name}_{j + 1}": x[:, j] for j in range(x.shape[1])})
+        return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+
+    def save(self, path: str | Path) -> Path:
+        """Write the run to one ``.npz`` file (written atomically): t, every signal, the states,
+        K_p, y_c0, sgn_d, a, x0, frames and events, stats, and the config as JSON. It loads without
+        pickle; :func:`load_result` gives back an equal Result."""
+        from . import atomic
+
+        arrays: dict[str, np.ndarray] = {"t": self.t, **self.signals}
+        arrays.update({f"state_{k}": v for k, v in self.states.items()})
+        arrays.update({f"frames_{k}": np.asarray(v) for k, v in self.frames.items()})
+        arrays.update(K_p=self.K_p, y_c0=self.y_c0, sgn_d=self.sgn_d, a=self.a, x0=self.x0,
+                      events_t=np.array([e.t for e in self.events], dtype=float),
+                      events_kind=np.array([e.kind for e in self.events], dtype=str) if self.events else np.zeros(0, "<U1"),
+                      events_value=np.array([e.value for e in self.events], dtype=float))
+        meta = {"format": RESULT_FORMAT, "completed": self.completed, "error": self.error, "ticks": self.ticks,
+                "stats": self.stats, "states": list(self.states), "frames": list(self.frames)}
+        arrays["meta_json"] = np.array(json.dumps(meta))
+        arrays["config_json"] = np.array(self.config.to_json())
+        return atomic.savez(path, **arrays)
+
+    def plot(self, *names: str, size: tuple[float, float] = (7.0, 2.2)) -> Any:
+        """A matplotlib Figure (no pyplot: the global backend is left alone) with one panel per signal
+        against t, every component labelled; default ``plot("e_c", "tau")``. Display it in a notebook,
+        or ``fig.savefig("run.png")``. Needs matplotlib (``avservo[plot]``)."""
+        from ._extras import need
+
+        mfig = need("matplotlib.figure", "Result.plot()")
+        names = names or ("e_c", "tau")
+        for name in names:
+            self[name]  # KeyError naming the signals
+        fig = mfig.Figure(figsize=(size[0], size[1] * len(names)), layout="constrained")
+        axs = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+        for ax, name in zip(axs, names):
+            x = self[name]
+            cols = x[:, None] if x.ndim == 1 else x
+            for j in range(cols.shape[1]):
+                ax.plot(self.t, cols[:, j], lw=1.2, label=name if cols.shape[1] == 1 else f"{name}_{j + 1}")
+            ax.set_ylabel(f"{name} [{_UNITS.get(name, '')}]" if _UNITS.get(name) else name)
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="best", fontsize=8)
+        axs[-1].set_xlabel("t [s]")
+        if not self.completed:
+            axs[0].set_title(f"stopped early: {self.error}", fontsize=9)
+        return fig
+
+
+_UNITS = {"q": "rad", "qdot": "rad/s", "y": "m", "y_c": "px", "y_cd": "px", "e_c": "px", "r": "px", "tau": "N m",
+          "v": "m/s^2", "sigma": "rad/s", "x_r": "m/s", "omega_f": "px/s", "y_c_meas": "px"}
+
+_SIGNAL_FIELDS = tuple(f.name for f in fields(Result))[1 : 1 + len(SIGNAL_NAMES)]
+if _SIGNAL_FIELDS != SIGNAL_NAMES:  # the core's layout and the typed fields must agree
+    raise ImportError(f"avservo._core signals {SIGNAL_NAMES} do not match avservo.Result's fields {_SIGNAL_FIELDS}; "
+                      "rebuild the extension (scripts/setup)")
+
+
+def load_result(path: str | Path) -> Result:
+    """The Result that ``Result.save(path)`` wrote: the same signals (bit for bit) and an equal config."""
+    with np.load(path, allow_pickle=False) as z:
+        if "meta_json" not in z.files:
+            raise ValueError(f"{path}: not a file written by avservo.Result.save")
+        meta = json.loads(str(z["meta_json"]))
+        if meta.get("format") != RESULT_FORMAT:
+            raise ValueError(f"{path}: format {meta.get('format')!r}, expected {RESULT_FORMAT!r}")
+        cfg = _as_config(json.loads(str(z["config_json"])))
+        events = [Event(float(t), str(k), float(v)) for t, k, v in zip(z["events_t"], z["events_kind"], z["events_value"])]
+        return Result(
+            t=z["t"], **{n: z[n] for n in SIGNAL_NAMES}, states={k: z[f"state_{k}"] for k in meta["states"]},
+            config=cfg, stats=meta["stats"], K_p=z["K_p"], y_c0=z["y_c0"], sgn_d=z["sgn_d"], a=z["a"], x0=z["x0"],
+            completed=bool(meta["completed"]), error=meta["error"], frames={k: z[f"frames_{k}"] for k in meta["frames"]},
+            events=events, ticks=int(meta["ticks"]))
 
 
 class DivergenceError(RuntimeError):
@@ -91,7 +208,7 @@ class DivergenceError(RuntimeError):
 
 def _unpack(d: dict, cfg: Config, wall: float) -> Result:
     sig = d["signals"]
-    signals: dict[str, np.ndarray] = {}
+    signals: dict[str, F64] = {}
     k = 0
     for name, w in SIGNAL_LAYOUT:
         col = sig[:, k : k + w]
@@ -101,16 +218,16 @@ def _unpack(d: dict, cfg: Config, wall: float) -> Result:
     stats = dict(d["stats"], method=cfg.solver.method)  # wall_time_s: the core's, per run
     err = d.get("error")
     return Result(
-        t=d["t"], signals=signals, states=states, config=cfg, stats=stats, K_p=d["K_p"], y_c0=d["y_c0"],
+        t=d["t"], **signals, states=states, config=cfg, stats=stats, K_p=d["K_p"], y_c0=d["y_c0"],
         sgn_d=d["sgn_d"], a=d["a"], x0=d["x0"], completed=err is None,
         error=None if err is None else f"t = {err['t']:.6g} s: {err['reason']}",
         frames=d.get("frames", {}), events=[Event(*e) for e in d.get("events", [])], ticks=d.get("ticks", 0),
     )
 
 
-def _outcome(d: dict, cfg: Config, wall: float) -> Result:
+def _outcome(d: dict, cfg: Config, wall: float, on_divergence: str = "raise") -> Result:
     res = _unpack(d, cfg, wall)
-    if d.get("error") is not None:
+    if d.get("error") is not None and on_divergence == "raise":
         raise DivergenceError(d["error"]["reason"], d["error"]["t"], res)
     return res
 
@@ -125,11 +242,15 @@ def _as_config(cfg: Config | dict) -> Config:
     raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
 
 
-def simulate(config: Config | dict, progress: Optional[Callable[[float], object]] = None, plant: Any = None) -> Result:
+def simulate(config: Config | dict, progress: Optional[Callable[[float], object]] = None, plant: Any = None,
+             on_divergence: Literal["raise", "return"] = "raise") -> Result:
     """Integrate the closed loop of ``config``.
 
     progress(fraction) is called as the run advances. Raises ConfigError (a ValueError) for a
-    bad config and DivergenceError (a RuntimeError, with ``.partial``) if the run stops early.
+    bad config. A run that stops early (non-finite state, step-size collapse, singular Jacobian,
+    step budget) raises DivergenceError (a RuntimeError, with ``.partial``) by default; with
+    ``on_divergence="return"`` it returns the partial Result instead, with ``completed = False``
+    and ``error`` saying when and why.
 
     ``plant``: run the sampled loop (docs/architecture.md) on your own plant instead of the
     analytic arm. It needs ``state() -> [q1, q2, qdot1, qdot2]`` and
@@ -138,6 +259,8 @@ def simulate(config: Config | dict, progress: Optional[Callable[[float], object]
     ``image(t, q) -> [u, v] or None`` replaces the analytic camera (None: the feature was lost).
     The core calls it once per event (controller tick, camera exposure or delivery).
     """
+    if on_divergence not in ("raise", "return"):
+        raise ConfigError(f"on_divergence = {on_divergence!r}: must be 'raise' or 'return'")
     cfg = _as_config(config)
     t0 = time.perf_counter()
     if plant is not None:
@@ -145,9 +268,9 @@ def simulate(config: Config | dict, progress: Optional[Callable[[float], object]
             if not callable(getattr(plant, m, None)):
                 raise ConfigError(f"plant: {type(plant).__name__} has no method {m}(); see avservo.simulate's docstring")
         d = _core.simulate_plant(cfg.to_json(), plant, progress)
-        return _outcome(d, cfg, time.perf_counter() - t0)
+        return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
     d = _core.simulate(cfg.to_json(), progress)
-    return _outcome(d, cfg, time.perf_counter() - t0)
+    return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
 
 
 def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = None) -> list:
