@@ -144,3 +144,12 @@ def test_on_divergence_raise_is_the_default_and_return_gives_the_partial():
     assert ok.completed and ok.error is None
     with pytest.raises(avservo.ConfigError, match="on_divergence"):
         avservo.simulate(cfg, on_divergence="ignore")  # type: ignore[arg-type]
+
+
+def test_simulate_many_with_a_single_config_is_a_type_error():
+    cfg = avservo.preset("default", {"solver": {"duration": 0.1}})
+    for one in (cfg, cfg.model_dump(), "cfg.toml"):
+        with pytest.raises(TypeError, match="sequence of configs"):
+            avservo.simulate_many(one)  # type: ignore[arg-type]
+    assert isinstance(avservo.simulate_many([cfg])[0], avservo.Result)
+    assert isinstance(avservo.simulate_many((cfg,))[0], avservo.Result)

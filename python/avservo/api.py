@@ -276,6 +276,9 @@ def simulate(config: Config | dict, progress: Optional[Callable[[float], object]
 def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = None) -> list:
     """Run many configs in parallel in the core (GIL released). Returns one entry per config, in
     input order: a Result, or the exception (ConfigError / DivergenceError) of that run."""
+    if isinstance(configs, (Config, dict, str, bytes)):
+        raise TypeError(f"simulate_many takes a sequence of configs, got one {type(configs).__name__}; "
+                        "use simulate(cfg), or simulate_many([cfg])")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or not 1 <= workers <= 256):
         raise ConfigError(f"workers = {workers!r}: must be an integer >= 1 and <= 256, or None")
     cfgs: list = []
