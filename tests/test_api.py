@@ -323,7 +323,8 @@ def test_simulate_many_order_errors_and_identity():
     ]
     bad_dict = good[0].model_dump()
     bad_dict["camera"]["phi"] = 2.0                                          # refused in Python
-    bad_core = good[0].model_copy(update={"solver": good[0].solver.model_copy(update={"dt": -1.0})})  # refused in the core
+    bad_core = avservo.Config.model_construct(**{**dict(good[0]), "solver": good[0].solver.model_construct(
+        **{**dict(good[0].solver), "dt": -1.0})})                               # unvalidated: refused in the core
     diverging = _paper_diverging(500)
     batch = [good[0], bad_dict, good[1], diverging, bad_core, good[2]]
     out = avservo.simulate_many(batch, workers=2)
@@ -362,7 +363,10 @@ def test_simulate_many_singular_start_in_the_middle():
     """A config that passes the field checks but cannot start (q2 = 0) must come back as an
     exception object in its slot, not lose the other runs."""
     good = _cfg(solver={"duration": 0.1})
-    singular = good.model_copy(update={"initial": good.initial.model_copy(update={"q": (0.1, 0.0)})})
+    with pytest.raises(avservo.ConfigError, match="initial.q"):  # model_copy validates ...
+        good.model_copy(update={"initial.q": (0.1, 0.0)})
+    singular = avservo.Config.model_construct(**{**dict(good), "initial": good.initial.model_construct(  # ... this does not
+        **{**dict(good.initial), "q": (0.1, 0.0)})})
     try:
         out = avservo.simulate_many([good, singular, good], workers=2)
     except avservo.ConfigError as e:

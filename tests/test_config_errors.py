@@ -5,6 +5,7 @@ Each case is tried by three routes:
   preset           avservo.preset("default", overrides)           (Python merge + core check)
   simulate_dict    avservo.simulate(<complete config dict>)        (pydantic + core check)
   simulate_config  avservo.simulate(<valid Config, then mutated>)  (the core's own check)
+                   (mutated with model_construct, which skips pydantic)
 """
 
 from __future__ import annotations
@@ -69,11 +70,13 @@ def _route_call(route: str, path: str, value, base_extra: dict | None = None):
         d[sec][key] = value
         return lambda: avservo.simulate(d)
     if route == "simulate_config":
-        # model_copy(update=...) skips pydantic entirely: only the core's check stands.
+        # model_construct (pydantic's unvalidated constructor) skips pydantic entirely: only the core's
+        # check stands. (model_copy(update=...) validates: tests/test_config_api.py.)
         cfg = _base_config(base_extra)
         sec, key = path.split(".")
-        section = getattr(cfg, sec).model_copy(update={key: value})
-        cfg = cfg.model_copy(update={sec: section})
+        s = getattr(cfg, sec)
+        section = type(s).model_construct(**{**dict(s), key: value})
+        cfg = avservo.Config.model_construct(**{**dict(cfg), sec: section})
         return lambda: avservo.simulate(cfg)
     raise AssertionError(route)
 

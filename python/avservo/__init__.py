@@ -19,13 +19,27 @@ from .config import (
     provenance,
     with_overrides,
 )
-from .theory import SDU, SPR, arm_matrices, arm_parameters, camera_matrix, regressor, sdu, spr_certificate, theta_star
+from .theory import (
+    SDU,
+    SPR,
+    arm_matrices,
+    arm_parameters,
+    camera_matrix,
+    forward_kinematics,
+    regressor,
+    resolved_sgn_d,
+    resolved_y_c0,
+    sdu,
+    spr_certificate,
+    theta_star,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Config", "ConfigError", "Controller", "DivergenceError", "Event", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",
-    "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "dump_config", "load_config", "load_result", "preset",
-    "provenance", "regressor", "sdu", "simulate", "simulate_many", "spr_certificate", "theta_star",
+    "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "dump_config", "forward_kinematics", "load_config",
+    "load_result", "preset", "provenance", "regressor", "resolved_sgn_d", "resolved_y_c0", "sdu", "simulate",
+    "simulate_many", "spr_certificate", "theta_star",
     "with_overrides",
 ]

@@ -80,9 +80,9 @@ def presets() -> list[str]:
     """Names of the built-in presets: ``["paper", "default"]``."""
 
 def validate(config_json: str) -> None:
-    """Parse and range-check a config document without running it; raises :class:`ConfigError`.
-    Checks that need the resolved model (singular K_p, SDU, singular initial q) run only in
-    :func:`simulate`."""
+    """Parse, range-check and resolve a config document without running it (the closed loop is
+    built: K_p singular, no SDU factorization, ``initial.q`` at a Jacobian singularity are refused
+    too); raises :class:`ConfigError`."""
 
 def signal_layout() -> list[tuple[str, int]]:
     """(name, width) of the columns of ``signals``, in order: q, qdot, y, y_c, y_cd, e_c, r,

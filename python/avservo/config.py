@@ -10,11 +10,13 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
+import warnings
 from pathlib import Path
-from typing import Annotated, Any, Literal, Optional, Union
+from typing import Annotated, Any, Literal, Mapping, Optional, Union
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from . import _core
 from ._core import ConfigError
@@ -75,8 +77,37 @@ def eval_path(d: Any, path: str) -> Any:
     return d
 
 
+def _has_bool(v: Any) -> bool:
+    if isinstance(v, (bool, np.bool_)):
+        return True
+    return isinstance(v, (list, tuple)) and any(_has_bool(x) for x in v)
+
+
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    """A config section: unknown keys refused, types checked on construction and on assignment (a
+    section instance given as a value is validated again, never shared), booleans refused in number
+    fields. The numeric ranges are the core's: :meth:`Config.validate`."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, revalidate_instances="always")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_for_numbers(cls, data: Any) -> Any:
+        """pydantic would read True as 1.0 in a number field; refuse it (the core does too). Runs on
+        construction and on assignment."""
+        items = data.items() if isinstance(data, dict) else vars(data).items() if isinstance(data, BaseModel) else ()
+        for k, v in items:
+            f = cls.model_fields.get(k)
+            if f is not None and f.annotation is not bool and _has_bool(v):
+                raise ValueError(f"{k} = {v!r}: expected a number, not a boolean")
+        return data
+
+    def model_copy(self, *, update: Optional[Mapping[str, Any]] = None, deep: bool = False) -> Any:
+        """A copy with ``update`` applied and validated (types; a whole :class:`Config` also gets the
+        core's range checks). Unlike pydantic's default it never skips validation; always deep."""
+        d = self.model_dump()
+        d.update(update or {})
+        return type(self).model_validate(d)
 
 
 class Camera(_Section):
@@ -353,14 +384,72 @@ class Config(_Section):
         _core.validate(self.to_json())
         return self
 
+    def validate(self) -> "Config":  # type: ignore[override]
+        """Validate this config as it stands, after assignments: every type again (pydantic, also
+        inside lists changed in place) and the core's range checks. Raises ConfigError naming the
+        field; returns self. An assignment (``cfg.camera.phi = 0.5``) checks the type at once; the
+        ranges, which may depend on several fields, are checked here and by every run (simulate,
+        simulate_many, Controller)."""
+        with warnings.catch_warnings():  # a wrong type changed in place: the error below says which
+            warnings.simplefilter("ignore")
+            d = self.model_dump()
+        _validated(d)
+        return self
+
+    def model_copy(self, *, update: Optional[Mapping[str, Any]] = None, deep: bool = False) -> "Config":
+        """``with_overrides(self, update)``: nested or dotted overrides, validated (types and ranges)."""
+        return with_overrides(self, dict(update or {}))
+
 
 PRESETS: tuple[str, ...] = tuple(_core.presets())
+
+
+_INDEXED = re.compile(r"^([A-Za-z_]\w*)\[(\d+)\]$")
+
+
+def _nest(over: Mapping[str, Any], path: str = "") -> dict:
+    """Dotted keys expanded: {"camera.phi": 0.5, "camera": {"f": 0.01}} -> {"camera": {"phi": 0.5, "f": 0.01}}
+    (in order; a later value for the same field wins). "initial.q[1]" sets one entry of a vector."""
+    out: dict = {}
+    for k, v in over.items():
+        if isinstance(v, BaseModel):
+            v = v.model_dump()
+        parts = k.split(".") if isinstance(k, str) else [k]
+        if any(p == "" for p in parts):
+            raise ConfigError(f"bad config key {path + str(k)!r}; use SECTION.FIELD, e.g. 'camera.phi'")
+        if isinstance(v, dict):
+            v = _nest(v, f"{path}{k}.")
+        for p in reversed(parts[1:]):
+            v = {p: v}
+        _put(out, parts[0], v)
+    return out
+
+
+def _put(d: dict, k: Any, v: Any) -> None:
+    if isinstance(v, dict) and isinstance(d.get(k), dict):
+        for kk, vv in v.items():
+            _put(d[k], kk, vv)
+    else:
+        d[k] = v
 
 
 def _merge(base: dict, over: dict, path: str = "") -> dict:
     out = copy.deepcopy(base)
     for k, v in over.items():
         here = f"{path}{k}"
+        m = _INDEXED.match(k) if isinstance(k, str) else None
+        if m and m.group(1) in out:  # "q[1]": one entry of a vector
+            name, i = m.group(1), int(m.group(2))
+            cur = out[name]
+            if not isinstance(cur, (list, tuple)):
+                what = "auto" if cur is None else type(cur).__name__
+                raise ConfigError(f"{here}: {path}{name} is {what}, not a vector; set {path}{name} whole")
+            if i >= len(cur):
+                raise ConfigError(f"{here}: index out of range; {path}{name} has {len(cur)} entries")
+            cur = list(cur)
+            cur[i] = v
+            out[name] = cur
+            continue
         if k not in out:
             raise ConfigError(f"unknown config key {here!r}; valid keys here: {', '.join(sorted(out))}")
         if isinstance(v, dict) and isinstance(out[k], dict):
@@ -379,22 +468,27 @@ def _validated(d: dict) -> Config:
     except ValidationError as e:
         err = e.errors()[0]
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in {"paper", "constant", "sinusoids", "sampled"}))
-        raise ConfigError(f"{loc}: {err['msg']} (got {err.get('input')!r})") from None
+        msg = err["msg"]
+        if err["type"] == "value_error" and msg.startswith("Value error, ") and isinstance(err.get("input"), dict):
+            raise ConfigError(f"{loc}.{msg[len('Value error, '):]}") from None  # a section's own check, per field
+        raise ConfigError(f"{loc}: {msg} (got {err.get('input')!r})") from None
     return cfg.check()
 
 
-def preset(name: str = "default", overrides: Optional[dict] = None) -> Config:
+def preset(name: str = "default", overrides: Optional[Mapping[str, Any]] = None) -> Config:
     """A built-in preset ('paper': Sec. 6 literally; 'default': paper + tractable choices),
-    optionally with nested overrides, e.g. ``{"control": {"gamma_1": 1e-5}}``."""
+    optionally with overrides, nested (``{"control": {"gamma_1": 1e-5}}``), dotted
+    (``{"control.gamma_1": 1e-5, "initial.q[1]": 1.2}``) or both, applied in order."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}")
     base = json.loads(_core.preset_json(name))
-    return _validated(_merge(base, overrides or {}))
+    return _validated(_merge(base, _nest(overrides or {})))
 
 
-def with_overrides(cfg: Config, overrides: dict) -> Config:
-    """A copy of ``cfg`` with nested overrides applied and validated."""
-    return _validated(_merge(cfg.model_dump(), overrides))
+def with_overrides(cfg: Config, overrides: Mapping[str, Any]) -> Config:
+    """A copy of ``cfg`` with overrides (nested, dotted or both, as :func:`preset`) applied and
+    validated; ``cfg`` is not changed."""
+    return _validated(_merge(cfg.model_dump(), _nest(overrides)))
 
 
 def _toml_ready(x: Any) -> Any:

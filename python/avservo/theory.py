@@ -90,3 +90,30 @@ def arm_matrices(arm: Arm | Config, q, qdot) -> dict[str, np.ndarray]:
 def regressor(q, qdot, qdot_r, qddot_r) -> np.ndarray:
     """Y (2x5) with Y a = M qddot_r + C qdot_r + g."""
     return _core.regressor(_f64(q, "q", (2,)), _f64(qdot, "qdot", (2,)), _f64(qdot_r, "qdot_r", (2,)), _f64(qddot_r, "qddot_r", (2,)))
+
+
+def forward_kinematics(arm: Arm | Config, q) -> np.ndarray:
+    """End effector y = k(q) of eq. (46)-(47) [m]."""
+    a = _arm(arm)
+    q = _f64(q, "q", (2,))
+    return np.array([a.l1 * np.cos(q[0]) + a.l2 * np.cos(q[0] + q[1]), a.l1 * np.sin(q[0]) + a.l2 * np.sin(q[0] + q[1])])
+
+
+def resolved_y_c0(config: Config) -> np.ndarray:
+    """The image offset y_c0 [px] a run uses: ``camera.y_c0`` when given, else (auto)
+    y_cd(0) - K_p k(q(0)), which puts the arm's start on the desired image point. The auto value
+    follows the camera: changing ``camera.phi`` (or f, Z, alpha) moves it. To keep the offset of a
+    physical mount while the camera turns, give this value of the mounted config explicitly:
+    ``with_overrides(cfg, {"camera.phi": 0.5, "camera.y_c0": list(resolved_y_c0(cfg))})``."""
+    c = config
+    if c.camera.y_c0 is not None:
+        return np.asarray(c.camera.y_c0, dtype=float)
+    return np.asarray(c.initial.y_cd, dtype=float) - camera_matrix(c.camera) @ forward_kinematics(c.arm, c.initial.q)
+
+
+def resolved_sgn_d(config: Config) -> np.ndarray:
+    """sgn(d_1), sgn(d_2) a run uses: ``control.sgn_d`` when given, else (auto) the signs of K_p's
+    leading principal minors, (sgn Delta_1, sgn Delta_2 / Delta_1) of :func:`sdu`."""
+    if config.control.sgn_d is not None:
+        return np.asarray(config.control.sgn_d, dtype=float)
+    return np.asarray(sdu(camera_matrix(config.camera)).sgn_d, dtype=float)
