@@ -36,13 +36,16 @@ def _positive_seconds(s: str) -> float:
     return v
 
 
+MAX_WORKERS = 256  # as avservo.simulate_many
+
+
 def _workers(s: str) -> int:
     try:
         v = int(s)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{s!r} is not an integer; expected >= 1") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v} is out of range; expected >= 1")
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer; expected 1 to {MAX_WORKERS}") from None
+    if not 1 <= v <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"{v} is out of range; expected 1 to {MAX_WORKERS}")
     return v
 
 
@@ -86,8 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
                 "Exit status: 0 done, 1 the main run stopped early, 2 bad option or config value."))
     r.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output directory (default: {DEFAULT_OUT}); it must not exist or must be empty unless --force is given")
-    r.add_argument("--force", action="store_true", help="write into DIR even if it already contains files "
-                   "(files of the same name are overwritten, others are left alone)")
+    r.add_argument("--force", action="store_true", help="write into DIR even if it already contains files: the "
+                   "files of the earlier run there (as its manifest.json lists them) are replaced by the new set, "
+                   "other files are left alone")
     src = r.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="NAME", choices=presets, default=None,
                      help=f"start from a named preset, one of: {', '.join(presets)}. 'paper' is Section 6 literally "
@@ -194,14 +198,24 @@ def _load_config(args) -> tuple[Any, str, str]:
     return cfg, source, base
 
 
-def _prepare_out(path: Path, force: bool) -> Path:
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(f"--out '{path}' exists and is not a directory")
-        if any(path.iterdir()) and not force:
-            raise UsageError(f"output directory '{path}' already exists and is not empty; "
-                             "use --force to overwrite, or choose another --out")
-    return path
+def _prepare_out(path: Path, force: bool) -> Any:
+    """The output set of a command (avservo.outdir.OutputSet), checked before anything is computed:
+    a bad or unwritable --out is a UsageError."""
+    from .outdir import OutputError, OutputSet
+    try:
+        return OutputSet(path, force)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+
+
+def _write_out(od: Any, body: Any, argv: Sequence[str]) -> int:
+    """``od.run(body)``: the command's body writes into the staging directory it is given; its files
+    then replace the output set in --out, manifest.json last. A failed write is a UsageError."""
+    from .outdir import OutputError
+    try:
+        return int(od.run(body, "avservo " + shlex.join(argv)))
+    except OutputError as e:
+        raise UsageError(str(e)) from None
 
 
 class _ProgressCallback:
@@ -244,8 +258,14 @@ def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Opt
 def cmd_reproduce(args, argv: Sequence[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load_config(args)
-    out = _prepare_out(Path(args.out), args.force)
+    od = _prepare_out(Path(args.out), args.force)
+    return _write_out(od, lambda out: _reproduce(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
+
+def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base_name: str, out: Path,
+               shown: Path) -> int:
+    """The body of `avservo reproduce`: everything is written into ``out`` (the staging directory);
+    ``shown`` is --out, for messages."""
     import numpy as np
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -437,7 +457,8 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
                    "studies": studies,
                    "wall_time_s": {"main": wall_main, "studies": wall_studies}}
     files.append(("metrics.json", "every number of the report (main run, bounds, studies)"))
-    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)")]
+    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)"),
+              ("manifest.json", "every file of this output with its size and SHA-256, written last")]
 
     # ---- report
     try:
@@ -465,7 +486,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
-    _print_summary(console, met, studies, out, time.perf_counter() - t_start, main_failed, cfg)
+    _print_summary(console, met, studies, shown, time.perf_counter() - t_start, main_failed, cfg)
     return 1 if main_failed else 0
 
 
@@ -507,7 +528,8 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
     console.print(tb)
     if main_failed:
         console.print(f"[bold red]main run stopped early:[/] {main_failed}")
-    console.print(f"wrote {out}/ (report.html, report.md, figures/, signals.npz, signals.csv, metrics.json, config.toml)")
+    console.print(f"wrote {out}/ (report.html, report.md, figures/, signals.npz, signals.csv, metrics.json, config.toml, "
+                  "manifest.json)")
 
 
 if __name__ == "__main__":

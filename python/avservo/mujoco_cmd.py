@@ -24,6 +24,7 @@ from .cli import (
     _positive_seconds,
     _preset_names,
     _prepare_out,
+    _write_out,
     _ProgressCallback,
 )
 
@@ -76,7 +77,9 @@ def register(sub) -> argparse.ArgumentParser:
                      "is always the sampled loop (sampling.mode is set to \"sampled\")")
     s.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output directory (default: {DEFAULT_OUT}); it must not exist or must be empty unless --force")
-    s.add_argument("--force", action="store_true", help="write into DIR even if it already contains files")
+    s.add_argument("--force", action="store_true", help="write into DIR even if it already contains files: the "
+                   "files of the earlier run there (as its manifest.json lists them) are replaced by the new set, "
+                   "other files are left alone")
     s.add_argument("--duration", metavar="S", type=_positive_seconds, default=None,
                    help="simulated time in seconds (default: solver.duration of the config; with --render at most "
                    f"{RENDER_DEFAULT_S:g} s unless given)")
@@ -275,8 +278,13 @@ def _run(args, argv: list[str]) -> int:
         raise UsageError(f"avservo[mujoco] is not installed ({_one_line(e)}); pip install 'avservo[mujoco]' or run "
                          "scripts/setup") from None
     cfg, source, base = _config(args)
-    out = _prepare_out(Path(args.out), args.force)
+    od = _prepare_out(Path(args.out), args.force)
+    return _write_out(od, lambda out: _run_into(args, argv, t_start, AM, cfg, source, base, out, od.path), argv)
 
+
+def _run_into(args, argv: list[str], t_start: float, AM, cfg, source: str, base: str, out: Path, shown: Path) -> int:
+    """The body of `avservo mujoco`: every file into ``out`` (the staging directory); ``shown`` is
+    --out, for messages."""
     import numpy as np
     from rich.console import Console
 
@@ -382,7 +390,8 @@ def _run(args, argv: list[str]) -> int:
     met["video"] = video
     met["figures"] = {"written": sorted(figs), "failed": fig_failed}
     files.append(("metrics.json", "every number of the report"))
-    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)")]
+    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)"),
+              ("manifest.json", "every file of this output with its size and SHA-256, written last")]
 
     from . import report as R
     doc = _report(R, cfg, "avservo " + shlex.join(argv), source, met, figs, fig_failed, files, args)
@@ -390,12 +399,12 @@ def _run(args, argv: list[str]) -> int:
     met["wall_time_s"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(met), indent=1))
 
-    _print_summary(console, met, out)
+    _print_summary(console, met, shown)
     stopped = [k for k, r in runs.items() if r["failed"] is not None]
     if stopped:
         k = stopped[0]
         print(f"avservo mujoco: error: the {k} run stopped early at t = {runs[k]['t_fail']:.6g} s of {T:g} s: "
-              f"{' '.join(str(runs[k]['failed']).split())}; partial results written to {out}/", file=sys.stderr)
+              f"{' '.join(str(runs[k]['failed']).split())}; partial results written to {shown}/", file=sys.stderr)
         return 1
     return 0
 

@@ -27,6 +27,7 @@ from .cli import (
     _positive_seconds,
     _preset_names,
     _prepare_out,
+    _write_out,
     run_with_progress,
 )
 
@@ -70,8 +71,9 @@ def register(sub) -> argparse.ArgumentParser:
     s.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output directory (default: {DEFAULT_OUT}); it must not exist or must be empty unless --force "
                    "is given")
-    s.add_argument("--force", action="store_true", help="write into DIR even if it already contains files "
-                   "(files of the same name are overwritten, others are left alone)")
+    s.add_argument("--force", action="store_true", help="write into DIR even if it already contains files: the "
+                   "files of the earlier run there (as its manifest.json lists them) are replaced by the new set, "
+                   "other files are left alone")
     s.add_argument("--duration", metavar="S", type=_positive_seconds, default=None,
                    help="simulated time in seconds, a finite number > 0 (default: solver.duration of the config); "
                    "the config.toml written records it")
@@ -119,8 +121,13 @@ def _load(args) -> tuple[Any, str, str]:
 def _run(args, argv: list[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load(args)
-    out = _prepare_out(Path(args.out), args.force)
+    od = _prepare_out(Path(args.out), args.force)
+    return _write_out(od, lambda out: _run_into(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
+
+def _run_into(args, argv: list[str], t_start: float, cfg, source: str, base_name: str, out: Path, shown: Path) -> int:
+    """The body of `avservo simulate`: every file into ``out`` (the staging directory); ``shown`` is
+    --out, for messages."""
     import numpy as np
     from rich.console import Console
 
@@ -209,7 +216,8 @@ def _run(args, argv: list[str]) -> int:
     metrics_doc["figures"] = {"written": sorted(figs), "skipped_controller_never_ran": fig_skipped,
                               "failed": fig_failed}
     files.append(("metrics.json", "every number of the report"))
-    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)")]
+    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)"),
+              ("manifest.json", "every file of this output with its size and SHA-256, written last")]
 
     # ---- report
     from . import report as R
@@ -228,15 +236,15 @@ def _run(args, argv: list[str]) -> int:
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
-    _print_summary(console, run_info, met, samp, out, time.perf_counter() - t_start, bool(figs))
+    _print_summary(console, run_info, met, samp, shown, time.perf_counter() - t_start, bool(figs))
     if failed is not None:
         print(f"avservo simulate: error: the run stopped early at t = {t_fail:.6g} s of {T:g} s: {_flat(failed)}; "
-              f"partial result ({_n(n, 'output sample')}) written to {out}/", file=sys.stderr)
+              f"partial result ({_n(n, 'output sample')}) written to {shown}/", file=sys.stderr)
         return 1
     if samp and samp["safe_stop"]["happened"]:
         ss = samp["safe_stop"]
         print(f"avservo simulate: warning: the supervisor made a safe stop at t = {ss['t_s']:.6g} s "
-              f"(cause: {ss['cause'] or 'unknown'}); results written to {out}/", file=sys.stderr)
+              f"(cause: {ss['cause'] or 'unknown'}); results written to {shown}/", file=sys.stderr)
     return 0
 
 

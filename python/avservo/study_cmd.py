@@ -177,8 +177,11 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
         return 0
 
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out '{out}' exists and is not a directory")
+    from .outdir import OutputError, check_writable
+    try:
+        check_writable(out)  # before anything runs: not a file, not under one, writable
+    except OutputError as e:
+        raise UsageError(str(e)) from None
     store = S.Store(out)
     prev = None
     if out.is_dir():
@@ -200,10 +203,10 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
         runner = _runner(args, console)
     try:
         store.lock()
-    except S.StoreError as e:
+    except (S.StoreError, OSError) as e:
         if runner is not None:
             runner.close()
-        raise UsageError(str(e)) from None
+        raise UsageError(str(e) if isinstance(e, S.StoreError) else f"cannot write to --out '{out}': {e}") from None
     try:
         if args.force and out.is_dir():
             store.clear()
