@@ -227,3 +227,14 @@ def test_sigkill_while_writing_leaves_no_partial_output(tmp_path):
             assert _files(out) == before
         assert main(argv[3:] + ["--force"]) == 0  # the next run completes and sweeps the staging directory
         assert read_manifest(out) is not None and not list(tmp_path.glob(".o.avservo-staging-*"))
+
+
+@pytest.mark.parametrize("entry", [["-m", "avservo"], ["-m", "avservo.cli"]])
+@pytest.mark.parametrize("cmd", sorted(QUICK))
+def test_both_entry_points_give_one_line(entry, cmd, tmp_path):
+    import subprocess
+    f = tmp_path / "afile"
+    f.write_text("x")
+    p = subprocess.run([sys.executable, *entry, *_argv(cmd, tmp_path, f / "sub")], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "is not a directory" in p.stderr, p.stderr

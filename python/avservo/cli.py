@@ -532,5 +532,6 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
                   "manifest.json)")
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # `python -m avservo.cli`: run the package's module, whose UsageError the commands raise
+    from avservo.cli import main as _main
+    sys.exit(_main())
