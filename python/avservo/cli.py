@@ -198,9 +198,22 @@ def _load_config(args) -> tuple[Any, str, str]:
     return cfg, source, base
 
 
-def _prepare_out(path: Path, force: bool) -> Any:
-    """The output set of a command (avservo.outdir.OutputSet), checked before anything is computed:
-    a bad or unwritable --out is a UsageError."""
+def _prepare_out(path: Path, force: bool) -> Path:
+    """Check --out before anything is computed (a regular file, a path under one, an unwritable place,
+    a non-empty directory without --force: UsageError); nothing is created. For a command that writes
+    in place; the commands that write a whole output set use :func:`_output_set`."""
+    from .outdir import OutputError, check_out, check_writable
+    try:
+        check_out(path, force)
+        check_writable(path)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+    return path
+
+
+def _output_set(path: Path, force: bool) -> Any:
+    """The output set of a command (avservo.outdir.OutputSet), checked as :func:`_prepare_out` does
+    before anything is computed; write into it with :func:`_write_out`."""
     from .outdir import OutputError, OutputSet
     try:
         return OutputSet(path, force)
@@ -258,7 +271,7 @@ def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Opt
 def cmd_reproduce(args, argv: Sequence[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load_config(args)
-    od = _prepare_out(Path(args.out), args.force)
+    od = _output_set(Path(args.out), args.force)
     return _write_out(od, lambda out: _reproduce(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
 

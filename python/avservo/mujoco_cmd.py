@@ -23,7 +23,7 @@ from .cli import (
     _one_line,
     _positive_seconds,
     _preset_names,
-    _prepare_out,
+    _output_set,
     _write_out,
     _ProgressCallback,
 )
@@ -278,7 +278,7 @@ def _run(args, argv: list[str]) -> int:
         raise UsageError(f"avservo[mujoco] is not installed ({_one_line(e)}); pip install 'avservo[mujoco]' or run "
                          "scripts/setup") from None
     cfg, source, base = _config(args)
-    od = _prepare_out(Path(args.out), args.force)
+    od = _output_set(Path(args.out), args.force)
     return _write_out(od, lambda out: _run_into(args, argv, t_start, AM, cfg, source, base, out, od.path), argv)
 
 

@@ -26,7 +26,7 @@ from .cli import (
     _one_line,
     _positive_seconds,
     _preset_names,
-    _prepare_out,
+    _output_set,
     _write_out,
     run_with_progress,
 )
@@ -121,7 +121,7 @@ def _load(args) -> tuple[Any, str, str]:
 def _run(args, argv: list[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load(args)
-    od = _prepare_out(Path(args.out), args.force)
+    od = _output_set(Path(args.out), args.force)
     return _write_out(od, lambda out: _run_into(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
 
