@@ -15,6 +15,7 @@ counted per cell and excluded from the cell's mean. Runs are executed in chunks 
 """
 from __future__ import annotations
 
+import functools
 import math
 import re
 import time
@@ -289,6 +290,7 @@ def _t_central(theta: float, df: int) -> float:
     return s * acc
 
 
+@functools.lru_cache(maxsize=256)
 def t_quantile_two_sided(level: float, df: int) -> float:
     """t with P(|T| <= t) = level for Student's t with df degrees of freedom (an integer >= 1), i.e.
     the quantile at 0.5 + level/2; bisection on theta = atan(t / sqrt(df)) (relative error below 1e-14
