@@ -238,3 +238,12 @@ def test_both_entry_points_give_one_line(entry, cmd, tmp_path):
     p = subprocess.run([sys.executable, *entry, *_argv(cmd, tmp_path, f / "sub")], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "is not a directory" in p.stderr, p.stderr
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (Linux)")
+def test_compare_checks_its_out_first(capsys, tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert "a regular file" in _one_line(capsys, ["compare", "--quick", "--out", str(f / "sub")])
+    assert "cannot write to --out '/proc/avservo-test/out'" in _one_line(
+        capsys, ["compare", "--quick", "--out", "/proc/avservo-test/out"])
