@@ -359,13 +359,15 @@ ERROR_CASES = [
 
 
 def _mutated(over):
-    """A valid base config, then `over` applied with model_copy (no pydantic: the core's check)."""
+    """A valid base config, then `over` applied with model_construct (no pydantic: the core's check;
+    model_copy validates)."""
     cfg = avservo.preset("default", ERR_BASE)
     updates = {}
     for sec, vals in over.items():
         vals = {k: tuple(v) if isinstance(v, list) else v for k, v in vals.items()}
-        updates[sec] = getattr(cfg, sec).model_copy(update=vals)
-    return cfg.model_copy(update=updates)
+        s = getattr(cfg, sec)
+        updates[sec] = type(s).model_construct(**{**dict(s), **vals})
+    return avservo.Config.model_construct(**{**dict(cfg), **updates})
 
 
 def _attempt(route, over):
@@ -375,7 +377,7 @@ def _attempt(route, over):
         avservo.simulate(_mutated(over))
 
 
-# The "core" route skips pydantic (model_copy), so only the core's own check stands: serde's
+# The "core" route skips pydantic (model_construct), so only the core's own check stands: serde's
 # errors there carry the field path too (e.g. an unknown enum value).
 ROUTED = [pytest.param(*c, r, id=f"{c[0]}-{r}") for c in ERROR_CASES for r in ("preset", "core")]
 

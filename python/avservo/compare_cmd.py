@@ -130,6 +130,11 @@ def _check_out(out: Path, force: bool, fingerprint: str) -> bool:
                 what = "exists and is not a directory" if parent == out else f"is under '{parent}', a regular file"
                 raise UsageError(f"--out '{out}' {what}")
             break
+    from .outdir import OutputError, check_writable
+    try:
+        check_writable(out)  # e.g. /proc/x, a read-only directory: one line, before anything runs
+    except OutputError as e:
+        raise UsageError(str(e)) from None
     if not out.is_dir() or not any(out.iterdir()):
         return False
     man = out / "store" / "sweep.json"

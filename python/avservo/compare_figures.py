@@ -13,8 +13,11 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import matplotlib
-import numpy as np
+from ._extras import need as _need
+
+_need("matplotlib", "avservo.compare_figures")
+import matplotlib  # noqa: E402
+import numpy as np  # noqa: E402
 
 from .figures import RC, _fig, _finish, _legend_below, _plain_log_y, _rms_series, positive_range
 
