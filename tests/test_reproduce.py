@@ -255,3 +255,13 @@ def test_columns_round_trip():
     back = M.columns_to_signals(names, data)
     for k in sig:
         assert np.array_equal(back[k], sig[k]), k
+
+
+def test_animation_of_the_main_run(run: Path):
+    """animation.gif: the main run's first seconds at twice real time (2 s run: 1 s of video), listed in the report."""
+    from PIL import Image
+    with Image.open(run / "animation.gif") as im:
+        assert im.size == (480, 240) and im.n_frames == 10
+    m = json.loads((run / "metrics.json").read_text())["animation"]
+    assert m["frames"] == 10 and m["speed"] == pytest.approx(2.0, rel=0.02) and m["t1"] == pytest.approx(2.0)
+    assert "`animation.gif`: animation of the main run" in (run / "report.md").read_text()

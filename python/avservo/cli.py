@@ -79,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Simulate the closed loop of Section 6, run the studies that settle the paper's ambiguities "
             "(gamma sweep, filter start, gamma = 10 probe, cascade reading, sign of d_i), and write into DIR: "
-            "figures, signals (CSV and .npz), metrics.json, the config used (config.toml; pass it back with "
+            "figures, an animation of the main run (animation.gif), signals (CSV and .npz), metrics.json, the config used "
+            "(config.toml; pass it back with "
             "--config to repeat the run exactly), report.md and a self-contained report.html."),
         epilog=("examples:  avservo reproduce  |  avservo reproduce --out run2 --duration 300 --format svg  |  "
                 "avservo reproduce --config avservo-out/config.toml --out rerun.  "
@@ -115,6 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
     _register_sweep(sub)
     from .mujoco_cmd import register as _register_mujoco  # `avservo mujoco` (python/avservo/mujoco_cmd.py)
     _register_mujoco(sub)
+    from .animate_cmd import register as _register_animate  # `avservo animate` (python/avservo/animate_cmd.py)
+    _register_animate(sub)
     return p
 
 
@@ -419,13 +422,15 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         figs[stem] = R.Figure(rel, captions.get(stem, stem), data_b, mime)
         files.append((rel, captions.get(stem, "")))
 
+    from .animate_cmd import reproduce_animation  # animation.gif of the main run (python/avservo/animate_cmd.py)
+    anim = reproduce_animation(res, out, files)
     files += [(f.path, f.caption) for f in maps_figs.values()]  # robustness maps: drawn in their own section
     if maps_figs:
         files.append(("maps/", "the robustness maps as sweeps: maps/NAME/results.parquet, one row per run"))
 
     # ---- metrics.json
     metrics_doc = {"main": met, "bounds": bounds, "a_tilde_bound": a_bound, "stats": dict(res.stats), "main_failed": main_failed,
-                   "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
+                   "sdu": sdu_info, "animation": anim, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
                    "filter_start": filt0,
                    "studies": studies,
                    "wall_time_s": {"main": wall_main, "studies": wall_studies}}
@@ -500,7 +505,8 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
     console.print(tb)
     if main_failed:
         console.print(f"[bold red]main run stopped early:[/] {main_failed}")
-    console.print(f"wrote {out}/ (report.html, report.md, figures/, signals.npz, signals.csv, metrics.json, config.toml)")
+    console.print(f"wrote {out}/ (report.html, report.md, figures/, animation.gif, signals.npz, signals.csv, metrics.json, "
+                  "config.toml)")
 
 
 if __name__ == "__main__":
