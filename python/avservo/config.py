@@ -67,7 +67,7 @@ def _listify(v: Any) -> Any:
 
 
 def eval_path(d: Any, path: str) -> Any:
-    """d["a"]["b"][2] for path "a.b[2]"."""
+    """``d["a"]["b"][2]`` for path ``"a.b[2]"``."""
     import re
 
     for part in re.findall(r"[^.\[\]]+|\[\d+\]", path):
