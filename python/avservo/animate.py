@@ -24,9 +24,12 @@ import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Optional, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.animation import FuncAnimation
 
 __all__ = ["FORMATS", "Run", "animate", "animation", "frame_indices", "from_result", "load_run"]
 
@@ -66,7 +69,7 @@ class Run:
 
 
 def _arrays(get: Callable[[str], Any], l1: float, l2: float, title: str, where: str) -> Run:
-    def need(name: str, shape: tuple) -> np.ndarray:
+    def need(name: str, shape: tuple[int, ...]) -> np.ndarray:
         try:
             x = np.asarray(get(name), dtype=float)
         except KeyError:
@@ -247,12 +250,12 @@ class _Scene:
         cam_lim = _limits(np.concatenate([run.y_cd[i_lo:i_hi + 1], run.y_c[i_lo:i_hi + 1]]))
         reach = 1.08 * (run.l1 + run.l2)
 
-        rc = {"font.size": 8.0, "axes.titlesize": 8.5, "legend.fontsize": 7.0, "axes.grid": True, "grid.alpha": 0.3}
-        with matplotlib.rc_context(rc):
+        with matplotlib.rc_context({"font.size": 8.0, "axes.titlesize": 8.5, "legend.fontsize": 7.0, "axes.grid": True,
+                                    "grid.alpha": 0.3}):
             # text and margins scale with the frame (the default frame is 8 x 4 inches at 80 dpi)
             dpi = _DPI * min(max(min(w / DEFAULT_SIZE[0], h / DEFAULT_SIZE[1]), 0.8), 4.0)
             fig = self.fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
-            FigureCanvasAgg(fig)
+            self.canvas: Any = FigureCanvasAgg(fig)   # (matplotlib's Agg methods are untyped)
             px = dpi / _DPI
             fig.subplots_adjust(left=48 * px / w, right=1 - 8 * px / w, bottom=62 * px / h, top=1 - 44 * px / h,
                                 wspace=0.22)
@@ -279,7 +282,7 @@ class _Scene:
         self.artists = (self.ee_tr, self.eed_tr, self.link, self.eed_pt, self.yd_tr, self.ym_tr, self.yd_pt,
                         self.ym_pt, self.head)
 
-    def update(self, k: int):
+    def update(self, k: int) -> tuple[Any, ...]:
         """Set every moving artist to output sample k; returns them."""
         run, t, ee, ee_d = self.run, self.run.t, self.ee, self.ee_d
         k = int(k)
@@ -295,10 +298,10 @@ class _Scene:
         self.head.set_text(f"{self.label}t = {t[k]:7.2f} s   |e_c| = {self.e[k]:.3g} px")
         return self.artists
 
-    def frames_rgb(self):
+    def frames_rgb(self) -> Iterator[np.ndarray]:
         """Each frame as an (h, w, 3) uint8 array, blitted: the axes, ticks and legends are drawn once
         and only the moving artists per frame (the picture equals a full draw)."""
-        fig, canvas = self.fig, self.fig.canvas
+        fig, canvas = self.fig, self.canvas
         for a in self.artists:
             a.set_animated(True)
         canvas.draw()
@@ -310,7 +313,7 @@ class _Scene:
                 fig.draw_artist(a)
             yield np.asarray(canvas.buffer_rgba())[:h, :w, :3]
 
-    def info(self) -> dict:
+    def info(self) -> dict[str, Any]:
         t = self.run.t
         return {"frames": len(self.idx), "size": self.size, "t0": float(t[self.idx[0]]), "t1": float(t[self.idx[-1]]),
                 "trail_s": self.trail}
@@ -318,7 +321,7 @@ class _Scene:
 
 def animation(src: Any, *, fps: float = DEFAULT_FPS, duration: Optional[float] = None, stride: Optional[int] = None,
               start: Optional[float] = None, end: Optional[float] = None, trail: Optional[float] = None,
-              size: Sequence[int] = DEFAULT_SIZE):
+              size: Sequence[int] = DEFAULT_SIZE) -> FuncAnimation:
     """A :class:`matplotlib.animation.FuncAnimation` of a run (a Result, a :class:`Run` or a saved
     run's path), on a figure with its own Agg canvas (no pyplot). Left: the arm in its plane [m] with
     the end effector's trail and the desired point mapped through the true camera
@@ -335,7 +338,7 @@ def animation(src: Any, *, fps: float = DEFAULT_FPS, duration: Optional[float] =
                          interval=1000.0 / fps, blit=False, repeat=False, cache_frame_data=False)
 
 
-def _encode(fmt: str, path: Path, frames, size: tuple[int, int], fps: float, n: int,
+def _encode(fmt: str, path: Path, frames: Iterator[np.ndarray], size: tuple[int, int], fps: float, n: int,
             progress: Optional[Callable[[int, int], object]]) -> None:
     """Encode RGB frames into a GIF (Pillow) or an MP4 (H.264 through imageio-ffmpeg) at ``path``,
     whatever its name."""
@@ -387,7 +390,7 @@ def output_format(out: str | Path) -> str:
 def animate(src: Any, out: str | Path, *, fps: float = DEFAULT_FPS, duration: Optional[float] = None,
             stride: Optional[int] = None, start: Optional[float] = None, end: Optional[float] = None,
             trail: Optional[float] = None, size: Sequence[int] = DEFAULT_SIZE,
-            progress: Optional[Callable[[int, int], object]] = None) -> dict:
+            progress: Optional[Callable[[int, int], object]] = None) -> dict[str, Any]:
     """Write the animation of ``src`` (a Result, a :class:`Run` or a saved run's path, see
     :func:`load_run`) to ``out`` (``.gif`` or ``.mp4``), atomically; see :func:`animation` for the
     picture and :func:`frame_indices` for the frames. ``progress(done, total)`` is called after each

@@ -15,7 +15,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from .cli import UsageError, _one_line, _positive_seconds, _workers
 
@@ -60,11 +60,11 @@ def _nonneg_seconds(s: str) -> float:
     return v
 
 
-def register(sub) -> argparse.ArgumentParser:
+def register(sub: Any) -> argparse.ArgumentParser:
     """Add the `animate` subcommand to the subparsers of ``avservo``."""
     from .animate import DEFAULT_FPS, DEFAULT_SIZE, MAX_DEFAULT_VIDEO_S
 
-    a = sub.add_parser(
+    a: argparse.ArgumentParser = sub.add_parser(
         "animate", help="animate a saved run: the arm in its plane beside the camera image (GIF or MP4)",
         description=(
             "Draw a saved run as a video: left, the arm in its plane (links, the end effector's trail, the desired "
@@ -132,7 +132,7 @@ def _make_parent(out: Path) -> None:
         raise UsageError(f"--out '{out}': cannot write there ({_one_line(e)})") from None
 
 
-def cmd_animate(args, argv: Sequence[str]) -> int:
+def cmd_animate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         return _run(args)
     except UsageError as e:  # also caught by cli.main; here too for `python -m avservo.cli` (a second cli module)
@@ -140,7 +140,7 @@ def cmd_animate(args, argv: Sequence[str]) -> int:
         return 2
 
 
-def _run(args) -> int:
+def _run(args: argparse.Namespace) -> int:
     from . import animate as AN
 
     out = Path(args.out)
@@ -189,7 +189,7 @@ def _run(args) -> int:
 REPRO_FILE, REPRO_WINDOW_S, REPRO_FPS, REPRO_SIZE = "animation.gif", 10.0, 10.0, (480, 240)
 
 
-def reproduce_animation(res, out: Path, files: list) -> dict:
+def reproduce_animation(res: Any, out: Path, files: list[tuple[str, str]]) -> dict[str, Any]:
     """Write ``out/animation.gif`` of a reproduce main run (a Result, or the partial result of a run that
     stopped) and list it in ``files``; never raises (a failure is returned as {"error": ...} and warned
     about: the animation must not cost the run's other files)."""
