@@ -82,6 +82,7 @@ def test_tutorial_notebook_executes(tmp_path: Path, monkeypatch):
         "display_name": "avservo test", "language": "python"}))
     monkeypatch.setenv("JUPYTER_PATH", str(tmp_path / "jupyter"))
     monkeypatch.setenv("JUPYTER_PLATFORM_DIRS", "1")
+    monkeypatch.delenv("MPLBACKEND", raising=False)   # the kernel then uses the inline backend
     nb = nbformat.read(EXAMPLES / "tutorial.ipynb", as_version=4)
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "commit the notebook without outputs"
     work = tmp_path / "work"
