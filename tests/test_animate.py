@@ -112,7 +112,7 @@ def test_errors_are_one_line_exit_2_and_leave_nothing(sim_dir: Path, tmp_path: P
     (tmp_path / "exists.gif").write_bytes(b"old")
     cases = [
         ([str(tmp_path / "nope"), "--out", str(tmp_path / "a.gif")], "does not exist"),
-        ([str(tmp_path), "--out", str(tmp_path / "a.gif")], "holds no saved run"),
+        ([str(tmp_path), "--out", str(tmp_path / "a.gif")], "saved run"),   # also once avservo.load_result exists
         ([str(sim_dir / "config.toml"), "--out", str(tmp_path / "a.gif")], "not a saved run"),
         ([str(sim_dir), "--out", str(tmp_path / "a.avi")], "unknown extension '.avi'"),
         ([str(sim_dir), "--out", str(tmp_path / "a")], "unknown extension"),
@@ -178,3 +178,25 @@ print("ok")
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_other_saved_results_go_to_load_result(tmp_path: Path, monkeypatch):
+    """A path that is not a command's output directory is handed to avservo.load_result where it exists."""
+    res = avservo.simulate(avservo.preset("default", {"solver": {"duration": 0.5}}))
+    saved = tmp_path / "result.bin"
+    saved.write_bytes(b"x")
+    with pytest.raises(AN.AnimationError, match="not a saved run"):
+        AN.load_run(saved)
+    seen = []
+
+    def load_result(p):
+        seen.append(Path(p))
+        if Path(p).name != "result.bin":
+            raise ValueError("unknown format")
+        return res
+
+    monkeypatch.setattr(avservo, "load_result", load_result, raising=False)
+    run = AN.load_run(saved)
+    assert seen == [saved] and np.array_equal(run.t, res.t) and run.l1 == res.config.arm.l1
+    with pytest.raises(AN.AnimationError, match="not a saved run: unknown format"):
+        AN.load_run(tmp_path)

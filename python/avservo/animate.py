@@ -112,13 +112,23 @@ def load_run(path: str | Path) -> Run:
     (``signals.npz`` and ``config.toml``), or such a ``signals.npz`` itself (its ``config.toml``
     beside it). Raises :class:`AnimationError` (a ValueError) with a one-line message otherwise.
 
-    This is the one place that reads saved runs: a saved-result format of ``avservo`` can be added
-    here without touching the rest.
+    Anything else is handed to ``avservo.load_result`` where the package has one (a saved
+    ``Result``). This is the one place that reads saved runs.
     """
     p = Path(path)
     if not p.exists():
         raise AnimationError(f"'{p}' does not exist")
     npz = p / "signals.npz" if p.is_dir() else p
+    if not (npz.is_file() and npz.suffix == ".npz" and (npz.parent / "config.toml").is_file()):
+        import avservo
+        loader = getattr(avservo, "load_result", None)
+        if loader is not None:
+            try:
+                return from_result(loader(p))
+            except AnimationError:
+                raise
+            except Exception as e:  # noqa: BLE001 - whatever the loader refuses: one line
+                raise AnimationError(f"'{p}' is not a saved run: {' '.join(str(e).split()) or type(e).__name__}") from None
     if p.is_dir() and not npz.is_file():
         raise AnimationError(f"'{p}' holds no saved run (no signals.npz; expected the output directory of "
                              "`avservo simulate` or `avservo reproduce`)")
