@@ -261,7 +261,7 @@ def test_animation_of_the_main_run(run: Path):
     """animation.gif: the main run's first seconds at twice real time (2 s run: 1 s of video), listed in the report."""
     from PIL import Image
     with Image.open(run / "animation.gif") as im:
-        assert im.size == (480, 240) and im.n_frames == 10
+        assert im.size == (560, 280) and im.n_frames == 10
     m = json.loads((run / "metrics.json").read_text())["animation"]
     assert m["frames"] == 10 and m["speed"] == pytest.approx(2.0, rel=0.02) and m["t1"] == pytest.approx(2.0)
     assert "`animation.gif`: animation of the main run" in (run / "report.md").read_text()

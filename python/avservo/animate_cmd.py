@@ -186,7 +186,7 @@ def _run(args: argparse.Namespace) -> int:
 
 #: The animation `avservo reproduce` writes of its main run: its first REPRO_WINDOW_S simulated seconds at
 #: twice real time (at most 5 s of video), small, as a GIF (Pillow only, no ffmpeg needed).
-REPRO_FILE, REPRO_WINDOW_S, REPRO_FPS, REPRO_SIZE = "animation.gif", 10.0, 10.0, (480, 240)
+REPRO_FILE, REPRO_WINDOW_S, REPRO_FPS, REPRO_SIZE = "animation.gif", 10.0, 10.0, (560, 280)
 
 
 def reproduce_animation(res: Any, out: Path, files: list[tuple[str, str]]) -> dict[str, Any]:
