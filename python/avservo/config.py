@@ -13,7 +13,7 @@ import math
 import re
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, Literal, Mapping, Optional, Union
+from typing import Annotated, Any, Iterable, Literal, Mapping, Optional, Union
 
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
@@ -21,7 +21,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 from . import _core
 from ._core import ConfigError
 
-def _length(n: int):
+def _length(n: int) -> BeforeValidator:
     """Fixed-length vector: numpy arrays accepted; a wrong length is named with the expected one."""
 
     def check(v: Any) -> Any:
@@ -50,6 +50,7 @@ def _nonfinite(x: Any, path: str) -> Optional[str]:
     """Path of the first non-finite number in a dumped config, if any."""
     if isinstance(x, float):
         return None if math.isfinite(x) else path
+    items: Iterable[tuple[Any, Any]]
     if isinstance(x, dict):
         items = x.items()
     elif isinstance(x, (list, tuple)):
@@ -231,7 +232,7 @@ class Sampling(_Section):
     mode: Literal["continuous", "sampled"] = "continuous"
     controller_rate: float = 1000.0
     vs_update: Literal["every_tick", "on_frame"] = "on_frame"
-    seed: int = Field(0, ge=0, le=2**64 - 1)
+    seed: int = Field(default=0, ge=0, le=2**64 - 1)
 
 
 class Vision(_Section):
@@ -254,7 +255,7 @@ class Encoder(_Section):
     """Joint encoders (sampled mode): counts_per_rev (0: exact), velocity 'exact' | 'difference',
     velocity_cutoff [Hz] of the first-order filter on the difference (0: none)."""
 
-    counts_per_rev: int = Field(0, ge=0)
+    counts_per_rev: int = Field(default=0, ge=0)
     velocity: Literal["exact", "difference"] = "exact"
     velocity_cutoff: float = 0.0
 
@@ -270,7 +271,7 @@ class Supervisor(_Section):
     """Safety supervisor (sampled mode): hold_frames, sin_q2_min, freeze_on_saturation,
     stop_damping [N m s/rad] of the safe stop tau = -K_s qdot."""
 
-    hold_frames: int = Field(10, ge=0, le=2**32 - 1)
+    hold_frames: int = Field(default=10, ge=0, le=2**32 - 1)
     sin_q2_min: float = 0.05
     freeze_on_saturation: bool = False
     stop_damping: Pair = (50.0, 5.0)
@@ -407,10 +408,10 @@ PRESETS: tuple[str, ...] = tuple(_core.presets())
 _INDEXED = re.compile(r"^([A-Za-z_]\w*)\[(\d+)\]$")
 
 
-def _nest(over: Mapping[str, Any], path: str = "") -> dict:
+def _nest(over: Mapping[str, Any], path: str = "") -> dict[str, Any]:
     """Dotted keys expanded: {"camera.phi": 0.5, "camera": {"f": 0.01}} -> {"camera": {"phi": 0.5, "f": 0.01}}
     (in order; a later value for the same field wins). "initial.q[1]" sets one entry of a vector."""
-    out: dict = {}
+    out: dict[str, Any] = {}
     for k, v in over.items():
         if isinstance(v, BaseModel):
             v = v.model_dump()
@@ -425,7 +426,7 @@ def _nest(over: Mapping[str, Any], path: str = "") -> dict:
     return out
 
 
-def _put(d: dict, k: Any, v: Any) -> None:
+def _put(d: dict[Any, Any], k: Any, v: Any) -> None:
     if isinstance(v, dict) and isinstance(d.get(k), dict):
         for kk, vv in v.items():
             _put(d[k], kk, vv)
@@ -433,7 +434,7 @@ def _put(d: dict, k: Any, v: Any) -> None:
         d[k] = v
 
 
-def _merge(base: dict, over: dict, path: str = "") -> dict:
+def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[str, Any]:
     out = copy.deepcopy(base)
     for k, v in over.items():
         here = f"{path}{k}"
@@ -462,7 +463,7 @@ def _merge(base: dict, over: dict, path: str = "") -> dict:
     return out
 
 
-def _validated(d: dict) -> Config:
+def _validated(d: dict[str, Any]) -> Config:
     try:
         cfg = Config.model_validate(d)
     except ValidationError as e:
