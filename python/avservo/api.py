@@ -6,10 +6,10 @@ import json
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable, Literal, NamedTuple, Optional, Sequence
+from typing import Any, Callable, Literal, Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from .config import Config, ConfigError
@@ -206,7 +206,7 @@ class DivergenceError(RuntimeError):
         self.partial = partial
 
 
-def _unpack(d: dict, cfg: Config, wall: float) -> Result:
+def _unpack(d: Mapping[str, Any], cfg: Config, wall: float) -> Result:
     sig = d["signals"]
     signals: dict[str, F64] = {}
     k = 0
@@ -225,14 +225,14 @@ def _unpack(d: dict, cfg: Config, wall: float) -> Result:
     )
 
 
-def _outcome(d: dict, cfg: Config, wall: float, on_divergence: str = "raise") -> Result:
+def _outcome(d: Mapping[str, Any], cfg: Config, wall: float, on_divergence: str = "raise") -> Result:
     res = _unpack(d, cfg, wall)
     if d.get("error") is not None and on_divergence == "raise":
         raise DivergenceError(d["error"]["reason"], d["error"]["t"], res)
     return res
 
 
-def _as_config(cfg: Config | dict) -> Config:
+def _as_config(cfg: Config | dict[str, Any]) -> Config:
     if isinstance(cfg, Config):
         return cfg
     if isinstance(cfg, dict):
@@ -242,7 +242,7 @@ def _as_config(cfg: Config | dict) -> Config:
     raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
 
 
-def simulate(config: Config | dict, progress: Optional[Callable[[float], object]] = None, plant: Any = None,
+def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float], object]] = None, plant: Any = None,
              on_divergence: Literal["raise", "return"] = "raise") -> Result:
     """Integrate the closed loop of ``config``.
 
@@ -273,7 +273,7 @@ def simulate(config: Config | dict, progress: Optional[Callable[[float], object]
     return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
 
 
-def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = None) -> list:
+def simulate_many(configs: Sequence[Config | dict[str, Any]], workers: Optional[int] = None) -> list[Result | Exception]:
     """Run many configs in parallel in the core (GIL released). Returns one entry per config, in
     input order: a Result, or the exception (ConfigError / DivergenceError) of that run."""
     if isinstance(configs, (Config, dict, str, bytes)):
@@ -281,17 +281,17 @@ def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = Non
                         "use simulate(cfg), or simulate_many([cfg])")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or not 1 <= workers <= 256):
         raise ConfigError(f"workers = {workers!r}: must be an integer >= 1 and <= 256, or None")
-    cfgs: list = []
-    for c in configs:
+    cfgs: list[Config | ConfigError] = []
+    for given in configs:
         try:
-            cfgs.append(_as_config(c))
+            cfgs.append(_as_config(given))
         except ConfigError as e:
             cfgs.append(e)
     good = [c for c in cfgs if isinstance(c, Config)]
     t0 = time.perf_counter()
     raw = iter(_core.simulate_many([c.to_json() for c in good], workers))
     wall = time.perf_counter() - t0
-    out: list = []
+    out: list[Result | Exception] = []
     for c in cfgs:
         if isinstance(c, ConfigError):
             out.append(c)
@@ -312,7 +312,7 @@ def simulate_many(configs: Sequence[Config | dict], workers: Optional[int] = Non
 
 
 
-def arm_open_loop(config: Config | dict, t_knots, tau, t_out) -> np.ndarray:
+def arm_open_loop(config: Config | dict[str, Any], t_knots: ArrayLike, tau: ArrayLike, t_out: ArrayLike) -> F64:
     """The core's plant driven open loop, for cross-checks against other engines: the arm (3) of
     ``config`` from its initial q, qdot, integrated as in the sampled loop (Dopri5 at the config's
     solver tolerances) with ``tau[k]`` (n - 1, 2) held on [t_knots[k], t_knots[k + 1]).
