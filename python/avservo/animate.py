@@ -361,7 +361,7 @@ def _encode(fmt: str, path: Path, frames: Iterator[np.ndarray], size: tuple[int,
             progress(done, n)
 
     if fmt == ".mp4":
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # type: ignore[import-untyped]  # no stubs or py.typed
         gen = imageio_ffmpeg.write_frames(str(path), size, fps=fps, codec="libx264", quality=6, macro_block_size=2,
                                           output_params=["-f", "mp4", "-movflags", "+faststart"],
                                           ffmpeg_log_level="error")

@@ -173,7 +173,7 @@ def prepared_base(base: Any, grid: Grid) -> Any:
                    "output_dt": 1.0 / float(base.sampling.controller_rate)}})
 
 
-def cell_overrides(cell: Cell) -> dict:
+def cell_overrides(cell: Cell) -> dict[str, dict[str, Any]]:
     return {"vision": {"rate": cell.rate, "latency": cell.latency / cell.rate, "noise_std": cell.noise},
             "calibration": {"scale_error": cell.scale_error, "phi_error": cell.phi_error},
             "initial": {"a_hat": None, "a_hat_ratio": cell.a_hat_ratio}}
@@ -206,7 +206,7 @@ def projection_box(base: Any, cell: Cell, B: float) -> dict[str, list[float]]:
     return {"theta_min": lo, "theta_max": hi, "a_min": amin, "a_max": amax}
 
 
-def controller_overrides(name: str, cell: Cell, base: Any, var: Variants) -> dict:
+def controller_overrides(name: str, cell: Cell, base: Any, var: Variants) -> dict[str, dict[str, Any]]:
     """controller.kind and the robust section of one controller in one cell (the baselines and the plain paper
     run without any robust modification, whatever the base config says)."""
     from .config import Robust
@@ -231,7 +231,7 @@ class Cases:
     ids: list[str]
     controller: dict[str, str]
     cell: dict[str, Cell]
-    overrides: dict[str, dict]
+    overrides: dict[str, dict[str, Any]]
     cells: list[Cell]
     factors: dict[str, list[tuple[Any, Cell]]]
 
@@ -317,7 +317,7 @@ def write_table(cols: Mapping[str, np.ndarray], path_parquet: Any, path_csv: Any
 
     from . import atomic as IO
 
-    arrs = {}
+    arrs: dict[str, pa.Array[Any]] = {}
     for k, v in cols.items():
         v = np.asarray(v)
         if v.dtype == object:
@@ -573,7 +573,7 @@ def cell_name(an: Mapping[str, Any], key: str) -> str:
     return " / ".join(dict.fromkeys(names)) or key
 
 
-def _span(items: Sequence[tuple[float, str]]) -> str:
+def _span(items: Sequence[tuple[Optional[float], str]]) -> str:
     """'ratio 0.31 at X to 0.8 at Y' for (ratio, cell name) pairs; one item: 'ratio 0.31 at X'."""
     fin = [(r, n) for r, n in items if r is not None and math.isfinite(r)]
     if not fin:
@@ -622,7 +622,7 @@ def summary_sentence(a_name: str, b_name: str, res: Sequence[tuple[str, Mapping[
 OTHER_METRICS = {"rms_tau": "Control effort (rms |τ|), ", "chatter_last": "Torque chatter (rms |dτ/dt|, last window), "}
 
 
-def as_metric(st: Mapping[str, Any], key: str) -> dict:
+def as_metric(st: Mapping[str, Any], key: str) -> dict[str, Any]:
     """A cell's statistics with another metric's mean and interval in the keys of the rms |e_c| (mean_rms_px,
     ci95_lo_px, ci95_hi_px), so that pair_outcome, best_outcome and the figures' series read it."""
     m = st[key]
