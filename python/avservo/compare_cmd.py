@@ -11,9 +11,16 @@ import json
 import shlex
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 from .cli import FORMATS, UsageError, _one_line, _workers
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+    from rich.console import Console
+
+    from .cli import _Parser
+    from .compare import Cases, Grid, Variants
 
 CONFIG_EXAMPLE = """\
 [base]                     # the base config, as in a sweep spec: preset = NAME or config = FILE, and set
@@ -45,7 +52,7 @@ box_factor = 5.0           # paper_projection: the box around the initial values
 """
 
 
-def register(sub) -> argparse.ArgumentParser:
+def register(sub: argparse._SubParsersAction[_Parser]) -> argparse.ArgumentParser:
     """Add the `compare` subcommand to the subparsers of ``avservo``."""
     import textwrap
 
@@ -97,7 +104,7 @@ def register(sub) -> argparse.ArgumentParser:
 
 # ---------------------------------------------------------------- command
 
-def _read_config(args) -> tuple[Any, str, Any, Any]:
+def _read_config(args: argparse.Namespace) -> tuple[Any, str, Grid, Variants]:
     import tomllib
 
     from . import compare as C
@@ -151,7 +158,7 @@ def _check_out(out: Path, force: bool, fingerprint: str) -> bool:
     return False
 
 
-def cmd_compare(args, argv: Sequence[str]) -> int:
+def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from rich.console import Console
 
     from . import compare as C
@@ -185,6 +192,7 @@ def cmd_compare(args, argv: Sequence[str]) -> int:
                       + (f"; resuming, {len(done)} already done" if done else ""), soft_wrap=True)
         wall_runs, ran, engine = 0.0, 0, runner.describe()
         if todo:
+            status: Optional[int]
             ex, status = _run_with_progress(console, S, plan, store, runner, todo, done, None, None, command="compare")
             if status is not None:
                 return status
@@ -199,7 +207,9 @@ def cmd_compare(args, argv: Sequence[str]) -> int:
     return 0
 
 
-def _write_outputs(out: Path, args, argv, base, source, grid, var, tab, cases, timing, console):
+def _write_outputs(out: Path, args: argparse.Namespace, argv: Sequence[str], base: Any, source: str, grid: Grid,
+                   var: Variants, tab: pa.Table, cases: Cases, timing: tuple[float, int, str, float],
+                   console: Console) -> None:
     import avservo
 
     from . import atomic as IO
