@@ -11,7 +11,7 @@ the global backend is left alone). Every figure reads the analysis dict of :func
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 from ._extras import need as _need
 
@@ -20,6 +20,11 @@ import matplotlib  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .figures import RC, _fig, _finish, _legend_below, _plain_log_y, _rms_series, positive_range
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.patheffects import AbstractPathEffect
 
 # paper variants in blues and greens (circles), the baselines in warm colours (squares)
 STYLE = {
@@ -35,7 +40,7 @@ def _style(name: str) -> tuple[str, str]:
     return STYLE.get(name, ("0.3", "D"))
 
 
-def _series_panel(ax, an: Mapping[str, Any], factor: str, key: str = "rms"):
+def _series_panel(ax: Axes, an: Mapping[str, Any], factor: str, key: str = "rms") -> None:
     """One series per controller against the factor's levels (x shifted a little per controller)."""
     from matplotlib.transforms import blended_transform_factory
 
@@ -45,7 +50,7 @@ def _series_panel(ax, an: Mapping[str, Any], factor: str, key: str = "rms"):
     ctrls = an["controllers"]
     span = float(np.ptp(xs)) or 1.0
     tr = blended_transform_factory(ax.transData, ax.transAxes)
-    allc = []
+    allc: list[Mapping[str, Any]] = []
     with matplotlib.rc_context(RC):
         for i, name in enumerate(ctrls):
             by = [an["cells"][lv["cell"]]["by_controller"][name] for lv in levels]
@@ -71,7 +76,7 @@ def _duration(an: Mapping[str, Any]) -> str:
     return f"{gr['duration']:g} s runs, {gr['seeds']} seeds per cell"
 
 
-def fig_factor(an: Mapping[str, Any], factor: str):
+def fig_factor(an: Mapping[str, Any], factor: str) -> Figure:
     """rms |e_c| over the last window against one factor (the others at the nominal cell)."""
     fig, axs = _fig(1, 1, size=(8.0, 5.4))
     ax = axs[0, 0]
@@ -85,7 +90,7 @@ def fig_factor(an: Mapping[str, Any], factor: str):
     return fig
 
 
-def fig_rate_latency(an: Mapping[str, Any]):
+def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     """Mean rms |e_c| over frame rate x latency, one heatmap per controller on one (log) colour scale; a cell
     where every run failed is grey with a red x, one where some failed has a red triangle; numbers: the mean."""
     from matplotlib.colors import LogNorm
@@ -99,10 +104,10 @@ def fig_rate_latency(an: Mapping[str, Any]):
     ncol = min(4, len(ctrls))
     nrow = math.ceil(len(ctrls) / ncol)
     fig, axs = _fig(nrow, ncol, size=(3.5 * ncol + 1.2, 3.0 * nrow + 0.9))
-    cells_of = {}
-    vals = []
+    cells_of: dict[str, dict[tuple[float, float], dict[str, Any]]] = {}
+    vals: list[float] = []
     for name in ctrls:
-        d = {}
+        d: dict[tuple[float, float], dict[str, Any]] = {}
         for lv in levels:
             st = an["cells"][lv["cell"]]["by_controller"][name]
             m = st["mean_rms_px"]
@@ -117,9 +122,9 @@ def fig_rate_latency(an: Mapping[str, Any]):
     for ax, name in zip(flat, ctrls):
         mesh = heatmap(ax, rates, lats, cells_of[name], xlog=True, zlog=True, vlim=vlim)
         with matplotlib.rc_context(RC):
-            for (r, lat), d in cells_of[name].items():
-                if math.isfinite(d["median"]):
-                    ax.text(r, lat, f"{d['median']:.2g}", ha="center", va="center", fontsize=7, color="w",
+            for (r, lat), z in cells_of[name].items():
+                if math.isfinite(z["median"]):
+                    ax.text(r, lat, f"{z['median']:.2g}", ha="center", va="center", fontsize=7, color="w",
                             path_effects=_outline())
             ax.set_xticks(rates)
             ax.set_xticklabels([f"{r:g}" for r in rates])
@@ -139,12 +144,12 @@ def fig_rate_latency(an: Mapping[str, Any]):
     return fig
 
 
-def _outline():
+def _outline() -> list[AbstractPathEffect]:
     from matplotlib import patheffects
     return [patheffects.withStroke(linewidth=2.0, foreground="k")]
 
 
-def fig_effort(an: Mapping[str, Any]):
+def fig_effort(an: Mapping[str, Any]) -> Figure:
     """Control effort (rms |tau| over the run) and torque chatter (rms |d tau/dt| over the last window, from the
     held torque tick by tick) against the pixel noise."""
     fig, axs = _fig(1, 2, size=(12.5, 5.2))
@@ -159,7 +164,7 @@ def fig_effort(an: Mapping[str, Any]):
     return fig
 
 
-def fig_failures(an: Mapping[str, Any]):
+def fig_failures(an: Mapping[str, Any]) -> Figure:
     """Failure rate (safe stop, early stop or non-finite signal) of every controller in every cell, the cells
     grouped by factor; the number is the count of failed runs."""
     from matplotlib.colors import Normalize
