@@ -17,7 +17,8 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Optional, Sequence
 
 from .cli import (
     FORMATS,
@@ -31,6 +32,20 @@ from .cli import (
     run_with_progress,
 )
 
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+    from rich.console import Console
+
+    from .api import Result
+    from .cli import _Parser
+    from .config import Config
+    from .report import Doc
+    from .report import Figure as ReportFigure
+
+    _Arrays = dict[str, NDArray[Any]]
+    _Events = list[tuple[float, str, float]]
+
 DEFAULT_OUT = "avservo-sim"
 FIG_STEMS = ("tracking_error", "image_trajectory", "torques", "theta", "a_hat", "lyapunov")
 FRAMES_STEM = "frames_events"
@@ -40,7 +55,7 @@ STOP_CAUSES = ("hold_expired", "singular", "nonfinite_torque")
 
 # ---------------------------------------------------------------- argparse
 
-def register(sub) -> argparse.ArgumentParser:
+def register(sub: argparse._SubParsersAction[_Parser]) -> argparse.ArgumentParser:
     """Add the `simulate` subcommand to the subparsers of ``avservo``."""
     presets = _preset_names()
     s = sub.add_parser(
@@ -99,7 +114,7 @@ def _preset_modes(names: Sequence[str]) -> str:
 
 # ---------------------------------------------------------------- command
 
-def cmd_simulate(args, argv: Sequence[str]) -> int:
+def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         return _run(args, list(argv))
     except UsageError as e:  # caught here too, so that `python -m avservo.cli` (a second cli module) is covered
@@ -107,7 +122,7 @@ def cmd_simulate(args, argv: Sequence[str]) -> int:
         return 2
 
 
-def _load(args) -> tuple[Any, str, str]:
+def _load(args: argparse.Namespace) -> tuple[Any, str, str]:
     if args.config is None and args.preset is None:
         raise UsageError("give a config file CONFIG.toml or --preset NAME")
     if args.config is not None:
@@ -118,14 +133,14 @@ def _load(args) -> tuple[Any, str, str]:
     return _load_config(argparse.Namespace(config=args.config, preset=args.preset, duration=args.duration))
 
 
-def _run(args, argv: list[str]) -> int:
+def _run(args: argparse.Namespace, argv: list[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load(args)
     od = _output_set(Path(args.out), args.force)
     return _write_out(od, lambda out: _run_into(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
 
-def _run_into(args, argv: list[str], t_start: float, cfg, source: str, base_name: str, out: Path, shown: Path) -> int:
+def _run_into(args: argparse.Namespace, argv: list[str], t_start: float, cfg: Config, source: str, base_name: str, out: Path, shown: Path) -> int:
     """The body of `avservo simulate`: every file into ``out`` (the staging directory); ``shown`` is
     --out, for messages."""
     import numpy as np
@@ -210,6 +225,7 @@ def _run_into(args, argv: list[str], t_start: float, cfg, source: str, base_name
     fig_skipped: list[str] = []
     fig_failed: dict[str, str] = {}
     if n >= 2 and not args.no_figures:
+        assert met is not None  # set above when n >= 2
         figs = _figures(out, args.format, sig, K_p, u_sdu, res, frames, events, cfg, files,
                         met.get("controller_signals_from_s") is not None, fig_skipped, fig_failed, t_reached,
                         t_fail if failed is not None else None)
@@ -258,7 +274,8 @@ def _flat(s: Optional[str]) -> str:
 
 # ---------------------------------------------------------------- data helpers
 
-def _summary(sig: dict, K_p, u_sdu: float, a, Gamma) -> tuple[dict, dict, Optional[dict]]:
+def _summary(sig: _Arrays, K_p: NDArray[np.float64], u_sdu: float, a: NDArray[Any], Gamma: NDArray[Any]
+             ) -> tuple[dict[str, Any], dict[str, dict[str, float]], Optional[dict[str, Any]]]:
     """M.summarize, M.signal_bounds and M.a_tilde_bound of the run, as `avservo reproduce` computes them.
 
     In sampled mode the controller's signals (r, v, sigma, theta, a_hat, V_r, x_r, omega_f, y_c_meas) are NaN
@@ -295,7 +312,7 @@ def _summary(sig: dict, K_p, u_sdu: float, a, Gamma) -> tuple[dict, dict, Option
     return met, bounds, a_bound
 
 
-def _frames_columns(frames: dict) -> tuple[list[str], Any]:
+def _frames_columns(frames: _Arrays) -> tuple[list[str], NDArray[Any]]:
     import numpy as np
 
     from . import metrics as M
@@ -305,7 +322,7 @@ def _frames_columns(frames: dict) -> tuple[list[str], Any]:
     return M.flatten_columns(cols)
 
 
-def _events_csv(events: list) -> str:
+def _events_csv(events: _Events) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["t", "kind", "value"])
@@ -314,7 +331,7 @@ def _events_csv(events: list) -> str:
     return buf.getvalue()
 
 
-def _runs(mask) -> int:
+def _runs(mask: Iterable[object]) -> int:
     """Longest run of True in a boolean sequence."""
     best = cur = 0
     for x in mask:
@@ -323,7 +340,7 @@ def _runs(mask) -> int:
     return best
 
 
-def _sampled_metrics(cfg, res, frames: dict, events: list, t_end: float) -> dict[str, Any]:
+def _sampled_metrics(cfg: Config, res: Result, frames: _Arrays, events: _Events, t_end: float) -> dict[str, Any]:
     import numpy as np
 
     from . import figures as F
@@ -341,7 +358,7 @@ def _sampled_metrics(cfg, res, frames: dict, events: list, t_end: float) -> dict
     gd = np.sort(td[good])
     gaps = np.diff(np.concatenate([[0.0], gd, [t_end]])) if gd.size else np.array([t_end])
     by_kind = dict(sorted(Counter(k for _, k, _ in events).items()))
-    first = {}
+    first: dict[str, float] = {}
     for t, k, _ in events:
         first.setdefault(k, t)
     stop_i = next((i for i, e in enumerate(events) if e[1] == "safe_stop"), None)
@@ -379,7 +396,7 @@ def _sampled_metrics(cfg, res, frames: dict, events: list, t_end: float) -> dict
     }
 
 
-def _changed(cfg, base_name: str) -> list[tuple[str, Any, Any]]:
+def _changed(cfg: Config, base_name: str) -> list[tuple[str, Any, Any]]:
     """(field, value used, preset value) for every value that differs from the base preset."""
     import avservo
     from .config import flatten
@@ -398,13 +415,16 @@ def _same(a: Any, b: Any) -> bool:
         return set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         return float(a) == float(b)
-    return a == b
+    same: bool = a == b
+    return same
 
 
 # ---------------------------------------------------------------- figures
 
-def _figures(out: Path, fmt: str, sig, K_p, u_sdu, res, frames, events, cfg, files, controller_ran: bool,
-             skipped: list, failed: dict, t_reached: float, stopped_at: Optional[float]) -> dict:
+def _figures(out: Path, fmt: str, sig: _Arrays, K_p: NDArray[np.float64], u_sdu: float, res: Result,
+             frames: _Arrays, events: _Events, cfg: Config, files: list[tuple[str, str]], controller_ran: bool,
+             skipped: list[str], failed: dict[str, str], t_reached: float,
+             stopped_at: Optional[float]) -> dict[str, ReportFigure]:
     import numpy as np
 
     from . import figures as F
@@ -419,7 +439,7 @@ def _figures(out: Path, fmt: str, sig, K_p, u_sdu, res, frames, events, cfg, fil
         "lyapunov": "V_r of eq. (11)",
         FRAMES_STEM: "camera frames y_c_meas (dots) against the true y_c, measurement error, supervisor events",
     }
-    builders = {
+    builders: dict[str, Callable[[], Any]] = {
         "tracking_error": lambda: F.fig_tracking_error(sig),
         "image_trajectory": lambda: F.fig_image_trajectory(sig),
         "torques": lambda: F.fig_torques(sig),
@@ -435,7 +455,7 @@ def _figures(out: Path, fmt: str, sig, K_p, u_sdu, res, frames, events, cfg, fil
     if frames:
         builders[FRAMES_STEM] = lambda: F.fig_frames_events(sig, frames, events, latency=float(cfg.vision.latency),
                                                             t_end=t_reached, stopped_at=stopped_at)
-    figs = {}
+    figs: dict[str, ReportFigure] = {}
     for stem, build in builders.items():
         try:
             fig = build()
@@ -460,7 +480,8 @@ def _pct(x: Optional[float]) -> str:
     return "n/a" if x is None else f"{100.0 * x:.3g} %"
 
 
-def _loop_sentence(g, cfg, stats: dict, samp: Optional[dict], T: float, wall: float) -> str:
+def _loop_sentence(g: Callable[..., str], cfg: Config, stats: dict[str, Any], samp: Optional[dict[str, Any]], T: float,
+                   wall: float) -> str:
     sv = cfg.solver
     integ = (f"{sv.method} (rtol {g(sv.rtol)}, atol {g(sv.atol)})" if sv.method == "dopri5" else
              f"{sv.method} (dt = {g(sv.dt)} s)")
@@ -494,7 +515,8 @@ def _loop_sentence(g, cfg, stats: dict, samp: Optional[dict], T: float, wall: fl
             f"right-hand-side evaluations, {g(wall)} s wall time for {g(T)} s requested.")
 
 
-def _verdict(g, tsec, run: dict, met: dict, samp: Optional[dict]) -> str:
+def _verdict(g: Callable[..., str], tsec: Callable[..., str], run: dict[str, Any], met: dict[str, Any],
+             samp: Optional[dict[str, Any]]) -> str:
     w = met["windows"]
     first = w[0]["rms"] if w else float("nan")
     W, T = met["window_s"], met["t_end_s"]
@@ -525,10 +547,13 @@ def _verdict(g, tsec, run: dict, met: dict, samp: Optional[dict]) -> str:
     return ("**Tracking: |e_c| did not decrease** (the last window's rms is not below the first's): " + nums + settle)
 
 
-def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp, stats, wall, figs, fig_skipped,
-            fig_failed, files, changed, base, out) -> Any:
+def _report(R: ModuleType, *, cfg: Config, command: str, version: str, source: str, run: dict[str, Any],
+            met: Optional[dict[str, Any]], bounds: Optional[dict[str, dict[str, float]]],
+            a_bound: Optional[dict[str, Any]], samp: Optional[dict[str, Any]], stats: dict[str, Any], wall: float,
+            figs: dict[str, ReportFigure], fig_skipped: list[str], fig_failed: dict[str, str],
+            files: list[tuple[str, str]], changed: list[tuple[str, Any, Any]], base: str, out: Path) -> Doc:
     g, tsec = R.g, R.tsec
-    d = R.Doc()
+    d: Doc = R.Doc()
     T = run["duration_s"]
     d.h(1, "avservo simulate report")
     d.p(f"Generated by `{command}` with avservo {version}. Configuration: {source}, saved as `config.toml` "
@@ -544,6 +569,7 @@ def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp
         d.p(f"Only {_n(run['n_samples'], 'output sample')} {'was' if run['n_samples'] == 1 else 'were'} recorded, "
             "too few for metrics or figures.")
     else:
+        assert bounds is not None  # computed together with met
         items = [_verdict(g, tsec, run, met, samp)]
         W = met["window_s"]
         items.append(f"Peak |τ|: {g(met['peak_tau_Nm'])} N m (joints 1, 2) over the run; over the last {g(W)} s the "
@@ -612,7 +638,7 @@ def _report(R, *, cfg, command, version, source, run, met, bounds, a_bound, samp
     return d
 
 
-def _val(g, v: Any) -> str:
+def _val(g: Callable[..., str], v: Any) -> str:
     if v is None:
         return "auto"
     if isinstance(v, str):
@@ -624,10 +650,11 @@ def _val(g, v: Any) -> str:
     return g(v, 6)
 
 
-def _sampled_section(d, g, samp: dict, cfg, run: dict) -> None:
+def _sampled_section(d: Doc, g: Callable[..., str], samp: dict[str, Any], cfg: Config,
+                     run: dict[str, Any]) -> None:
     fr, ev, ss, sat = samp["frames"], samp["events"], samp["safe_stop"], samp["saturation"]
     d.h(2, "Sampled-data loop: frames and supervisor")
-    items = []
+    items: list[str] = []
     if fr["exposed"]:
         txt = f"The camera exposed {fr['exposed']} frames; " + (
             f"{fr['dropped']} {'was' if fr['dropped'] == 1 else 'were'} dropped ({_pct(fr['drop_fraction'])}; "
@@ -684,8 +711,8 @@ def _sampled_section(d, g, samp: dict, cfg, run: dict) -> None:
 
 # ---------------------------------------------------------------- console
 
-def _print_summary(console, run: dict, met: Optional[dict], samp: Optional[dict], out: Path, wall: float,
-                   figures: bool) -> None:
+def _print_summary(console: Console, run: dict[str, Any], met: Optional[dict[str, Any]],
+                   samp: Optional[dict[str, Any]], out: Path, wall: float, figures: bool) -> None:
     from rich.table import Table
 
     from .report import g, tsec
