@@ -36,13 +36,16 @@ def _positive_seconds(s: str) -> float:
     return v
 
 
+MAX_WORKERS = 256  # as avservo.simulate_many
+
+
 def _workers(s: str) -> int:
     try:
         v = int(s)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{s!r} is not an integer; expected >= 1") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v} is out of range; expected >= 1")
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer; expected 1 to {MAX_WORKERS}") from None
+    if not 1 <= v <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"{v} is out of range; expected 1 to {MAX_WORKERS}")
     return v
 
 
@@ -79,15 +82,17 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Simulate the closed loop of Section 6, run the studies that settle the paper's ambiguities "
             "(gamma sweep, filter start, gamma = 10 probe, cascade reading, sign of d_i), and write into DIR: "
-            "figures, signals (CSV and .npz), metrics.json, the config used (config.toml; pass it back with "
+            "figures, an animation of the main run (animation.gif), signals (CSV and .npz), metrics.json, the config used "
+            "(config.toml; pass it back with "
             "--config to repeat the run exactly), report.md and a self-contained report.html."),
         epilog=("examples:  avservo reproduce  |  avservo reproduce --out run2 --duration 300 --format svg  |  "
                 "avservo reproduce --config avservo-out/config.toml --out rerun.  "
                 "Exit status: 0 done, 1 the main run stopped early, 2 bad option or config value."))
     r.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output directory (default: {DEFAULT_OUT}); it must not exist or must be empty unless --force is given")
-    r.add_argument("--force", action="store_true", help="write into DIR even if it already contains files "
-                   "(files of the same name are overwritten, others are left alone)")
+    r.add_argument("--force", action="store_true", help="write into DIR even if it already contains files: the "
+                   "files of the earlier run there (as its manifest.json lists them) are replaced by the new set, "
+                   "other files are left alone")
     src = r.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="NAME", choices=presets, default=None,
                      help=f"start from a named preset, one of: {', '.join(presets)}. 'paper' is Section 6 literally "
@@ -117,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     _register_mujoco(sub)
     from .compare_cmd import register as _register_compare  # `avservo compare` (python/avservo/compare_cmd.py)
     _register_compare(sub)
+    from .animate_cmd import register as _register_animate  # `avservo animate` (python/avservo/animate_cmd.py)
+    _register_animate(sub)
     return p
 
 
@@ -138,6 +145,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"avservo {args.command}: interrupted", file=sys.stderr)
         return 130
+    except ImportError as e:  # an optional dependency the command needs: name its extra
+        from ._extras import missing_optional
+        msg = missing_optional(e, f"avservo {args.command}")
+        if msg is None:
+            raise
+        print(f"avservo {args.command}: error: {msg}", file=sys.stderr)
+        return 2
 
 
 # ---------------------------------------------------------------- helpers
@@ -190,13 +204,36 @@ def _load_config(args) -> tuple[Any, str, str]:
 
 
 def _prepare_out(path: Path, force: bool) -> Path:
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(f"--out '{path}' exists and is not a directory")
-        if any(path.iterdir()) and not force:
-            raise UsageError(f"output directory '{path}' already exists and is not empty; "
-                             "use --force to overwrite, or choose another --out")
+    """Check --out before anything is computed (a regular file, a path under one, an unwritable place,
+    a non-empty directory without --force: UsageError); nothing is created. For a command that writes
+    in place; the commands that write a whole output set use :func:`_output_set`."""
+    from .outdir import OutputError, check_out, check_writable
+    try:
+        check_out(path, force)
+        check_writable(path)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
     return path
+
+
+def _output_set(path: Path, force: bool) -> Any:
+    """The output set of a command (avservo.outdir.OutputSet), checked as :func:`_prepare_out` does
+    before anything is computed; write into it with :func:`_write_out`."""
+    from .outdir import OutputError, OutputSet
+    try:
+        return OutputSet(path, force)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+
+
+def _write_out(od: Any, body: Any, argv: Sequence[str]) -> int:
+    """``od.run(body)``: the command's body writes into the staging directory it is given; its files
+    then replace the output set in --out, manifest.json last. A failed write is a UsageError."""
+    from .outdir import OutputError
+    try:
+        return int(od.run(body, "avservo " + shlex.join(argv)))
+    except OutputError as e:
+        raise UsageError(str(e)) from None
 
 
 class _ProgressCallback:
@@ -239,8 +276,14 @@ def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Opt
 def cmd_reproduce(args, argv: Sequence[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load_config(args)
-    out = _prepare_out(Path(args.out), args.force)
+    od = _output_set(Path(args.out), args.force)
+    return _write_out(od, lambda out: _reproduce(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
+
+def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base_name: str, out: Path,
+               shown: Path) -> int:
+    """The body of `avservo reproduce`: everything is written into ``out`` (the staging directory);
+    ``shown`` is --out, for messages."""
     import numpy as np
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -435,19 +478,22 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
         figs[stem] = R.report_figure(fig, out, stem, captions.get(stem, stem), extra)
         files.append(([figs[stem].path, *figs[stem].also], captions.get(stem, "")))
 
+    from .animate_cmd import reproduce_animation  # animation.gif of the main run (python/avservo/animate_cmd.py)
+    anim = reproduce_animation(res, out, files)
     files += [([f.path, *f.also], f.caption) for f in maps_figs.values()]  # robustness maps: in their own section
     if maps_figs:
         files.append(("maps/", "the robustness maps as sweeps: maps/NAME/results.parquet, one row per run"))
 
     # ---- metrics.json
     metrics_doc = {"main": met, "bounds": bounds, "a_tilde_bound": a_bound, "stats": dict(res.stats), "main_failed": main_failed,
-                   "sdu": sdu_info, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
+                   "sdu": sdu_info, "animation": anim, "workspace": ws, "workspace_y_c0_zero": ws_alt, "y_c0": y_c0.tolist(),
                    "filter_start": filt0,
                    "checks": checks,
                    "studies": studies,
                    "wall_time_s": {"main": wall_main, "studies": wall_studies}}
     files.append(("metrics.json", "every number of the report (main run, bounds, studies)"))
-    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)")]
+    files += [("report.md", "this report"), ("report.html", "this report, self-contained (figures embedded)"),
+              ("manifest.json", "every file of this output with its size and SHA-256, written last")]
 
     # ---- report
     try:
@@ -475,7 +521,7 @@ def cmd_reproduce(args, argv: Sequence[str]) -> int:
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     IO.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 
-    _print_summary(console, met, studies, out, time.perf_counter() - t_start, main_failed, cfg, checks)
+    _print_summary(console, met, studies, shown, time.perf_counter() - t_start, main_failed, cfg, checks)
     return 1 if main_failed else 0
 
 
@@ -528,8 +574,10 @@ def _print_summary(console, met, studies, out: Path, wall: float, main_failed, c
     console.print(tb)
     if main_failed:
         console.print(f"[bold red]main run stopped early:[/] {main_failed}")
-    console.print(f"wrote {out}/ (report.html, report.md, figures/, signals.npz, signals.csv, metrics.json, config.toml)")
+    console.print(f"wrote {out}/ (report.html, report.md, figures/, animation.gif, signals.npz, signals.csv, metrics.json, "
+                  "config.toml, manifest.json)")
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # `python -m avservo.cli`: run the package's module, whose UsageError the commands raise
+    from avservo.cli import main as _main
+    sys.exit(_main())

@@ -46,6 +46,8 @@ if TYPE_CHECKING:
     from .api import Result
     from .config import Config, ConfigError
 
+from ._extras import need as _need
+
 FORMAT = 1
 DESIGNS = ("grid", "random", "lhs")
 STATUSES = ("ok", "diverged", "config_error", "error")
@@ -953,6 +955,7 @@ class Store:
     writes them; an exclusive lock on DIR/.lock keeps a second process out."""
 
     def __init__(self, out: str | Path) -> None:
+        _need("pyarrow", "avservo.study")  # the store is Parquet: a missing pyarrow names its extra
         self.out = Path(out)
         self.parts = self.out / "parts"
         self.sigdir = self.out / "signals"
@@ -1111,6 +1114,7 @@ def _dedupe_sorted(tab: pa.Table) -> pa.Table:
 
 def load_results(out: str | Path) -> pa.Table:
     """The results table of a sweep directory (results.parquet, or the parts of an unfinished sweep)."""
+    _need("pyarrow", "avservo.study")
     import pyarrow.parquet as pq
     out = Path(out)
     if (out / "results.parquet").exists():
@@ -1397,7 +1401,7 @@ def sweep(spec: Spec | str | Path, out: str | Path, *, runner: Any = None, worke
 
 def table_columns(tab: pa.Table) -> dict[str, np.ndarray]:
     """Columns of a results table as numpy arrays (null -> NaN for numbers, None for strings)."""
-    import pyarrow as pa
+    pa = _need("pyarrow", "avservo.study")
     out = {}
     for name in tab.column_names:
         col = tab.column(name)
