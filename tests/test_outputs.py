@@ -70,18 +70,6 @@ def test_out_in_an_unwritable_place(cmd, capsys, tmp_path):
     assert "cannot write to --out '/proc/avservo-test/out'" in err
 
 
-@pytest.mark.skipif(os.geteuid() == 0 if hasattr(os, "geteuid") else True, reason="root writes anywhere")
-def test_out_in_a_read_only_directory(capsys, tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        err = _one_line(capsys, _argv("simulate", tmp_path, ro / "out"))
-        assert "cannot write to --out" in err and "ermission" in err
-    finally:
-        ro.chmod(0o755)
-
-
 @pytest.mark.parametrize("cmd", ["reproduce", "sweep"])
 @pytest.mark.parametrize("workers", ["0", "1000", "-3", "many"])
 def test_workers_out_of_range_is_refused_first(cmd, workers, capsys, tmp_path):

@@ -15,7 +15,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
+
+if TYPE_CHECKING:
+    from .report import FileEntry
 
 from .cli import UsageError, _one_line, _positive_seconds, _workers
 
@@ -189,7 +192,7 @@ def _run(args: argparse.Namespace) -> int:
 REPRO_FILE, REPRO_WINDOW_S, REPRO_FPS, REPRO_SIZE = "animation.gif", 10.0, 10.0, (560, 280)
 
 
-def reproduce_animation(res: Any, out: Path, files: list[tuple[str, str]]) -> dict[str, Any]:
+def reproduce_animation(res: Any, out: Path, files: list[FileEntry]) -> dict[str, Any]:
     """Write ``out/animation.gif`` of a reproduce main run (a Result, or the partial result of a run that
     stopped) and list it in ``files``; never raises (a failure is returned as {"error": ...} and warned
     about: the animation must not cost the run's other files)."""

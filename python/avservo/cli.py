@@ -9,7 +9,15 @@ import sys
 import time
 import tomllib
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, NoReturn, Optional, Sequence
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    from rich.console import Console
+    from rich.progress import Progress, TaskID
+
+    from .config import Config
 
 FORMATS = ("png", "svg", "pdf")
 DEFAULT_OUT = "avservo-out"
@@ -22,7 +30,7 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     """argparse that reports errors on one line (no usage dump) with exit code 2."""
 
-    def error(self, message: str):  # noqa: D401
+    def error(self, message: str) -> NoReturn:  # noqa: D401
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
@@ -138,7 +146,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.print_help()
         return 2
     try:
-        return args.func(args, argv)
+        rc: int = args.func(args, argv)
+        return rc
     except UsageError as e:
         print(f"avservo {args.command}: error: {e}", file=sys.stderr)
         return 2
@@ -160,8 +169,8 @@ def _one_line(e: BaseException) -> str:
     try:
         from pydantic import ValidationError
     except Exception:  # noqa: BLE001
-        ValidationError = ()  # type: ignore[assignment]
-    if ValidationError and isinstance(e, ValidationError):
+        ValidationError = ()  # type: ignore[assignment,misc]  # no pydantic: nothing to match
+    if ValidationError and isinstance(e, ValidationError):  # type: ignore[truthy-function]  # () without pydantic
         errs = e.errors()
         parts = []
         for er in errs[:3]:
@@ -173,7 +182,7 @@ def _one_line(e: BaseException) -> str:
     return msg or type(e).__name__
 
 
-def _load_config(args) -> tuple[Any, str, str]:
+def _load_config(args: argparse.Namespace) -> tuple[Any, str, str]:
     """The config to run, a description of its source, and the preset it is compared against."""
     import avservo
     try:
@@ -239,17 +248,17 @@ def _write_out(od: Any, body: Any, argv: Sequence[str]) -> int:
 class _ProgressCallback:
     """simulate(progress=...) callback driving a rich progress bar (throttled)."""
 
-    def __init__(self, progress, task):
+    def __init__(self, progress: Progress, task: TaskID) -> None:
         self.p, self.task, self.last = progress, task, -1.0
 
-    def __call__(self, frac: float):
+    def __call__(self, frac: float) -> None:
         f = float(frac)
         if f - self.last >= 0.002 or f >= 1.0:
             self.last = f
             self.p.update(self.task, completed=min(max(f, 0.0), 1.0) * 1000)
 
 
-def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Optional[str], float]:
+def run_with_progress(console: Console, cfg: Config, label: str, **simulate_kw: Any) -> tuple[Any, Optional[str], float]:
     """avservo.simulate under a progress bar: (result or partial result, reason it stopped or None,
     time it stopped). A ConfigError raised at run time propagates."""
     import avservo
@@ -260,6 +269,7 @@ def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Opt
     with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
                   TimeElapsedColumn(), console=console, transient=False) as prog:
         task = prog.add_task(label, total=1000)
+        res: Optional[avservo.Result]
         try:
             res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task), **simulate_kw)
         except avservo.DivergenceError as e:
@@ -273,14 +283,14 @@ def run_with_progress(console, cfg, label: str, **simulate_kw) -> tuple[Any, Opt
 
 # ---------------------------------------------------------------- reproduce
 
-def cmd_reproduce(args, argv: Sequence[str]) -> int:
+def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     t_start = time.perf_counter()
     cfg, source, base_name = _load_config(args)
     od = _output_set(Path(args.out), args.force)
     return _write_out(od, lambda out: _reproduce(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 
 
-def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base_name: str, out: Path,
+def _reproduce(args: argparse.Namespace, argv: Sequence[str], t_start: float, cfg: Config, source: str, base_name: str, out: Path,
                shown: Path) -> int:
     """The body of `avservo reproduce`: everything is written into ``out`` (the staging directory);
     ``shown`` is --out, for messages."""
@@ -336,10 +346,10 @@ def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base
 
     # ---- studies
     studies = None
-    outs: dict = {}
+    outs: dict[str, S.Outcome] = {}
     wall_studies = 0.0
     plan = S.StudyPlan.quick_plan() if args.quick else S.StudyPlan.full()
-    maps_figs: dict = {}  # robustness maps (python/avservo/robustness.py)
+    maps_figs: dict[str, R.Figure] = {}  # robustness maps (python/avservo/robustness.py)
     if not args.no_studies:
         n = len(S.build_configs(cfg, plan))
         with console.status(f"[bold]running {n} study runs in parallel[/] (gamma sweep, filters, gamma = 10 probe, "
@@ -386,7 +396,7 @@ def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base
     checks["a_hat"] = X.a_hat_drift(sig, np.asarray(res.a), np.asarray(cfg.control.Gamma), window, lo_res)
 
     # ---- data
-    files: list[tuple[str, str]] = []
+    files: list[R.FileEntry] = []
     from . import atomic as IO
     IO.write_text(out / "config.toml", avservo.dump_config(cfg))
     files.append(("config.toml", "the configuration used; `avservo reproduce --config config.toml` repeats the run"))
@@ -424,11 +434,11 @@ def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base
                                         p["filters_horizon"], stopped)
         captions["filters"] = ("initial filter states: \"zero\" (paper's nulls) against \"steady_state\""
                                + _zero_note(F, M, [outs["filters/zero"].result, outs["filters/steady_state"].result]))
-        def why(name):
+        def why(name: str) -> Optional[str]:
             o = outs[name]
             return f"t = {o.t_reached:.3g} s, {o.reason}" if o.failed else None
 
-        def stops(pairs):
+        def stops(pairs: Sequence[tuple[str, str]]) -> dict[str, Optional[str]]:
             return {lab: why(n) for n, lab in pairs if why(n)}
 
         la, lb = 'cascade = "consistent"', 'cascade = "literal"'
@@ -516,6 +526,7 @@ def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base
         filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade), checks=checks)
     doc = R.build(inp)
     if maps_figs:
+        assert studies is not None  # the maps are made with the studies
         RB.insert_section(doc, studies["robustness"], cfg, maps_figs)
     R.write(doc, out)
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
@@ -525,14 +536,16 @@ def _reproduce(args, argv: Sequence[str], t_start: float, cfg, source: str, base
     return 1 if main_failed else 0
 
 
-def _zero_note(F, M, results) -> str:
+def _zero_note(F: ModuleType, M: ModuleType, results: Sequence[Any]) -> str:
     """Caption note when the |e_c| curves of a log plot start from their first nonzero sample."""
     t1 = [F.log_zero_start(r.t, M.err_norm(r.e_c)) for r in results if r is not None and len(r.t)]
     t1 = [x for x in t1 if x is not None]
-    return F.zero_start_caption(max(t1)) if t1 else ""
+    note: str = F.zero_start_caption(max(t1)) if t1 else ""
+    return note
 
 
-def _print_summary(console, met, studies, out: Path, wall: float, main_failed, cfg, checks=None) -> None:
+def _print_summary(console: Console, met: Mapping[str, Any], studies: Optional[Mapping[str, Any]], out: Path, wall: float,
+                   main_failed: Optional[str], cfg: Config, checks: Optional[Mapping[str, Any]] = None) -> None:
     from rich.table import Table
 
     from .report import g, tsec

@@ -194,8 +194,8 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if todo:
             status: Optional[int]
             ex, status = _run_with_progress(console, S, plan, store, runner, todo, done, None, None, command="compare")
-            if status is not None:
-                return status
+            if status is not None or ex is None:
+                return status if status is not None else 1
             wall_runs, ran = ex.wall_s, ex.ran
         tab = store.merge(plan)
     except S.StoreError as e:  # e.g. a part written by another comparison

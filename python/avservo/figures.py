@@ -9,7 +9,7 @@ from __future__ import annotations
 import io
 import math
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
 
 from ._extras import need as _need
 
@@ -19,13 +19,19 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 
 from . import atomic as IO  # noqa: E402
 from . import metrics as M  # noqa: E402
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.transforms import Transform
+    from matplotlib.typing import LegendLocType, RcKeyType
+
 COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd")
 GREY = "0.35"
-RC = {"font.size": 9.5, "axes.grid": True, "grid.alpha": 0.3, "axes.titlesize": 10.5, "legend.fontsize": 8.5,
+RC: dict[RcKeyType, Any] = {"font.size": 9.5, "axes.grid": True, "grid.alpha": 0.3, "axes.titlesize": 10.5, "legend.fontsize": 8.5,
       "legend.framealpha": 0.85, "lines.linewidth": 1.4, "savefig.dpi": 130}
 
 FIG_TITLES = {
@@ -43,7 +49,8 @@ def c(i: int) -> str:
     return COLORS[(i - 1) % len(COLORS)]
 
 
-def _fig(nrows: int = 1, ncols: int = 1, size=(7.0, 4.2), **kw):
+def _fig(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.2),
+         **kw: Any) -> tuple[Figure, np.ndarray]:
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=size, layout="constrained")
         FigureCanvasAgg(fig)
@@ -51,7 +58,8 @@ def _fig(nrows: int = 1, ncols: int = 1, size=(7.0, 4.2), **kw):
     return fig, axs
 
 
-def _finish(ax, xlabel=None, ylabel=None, title=None, legend=True, loc="best", ncol=1):
+def _finish(ax: Axes, xlabel: Optional[str] = None, ylabel: Optional[str] = None, title: Optional[str] = None,
+            legend: bool = True, loc: LegendLocType = "best", ncol: int = 1) -> None:
     with matplotlib.rc_context(RC):
         if xlabel:
             ax.set_xlabel(xlabel)
@@ -64,7 +72,7 @@ def _finish(ax, xlabel=None, ylabel=None, title=None, legend=True, loc="best", n
             ax.legend(loc=loc, fontsize=RC["legend.fontsize"], framealpha=0.85, ncol=ncol)
 
 
-def _plain_log_y(ax):
+def _plain_log_y(ax: Axes) -> None:
     """Log y axis with plain tick labels (1, 2, 5 per decade)."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
     ax.set_yscale("log")
@@ -76,7 +84,8 @@ def _plain_log_y(ax):
 
 
 def _log_floor(x: np.ndarray, floor: float = 1e-12) -> np.ndarray:
-    return np.maximum(np.asarray(x, dtype=float), floor)
+    out: np.ndarray = np.maximum(np.asarray(x, dtype=float), floor)
+    return out
 
 
 def log_zero_start(t: np.ndarray, y: np.ndarray) -> Optional[float]:
@@ -122,7 +131,7 @@ def _zoom_start(t: np.ndarray, frac: float = 0.05, min_s: float = 1.0) -> float:
 
 # ---------------------------------------------------------------- main run
 
-def _log_ylim(ax, x: np.ndarray, t: np.ndarray, decades: float = 7.0):
+def _log_ylim(ax: Axes, x: np.ndarray, t: np.ndarray, decades: float = 7.0) -> None:
     """Log limits from the positive samples, at most ``decades`` below the peak (the log curves start at their
     first nonzero sample, so their start stays inside the axes unless it is that far below the peak)."""
     x = np.asarray(x, dtype=float)
@@ -134,7 +143,7 @@ def _log_ylim(ax, x: np.ndarray, t: np.ndarray, decades: float = 7.0):
     ax.set_ylim(lo / 2.0, hi * 2.0)
 
 
-def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds=(1.0, 0.1)):
+def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds: Sequence[float] = (1.0, 0.1)) -> Figure:
     """Fig. 2: e_c1, e_c2 against t (whole run, after the first transient) and |e_c| on a log scale."""
     t, e = sig["t"], sig["e_c"]
     z0 = _zoom_start(t)
@@ -163,7 +172,7 @@ def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds=(1.0, 0.1)):
     return fig
 
 
-def fig_image_trajectory(sig: Mapping[str, np.ndarray], first: float = 10.0):
+def fig_image_trajectory(sig: Mapping[str, np.ndarray], first: float = 10.0) -> Figure:
     """Fig. 3: y_c against y_cd in the image plane, and both coordinates against t over the first seconds."""
     t, yc, yd = sig["t"], sig["y_c"], sig["y_cd"]
     fig, axs = _fig(1, 2, size=(10.5, 4.5))
@@ -185,7 +194,7 @@ def fig_image_trajectory(sig: Mapping[str, np.ndarray], first: float = 10.0):
     return fig
 
 
-def fig_torques(sig: Mapping[str, np.ndarray], first: float = 2.0):
+def fig_torques(sig: Mapping[str, np.ndarray], first: float = 2.0) -> Figure:
     """Fig. 4: tau_1, tau_2 over the first seconds and over the rest of the run."""
     t, tau = sig["t"], sig["tau"]
     z0 = _zoom_start(t)
@@ -207,7 +216,7 @@ def fig_torques(sig: Mapping[str, np.ndarray], first: float = 2.0):
     return fig
 
 
-def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float):
+def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float) -> Figure:
     """theta_2 against theta_2* = K_p^{-1}[1]; theta_1 against the family member closest at the end.
 
     The SDU member of the family is drawn dotted when it lies within the plotted range.
@@ -222,7 +231,7 @@ def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float):
     with matplotlib.rc_context(RC):
         a0r = a0.twinx()
 
-    def _rng(x, ref):
+    def _rng(x: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
         lo, hi = min(float(np.nanmin(x)), float(np.min(ref))), max(float(np.nanmax(x)), float(np.max(ref)))
         return lo, hi, 0.1 * max(hi - lo, 1e-12)
 
@@ -255,7 +264,7 @@ def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float):
     return fig
 
 
-def fig_a_hat(sig: Mapping[str, np.ndarray], a: np.ndarray):
+def fig_a_hat(sig: Mapping[str, np.ndarray], a: np.ndarray) -> Figure:
     """a_hat_i / a_i against t; the true values are the dashed line at 1."""
     t, ah = sig["t"], sig["a_hat"]
     a = np.asarray(a, dtype=float)
@@ -270,7 +279,7 @@ def fig_a_hat(sig: Mapping[str, np.ndarray], a: np.ndarray):
     return fig
 
 
-def fig_lyapunov(sig: Mapping[str, np.ndarray]):
+def fig_lyapunov(sig: Mapping[str, np.ndarray]) -> Figure:
     """V_r of eq. (11) against t (log scale)."""
     t, V = sig["t"], np.asarray(sig["V_r"], dtype=float)
     fig, axs = _fig(1, 1, size=(7.2, 3.8))
@@ -287,7 +296,7 @@ def fig_lyapunov(sig: Mapping[str, np.ndarray]):
 
 # ---------------------------------------------------------------- studies
 
-def fig_filters(res_zero: Any, res_ss: Any, horizon: float, stopped: Optional[Mapping[str, str]] = None):
+def fig_filters(res_zero: Any, res_ss: Any, horizon: float, stopped: Optional[Mapping[str, str]] = None) -> Figure:
     """First-second transient of |e_c|, |tau|, |v| for the two filter starts; x marks a run that stopped. A curve
     that is exactly 0 at t = 0 starts at its first nonzero sample (said in the panel's title)."""
     fig, axs = _fig(1, 3, size=(11.5, 4.3))
@@ -341,7 +350,7 @@ def _math_num(v: float) -> str:
     return f"${m:.3g} \\times 10^{{{k}}}$"
 
 
-def _math_log_axis(ax, axis: str = "y", lo: Optional[float] = None, hi: Optional[float] = None) -> None:
+def _math_log_axis(ax: Axes, axis: str = "y", lo: Optional[float] = None, hi: Optional[float] = None) -> None:
     """A log axis with every tick label in math text: decades as 10^k when the range spans 3 decades or more,
     else 1, 2, 5 per decade as plain numbers."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
@@ -356,7 +365,7 @@ def _math_log_axis(ax, axis: str = "y", lo: Optional[float] = None, hi: Optional
 
 
 def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] = None, window: float = 10.0,
-                    duration: Optional[float] = None):
+                    duration: Optional[float] = None) -> Figure:
     """Against gamma: rms |e_c| in the last window, peak |e_c|, time to stay below 1 px, and solver cost.
 
     The same marks in every panel: a completed run is a blue dot; a run that stopped early is red, an x at its
@@ -373,7 +382,7 @@ def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] =
     ok = np.array([bool(r["completed"]) for r in rows])
     n_out = np.array([np.inf if r.get("n_output_samples") is None else float(r["n_output_samples"]) for r in rows])
 
-    def col(k):
+    def col(k: str) -> np.ndarray:
         return np.array([np.nan if r.get(k) is None else float(r[k]) for r in rows])
 
     kinds = list(dict.fromkeys(stop_kind(r.get("reason")) for r in rows if not r["completed"]))
@@ -384,11 +393,11 @@ def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] =
              (axs[1, 0], "time_below_1px_s", "$|e_c|$ stays below 1 px after [s]", False),
              (axs[1, 1], "rhs_per_sim_s", "RHS evaluations per simulated second", True))
     top = 0.93
-    s_ok = dict(marker="o", ls="-", color=c(1), ms=5)
-    s_val = dict(marker="x", ls="none", color=c(4), ms=8, mew=2)
-    s_none = dict(marker="s", ls="none", mfc="none", color=c(4), ms=8, mew=1.8)
-    s_never = dict(marker="^", ls="none", color=c(2), ms=7)
-    used: set = set()
+    s_ok: dict[str, Any] = dict(marker="o", ls="-", color=c(1), ms=5)
+    s_val: dict[str, Any] = dict(marker="x", ls="none", color=c(4), ms=8, mew=2)
+    s_none: dict[str, Any] = dict(marker="s", ls="none", mfc="none", color=c(4), ms=8, mew=1.8)
+    s_never: dict[str, Any] = dict(marker="^", ls="none", color=c(2), ms=7)
+    used: set[str] = set()
     with matplotlib.rc_context(RC):
         for ax, k, lab, logy in specs:
             y = col(k)
@@ -444,7 +453,7 @@ def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] =
 
 
 def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
-                stopped: Optional[Mapping[str, str]] = None):
+                stopped: Optional[Mapping[str, Optional[str]]] = None) -> Figure:
     """|e_c| of two runs on a log scale; stopped = {label: why} marks a run that stopped early with x."""
     fig, axs = _fig(1, 1, size=(7.4, 3.9))
     ax = axs[0, 0]
@@ -474,7 +483,7 @@ def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
     return fig
 
 
-def fig_long(res: Any, window: float):
+def fig_long(res: Any, window: float) -> Figure:
     """|e_c| over the long-horizon run, with the rms of each window as steps."""
     fig, axs = _fig(1, 1, size=(7.4, 3.9))
     ax = axs[0, 0]
@@ -496,7 +505,8 @@ def fig_long(res: Any, window: float):
 
 # ---------------------------------------------------------------- sensing study
 
-def _rms_series(ax, tr, xs, cells, color, label, y_broken, marker="o", annotate=True, describe=True):
+def _rms_series(ax: Axes, tr: Transform, xs: npt.ArrayLike, cells: Sequence[Mapping[str, Any]], color: str,
+                label: str, y_broken: float, marker: str = "o", annotate: bool = True, describe: bool = True) -> None:
     """Mean rms per cell with the interval as error bars; a cell whose runs all stopped is an x at y_broken
     (axes fraction) with "k/n stopped"; a partly broken cell gets the count next to its point.
     annotate=False: no counts written (many series in one panel); describe=False: the legend names the series
@@ -558,7 +568,7 @@ def c_red() -> str:
 
 def fig_sensing_factor(factor: str, fac: Mapping[str, Any], window: float, duration: float,
                        continuous_rms: Optional[float] = None, diagnostic: Optional[Mapping[str, Any]] = None,
-                       base_rate: float = 60.0):
+                       base_rate: float = 60.0) -> Figure:
     """One factor of the sensing study: rms |e_c| over the last window against the factor's value."""
     from matplotlib.transforms import blended_transform_factory
 
@@ -609,7 +619,7 @@ def fig_sensing_factor(factor: str, fac: Mapping[str, Any], window: float, durat
     return fig
 
 
-def _legend_below(ax, ncol: int = 2):
+def _legend_below(ax: Axes, ncol: int = 2) -> None:
     with matplotlib.rc_context(RC):
         h, lab = ax.get_legend_handles_labels()
         if h:
@@ -617,7 +627,7 @@ def _legend_below(ax, ncol: int = 2):
                       fontsize=RC["legend.fontsize"], framealpha=0.85)
 
 
-def fig_convergence(conv: Mapping[str, Any]):
+def fig_convergence(conv: Mapping[str, Any]) -> Figure:
     """max |e_c(sampled) - e_c(continuous)| against the period T = controller = camera period (log-log)."""
     rows = [r for r in conv["rows"] if r.get("max_diff_e_c_px")]
     fig, axs = _fig(1, 1, size=(6.4, 4.2))
@@ -644,7 +654,7 @@ def fig_convergence(conv: Mapping[str, Any]):
     return fig
 
 
-def fig_vs_update(vs: Mapping[str, Any], continuous_rms: Optional[float] = None):
+def fig_vs_update(vs: Mapping[str, Any], continuous_rms: Optional[float] = None) -> Figure:
     """rms |e_c| against the camera rate for the visual servo at every tick and only at frames."""
     from matplotlib.transforms import blended_transform_factory
 
@@ -682,7 +692,7 @@ def fig_vs_update(vs: Mapping[str, Any], continuous_rms: Optional[float] = None)
 
 # ---------------------------------------------------------------- output
 
-def save(fig, path_stem: Path, fmt: str) -> Path:
+def save(fig: Figure, path_stem: Path, fmt: str) -> Path:
     path = Path(f"{path_stem}.{fmt}")
     with matplotlib.rc_context(RC):
         IO.savefig(fig, path, format=fmt, dpi=RC["savefig.dpi"], metadata=_meta(fmt))
@@ -693,7 +703,7 @@ REPORT_DPI = 300
 REPORT_FORMATS = ("png", "svg")  # every figure of a report, always; the HTML embeds the PNG
 
 
-def png_300(fig, dpi: int = REPORT_DPI) -> bytes:
+def png_300(fig: Figure, dpi: int = REPORT_DPI) -> bytes:
     """The figure as a PNG at ``dpi``, with a palette of at most 256 colours where Pillow is installed (the
     plots use a few thousand colours, nearly all antialiasing shades; the palette keeps the file about the
     size of a 130 dpi full-colour PNG)."""
@@ -708,6 +718,7 @@ def png_300(fig, dpi: int = REPORT_DPI) -> bytes:
         fig.savefig(buf, format="raw", dpi=dpi)  # RGBA pixels: no PNG encoded only to be decoded again
     raw = buf.getvalue()
     w, h = int(fig.get_figwidth() * dpi), int(fig.get_figheight() * dpi)  # the Agg renderer's size
+    im: Image.Image
     if w * h * 4 != len(raw):  # pragma: no cover - a backend that sizes its canvas otherwise
         buf = io.BytesIO()
         with matplotlib.rc_context(RC):
@@ -722,7 +733,7 @@ def png_300(fig, dpi: int = REPORT_DPI) -> bytes:
     return out.getvalue()
 
 
-def save_report(fig, path_stem: Path, extra: Sequence[str] = ()) -> tuple[list[Path], bytes]:
+def save_report(fig: Figure, path_stem: Path, extra: Sequence[str] = ()) -> tuple[list[Path], bytes]:
     """A report figure as STEM.png (300 dpi) and STEM.svg, plus STEM.FMT for each of ``extra`` (e.g. "pdf"),
     each written atomically; returns the paths (PNG first) and the PNG's bytes (to embed in the HTML)."""
     path_stem = Path(path_stem)
@@ -745,7 +756,7 @@ def save_report(fig, path_stem: Path, extra: Sequence[str] = ()) -> tuple[list[P
     return paths, png
 
 
-def _meta(fmt: str) -> dict:
+def _meta(fmt: str) -> dict[str, Optional[str]]:
     # fixed metadata so repeated runs write identical files where the backend allows it
     if fmt == "png":
         return {"Software": None}
@@ -756,7 +767,7 @@ def _meta(fmt: str) -> dict:
     return {}
 
 
-def png_bytes(fig, dpi: int = 110) -> bytes:
+def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     buf = io.BytesIO()
     with matplotlib.rc_context(RC):
         fig.savefig(buf, format="png", dpi=dpi)
@@ -785,7 +796,7 @@ def saturation_intervals(events: Sequence[Any], t_end: float) -> list[tuple[floa
 
 
 def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.ndarray], events: Sequence[Any],
-                      latency: float = 0.0, t_end: Optional[float] = None, stopped_at: Optional[float] = None):
+                      latency: float = 0.0, t_end: Optional[float] = None, stopped_at: Optional[float] = None) -> Figure:
     """Sampled mode: every exposure's measured image point y_c_meas (dots at the exposure time; dropped frames
     as grey x, outliers circled) against the true y_c, the measurement error of each delivered frame, and the
     supervisor's events on a time axis (a safe stop is the red vertical line in every panel). t_end: the time
@@ -861,8 +872,8 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
             ax.set_yticks([])
             ax.text(0.5, 0.5, "no supervisor events", transform=ax.transAxes, ha="center", va="center", color=GREY)
         for a in axs:
-            for ts in stops:
-                a.axvline(ts, color=c(4), lw=1.4, ls="--", alpha=0.6, zorder=1.5,
+            for t_stop in stops:
+                a.axvline(t_stop, color=c(4), lw=1.4, ls="--", alpha=0.6, zorder=1.5,
                           label="safe stop" if a is axs[0] else None)
             if stopped_at is not None and math.isfinite(stopped_at):
                 a.axvline(stopped_at, color="k", lw=1.2, ls="-.", zorder=1.5,

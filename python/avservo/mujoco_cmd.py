@@ -318,7 +318,8 @@ def _run(args: argparse.Namespace, argv: list[str]) -> int:
     return _write_out(od, lambda out: _run_into(args, argv, t_start, AM, cfg, source, base, out, od.path), argv)
 
 
-def _run_into(args, argv: list[str], t_start: float, AM, cfg, source: str, base: str, out: Path, shown: Path) -> int:
+def _run_into(args: argparse.Namespace, argv: list[str], t_start: float, AM: ModuleType, cfg: Config, source: str, base: str, out: Path,
+              shown: Path) -> int:
     """The body of `avservo mujoco`: every file into ``out`` (the staging directory); ``shown`` is
     --out, for messages."""
     import numpy as np

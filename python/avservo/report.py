@@ -11,7 +11,10 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence, Union
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
 
 
 # ---------------------------------------------------------------- document model
@@ -22,29 +25,33 @@ class Figure:
     caption: str
     data: bytes          # embedded image bytes
     mime: str
-    also: list = field(default_factory=list)  # the other files of the same figure (e.g. its SVG), relative
+    also: list[str] = field(default_factory=list)  # the other files of the same figure (e.g. its SVG), relative
+
+
+#: One line of the report's file list: a file (or the files of one figure), relative, and its description.
+FileEntry = tuple[Union[str, list[str]], str]
 
 
 @dataclass
 class Doc:
-    blocks: list = field(default_factory=list)
+    blocks: list[tuple[Any, ...]] = field(default_factory=list)
 
-    def h(self, level: int, text: str):
+    def h(self, level: int, text: str) -> None:
         self.blocks.append(("h", level, text))
 
-    def p(self, text: str):
+    def p(self, text: str) -> None:
         self.blocks.append(("p", text))
 
-    def ul(self, items: Sequence[str]):
+    def ul(self, items: Sequence[str]) -> None:
         self.blocks.append(("ul", list(items)))
 
-    def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]):
+    def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
         self.blocks.append(("table", list(header), [[str(x) for x in r] for r in rows]))
 
-    def fig(self, f: Figure):
+    def fig(self, f: Figure) -> None:
         self.blocks.append(("fig", f))
 
-    def code(self, text: str):
+    def code(self, text: str) -> None:
         self.blocks.append(("code", text))
 
     # -- markdown
@@ -155,9 +162,9 @@ def stop_kind(reason: Optional[str]) -> str:
     return re.sub(r"\(\s*\)", "", r).strip()
 
 
-def stopped_by_kind(rows: Sequence[dict], key: str = "gamma") -> str:
+def stopped_by_kind(rows: Sequence[dict[str, Any]], key: str = "gamma") -> str:
     """"γ ∈ {...}: REASON" per reason kind of the rows that did not complete, joined by "; "."""
-    kinds: dict[str, list] = {}
+    kinds: dict[str, list[Any]] = {}
     for r in rows:
         if not r["completed"]:
             kinds.setdefault(stop_kind(r.get("reason")), []).append(r[key])
@@ -194,25 +201,25 @@ class ReportInputs:
     cfg: Any
     main_failed: Optional[str]           # reason if the main run stopped early
     main_t_reached: float
-    metrics: dict
-    bounds: dict
-    a_bound: dict                        # Theorem 2 bound on a_hat - a
-    stats: dict
-    sdu: dict                            # minors, sgn_d, S, D, U, spr_min_eig, sgn_used
-    workspace: dict                      # chosen y_c0
-    workspace_alt: dict                  # y_c0 = 0
-    y_c0: list
+    metrics: dict[str, Any]
+    bounds: dict[str, Any]
+    a_bound: dict[str, Any]                        # Theorem 2 bound on a_hat - a
+    stats: dict[str, Any]
+    sdu: dict[str, Any]                            # minors, sgn_d, S, D, U, spr_min_eig, sgn_used
+    workspace: dict[str, Any]                      # chosen y_c0
+    workspace_alt: dict[str, Any]                  # y_c0 = 0
+    y_c0: list[float]
     y_c0_alt_e0: float                   # |e_c(0)| with y_c0 = 0
-    filt0: dict                          # omega_f(0) used and for the r(0-) / r(0) readings
-    params: list                         # rows: key, value, paper value, source, note
-    figures: dict                        # stem -> Figure
-    files: list
-    studies: Optional[dict]
-    wall: dict                           # main, studies, total
-    gamma_used: tuple
+    filt0: dict[str, Any]                          # omega_f(0) used and for the r(0-) / r(0) readings
+    params: list[list[str]]                         # rows: key, value, paper value, source, note
+    figures: dict[str, Figure]                        # stem -> Figure
+    files: list[FileEntry]
+    studies: Optional[dict[str, Any]]
+    wall: dict[str, Any]                           # main, studies, total
+    gamma_used: tuple[float, float]
     filters_used: str
     cascade_used: str
-    checks: Optional[dict] = None        # avservo.reproduce_checks: refined peaks, tolerance re-runs, a_hat drift
+    checks: Optional[dict[str, Any]] = None        # avservo.reproduce_checks: refined peaks, tolerance re-runs, a_hat drift
 
 
 _IN_STUDIES = ", included in the studies' time"
@@ -259,7 +266,7 @@ def build(inp: ReportInputs) -> Doc:
 
 # ---------------------------------------------------------------- sections
 
-def _converged(m: dict) -> bool:
+def _converged(m: dict[str, Any]) -> bool:
     w = m["windows"]
     t1 = m["time_below_px"].get("1")
     return bool(w) and t1 is not None and m["rms_e_c_last_px"] < 0.1 * max(w[0]["rms"], 1e-300)
@@ -271,7 +278,7 @@ def _bounded(inp: ReportInputs) -> tuple[bool, list[str]]:
     return (inp.main_failed is None), grow
 
 
-def _conclusion(d: Doc, inp: ReportInputs):
+def _conclusion(d: Doc, inp: ReportInputs) -> None:
     m, s = inp.metrics, inp.studies
     W, T = m["window_s"], m["t_end_s"]
     w = m["windows"]
@@ -456,7 +463,7 @@ def _a_hat_sentences(inp: ReportInputs, decreasing: bool) -> str:
     return txt
 
 
-def _main_rate(s: dict) -> str:
+def _main_rate(s: dict[str, Any]) -> str:
     """The main run's evaluation rate the γ = 10 extrapolation uses (its wall time as the report shows it)."""
     mn = s["gamma10_probe"]["main"]
     return (f"{g(mn.get('n_rhs'))} evaluations in the main run's {g(mn.get('wall_time_s'))} s of wall time"
@@ -474,16 +481,16 @@ def _shrink_phrase(inp: ReportInputs) -> str:
             f"; the time advanced per step went {span}: the steps were not shrinking on average")
 
 
-def _settle_phrase(t1, t01, T) -> str:
-    def one(v, thr):
+def _settle_phrase(t1: Optional[float], t01: Optional[float], T: float) -> str:
+    def one(v: Optional[float], thr: float) -> str:
         return f"it never stays below {thr} px within the {g(T)} s" if v is None else f"it stays below {thr} px after {g(v)} s"
     return one(t1, 1) + "; " + one(t01, 0.1) + "."
 
 
-def _sign_sentence(sg: dict) -> str:
+def _sign_sentence(sg: dict[str, Any]) -> str:
     a, b = sg["derived"], sg["table1"]
 
-    def res(r):
+    def res(r: Mapping[str, Any]) -> str:
         if not r["completed"]:
             return (f"the run stops at t = {g(r['t_reached_s'])} s ({r['reason']}) after |e_c| grew to "
                     f"{g(r.get('max_e_c_px'))} px (|sin q2| down to {g(r.get('min_abs_sin_q2'))})")
@@ -493,10 +500,10 @@ def _sign_sentence(sg: dict) -> str:
             f"(+1, +1)) {res(b)}.")
 
 
-def _cascade_sentence(cs: dict) -> str:
+def _cascade_sentence(cs: dict[str, Any]) -> str:
     a, b = cs["consistent"], cs["literal"]
 
-    def res(r):
+    def res(r: Mapping[str, Any]) -> str:
         if not r["completed"]:
             return f"stopped at t = {g(r['t_reached_s'])} s ({r['reason']})"
         return (f"rms |e_c| {g(r.get('rms_e_c_last_px'))} px in the last window, peak {g(r.get('max_e_c_px'))} px, "
@@ -504,7 +511,7 @@ def _cascade_sentence(cs: dict) -> str:
     return f"Over {g(a['duration_s'])} s: \"consistent\" {res(a)}; \"literal\" {res(b)}."
 
 
-def _metrics_section(d: Doc, inp: ReportInputs):
+def _metrics_section(d: Doc, inp: ReportInputs) -> None:
     m = inp.metrics
     W, T = m["window_s"], m["t_end_s"]
     th, V = m["theta"], m["V_r"]
@@ -575,7 +582,7 @@ def _metrics_section(d: Doc, inp: ReportInputs):
             [(f"{g(w['t0'])}-{g(w['t1'])}", g(w["rms"]), g(w["max"])) for w in m["windows"]])
 
 
-def _long_section(d: Doc, inp: ReportInputs):
+def _long_section(d: Doc, inp: ReportInputs) -> None:
     lo = (inp.studies or {}).get("long") or {}
     if not lo.get("windows"):
         return
@@ -590,7 +597,7 @@ def _long_section(d: Doc, inp: ReportInputs):
         d.fig(inp.figures["long"])
 
 
-def _figures_section(d: Doc, inp: ReportInputs):
+def _figures_section(d: Doc, inp: ReportInputs) -> None:
     d.h(2, "Figures")
     d.p("Colours: index 1 blue, index 2 orange (3 green, 4 red, 5 purple); desired or matching values dashed. "
         "The paper's Figures 2-4 exist only as captions, so these are its figures redrawn from our run, not a "
@@ -622,7 +629,7 @@ def cite_items(note: str) -> str:
     return re.sub(r"\s*\(pitfalls?(?: item)? (\d+)\)", lambda mo: " " + rep(mo) if rep(mo) else "", note)
 
 
-def _ambiguities(d: Doc, inp: ReportInputs):
+def _ambiguities(d: Doc, inp: ReportInputs) -> None:
     s = inp.studies
     sd = inp.sdu
     d.h(2, "Ambiguities in the paper, the reading chosen, and the evidence")
@@ -824,7 +831,7 @@ def run_label(name: str) -> str:
     return name
 
 
-def main_tolerance_row(inp: ReportInputs) -> Optional[dict]:
+def main_tolerance_row(inp: ReportInputs) -> Optional[dict[str, Any]]:
     """The main run's tolerance re-run (studies' tol/tight) in the form of reproduce_checks.tolerance_row."""
     tol = (inp.studies or {}).get("tolerance") or {}
     if tol.get("max_abs_diff_e_c_px") is None:
@@ -892,16 +899,16 @@ def _tolerance_sentence(inp: ReportInputs) -> str:
         stop = ck.get("not_rechecked_stopped") or [False] * len(left)
         gone = [run_label(n) for n, x in zip(left, stop) if x]
         kept = [run_label(n) for n, x in zip(left, stop) if not x]
-        what = ([f"the runs that stopped early ({', '.join(gone)}; their numbers are up to the stop)"] if gone else []) \
+        not_rerun = ([f"the runs that stopped early ({', '.join(gone)}; their numbers are up to the stop)"] if gone else []) \
             + ([", ".join(kept)] if kept else []) + ["the sensing study", "the robustness maps"]
-        txt += " Not re-run, and covered by no such claim: " + ", ".join(what[:-1]) + " and " + what[-1] + "."
+        txt += " Not re-run, and covered by no such claim: " + ", ".join(not_rerun[:-1]) + " and " + not_rerun[-1] + "."
     elif tol and inp.studies:
         txt += (" The study runs were not re-run at tighter tolerances, so this covers the main run only "
                 "(not the studies, the sensing study or the robustness maps).")
     return txt
 
 
-def _gamma_choice_text(s: dict, gm) -> str:
+def _gamma_choice_text(s: dict[str, Any], gm: tuple[float, float]) -> str:
     sweep = s["gamma_sweep"]
     done = [r for r in sweep if r["completed"] and r.get("rms_e_c_last_px") is not None]
     if not done:
@@ -917,7 +924,7 @@ def _gamma_choice_text(s: dict, gm) -> str:
     return txt
 
 
-def _gamma_trend(sweep: list, cur: Optional[dict]) -> str:
+def _gamma_trend(sweep: list[dict[str, Any]], cur: Optional[dict[str, Any]]) -> str:
     """What the sweep shows on either side of the default; the usual claim only if the data back it."""
     if cur is None or not cur["completed"] or cur.get("rms_e_c_last_px") is None:
         return "The default γ is not a completed run of the sweep, so the sweep cannot place it."
@@ -925,7 +932,7 @@ def _gamma_trend(sweep: list, cur: Optional[dict]) -> str:
     small = [r for r in sweep if r["gamma"] < cur["gamma"]]
     large = [r for r in sweep if r["gamma"] > cur["gamma"]]
 
-    def worse(r):
+    def worse(r: Mapping[str, Any]) -> bool:
         return (not r["completed"]) or r.get("rms_e_c_last_px") is None or r["rms_e_c_last_px"] > c_rms
 
     small_worse = bool(small) and all(worse(r) for r in small)
@@ -966,11 +973,11 @@ def _fval(factor: str, v: float, base_rate: float) -> str:
     return g(v)
 
 
-def _reasons(c: dict) -> str:
+def _reasons(c: dict[str, Any]) -> str:
     return "; ".join(f"{k}: {n}" if c["n_broken"] > 1 else k for k, n in c["reasons"].items())
 
 
-def _interval(c: dict) -> str:
+def _interval(c: dict[str, Any]) -> str:
     if c.get("mean_rms_px") is None:
         return "n/a"
     if c.get("ci95_lo_px") is None:
@@ -982,7 +989,7 @@ def _runs_word(n: int) -> str:
     return "run" if n == 1 else "runs"
 
 
-def _cell_phrase(c: dict) -> str:
+def _cell_phrase(c: dict[str, Any]) -> str:
     """rms of a cell in words: mean and interval, or how many runs stopped and how."""
     k, n = c["n_broken"], c["n_runs"]
     if k == n:
@@ -998,7 +1005,7 @@ def _cell_phrase(c: dict) -> str:
     return txt
 
 
-def _factor_verdict(f: str, fac: dict, base_rate: float, cont: Optional[float]) -> str:
+def _factor_verdict(f: str, fac: dict[str, Any], base_rate: float, cont: Optional[float]) -> str:
     cells = fac["cells"]
     ok = [c for c in cells if c["n_broken"] == 0]
     part = [c for c in cells if 0 < c["n_broken"] < c["n_runs"]]
@@ -1019,17 +1026,19 @@ def _factor_verdict(f: str, fac: dict, base_rate: float, cont: Optional[float]) 
     return txt[0].upper() + txt[1:]
 
 
-def _seed_list(c: dict) -> str:
+def _seed_list(c: dict[str, Any]) -> str:
     return ", ".join("stopped" if x is None else g(x) for x in c["rms_per_seed_px"])
 
 
-def _diagnostic_text(se: dict) -> str:
+def _diagnostic_text(se: dict[str, Any]) -> str:
     dg = se.get("diagnostic")
     if not dg:
         return ""
     base_rate = se["base_rate_hz"]
     dflt = {c["value"]: c for c in se["factors"]["latency"]["cells"]}
     gf = dg["gamma_factor"]
+    later: list[tuple[dict[str, Any], dict[str, Any]]]
+    earlier: list[tuple[dict[str, Any], dict[str, Any]]]
     fixed, later, earlier, new_break, same_ok = [], [], [], [], []
     for c in dg["cells"]:
         a = dflt.get(c["value"])
@@ -1067,9 +1076,9 @@ def _diagnostic_text(se: dict) -> str:
     return txt
 
 
-def _vs_text(se: dict) -> str:
+def _vs_text(se: dict[str, Any]) -> str:
     vs = se["vs_update"]
-    by = {}
+    by: dict[float, dict[str, dict[str, Any]]] = {}
     for c in vs["cells"]:
         by.setdefault(c["rate_hz"], {})[c["vs_update"]] = c
     better_on, better_every, overlap, both_dead, only = [], [], [], [], []
@@ -1124,7 +1133,7 @@ def _vs_text(se: dict) -> str:
     return txt
 
 
-def _sensing_conclusion(se: dict) -> str:
+def _sensing_conclusion(se: dict[str, Any]) -> str:
     base_rate = se["base_rate_hz"]
     cont = se["continuous"]["rms_e_c_last_px"]
     base = se["factors"]["rate"]["cells"]
@@ -1149,7 +1158,7 @@ def _sensing_conclusion(se: dict) -> str:
     return txt
 
 
-def _sensing_section(d: Doc, inp: ReportInputs):
+def _sensing_section(d: Doc, inp: ReportInputs) -> None:
     se = (inp.studies or {}).get("sensing")
     if not se:
         return
@@ -1183,7 +1192,7 @@ def _sensing_section(d: Doc, inp: ReportInputs):
         fac = se["factors"][f]
         d.h(3, f"{fac['label'][0].upper() + fac['label'][1:]} ({info[f]})")
         d.p(_factor_verdict(f, fac, base_rate, cont))
-        rows = []
+        rows: list[tuple[str, ...]] = []
         for c in fac["cells"]:
             rows.append((_fval(f, c["value"], base_rate), g(c["n_runs"]), g(c["n_broken"]), g(c.get("mean_rms_px")),
                          _interval(c), _seed_list(c),
@@ -1272,7 +1281,7 @@ def _sensing_section(d: Doc, inp: ReportInputs):
         d.fig(inp.figures["sensing_vs_update"])
 
 
-def _params_section(d: Doc, inp: ReportInputs):
+def _params_section(d: Doc, inp: ReportInputs) -> None:
     d.h(2, "Parameters and their sources")
     d.p("Every configuration value of the main run. Source \"paper\": Section 6 states it; \"unspecified\": the paper "
         "is silent and the value is our choice; \"choice\": we deliberately depart from or add to the paper; "
@@ -1281,7 +1290,8 @@ def _params_section(d: Doc, inp: ReportInputs):
     d.table(["parameter", "value used", "paper (Sec. 6)", "source", "note"], inp.params)
 
 
-def _studies_setup(d: Doc, inp: ReportInputs):
+def _studies_setup(d: Doc, inp: ReportInputs) -> None:
+    assert inp.studies is not None  # the setup of the studies, when they ran
     p = inp.studies["plan"]
     d.h(2, "Study setup")
     se = inp.studies.get("sensing")
@@ -1303,7 +1313,7 @@ def _studies_setup(d: Doc, inp: ReportInputs):
     _tolerance_table(d, inp)
 
 
-def _check_setup_rows(inp: ReportInputs) -> list:
+def _check_setup_rows(inp: ReportInputs) -> list[tuple[str, str, str, str]]:
     ck = inp.checks or {}
     rows = []
     fp = ck.get("fine_peaks")
@@ -1329,7 +1339,7 @@ def _tolerance_table(d: Doc, inp: ReportInputs) -> None:
         "of e_c relative to the run's rms |e_c| over its last window (the main run's window, or half the run if "
         "shorter), and of τ relative to its peak |τ|.")
 
-    def tol(r, tight=False):
+    def tol(r: Mapping[str, Any], tight: bool = False) -> str:
         k = "tight_" if tight else ""
         return (f"{g(r[k + 'rtol'])}, {g(r[k + 'atol'])}" if r["method"] == "dopri5" else f"dt = {g(r[k + 'dt'])} s")
     d.table(["run", "rtol, atol", "re-run", "max |Δe_c| [px]", "rms |e_c| last window: run → re-run [px]",
@@ -1342,10 +1352,11 @@ def _tolerance_table(d: Doc, inp: ReportInputs) -> None:
               g(r.get("agrees")) if r.get("agrees") is not None else "n/a") for r in rows])
 
 
-def _sensing_setup_rows(inp: ReportInputs) -> list:
+def _sensing_setup_rows(inp: ReportInputs) -> list[tuple[str, str, str, str]]:
     se = (inp.studies or {}).get("sensing")
     if not se:
         return []
+    assert inp.studies is not None  # se came from the studies
     p = inp.studies["plan"]
     n_f = sum(len(f["cells"]) for f in se["factors"].values())
     n_d = len((se.get("diagnostic") or {}).get("cells") or [])
@@ -1359,7 +1370,7 @@ def _sensing_setup_rows(inp: ReportInputs) -> list:
     return rows
 
 
-def _mat(a) -> str:
+def _mat(a: npt.ArrayLike) -> str:
     import numpy as np
     a = np.atleast_2d(np.asarray(a, dtype=float))
     return "[" + "; ".join(", ".join(g(float(x), 4) for x in row) for row in a) + "]"
@@ -1413,7 +1424,8 @@ def _same(a: Any, b: Any) -> bool:
         return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         return float(a) == float(b)
-    return a == b
+    same: bool = a == b
+    return same
 
 
 def _val(v: Any) -> str:
@@ -1426,7 +1438,7 @@ def _val(v: Any) -> str:
     return g(v, 6)
 
 
-def parameter_rows(cfg: Any, base_name: str, prov_base: dict, prov_paper: dict, base_cfg: Any,
+def parameter_rows(cfg: Any, base_name: str, prov_base: dict[str, Any], prov_paper: dict[str, Any], base_cfg: Any,
                    paper_cfg: Any) -> list[list[str]]:
     """One row per config value: value used, the paper's value, source and note."""
     used = _flatten(cfg.model_dump(mode="json"))

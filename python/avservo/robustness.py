@@ -25,11 +25,17 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
 
 import numpy as np
 
 from . import study as S
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from matplotlib.patheffects import AbstractPathEffect
+
+    from .report import Figure as ReportFigure
 
 HALF_PI = 0.5 * math.pi
 RMS_OK_PX = 1.0       # a cell "tracks" when the rms |e_c| over the last window is below this
@@ -43,11 +49,11 @@ class MapPlan:
     window: float = 5.0
     max_steps: int = 30_000          # step budget per run: stiff runs near phi = +-pi/2 stop instead of stalling
     phi_n: int = 17                  # cells tiling (-pi/2, pi/2)
-    scales: tuple = tuple(float(x) for x in np.geomspace(0.25, 4.0, 11))
-    near_deltas: tuple = (0.3, 0.1, 3e-2, 1e-2, 1e-3, 1e-4, 1e-6)
-    ahat_ratios: tuple = tuple(float(x) for x in np.linspace(0.25, 1.75, 11))
-    gammas: tuple = (1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4)
-    theta_eps: tuple = tuple(float(x) for x in np.linspace(-2.5, 2.5, 11))
+    scales: tuple[float, ...] = tuple(float(x) for x in np.geomspace(0.25, 4.0, 11))
+    near_deltas: tuple[float, ...] = (0.3, 0.1, 3e-2, 1e-2, 1e-3, 1e-4, 1e-6)
+    ahat_ratios: tuple[float, ...] = tuple(float(x) for x in np.linspace(0.25, 1.75, 11))
+    gammas: tuple[float, ...] = (1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4)
+    theta_eps: tuple[float, ...] = tuple(float(x) for x in np.linspace(-2.5, 2.5, 11))
     quick: bool = False
 
     @classmethod
@@ -60,7 +66,7 @@ class MapPlan:
         return (self.phi_n * len(self.scales) + 2 * len(self.near_deltas)
                 + len(self.ahat_ratios) * len(self.gammas) + len(self.theta_eps) * len(self.gammas))
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 
 
@@ -69,7 +75,7 @@ class MapResult:
     name: str
     plan: Any                 # avservo.study.Plan
     table: Any                # pyarrow.Table
-    cols: dict = field(default_factory=dict)
+    cols: dict[str, np.ndarray] = field(default_factory=dict)
     wall_s: float = 0.0
 
 
@@ -93,7 +99,8 @@ def near_phis(mp: MapPlan) -> list[float]:
 
 def theta_star(cfg: Any) -> tuple[np.ndarray, np.ndarray]:
     import avservo
-    return tuple(np.asarray(x, dtype=float) for x in avservo.theta_star(avservo.camera_matrix(cfg.camera)))
+    th1, th2 = avservo.theta_star(avservo.camera_matrix(cfg.camera))
+    return np.asarray(th1, dtype=float), np.asarray(th2, dtype=float)
 
 
 def build_specs(cfg: Any, mp: MapPlan) -> dict[str, S.Spec]:
@@ -104,16 +111,16 @@ def build_specs(cfg: Any, mp: MapPlan) -> dict[str, S.Spec]:
     else:
         alpha2 = alpha
 
-    def scale(s):
+    def scale(s: float) -> dict[str, Any]:
         return {"camera": {"alpha_1": alpha * s, "alpha_2": alpha2 * s}}
 
     th1, th2 = theta_star(cfg)
 
-    def theta(eps):
+    def theta(eps: float) -> dict[str, Any]:
         return {"initial": {"theta_1": [float(x) for x in (1.0 + eps) * th1],
                             "theta_2": [float(x) for x in (1.0 + eps) * th2]}}
 
-    common = dict(metrics=("rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px", "rel_err_theta_2"),
+    common: dict[str, Any] = dict(metrics=("rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px", "rel_err_theta_2"),
                   window=mp.window, invalid="record")
     gam = S.Axis("gamma", ("control.gamma_1", "control.gamma_2"), tuple(mp.gammas), scale="log", source="values")
     return {
@@ -184,7 +191,7 @@ def u_of_phi(cfg: Any, phi: float) -> Optional[float]:
         return None
 
 
-def reach_limit_scale(cfg: Any, res_main: Any = None, duration: float = 20.0) -> Optional[dict]:
+def reach_limit_scale(cfg: Any, res_main: Any = None, duration: float = 20.0) -> Optional[dict[str, Any]]:
     """Where the desired image path leaves the arm's reach, over camera rotation phi and scale s.
 
     With y_c0 = auto (the arm starts on y_cd(0)), the path's pre-image is y_m(t) = k(q0) + K_p^-1 (y_cd(t) -
@@ -228,17 +235,18 @@ def reach_limit_scale(cfg: Any, res_main: Any = None, duration: float = 20.0) ->
 
 # ---------------------------------------------------------------- figures
 
-def _cells(r: MapResult, xname: str, yname: str, metric: str):
+def _cells(r: MapResult, xname: str, yname: str, metric: str) -> dict[tuple[Any, ...], dict[str, float]]:
     from .study_figures import cell_stats
     c = r.cols
     return cell_stats(c[xname], [c[xname], c[yname]], np.asarray(c[metric], dtype=float), c["status"] == "ok")
 
 
-def _axes_vals(r: MapResult, name: str) -> list:
+def _axes_vals(r: MapResult, name: str) -> list[Any]:
     return list(dict.fromkeys(r.cols[name].tolist()))
 
 
-def fig_phi_scale(r: MapResult, cfg: Any, reach: Optional[dict] = None, metrics=("rms_e_c_last", "peak_e_c")):
+def fig_phi_scale(r: MapResult, cfg: Any, reach: Optional[dict[str, Any]] = None,
+                  metrics: Sequence[str] = ("rms_e_c_last", "peak_e_c")) -> Figure:
     """Heatmaps over (phi, scale) with the SDU / sign boundaries and the reachability limit."""
     import matplotlib
     from matplotlib.patches import Rectangle
@@ -282,12 +290,12 @@ def fig_phi_scale(r: MapResult, cfg: Any, reach: Optional[dict] = None, metrics=
     return fig
 
 
-def _outline():
+def _outline() -> list[AbstractPathEffect]:
     from matplotlib import patheffects
     return [patheffects.withStroke(linewidth=3.2, foreground="k")]
 
 
-def fig_phi_limit(r: MapResult, cfg: Any):
+def fig_phi_limit(r: MapResult, cfg: Any) -> Figure:
     """phi -> +-pi/2 at the main scale, against pi/2 - |phi| (log): the peak |e_c| up to the end or the stop,
     the time reached and the integrator's cost; |u| = |theta_1,3*| dotted on the right."""
     import matplotlib
@@ -333,7 +341,7 @@ def fig_phi_limit(r: MapResult, cfg: Any):
 
 
 def fig_gamma_map(r: MapResult, xname: str, xlabel: str, lines: Mapping[float, str],
-                  metrics=("rms_e_c_last", "peak_tau")):
+                  metrics: Sequence[str] = ("rms_e_c_last", "peak_tau")) -> Figure:
     """Heatmaps over (x, gamma) with vertical reference lines {x: label}."""
     import matplotlib
 
@@ -367,8 +375,8 @@ FIG_CAPTIONS = {
 }
 
 
-def figures(maps: Mapping[str, MapResult], cfg: Any, reach: Optional[dict] = None) -> dict[str, Any]:
-    out = {}
+def figures(maps: Mapping[str, MapResult], cfg: Any, reach: Optional[dict[str, Any]] = None) -> dict[str, Figure]:
+    out: dict[str, Figure] = {}
     if "phi_scale" in maps:
         out["map_phi_scale"] = fig_phi_scale(maps["phi_scale"], cfg, reach)
     if "phi_limit" in maps:
@@ -393,7 +401,7 @@ def _fmt(x: Any) -> str:
     return g(x)
 
 
-def analyse(maps: Mapping[str, MapResult], cfg: Any, mp: MapPlan, reach: Optional[dict] = None) -> dict:
+def analyse(maps: Mapping[str, MapResult], cfg: Any, mp: MapPlan, reach: Optional[dict[str, Any]] = None) -> dict[str, Any]:
     """Every number the section quotes (JSON-ready)."""
     out: dict[str, Any] = {"plan": mp.as_dict(), "rms_ok_px": RMS_OK_PX,
                            "reach": None if reach is None else {k: v for k, v in reach.items()
@@ -469,7 +477,7 @@ def _num(v: Any) -> Optional[float]:
     return f if math.isfinite(f) else None
 
 
-def _near_limit_reading(rows: list) -> str:
+def _near_limit_reading(rows: Sequence[Mapping[str, Any]]) -> str:
     """The reading of the near-limit runs, stated only as far as the rows bear it out: the cost per simulated
     second grows towards the limit (10 times or more from the largest to the smallest distance) and runs there
     stop on the step budget."""
@@ -486,17 +494,17 @@ def _near_limit_reading(rows: list) -> str:
             f"{_fmt(rows[-1]['delta'])}, and {len(budget)} of the {len(rows)} runs stop on the step budget. ")
 
 
-def _span(xs: list) -> str:
+def _span(xs: Sequence[float]) -> str:
     if not xs:
         return "none"
     return f"{_fmt(min(xs))} to {_fmt(max(xs))}" if len(xs) > 1 else _fmt(xs[0])
 
 
-def section_blocks(an: Mapping[str, Any], cfg: Any) -> list[tuple]:
+def section_blocks(an: Mapping[str, Any], cfg: Any) -> list[tuple[Any, ...]]:
     """The report section as (kind, ...) blocks: ('h', level, text), ('p', text), ('ul', items), ('fig', stem)."""
     g = _fmt
     mp = an["plan"]
-    B: list[tuple] = [("h", 2, "Robustness maps")]
+    B: list[tuple[Any, ...]] = [("h", 2, "Robustness maps")]
     n = sum(an[k]["n_runs"] for k in ("phi_scale", "phi_limit", "ahat_gamma", "theta_gamma") if k in an)
     wall = sum(an[k]["wall_s"] for k in ("phi_scale", "phi_limit", "ahat_gamma", "theta_gamma") if k in an)
     B.append(("p", f"{n} runs of {g(mp['duration'])} s around the main configuration (same arm, reference, gains and "
@@ -594,7 +602,7 @@ def add_section(doc: Any, an: Mapping[str, Any], cfg: Any, figs: Mapping[str, An
 
 
 def insert_section(doc: Any, an: Mapping[str, Any], cfg: Any, figs: Mapping[str, Any],
-                   before: tuple = ("Parameters and their sources", "Study setup", "Files")) -> None:
+                   before: tuple[str, ...] = ("Parameters and their sources", "Study setup", "Files")) -> None:
     """Like add_section, but placed before the first level-2 heading named in ``before`` (the reproduction
     report's reference sections), else at the end."""
     from .report import Doc
@@ -623,7 +631,7 @@ def markdown(an: Mapping[str, Any], cfg: Any, fig_paths: Optional[Mapping[str, s
 
 
 def reproduce_maps(cfg: Any, out: Path, *, quick: bool = False, workers: Optional[int] = None, fmt: str = "png",
-                   res_main: Any = None) -> tuple[dict, dict]:
+                   res_main: Any = None) -> tuple[dict[str, Any], dict[str, ReportFigure]]:
     """Everything `avservo reproduce` needs: run the maps into out/maps/, draw their figures into out/figures/,
     and return (numbers for metrics.json, {stem: avservo.report.Figure} for the report)."""
     from . import report as R

@@ -20,7 +20,7 @@ import math
 import re
 import time
 from collections import Counter
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -42,8 +42,9 @@ INTERVAL = "95 % t-interval of the mean over the completed seeds (mean ± t(0.97
 # ---------------------------------------------------------------- configs
 
 def factor_values(plan: Any, factor: str) -> tuple[float, ...]:
-    return {"noise": plan.sensing_noise_px, "rate": plan.sensing_rates_hz, "latency": plan.sensing_latency_frames,
-            "drops": plan.sensing_drop_rates}[factor]
+    values: tuple[float, ...] = {"noise": plan.sensing_noise_px, "rate": plan.sensing_rates_hz,
+                                 "latency": plan.sensing_latency_frames, "drops": plan.sensing_drop_rates}[factor]
+    return values
 
 
 def _cell_key(noise: float, rate: float, lat_frames: float, drop: float, gf: float, vs: str, duration: float,
@@ -94,7 +95,8 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
                               "vs_default": base.sampling.vs_update}
     b = dict(noise=0.0, rate=plan.sensing_base_rate_hz, lat_frames=0.0, drop=0.0)
 
-    def cell(gf: float = 1.0, vs: Optional[str] = None, nseeds: int = plan.sensing_seeds, duration=None, **kw) -> list[str]:
+    def cell(gf: float = 1.0, vs: Optional[str] = None, nseeds: int = plan.sensing_seeds, duration: Optional[float] = None,
+             **kw: float) -> list[str]:
         p = {**b, **kw}
         vs = vs or base.sampling.vs_update
         c0 = _sampled(base, plan, gf=gf, vs=vs, duration=duration, **p)
@@ -109,7 +111,9 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
 
     arg = {"noise": "noise", "rate": "rate", "latency": "lat_frames", "drops": "drop"}
     for f in FACTORS:
-        layout["factors"][f] = [{"value": float(v), "runs": cell(**{arg[f]: float(v)})} for v in factor_values(plan, f)]
+        # the one key is a factor's keyword of cell(): noise, rate, lat_frames or drop
+        layout["factors"][f] = [{"value": float(v), "runs": cell(**{arg[f]: float(v)})}  # type: ignore[arg-type]
+                                for v in factor_values(plan, f)]
     gf = plan.sensing_diag_gamma_factor
     if gf:
         layout["diagnostic"] = {"factor": "latency", "gamma_factor": gf,
@@ -135,7 +139,7 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
             "encoder": {"counts_per_rev": 0, "velocity": "exact"},
             "solver": tight})
         conv.append({"period_s": float(T), "run": name})
-    check = None
+    check: Optional[dict[str, Any]] = None
     if plan.conv_periods_s:
         # at equal rates every tick has a new frame, so vs_update should not matter: one run checks it
         T = plan.conv_periods_s[len(plan.conv_periods_s) // 2]
@@ -216,7 +220,7 @@ def summarize_run(name: str, cfg: Any, r: Any, window: float, keep_e_c: bool = F
 
 
 def run_sensing(base: Any, plan: Any, workers: Optional[int] = None,
-                progress: Optional[Callable[[int, int], object]] = None) -> tuple[dict[str, dict], dict, float]:
+                progress: Optional[Callable[[int, int], object]] = None) -> tuple[dict[str, dict[str, Any]], dict[str, Any], float]:
     """Run every config of the study; returns per-run summaries by name, the layout and the wall time.
 
     progress(done, total) is called after each chunk.
@@ -226,7 +230,7 @@ def run_sensing(base: Any, plan: Any, workers: Optional[int] = None,
     w = workers or _cpu_count()
     chunk = max(4 * w, 8)
     window = sensing_window(plan)
-    out: dict[str, dict] = {}
+    out: dict[str, dict[str, Any]] = {}
     t0 = time.perf_counter()
     if progress:
         progress(0, len(names))
@@ -310,7 +314,7 @@ def t_quantile_two_sided(level: float, df: int) -> float:
     return math.sqrt(df) * math.tan(0.5 * (lo + hi))
 
 
-def cell_stats(runs: Sequence[dict]) -> dict[str, Any]:
+def cell_stats(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Per-seed values, the mean and interval over the completed runs, and the broken runs counted by reason."""
     ok = [r for r in runs if not r["broken"]]
     broken = [r for r in runs if r["broken"]]
@@ -337,9 +341,9 @@ def cell_stats(runs: Sequence[dict]) -> dict[str, Any]:
     }
 
 
-def analyse_sensing(runs: dict[str, dict], layout: dict, plan: Any) -> dict[str, Any]:
+def analyse_sensing(runs: dict[str, dict[str, Any]], layout: dict[str, Any], plan: Any) -> dict[str, Any]:
     """Every number the report quotes from the sensing study (JSON-serializable after metrics.json_safe)."""
-    def cells(spec):
+    def cells(spec: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         return [{"value": c["value"], **cell_stats([runs[n] for n in c["runs"]])} for c in spec]
 
     out: dict[str, Any] = {
@@ -371,7 +375,7 @@ def analyse_sensing(runs: dict[str, dict], layout: dict, plan: Any) -> dict[str,
     return out
 
 
-def convergence_rows(runs: dict[str, dict], spec: dict, plan: Any) -> dict[str, Any]:
+def convergence_rows(runs: dict[str, dict[str, Any]], spec: dict[str, Any], plan: Any) -> dict[str, Any]:
     ref = runs[spec["reference"]]
     rows = []
     for c in spec["cells"]:
@@ -399,7 +403,7 @@ def convergence_rows(runs: dict[str, dict], spec: dict, plan: Any) -> dict[str, 
             "on_frame_check": chk}
 
 
-def breakage_summary(runs: dict[str, dict], layout: dict) -> dict[str, Any]:
+def breakage_summary(runs: dict[str, dict[str, Any]], layout: dict[str, Any]) -> dict[str, Any]:
     """How the broken runs of the factor and diagnostic cells ended (each run counted once)."""
     names: list[str] = []
     for spec in list(layout["factors"].values()) + ([layout["diagnostic"]["cells"]] if layout.get("diagnostic") else []):

@@ -16,9 +16,20 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from types import FrameType, ModuleType
+from typing import TYPE_CHECKING, Any, Collection, Literal, Mapping, Optional, Sequence, TypeVar, Union
 
 from .cli import FORMATS, UsageError, _one_line, _workers
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+    from rich.console import Console
+
+    from .study import DaskRunner, ExecStats, Plan, Spec, Store, ThreadRunner
+
+    _Runner = Union[ThreadRunner, DaskRunner]
+
+_P = TypeVar("_P", bound=argparse.ArgumentParser)
 
 DEFAULT_OUT = "avservo-sweep"
 
@@ -41,7 +52,7 @@ metrics = ["rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px"]
 """
 
 
-def register(sub) -> argparse.ArgumentParser:
+def register(sub: argparse._SubParsersAction[_P]) -> _P:
     """Add the `sweep` subcommand to the subparsers of ``avservo``."""
     import textwrap
 
@@ -123,29 +134,29 @@ def _signal_names(arg: Optional[str]) -> Optional[list[str]]:
 class _Stop:
     """SIGINT: the first Ctrl-C asks the sweep to stop after the chunks in flight; the second abandons them."""
 
-    def __init__(self, console):
+    def __init__(self, console: Console) -> None:
         self.flag = threading.Event()
         self.console = console
-        self.old = None
+        self.old: signal._HANDLER = None
 
-    def __enter__(self):
+    def __enter__(self) -> _Stop:
         if threading.current_thread() is threading.main_thread():
             self.old = signal.signal(signal.SIGINT, self._handler)
         return self
 
-    def _handler(self, signum, frame):
+    def _handler(self, signum: int, frame: Optional[FrameType]) -> None:
         if self.flag.is_set():
             raise KeyboardInterrupt
         self.flag.set()
         self.console.print("[bold yellow]stopping[/]: finishing the chunks in flight (Ctrl-C again to abandon them)")
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         if self.old is not None:
             signal.signal(signal.SIGINT, self.old)
         return False
 
 
-def cmd_sweep(args, argv: Sequence[str]) -> int:
+def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from rich.console import Console
 
     from . import study as S
@@ -197,7 +208,7 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
             what = _difference(prev, plan, sig)
             raise UsageError(f"output directory '{out}' holds another sweep ({what}); use --force to discard it and "
                              "start over, or choose another --out")
-    runner = None
+    runner: Optional[_Runner] = None
     if prev is None or args.force:
         # a fresh sweep: start or reach the cluster before anything is written (a bad --scheduler leaves no trace)
         runner = _runner(args, console)
@@ -222,16 +233,17 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
         if prev is not None:
             console.print(f"resuming '{out}': {len(done)} of {plan.n_runs} runs already done"
                           + (f", {len(todo)} to run" if todo else ", nothing to run"), soft_wrap=True)
-        ex = None
+        ex: Optional[ExecStats] = None
         wall_exec = 0.0
         if todo:
             runner = runner or _runner(args, console)
             console.print(f"running {len(todo)} of {plan.n_runs} runs ({plan.n_points} points x {plan.spec.n_seeds} "
                           f"seed{'s' if plan.spec.n_seeds != 1 else ''}) on {runner.describe()}", soft_wrap=True)
             ex, status = _run_with_progress(console, S, plan, store, runner, todo, done, sig, args.chunk_size)
+            # a second Ctrl-C (130) or a crashed chunk (1) returns no ExecStats: exit with the status
+            if status is not None or ex is None:
+                return status if status is not None else 1
             wall_exec = ex.wall_s
-            if status is not None:
-                return status
         tab = store.merge(plan)
         summ = S.summarize(tab, plan.spec.metrics)
         summ["session"] = {"runs": ex.ran if ex else 0, "wall_s": wall_exec,
@@ -240,7 +252,7 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
                            "chunk_sizes": _range(ex.chunk_sizes) if ex else None,
                            "resumed_from": resumed, "engine": runner.describe() if runner else None,
                            "total_s": None}
-        figs = {}
+        figs: dict[str, Path] = {}
         if not args.no_figures:
             figs = _figures(tab, plan, out, args.format, err)
         summ["session"]["total_s"] = time.perf_counter() - t_start
@@ -255,11 +267,13 @@ def cmd_sweep(args, argv: Sequence[str]) -> int:
         store.unlock()
 
 
-def _n_points(spec) -> int:
+def _n_points(spec: Spec) -> int:
     if spec.design != "grid":
+        assert spec.samples is not None  # a random / lhs design has samples
         return int(spec.samples)
     n = 1
     for a in spec.axes:
+        assert a.values is not None  # a grid axis has values
         n *= len(a.values)
     return n
 
@@ -268,7 +282,7 @@ def _range(xs: Sequence[int]) -> Optional[list[int]]:
     return [int(min(xs)), int(max(xs))] if xs else None
 
 
-def _difference(prev: dict, plan, sig) -> str:
+def _difference(prev: dict[str, Any], plan: Plan, sig: Optional[Sequence[str]]) -> str:
     sp = plan.spec
     if prev.get("n_runs") != plan.n_runs:
         return f"{prev.get('n_runs')} runs there, {plan.n_runs} in this spec"
@@ -281,7 +295,7 @@ def _difference(prev: dict, plan, sig) -> str:
     return "other values, base config or avservo version"
 
 
-def _runner(args, console):
+def _runner(args: argparse.Namespace, console: Console) -> _Runner:
     from . import study as S
     if args.dask or args.scheduler:
         try:
@@ -309,7 +323,9 @@ def _runner(args, console):
     return S.ThreadRunner(args.workers)
 
 
-def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk, command: str = "sweep"):
+def _run_with_progress(console: Console, S: ModuleType, plan: Plan, store: Store, runner: _Runner, todo: Sequence[int],
+                       done: Collection[int], sig: Optional[Sequence[str]], chunk: Optional[int],
+                       command: str = "sweep") -> tuple[Optional[ExecStats], Optional[int]]:
     """execute() under a progress bar; returns (ExecStats, exit status or None when finished). ``command``
     names the avservo command in the bar and the messages (`avservo compare` runs its grid through this too)."""
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
@@ -330,7 +346,7 @@ def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk, 
             TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console) as prog:
         task = prog.add_task(command, total=plan.n_runs, completed=len(done), failed=prior_failed, rate="")
 
-        def on_chunk(n, nf):
+        def on_chunk(n: int, nf: int) -> None:
             state["ran"] += n
             el = time.perf_counter() - t0
             prog.update(task, advance=n, failed=prog.tasks[0].fields["failed"] + nf,
@@ -361,7 +377,7 @@ def _run_with_progress(console, S, plan, store, runner, todo, done, sig, chunk, 
     return ex, None
 
 
-def _figures(tab, plan, out: Path, fmt: str, err) -> dict:
+def _figures(tab: pa.Table, plan: Plan, out: Path, fmt: str, err: Console) -> dict[str, Path]:
     from . import study as S
     from . import study_figures as SF
     try:
@@ -378,7 +394,7 @@ def _fmt(x: Any) -> str:
     return g(x, 4) if isinstance(x, (int, float)) or x is None else str(x)
 
 
-def _summary_rows(plan, summ) -> list[tuple[str, str]]:
+def _summary_rows(plan: Plan, summ: Mapping[str, Any]) -> list[tuple[str, str]]:
     from . import study as S
     rows = [("runs", f"{summ['n_runs']} ({plan.n_points} points x {plan.spec.n_seeds} seeds)")]
     for k, v in summ["by_status"].items():
@@ -400,7 +416,8 @@ def _summary_rows(plan, summ) -> list[tuple[str, str]]:
     return rows
 
 
-def _write_summary(out: Path, plan, summ, figs, args) -> None:
+def _write_summary(out: Path, plan: Plan, summ: Mapping[str, Any], figs: Mapping[str, Path],
+                   args: argparse.Namespace) -> None:
     from . import atomic as IO
     from . import metrics as M
     sp = plan.spec
@@ -411,7 +428,8 @@ def _write_summary(out: Path, plan, summ, figs, args) -> None:
              "", "Axes:", ""]
     for a in sp.axes:
         vals = (f"{len(a.values)} values from {_fmt(a.values[0])} to {_fmt(a.values[-1])} ({a.source})"
-                if a.values is not None else f"range [{_fmt(a.range[0])}, {_fmt(a.range[1])}] ({a.scale})")
+                if a.values is not None  # no values: the axis has a range
+                else f"range [{_fmt(a.range[0])}, {_fmt(a.range[1])}] ({a.scale})")  # type: ignore[index]
         lines.append(f"- `{a.name}`: " + ", ".join(f"`{f}`" for f in a.fields) + f"; {vals}")
     lines += ["", "| quantity | value |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in _summary_rows(plan, summ)]
@@ -423,7 +441,8 @@ def _write_summary(out: Path, plan, summ, figs, args) -> None:
     IO.write_text(out / "summary.json", json.dumps(M.json_safe(summ), indent=1))
 
 
-def _print_summary(console, plan, summ, out: Path, figs) -> None:
+def _print_summary(console: Console, plan: Plan, summ: Mapping[str, Any], out: Path,
+                   figs: Mapping[str, Path]) -> None:
     from rich.table import Table
     tb = Table(title=f"avservo sweep: {plan.spec.name}", show_header=True, header_style="bold")
     tb.add_column("quantity")
@@ -437,7 +456,7 @@ def _print_summary(console, plan, summ, out: Path, figs) -> None:
                   soft_wrap=True)
 
 
-def _print_plan(console, plan, args) -> None:
+def _print_plan(console: Console, plan: Plan, args: argparse.Namespace) -> None:
     from rich.markup import escape
     from rich.table import Table
     sp = plan.spec
@@ -447,7 +466,8 @@ def _print_plan(console, plan, args) -> None:
     tb.add_column("values")
     for a in sp.axes:
         vals = (", ".join(_fmt(v) for v in a.values[:8]) + (f", ... ({len(a.values)})" if len(a.values) > 8 else "")
-                if a.values is not None else f"[{_fmt(a.range[0])}, {_fmt(a.range[1])}] {a.scale}")
+                if a.values is not None  # no values: the axis has a range
+                else f"[{_fmt(a.range[0])}, {_fmt(a.range[1])}] {a.scale}")  # type: ignore[index]
         tb.add_row(escape(a.name), escape(", ".join(a.fields)), escape(vals))
     console.print(tb)
     console.print(f"{plan.n_points} points x {sp.n_seeds} seed{'s' if sp.n_seeds != 1 else ''} = {plan.n_runs} runs; "

@@ -93,14 +93,14 @@ def regressor(q: ArrayLike, qdot: ArrayLike, qdot_r: ArrayLike, qddot_r: ArrayLi
     return _core.regressor(_f64(q, "q", (2,)), _f64(qdot, "qdot", (2,)), _f64(qdot_r, "qdot_r", (2,)), _f64(qddot_r, "qddot_r", (2,)))
 
 
-def forward_kinematics(arm: Arm | Config, q) -> np.ndarray:
+def forward_kinematics(arm: Arm | Config, q: ArrayLike) -> NDArray[np.float64]:
     """End effector y = k(q) of eq. (46)-(47) [m]."""
     a = _arm(arm)
     q = _f64(q, "q", (2,))
     return np.array([a.l1 * np.cos(q[0]) + a.l2 * np.cos(q[0] + q[1]), a.l1 * np.sin(q[0]) + a.l2 * np.sin(q[0] + q[1])])
 
 
-def resolved_y_c0(config: Config) -> np.ndarray:
+def resolved_y_c0(config: Config) -> NDArray[np.float64]:
     """The image offset y_c0 [px] a run uses: ``camera.y_c0`` when given, else (auto)
     y_cd(0) - K_p k(q(0)), which puts the arm's start on the desired image point. The auto value
     follows the camera: changing ``camera.phi`` (or f, Z, alpha) moves it. To keep the offset of a
@@ -109,7 +109,9 @@ def resolved_y_c0(config: Config) -> np.ndarray:
     c = config
     if c.camera.y_c0 is not None:
         return np.asarray(c.camera.y_c0, dtype=float)
-    return np.asarray(c.initial.y_cd, dtype=float) - camera_matrix(c.camera) @ forward_kinematics(c.arm, c.initial.q)
+    k_p: NDArray[np.float64] = camera_matrix(c.camera)
+    y_c0: NDArray[np.float64] = np.asarray(c.initial.y_cd, dtype=float) - k_p @ forward_kinematics(c.arm, c.initial.q)
+    return y_c0
 
 
 def resolved_sgn_d(config: Config) -> np.ndarray:
