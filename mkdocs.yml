@@ -22,6 +22,8 @@ nav:
       - Python API (contract): api.md
       - Architecture and the sampling model: architecture.md
       - Baselines and robust modifications: baselines.md
+      - avservo compare: compare.md
+      - The comparison report: compare-output/report.md
       - Modelling choices: choices.md
       - Notation: notation.md
       - avservo reproduce: reproduction.md
@@ -41,6 +43,7 @@ nav:
 exclude_docs: |
   reproduction-output/maps/
   reproduction-output/report.html
+  compare-output/report.html
 
 markdown_extensions:
   - admonition
