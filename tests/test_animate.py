@@ -200,3 +200,15 @@ def test_other_saved_results_go_to_load_result(tmp_path: Path, monkeypatch):
     assert seen == [saved] and np.array_equal(run.t, res.t) and run.l1 == res.config.arm.l1
     with pytest.raises(AN.AnimationError, match="not a saved run: unknown format"):
         AN.load_run(tmp_path)
+
+
+def test_a_result_saved_by_result_save(tmp_path: Path, capsys):
+    res = avservo.simulate(avservo.preset("default", {"solver": {"duration": 1.0}}))
+    saved = res.save(tmp_path / "result")
+    out = tmp_path / "result.gif"
+    assert main(["animate", str(saved), "--out", str(out), "--fps", "10"]) == 0, capsys.readouterr().err
+    from PIL import Image
+    with Image.open(out) as im:
+        assert im.n_frames == 10
+    run = AN.load_run(saved)
+    assert np.array_equal(run.q, res.q) and np.array_equal(run.y_cd, res.y_cd)

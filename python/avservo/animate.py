@@ -112,8 +112,8 @@ def load_run(path: str | Path) -> Run:
     (``signals.npz`` and ``config.toml``), or such a ``signals.npz`` itself (its ``config.toml``
     beside it). Raises :class:`AnimationError` (a ValueError) with a one-line message otherwise.
 
-    Anything else is handed to ``avservo.load_result`` where the package has one (a saved
-    ``Result``). This is the one place that reads saved runs.
+    Anything else is handed to ``avservo.load_result`` (a file written by ``Result.save``). This is
+    the one place that reads saved runs.
     """
     p = Path(path)
     if not p.exists():

@@ -70,15 +70,16 @@ def register(sub: Any) -> argparse.ArgumentParser:
             "Draw a saved run as a video: left, the arm in its plane (links, the end effector's trail, the desired "
             "point mapped through the true camera); right, the camera image with the desired point y_cd (green "
             "cross, dashed trail) and the measured one (blue circle, solid trail; the frame the controller used in "
-            "sampled mode). RESULT_OR_DIR is the output directory of `avservo simulate` or `avservo reproduce` (its "
-            "signals.npz and config.toml), or that signals.npz. The format comes from FILE's extension: .gif "
+            "sampled mode). RESULT_OR_DIR is a Result saved by Result.save (read with avservo.load_result), the output "
+            "directory of `avservo simulate` or `avservo reproduce` (its signals.npz and config.toml), or that "
+            "signals.npz. The format comes from FILE's extension: .gif "
             "(Pillow) or .mp4 (H.264, needs imageio-ffmpeg). FILE is written to a temporary name, then renamed."),
         epilog=(
             "examples:  avservo animate run1 --out run1.gif  |  avservo animate run1 --out run1.mp4 --fps 30 "
             "--duration 20  |  avservo animate avservo-out --out first10s.gif --end 10 --stride 5.  "
             "Exit status: 0 written, 1 rendering failed, 2 bad option, path or output, 130 interrupted."))
-    a.add_argument("source", metavar="RESULT_OR_DIR", help="a saved run: an output directory of `avservo simulate` "
-                   "or `avservo reproduce`, or its signals.npz")
+    a.add_argument("source", metavar="RESULT_OR_DIR", help="a saved run: a file or directory written by Result.save, "
+                   "an output directory of `avservo simulate` or `avservo reproduce`, or its signals.npz")
     a.add_argument("--out", metavar="FILE.gif|mp4", required=True,
                    help="the video to write (.gif or .mp4); missing parent directories are made")
     a.add_argument("--force", action="store_true", help="replace FILE if it exists")
