@@ -15,6 +15,12 @@ avservo.simulate, alternating), and avservo.Controller.step called from Python o
 the inputs of a hybrid run, against the same law as a numba @njit function
 (bench/numba_controller.py, if numba is installed) and the numpy reference
 (tests/reference_hybrid.py); every contender's tau is compared with the run's.
+Then bench/work_precision.py (issue 12; skipped with --no-work-precision) writes its own marked
+section `work_precision` of the same file and the figure work_precision.png (+ .svg) beside it:
+work-precision of every avservo method against scipy (LSODA, DOP853, Radau, RK45; Python and numba
+RHS), numbalsoda, diffrax and python-control, and the batch against diffrax's vmap and numbalsoda
+in a numba prange loop. Its optional contenders need `bench/setup` (numbalsoda, jax, diffrax);
+without it they are listed as not run. It reuses the fused RHS cost of section 4 (a).
 This script reports numbers; it asserts nothing about speed.
 """
 
@@ -693,7 +699,7 @@ def section_step(S: dict, lines: list[str]) -> dict:
 
 
 def summary(S: dict, table: dict, lines: list[str], hyb: dict | None = None,
-            step: dict | None = None) -> None:
+            step: dict | None = None, wp: list[str] | None = None) -> None:
     if "avservo" not in available():
         return
     counts = {tol: {table[(tol, n)]["n_rhs"] for n in available()} for tol in S["tols"]}
@@ -725,6 +731,9 @@ def summary(S: dict, table: dict, lines: list[str], hyb: dict | None = None,
                      f"<= {STEP_TARGET_NS:.0f} ns: {'met' if step['met'] else 'missed'}){nb}")
     if hyb or step:
         lines.append("")
+    if wp:
+        lines += wp + ["", "(Work-precision and batch against the strongest peers: the section "
+                       "`work_precision` below and `bench/work_precision.png`.)", ""]
     lines += ["Targets, the profile and why the scipy target (200x) is missed: `bench/profile.md`.", ""]
 
 
@@ -740,6 +749,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes for a CI smoke run")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.md"), help="markdown output")
+    ap.add_argument("--no-work-precision", action="store_true",
+                    help="skip bench/work_precision.py (its section is kept as it was)")
     args = ap.parse_args(argv)
     S = SIZES["quick" if args.quick else "full"]
     t_start, load_all = time.perf_counter(), OtherLoad()
@@ -764,7 +775,22 @@ def main(argv=None) -> int:
     # MuJoCo (issue 10) and sweeps keep their own marked sections in results.md:
     # `python bench/mujoco_bench.py --out bench/results.md`, `python bench/sweep_bench.py`
     section_rust(args.quick, body)
-    summary(S, table, lines, hyb, step)
+    wp_text, wp_lines = None, None
+    if not args.no_work_precision:
+        import work_precision
+        fused_ns = work_precision.fused_rhs_ns("\n".join(body))
+        fused = (fused_ns, "section 4 (a) of this run (thread CPU median, `fused (the limit)`)")
+        if fused_ns is None:  # --quick does not run the Rust benches: the committed figure
+            old = ROOT / "bench" / "results.md"
+            fused_ns = work_precision.fused_rhs_ns(old.read_text()) if old.exists() else None
+            fused = (fused_ns, "section 4 (a) of bench/results.md as committed (not run with --quick)")
+        out_dir = Path(args.out).parent
+        out_dir.mkdir(parents=True, exist_ok=True)
+        wp_text, wp_summ = work_precision.measure(
+            args.quick, "paper", fused if fused_ns else None, out_dir,
+            log=lambda m: print(m, file=sys.stderr, flush=True))
+        wp_lines = work_precision.summary_lines(wp_summ)
+    summary(S, table, lines, hyb, step, wp_lines)
     lines += body + tail
     wall = time.perf_counter() - t_start
     lines += [f"Total benchmark time: {wall:.0f} s. Other processes used {load_all.cores():.2f} CPU "
@@ -777,6 +803,9 @@ def main(argv=None) -> int:
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(text)
     os.replace(tmp, out)  # readers never see a half-written file
+    if wp_text is not None:
+        from sections import replace_section
+        replace_section(out, "work_precision", wp_text)
     print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
     return 0
 

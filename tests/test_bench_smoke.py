@@ -11,12 +11,14 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+_OUT: dict = {}
 
 
 @pytest.fixture(scope="module")
 def quick_results(tmp_path_factory) -> str:
     """The markdown of one `bench/run.py --quick` run, shared by the tests of this module."""
     out = tmp_path_factory.mktemp("bench") / "results.md"
+    _OUT["path"] = out
     p = subprocess.run([sys.executable, str(ROOT / "bench" / "run.py"), "--quick", "--out", str(out)],
                        capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert p.returncode == 0, p.stderr[-2000:]
@@ -70,3 +72,25 @@ def test_bench_quick_sampled_sections(quick_results):
     assert any(k.startswith("numpy reference") for k in others), s6
     for name, cells in others.items():
         assert float(cells[-1].split()[0]) < 1e-8, (name, cells)
+
+
+def test_bench_quick_work_precision_section(quick_results):
+    """bench/work_precision.py's marked section (issue 12) is written by run.py --quick, with every
+    avservo method and the contenders scripts/setup installs, the targets table and the figure."""
+    text = quick_results
+    assert "<!-- work_precision:start -->" in text and "<!-- work_precision:end -->" in text
+    sec = text.split("<!-- work_precision:start -->")[1].split("<!-- work_precision:end -->")[0]
+    for head in ("### Wall time to reach an achieved accuracy", "### Targets of issue 12",
+                 "### RHS evaluations", "### Batch:"):
+        assert head in sec, head
+    rows = _table(sec.split("### Wall time to reach an achieved accuracy")[1].split("### Targets")[0])
+    from avservo.config import Solver
+    import typing
+    for m in typing.get_args(Solver.model_fields["method"].annotation):
+        assert f"avservo {m}" in rows, m
+    for n in ("scipy LSODA, Python RHS", "scipy Radau, numba RHS", "python-control RK45"):
+        assert n in rows, n
+    assert "![work-precision](work_precision.png)" in sec
+    for name in ("work_precision.png", "work_precision.svg"):   # beside --out, not in bench/
+        assert (_OUT["path"].parent / name).stat().st_size > 1000, name
+    assert "avservo simulate_many, workers=2" in sec
