@@ -372,7 +372,10 @@ def run_avservo(method: str, knob: str = "tol"):
 def avservo_knob(method: str, d: dict) -> str:
     """'tol' if the method's RHS count moves with rtol (adaptive), else 'dt' (fixed step)."""
     d1 = dict(d, solver=dict(d["solver"], duration=min(1.0, d["solver"]["duration"])))
-    n = [avservo.simulate(avservo_config(d1, method, "tol", tol)).stats.get("n_rhs") for tol in (1e-4, 1e-9)]
+    try:
+        n = [avservo.simulate(avservo_config(d1, method, "tol", tol)).stats.get("n_rhs") for tol in (1e-4, 1e-9)]
+    except Exception:  # noqa: BLE001 - a method that fails here is scanned over tol, and fails there
+        return "tol"
     return "tol" if n[0] != n[1] else "dt"
 
 

@@ -1,7 +1,7 @@
 """Work-precision against the strongest peers (issue 12): the marked section `work_precision` of
 bench/results.md and the figure bench/work_precision.png (+ .svg).
 
-    .venv/bin/python bench/work_precision.py            # full sizes (about 10 min on 2 cores)
+    .venv/bin/python bench/work_precision.py            # full sizes (about 13 min on 2 shared cores)
     .venv/bin/python bench/work_precision.py --quick    # smoke sizes (< 1 min)
     .venv/bin/python bench/work_precision.py --quick --out /tmp/x.md   # figure beside --out
 `bench/run.py` runs it too (after its own sections; `--no-work-precision` skips it). The optional
@@ -35,17 +35,18 @@ is a lower bound), "~" an estimate (below). RHS evaluations at L are interpolate
 python-control takes exactly the steps of scipy's RK45 with the Python RHS (same pair, same
 controller): it runs only at the tolerances that bracket a level for that contender (twice if a
 run is shorter than `again`), and a point whose predicted time (the diagram's build time plus
-RK45's RHS count times python-control's measured time per RHS) exceeds the cap is estimated from
-that prediction instead of run ("~").
+RK45's RHS count times python-control's measured time per RHS) exceeds `follow_cap` is estimated
+from that prediction instead of run ("~").
 
 The limit at L: the fewest RHS evaluations any contender needs for L (interpolated; tools that
 count them) times the fused RHS cost, the per-RHS thread CPU time of the hand-fused loop from
 section 4 (a) of bench/results.md (`cargo run --release -p avservo-bench`).
 
-Batch: simulate_many (workers = 1 and 2), numbalsoda in a numba prange loop (2 threads), diffrax
-under jax.vmap on one CPU device and split over two (a thread per CPU device), on bench/run.py's section 3
-batch (1,000 runs of 20 s, initial.a_hat_ratio over [0.85, 0.95]), all at rtol = atol = 1e-8;
-achieved accuracy on the first and last run against avservo dopri5 at 1e-12.
+Batch: simulate_many (workers = 1 and 2), numbalsoda in a numba prange loop (2 threads), and
+diffrax Tsit5 (its fastest batch here; Dopri8 took 1.9x as long in a trial) under jax.vmap on one
+CPU device and split over two (a thread per CPU device), on bench/run.py's section 3 batch (1,000
+runs of 20 s, initial.a_hat_ratio over [0.85, 0.95]), all at rtol = atol = 1e-8; achieved
+accuracy on the first and last run against avservo dopri5 at 1e-12.
 
 This script reports numbers; it asserts nothing about speed.
 """
@@ -79,12 +80,12 @@ SIZES = {
     # diffrax: its solvers; batch_*: the batch section.
     "full": dict(T=100.0, tols=tuple(10 ** (-k / 2) for k in range(6, 25)),
                  dts=tuple(0.01 / k for k in (2, 4, 5, 8, 10, 16, 20, 25, 40, 50, 80, 100, 200)),
-                 rounds=3, again=8.0, budget=1.5, cap=40.0,
+                 rounds=3, again=2.0, budget=1.5, cap=20.0, follow_cap=40.0,
                  diffrax=("Tsit5", "Dopri5", "Dopri8", "Kvaerno5"),
                  batch_n=1000, batch_T=20.0, batch_out_dt=0.1, batch_tol=1e-8, batch_rounds=3,
-                 batch_diffrax=("Tsit5", "Dopri8"), batch_devices=(1, 2)),
+                 batch_diffrax=("Tsit5",), batch_devices=(1, 2)),
     "quick": dict(T=1.0, tols=(1e-3, 1e-6, 1e-9), dts=(5e-3, 1e-3, 2.5e-4),
-                  rounds=1, again=0.5, budget=0.2, cap=2.0, diffrax=("Tsit5",),
+                  rounds=1, again=0.5, budget=0.2, cap=2.0, follow_cap=2.0, diffrax=("Tsit5",),
                   batch_n=16, batch_T=1.0, batch_out_dt=0.1, batch_tol=1e-8, batch_rounds=1,
                   batch_diffrax=("Tsit5",), batch_devices=(1,)),
 }
@@ -267,7 +268,7 @@ def follow(cs: dict, pts: dict, pb: C.Problem, ref: C.Run, S: dict, log) -> None
         for i in sorted(need):
             p = Point(lp[i].value)
             pred = fixed + lp[i].n_rhs * statistics.median(per_rhs) if per_rhs else None
-            if pred is not None and pred > S["cap"]:
+            if pred is not None and pred > S["follow_cap"]:
                 p.walls, p.cpus = [pred], [pred]
                 p.err, p.err_q, p.n_rhs, p.estimated = lp[i].err, lp[i].err_q, lp[i].n_rhs, True
                 log(f"  {name:28s} tol={p.value:.3g}: estimated {pred:.1f} s (not run)")
