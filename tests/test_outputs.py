@@ -63,7 +63,6 @@ def test_out_under_a_regular_file(cmd, capsys, tmp_path):
     assert f.read_text() == "x"
 
 
-@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (Linux)")
 @pytest.mark.parametrize("cmd", sorted(QUICK))
 def test_out_in_an_unwritable_place(cmd, capsys, tmp_path):
     err = _one_line(capsys, _argv(cmd, tmp_path, "/proc/avservo-test/out"))  # nothing can be created in /proc, even as root
@@ -228,7 +227,6 @@ def test_both_entry_points_give_one_line(entry, cmd, tmp_path):
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "is not a directory" in p.stderr, p.stderr
 
 
-@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (Linux)")
 def test_compare_checks_its_out_first(capsys, tmp_path):
     f = tmp_path / "afile"
     f.write_text("x")
