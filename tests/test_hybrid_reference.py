@@ -165,6 +165,16 @@ def test_exact_sensing_60hz_camera_10s():
     assert rel(fr["y_c_true"], ref["frames"]["y_c_true"]) <= REL
 
 
+@pytest.mark.parametrize("method", ["tsit5", "dop853"])
+def test_exact_sensing_other_pairs(method):
+    """(a) over 3 s with the arm integrated by another adaptive pair: same trajectory, events."""
+    cfg = core_cfg(3.0, sampling={"vs_update": "every_tick"}, solver={"method": method})
+    assert cfg.solver.method == method
+    res, ref = run_both(cfg)
+    compare(res, ref)
+    compare_events(res, ref)
+
+
 def test_camera_stream_is_the_specified_chacha8():
     """The core's recorded per-exposure errors are the spec's ChaCha8 stream 1, six uniforms each."""
     cfg = core_cfg(2.0, vision={"noise_std": 0.5, "drop_rate": 0.1, "outlier_rate": 0.2,

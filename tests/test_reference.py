@@ -146,6 +146,18 @@ def test_package_matches_reference_other_integrator():
         assert rel_err(getattr(res, k), ref[k]) <= REL, k
 
 
+@pytest.mark.parametrize("method", ["dopri5", "tsit5", "dop853"])
+def test_every_adaptive_method_matches_reference(method):
+    # each pair of the core against the reference loop integrated by scipy's DOP853
+    cfg = avservo.with_overrides(paper_cfg(), {"solver": {"method": method}})
+    assert cfg.solver.method == method
+    res = avservo.simulate(cfg)
+    ref = R.simulate_reference(R.params_from_config_dict(cfg.model_dump()), t_eval=res.t,
+                               rtol=1e-11, atol=1e-11, method="DOP853")
+    errs = {k: rel_err(getattr(res, k), ref[k]) for k in COMPARED}
+    assert all(e <= REL for e in errs.values()), (method, errs)
+
+
 def test_literal_and_consistent_cascades_differ():
     a = avservo.simulate(paper_cfg(cascade="consistent", duration=2.0))
     b = avservo.simulate(paper_cfg(cascade="literal", duration=2.0))

@@ -211,9 +211,10 @@ class Initial(_Section):
 
 
 class Solver(_Section):
-    """dopri5 (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or at t_eval [s]."""
+    """dopri5, tsit5 or dop853 (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or
+    at t_eval [s]."""
 
-    method: Literal["dopri5", "rk4"]
+    method: Literal["dopri5", "tsit5", "dop853", "rk4"]
     duration: float
     rtol: float
     atol: float

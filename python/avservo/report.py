@@ -809,7 +809,7 @@ def _tol_note(inp: ReportInputs, name: str) -> str:
     if r is None or r.get("agrees") is None or r["agrees"]:
         return ""
     return (f"depends on the tolerance: at rtol {g(r['tight_rtol'])}, atol {g(r['tight_atol'])} the rms is "
-            f"{g(r.get('rms_last_tight_px'))} px (see “Study setup”)" if r["method"] == "dopri5" else
+            f"{g(r.get('rms_last_tight_px'))} px (see “Study setup”)" if r["method"] != "rk4" else
             f"depends on the step: at dt = {g(r['tight_dt'])} s the rms is {g(r.get('rms_last_tight_px'))} px")
 
 
@@ -851,11 +851,11 @@ def main_tolerance_row(inp: ReportInputs) -> Optional[dict[str, Any]]:
 def _tolerance_sentence(inp: ReportInputs) -> str:
     sv = inp.cfg.solver
     txt = (f"**The integrator is not stated.** We use {sv.method}"
-           + (f" with rtol {g(sv.rtol)}, atol {g(sv.atol)}" if sv.method == "dopri5" else f" with dt = {g(sv.dt)} s") + ".")
+           + (f" with rtol {g(sv.rtol)}, atol {g(sv.atol)}" if sv.method != "rk4" else f" with dt = {g(sv.dt)} s") + ".")
     tol = (inp.studies or {}).get("tolerance") or {}
     mr = main_tolerance_row(inp)
     if mr is not None:
-        what = (f"rtol {g(tol['rtol'])}, atol {g(tol['atol'])}" if tol["method"] == "dopri5" else f"dt = {g(tol['dt'])} s")
+        what = (f"rtol {g(tol['rtol'])}, atol {g(tol['atol'])}" if tol["method"] != "rk4" else f"dt = {g(tol['dt'])} s")
         txt += (f" Re-running the main configuration with {what} changes e_c by at most "
                 f"{g(tol['max_abs_diff_e_c_px'])} px and τ by at most {g(tol['max_abs_diff_tau_Nm'])} N m; the rms of "
                 f"|e_c| in the last window goes from {g(tol['rms_last_main_px'])} to {g(tol['rms_last_tight_px'])} px. ")
@@ -1341,7 +1341,7 @@ def _tolerance_table(d: Doc, inp: ReportInputs) -> None:
 
     def tol(r: Mapping[str, Any], tight: bool = False) -> str:
         k = "tight_" if tight else ""
-        return (f"{g(r[k + 'rtol'])}, {g(r[k + 'atol'])}" if r["method"] == "dopri5" else f"dt = {g(r[k + 'dt'])} s")
+        return (f"{g(r[k + 'rtol'])}, {g(r[k + 'atol'])}" if r["method"] != "rk4" else f"dt = {g(r[k + 'dt'])} s")
     d.table(["run", "rtol, atol", "re-run", "max |Δe_c| [px]", "rms |e_c| last window: run → re-run [px]",
              "Δe_c / rms", "Δτ / peak |τ|", "agrees"],
             [(("main run" if r["name"] == "main" else run_label(r["name"])), tol(r), tol(r, True),

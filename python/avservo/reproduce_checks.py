@@ -150,7 +150,7 @@ def tight_config(cfg: Any, used_steps: Optional[int] = None) -> Any:
     """``cfg`` with rtol, atol / TIGHT (dopri5) or dt / 10 (rk4), and a step budget that fits."""
     import avservo
     sv = cfg.solver
-    tight = ({"rtol": max(sv.rtol / TIGHT, 1e-13), "atol": max(sv.atol / TIGHT, 1e-15)} if sv.method == "dopri5"
+    tight = ({"rtol": max(sv.rtol / TIGHT, 1e-13), "atol": max(sv.atol / TIGHT, 1e-15)} if sv.method != "rk4"
              else {"dt": sv.dt / 10.0})
     budget = int(sv.max_steps)
     if used_steps:

@@ -483,7 +483,7 @@ def _pct(x: Optional[float]) -> str:
 def _loop_sentence(g: Callable[..., str], cfg: Config, stats: dict[str, Any], samp: Optional[dict[str, Any]], T: float,
                    wall: float) -> str:
     sv = cfg.solver
-    integ = (f"{sv.method} (rtol {g(sv.rtol)}, atol {g(sv.atol)})" if sv.method == "dopri5" else
+    integ = (f"{sv.method} (rtol {g(sv.rtol)}, atol {g(sv.atol)})" if sv.method != "rk4" else
              f"{sv.method} (dt = {g(sv.dt)} s)")
     if samp is None:
         return (f"Continuous loop (`sampling.mode = \"continuous\"`): the closed loop is one ODE, integrated with "

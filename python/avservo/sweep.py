@@ -151,7 +151,7 @@ def build_configs(base: Any, plan: StudyPlan) -> dict[str, Any]:
                                             "max_steps": plan.long_max_steps}})
     # same run with tolerances (or the RK4 step) tightened a hundredfold
     sv = base.solver
-    tight = ({"rtol": max(sv.rtol / 100.0, 1e-13), "atol": max(sv.atol / 100.0, 1e-15)} if sv.method == "dopri5"
+    tight = ({"rtol": max(sv.rtol / 100.0, 1e-13), "atol": max(sv.atol / 100.0, 1e-15)} if sv.method != "rk4"
              else {"dt": sv.dt / 10.0})
     out["tol/tight"] = ov(base, {"solver": {**tight, "max_steps": plan.long_max_steps}})
     return out

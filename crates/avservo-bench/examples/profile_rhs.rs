@@ -26,7 +26,7 @@ fn sweep<S: OdeSystem<N_STATE>>(sys: &S, states: &[(f64, State)], n: usize) {
 #[inline(never)]
 fn run<S: OdeSystem<N_STATE>>(sys: &S, x0: &State) {
     let grid: Vec<f64> = (0..=10_000).map(|k| k as f64 * 0.01).collect();
-    let st = Dopri5 { rtol: 1e-8, atol: 1e-8, max_steps: 10_000_000, h0: None }
+    let st = Dopri5::new(1e-8, 1e-8, 10_000_000)
         .integrate(sys, 0.0, x0, &grid, &mut |_, _, x| {
             black_box(x);
         }, &mut |_| true)

@@ -87,7 +87,7 @@ impl Plant<4> for LinearPlant {
 pub fn replay_plant<P: Plant<4>>(cfg: &Config, p: P, log: &TickLog) -> Stats {
     let i = &cfg.initial;
     let x0 = Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
-    let solver = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
+    let solver = Dopri5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
     let mut plant = Integrated::new(p, solver, 0.0, &x0);
     let (mut k, mut tau, mut next_out) = (0usize, Vector2::zeros(), 0usize);
     for win in log.events.windows(2) {

@@ -141,7 +141,7 @@ fn rhs_pass<S: OdeSystem<N_STATE>>(sys: &S, states: &[(f64, State)], inner: usiz
 /// One whole Dopri5 run over the output grid with a no-op observer.
 #[inline(never)]
 fn run_pass<S: OdeSystem<N_STATE>>(sys: &S, cfg: &Config, x0: &State, grid: &[f64]) -> Stats {
-    let mut integ = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
+    let mut integ = Dopri5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
     integ
         .integrate(black_box(sys), 0.0, x0, grid, &mut |_, _, x| {
             black_box(x);

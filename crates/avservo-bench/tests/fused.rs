@@ -95,7 +95,7 @@ fn run_with(integ: &mut impl Integrator<N_STATE>, sys: &impl OdeSystem<N_STATE>,
 }
 
 fn run(sys: &impl OdeSystem<N_STATE>, x0: &State, grid: &[f64]) -> (Vec<State>, avservo::integrate::Stats) {
-    run_with(&mut Dopri5 { rtol: 1e-8, atol: 1e-8, max_steps: 10_000_000, h0: None }, sys, x0, grid)
+    run_with(&mut Dopri5::new(1e-8, 1e-8, 10_000_000), sys, x0, grid)
 }
 
 #[test]

@@ -120,7 +120,13 @@ pub struct InitialConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// Dormand-Prince 5(4), adaptive
     Dopri5,
+    /// Tsitouras 5(4), adaptive
+    Tsit5,
+    /// Dormand-Prince 8(5,3), adaptive
+    Dop853,
+    /// classical RK4, fixed step dt
     Rk4,
 }
 
@@ -774,7 +780,7 @@ impl Config {
         between("supervisor.sin_q2_min", sv.sin_q2_min, 0.0, 0.999, "in [0, 0.999]")?;
         all("supervisor.stop_damping", &sv.stop_damping, nonneg)?;
         if s.mode == LoopMode::Sampled && self.solver.method == Method::Rk4 {
-            return Err(AvError::range("solver.method", "rk4", "dopri5 in sampling.mode = \"sampled\" (the plant needs dense output)"));
+            return Err(AvError::range("solver.method", "rk4", "dopri5, tsit5 or dop853 in sampling.mode = \"sampled\" (the plant needs dense output)"));
         }
         Ok(())
     }

@@ -6,7 +6,7 @@
 use crate::arm::{Arm, Trig};
 use crate::blocks::{Plant, SteppedPlant};
 use crate::error::Divergence;
-use crate::integrate::{Dopri5, Dopri5Run, OdeSystem, Stopped};
+use crate::integrate::{Dopri5, DormandPrince54, Erk, ErkRun, OdeSystem, Stopped, Tableau};
 use nalgebra::{SVector, Vector2, Vector4};
 
 /// The arm with its stop rule: |sin q2| < singular_tol ends the run (assumption A2).
@@ -52,19 +52,20 @@ impl<P: Plant<NX>, const NX: usize> OdeSystem<NX> for Held<'_, P> {
 }
 
 /// A [`Plant`] integrated between events: the step size carries over events, the FSAL stage is
-/// re-evaluated after each torque change, and no step crosses an event.
+/// re-evaluated after each torque change, and no step crosses an event. Any adaptive pair T
+/// (S stage slots, W dense-output vectors); Dormand-Prince 5(4) by default.
 #[derive(Debug, Clone)]
-pub struct Integrated<P, const NX: usize> {
+pub struct Integrated<P, const NX: usize, T = DormandPrince54, const S: usize = 7, const W: usize = 0> {
     pub plant: P,
-    pub solver: Dopri5,
-    run: Dopri5Run<NX>,
+    pub solver: Erk<T>,
+    run: ErkRun<T, NX, S, W>,
     tau: Vector2<f64>,
 }
 
-impl<P: Plant<NX>, const NX: usize> Integrated<P, NX> {
-    pub fn new(plant: P, solver: Dopri5, t0: f64, x0: &SVector<f64, NX>) -> Self {
+impl<P: Plant<NX>, const NX: usize, T: Tableau<S, W>, const S: usize, const W: usize> Integrated<P, NX, T, S, W> {
+    pub fn new(plant: P, solver: Erk<T>, t0: f64, x0: &SVector<f64, NX>) -> Self {
         let tau = Vector2::zeros();
-        let run = Dopri5Run::start(&solver, &Held { plant: &plant, tau }, t0, x0);
+        let run = ErkRun::start(&solver, &Held { plant: &plant, tau }, t0, x0);
         Integrated { plant, solver, run, tau }
     }
     pub fn state(&self) -> &SVector<f64, NX> {
@@ -72,7 +73,7 @@ impl<P: Plant<NX>, const NX: usize> Integrated<P, NX> {
     }
 }
 
-impl<P: Plant<NX>, const NX: usize> SteppedPlant for Integrated<P, NX> {
+impl<P: Plant<NX>, const NX: usize, T: Tableau<S, W>, const S: usize, const W: usize> SteppedPlant for Integrated<P, NX, T, S, W> {
     fn q_qdot(&self) -> (Vector2<f64>, Vector2<f64>) {
         P::q_qdot(&self.run.x)
     }
@@ -127,7 +128,7 @@ pub fn arm_open_loop(cfg: &crate::Config, t_knots: &[f64], tau: &[Vector2<f64>],
     let sys = crate::ClosedLoop::new(cfg)?;
     let i = &cfg.initial;
     let x0 = Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
-    let solver = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
+    let solver = Dopri5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
     let mut plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: 0.0 }, solver, t_knots[0], &x0);
     let mut out = vec![[f64::NAN; 4]; t_out.len()];
     let mut next = 0usize;

@@ -10,7 +10,7 @@ use crate::any_controller::{supervised_of, AnyController};
 use crate::sensors::{CameraSensor, Encoders, Frame};
 use crate::supervisor::Event;
 use crate::error::{AvError, Divergence};
-use crate::integrate::{Dopri5, Integrator, Rk4, Stats, Stopped};
+use crate::integrate::{Dop853, Dopri5, DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsit5, Tsitouras54};
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 /// What a run resolved from its config.
@@ -138,8 +138,18 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     let mut traj = empty_trajectory(&sys, cfg, grid.len())?;
     let x0 = traj.setup.x0;
     if cfg.sampling.mode == LoopMode::Sampled {
-        let lp = hybrid_loop(cfg, &sys);
-        return simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress);
+        // the arm integrated by the configured pair (rk4 is refused in sampled mode by validate)
+        return match cfg.solver.method {
+            Method::Tsit5 => {
+                let lp = hybrid_loop_with(cfg, &sys, arm_plant::<Tsitouras54, 7, 0>(cfg, &sys));
+                simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
+            }
+            Method::Dop853 => {
+                let lp = hybrid_loop_with(cfg, &sys, arm_plant::<DormandPrince853, 13, 10>(cfg, &sys));
+                simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
+            }
+            Method::Dopri5 | Method::Rk4 => simulate_sampled(cfg, &sys, &grid, traj, start, hybrid_loop(cfg, &sys), progress),
+        };
     }
     let duration = cfg.solver.duration;
     let mut observe = |_k: usize, t: f64, x: &nalgebra::SVector<f64, N_STATE>| {
@@ -152,6 +162,8 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     let mut prog = |t: f64| progress(t / duration);
     let out = match cfg.solver.method {
         Method::Dopri5 => solver_of(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Tsit5 => Tsit5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Dop853 => Dop853::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Rk4 => Rk4 { dt: cfg.solver.dt, max_steps: cfg.solver.max_steps }.integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
     };
     match out {
@@ -195,16 +207,21 @@ fn finished(traj: Trajectory, nan_allowed: bool) -> Result<Trajectory, SimError>
 }
 
 fn solver_of(cfg: &Config) -> Dopri5 {
-    Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None }
+    Dopri5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps)
+}
+
+/// The analytic arm of `cfg` from its initial state, integrated by the pair T.
+fn arm_plant<T: Tableau<S, W>, const S: usize, const W: usize>(cfg: &Config, sys: &ClosedLoop) -> Integrated<ArmPlant, 4, T, S, W> {
+    let i = &cfg.initial;
+    let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
+    let solver = Erk::<T>::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
+    Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver, 0.0, &x0)
 }
 
 /// The hybrid loop of `cfg`, resolved as `sys` (docs/architecture.md): the analytic arm, the camera sensor, the
 /// encoders and the supervised controller of `controller.kind`.
 pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> HybridLoop<Integrated<ArmPlant, 4>, AnyController> {
-    let i = &cfg.initial;
-    let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
-    let plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver_of(cfg), 0.0, &x0);
-    hybrid_loop_with(cfg, sys, plant)
+    hybrid_loop_with(cfg, sys, arm_plant::<DormandPrince54, 7, 0>(cfg, sys))
 }
 
 /// The hybrid loop of `cfg` on another plant (e.g. a physics engine driven from Python).

@@ -1,4 +1,4 @@
-//! The hot paths allocate nothing: Controller::step, ClosedLoop's RHS, and a whole Dopri5/Rk4
+//! The hot paths allocate nothing: Controller::step, ClosedLoop's RHS, and a whole adaptive (dopri5, tsit5, dop853) or Rk4
 //! integration of the closed loop (no-op observer and progress).
 //!
 //! A counting global allocator counts only on the thread inside `count_allocs`, so the harness
@@ -6,7 +6,7 @@
 
 use avservo::config::Config;
 
-use avservo::integrate::{Dopri5, Integrator, OdeSystem, Rk4};
+use avservo::integrate::{Dop853, Dopri5, Integrator, OdeSystem, Rk4, Tsit5};
 use avservo::{ClosedLoop, State};
 use nalgebra::Vector2;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -179,12 +179,17 @@ fn count_run(integ: &mut impl Integrator<{ avservo::N_STATE }>, cl: &ClosedLoop,
 }
 
 #[test]
-fn dopri5_closed_loop_run_allocates_nothing() {
+fn adaptive_closed_loop_runs_allocate_nothing() {
     let (cfg, cl, x0) = setup();
-    let mut integ = Dopri5 { rtol: cfg.solver.rtol, atol: cfg.solver.atol, max_steps: cfg.solver.max_steps, h0: None };
-    let (stats, n) = count_run(&mut integ, &cl, &x0);
-    assert!(stats.n_accepted > 10, "{stats:?}");
-    assert_eq!(n, 0, "Dopri5 over 1 s ({} steps) allocated {n} times", stats.n_accepted);
+    let (rt, at, ms) = (cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
+    for (name, (stats, n)) in [
+        ("dopri5", count_run(&mut Dopri5::new(rt, at, ms), &cl, &x0)),
+        ("tsit5", count_run(&mut Tsit5::new(rt, at, ms), &cl, &x0)),
+        ("dop853", count_run(&mut Dop853::new(rt, at, ms), &cl, &x0)),
+    ] {
+        assert!(stats.n_accepted > 10, "{name}: {stats:?}");
+        assert_eq!(n, 0, "{name} over 1 s ({} steps) allocated {n} times", stats.n_accepted);
+    }
 }
 
 #[test]

@@ -1,15 +1,22 @@
-//! ODE integrators on fixed-size states: fixed-step RK4 and adaptive Dormand-Prince 5(4) with
-//! dense output. Stage buffers live on the stack; a step does no heap allocation.
+//! ODE integrators on fixed-size states: fixed-step RK4 and adaptive explicit pairs with dense
+//! output (Dormand-Prince 5(4), Tsitouras 5(4), Dormand-Prince 8(5,3)) on one engine (`erk`).
+//! Stage buffers live on the stack; a step does no heap allocation.
 //!
-//! Why not a crate: ode_solvers (DOPRI5) allocates its output Vec per step and has no hook to stop
-//! on a singular Jacobian with the partial result; diffsol targets large/implicit problems. Both
-//! schemes here are ~200 lines and are tested against analytic solutions.
+//! Why not a crate: ode_solvers (DOPRI5, DOP853) allocates its output Vec per step and has no hook
+//! to stop on a singular Jacobian with the partial result; diffsol targets large/implicit problems.
+//! The engine is ~300 lines, each tableau a file; all are tested against analytic solutions.
 
+mod dop853;
 mod dopri5;
+pub mod erk;
 mod rk4;
+mod tsit5;
 
-pub use dopri5::{Dopri5, Dopri5Run};
+pub use dop853::{Dop853, Dop853Run, DormandPrince853};
+pub use dopri5::{Dopri5, Dopri5Run, DormandPrince54};
+pub use erk::{Erk, ErkRun, Tableau};
 pub use rk4::Rk4;
+pub use tsit5::{Tsit5, Tsit5Run, Tsitouras54};
 
 use crate::error::Divergence;
 use nalgebra::SVector;
