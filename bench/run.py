@@ -21,6 +21,8 @@ work-precision of every avservo method against scipy (LSODA, DOP853, Radau, RK45
 RHS), numbalsoda, diffrax and python-control, and the batch against diffrax's vmap and numbalsoda
 in a numba prange loop. Its optional contenders need `bench/setup` (numbalsoda, jax, diffrax);
 without it they are listed as not run. It reuses the fused RHS cost of section 4 (a).
+With it, bench/stiff_candidates.py writes the section `stiff_candidates`: the work (RHS-equivalents,
+LU factorizations) that scipy's BDF and an RKC prototype need against the core's adaptive pairs.
 This script reports numbers; it asserts nothing about speed.
 """
 
@@ -750,7 +752,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny sizes for a CI smoke run")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.md"), help="markdown output")
     ap.add_argument("--no-work-precision", action="store_true",
-                    help="skip bench/work_precision.py (its section is kept as it was)")
+                    help="skip bench/work_precision.py and bench/stiff_candidates.py (their sections are kept as they were)")
     args = ap.parse_args(argv)
     S = SIZES["quick" if args.quick else "full"]
     t_start, load_all = time.perf_counter(), OtherLoad()
@@ -775,7 +777,7 @@ def main(argv=None) -> int:
     # MuJoCo (issue 10) and sweeps keep their own marked sections in results.md:
     # `python bench/mujoco_bench.py --out bench/results.md`, `python bench/sweep_bench.py`
     section_rust(args.quick, body)
-    wp_text, wp_lines = None, None
+    wp_text, wp_lines, sc_text = None, None, None
     if not args.no_work_precision:
         import work_precision
         fused_ns = work_precision.fused_rhs_ns("\n".join(body))
@@ -790,6 +792,8 @@ def main(argv=None) -> int:
             args.quick, "paper", fused if fused_ns else None, out_dir,
             log=lambda m: print(m, file=sys.stderr, flush=True))
         wp_lines = work_precision.summary_lines(wp_summ)
+        import stiff_candidates
+        sc_text = stiff_candidates.measure(args.quick, lambda m: print(m, file=sys.stderr, flush=True))
     summary(S, table, lines, hyb, step, wp_lines)
     lines += body + tail
     wall = time.perf_counter() - t_start
@@ -806,6 +810,7 @@ def main(argv=None) -> int:
     if wp_text is not None:
         from sections import replace_section
         replace_section(out, "work_precision", wp_text)
+        replace_section(out, "stiff_candidates", sc_text)
     print(f"wrote {args.out} ({time.perf_counter() - t_start:.1f} s)")
     return 0
 

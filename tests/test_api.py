@@ -90,7 +90,8 @@ def test_run_attributes(res):
     st = res.stats
     for k in ("method", "n_accepted", "n_rejected", "n_rhs", "h_min", "h_max", "wall_time_s"):
         assert k in st, k
-    assert st["method"] == "dopri5" and st["n_accepted"] > 0 and 0 < st["h_min"] <= st["h_max"]
+    assert st["method"] == cfg.solver.method == "tsit5"  # the default preset's (docs/choices.md)
+    assert st["n_accepted"] > 0 and 0 < st["h_min"] <= st["h_max"]
     assert st["n_rhs"] >= 6 * st["n_accepted"]
     assert res.completed and res.error is None
 

@@ -378,7 +378,7 @@ def test_bad_choice_names_the_choices(path, value, field):
         avservo.preset("default", _nested(path, value))
     msg = str(ei.value)
     assert field in msg and value in msg
-    valid = {"solver.method": ("dopri5", "rk4"), "initial.filters": ("zero", "steady_state"),
+    valid = {"solver.method": ("dopri5", "tsit5", "dop853", "rk4"), "initial.filters": ("zero", "steady_state"),
              "control.cascade": ("consistent", "literal")}[path]
     for v in valid:
         assert v in msg

@@ -554,7 +554,7 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "initial.a_hat": ("paper", "Sec. 6: a_hat(0) = 0.9 a"),
     "initial.a_hat_ratio": ("paper", "Sec. 6: a_hat(0) = 0.9 a"),
     "initial.filters": ("paper", "Sec. 6: 'all other initial states are nulls'"),
-    "solver.method": ("unspecified", "the paper names no integrator; Dormand-Prince 5(4), as scipy's RK45"),
+    "solver.method": ("unspecified", "the paper names no integrator; the adaptive pair on the work-precision front for the preset's loop (docs/choices.md, Integrator)"),
     "solver.duration": ("unspecified", "the paper gives no horizon; 100 s shows convergence"),
     "solver.rtol": ("unspecified", "our choice"),
     "solver.atol": ("unspecified", "our choice"),

@@ -890,12 +890,14 @@ impl Config {
     }
 
     /// The paper's values with a tractable adaptation gain and the steady-state filter start
-    /// (pitfalls items 3 and 4; the reproduction report shows the evidence).
+    /// (pitfalls items 3 and 4; the reproduction report shows the evidence), integrated by
+    /// Tsitouras 5(4), the method on the work-precision front for this loop (docs/choices.md).
     pub fn default_preset() -> Config {
         let mut c = Config::paper();
         c.control.gamma_1 = 3e-6;
         c.control.gamma_2 = 3e-6;
         c.initial.filters = FilterInit::SteadyState;
+        c.solver.method = Method::Tsit5;
         c
     }
 
