@@ -80,7 +80,8 @@ def resolved_y_c0(cfg: _ConfigLike) -> _F64:
     cfg = _as_config(cfg)
     if cfg.camera.y_c0 is not None:
         return np.asarray(cfg.camera.y_c0, dtype=float)
-    return np.asarray(cfg.initial.y_cd, dtype=float) - camera_matrix(cfg.camera) @ kinematics(cfg, cfg.initial.q)
+    y_c0: _F64 = np.asarray(cfg.initial.y_cd, dtype=float) - camera_matrix(cfg.camera) @ kinematics(cfg, cfg.initial.q)
+    return y_c0
 
 
 def kinematics(cfg: Config, q: _Vec) -> _F64:

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, TypedDict
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, TypedDict, cast
 
 from .cli import (
     FORMATS,
@@ -490,7 +490,7 @@ def _fig_cross(F: ModuleType, runs: dict[str, _Run]) -> MplFigure:
     ax.semilogy(t, F._log_floor(np.sqrt(np.sum((a.e_c[:n] - b.e_c[:n]) ** 2, axis=1)), 1e-17), color=F.c(2),
                 label="|e_c diff| [px]")
     F._finish(ax, xlabel="t [s]", ylabel="difference (log)", title="MuJoCo against avservo's plant (exact camera)")
-    return fig
+    return cast("MplFigure", fig)  # F is a ModuleType: its _fig is Any to mypy
 
 
 def _fig_tracking(F: ModuleType, runs: dict[str, _Run], met: dict[str, Any]) -> MplFigure:
@@ -515,7 +515,7 @@ def _fig_tracking(F: ModuleType, runs: dict[str, _Run], met: dict[str, Any]) -> 
     if fr.get("error_rms_px"):
         ax.axhline(fr["error_rms_px"], color=F.GREY, ls=":", lw=1.0, label=f"detector rms error {fr['error_rms_px']:.3g} px")
     F._finish(ax, xlabel="t [s]", ylabel="$|e_c|$ [px] (log)", title="image tracking error")
-    return fig
+    return cast("MplFigure", fig)  # F is a ModuleType: its _fig is Any to mypy
 
 
 def _fig_detection(F: ModuleType, frames: _Frames) -> MplFigure:
@@ -537,7 +537,7 @@ def _fig_detection(F: ModuleType, frames: _Frames) -> MplFigure:
         ax.hist(det[ok, 0], bins=bins, alpha=0.6, color=F.c(1), label="u")
         ax.hist(det[ok, 1], bins=bins, alpha=0.6, color=F.c(2), label="v")
     F._finish(ax, xlabel="error [px]", ylabel="frames", title="distribution")
-    return fig
+    return cast("MplFigure", fig)  # F is a ModuleType: its _fig is Any to mypy
 
 
 # ---------------------------------------------------------------- camera view, side view, video
