@@ -394,7 +394,6 @@ const D: [[f64; 16]; 4] = [
 ];
 
 impl Tableau<13, 10> for DormandPrince853 {
-    const NAME: &'static str = "dop853";
     const C: [f64; 13] = C13;
     const A: [[f64; 13]; 13] = A13;
     const B: [f64; 13] = B13;

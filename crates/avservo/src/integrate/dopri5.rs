@@ -71,7 +71,6 @@ const B: [f64; 7] = [
 ];
 
 impl Tableau<7, 0> for DormandPrince54 {
-    const NAME: &'static str = "dopri5";
     const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
     const A: [[f64; 7]; 7] = [
         [0.0; 7],

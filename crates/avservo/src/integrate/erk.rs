@@ -15,7 +15,6 @@ const MAX_FACTOR: f64 = 10.0;
 
 /// A pair with S stage slots (the last one FSAL: A[S-1] = B) and W work vectors for its dense output.
 pub trait Tableau<const S: usize, const W: usize> {
-    const NAME: &'static str;
     const C: [f64; S];
     /// A[s][j], j < s; row S-1 is B.
     const A: [[f64; S]; S];

@@ -44,7 +44,6 @@ const E: [f64; 7] = [
 ];
 
 impl Tableau<7, 0> for Tsitouras54 {
-    const NAME: &'static str = "tsit5";
     const C: [f64; 7] = [
         0.0,
         0.161,
