@@ -12,7 +12,8 @@ e_c| [px] against avservo dopri5 at 1e-12 on the 0.01 s grid). What is counted i
   Verwer, "RKC: an explicit solver for parabolic PDEs", J. Comput. Appl. Math. 88 (1997) 315-326):
   s stages with damping eps = 2/13 reach h rho <= 0.653 s^2 on the negative real axis, the regime
   where dopri5 is bounded by stability (Jacobian eigenvalues of the loop -175..-210 1/s). Written
-  here from the paper (stage recursion (2.6)-(2.8), error estimate (2.11), s from the spectral
+  here from the method as the paper describes it (the three-term Chebyshev stage recursion, the
+  error estimate 0.8 (y_n - y_n+1) + 0.4 h (F_n + F_n+1), s from the spectral
   radius by the nonlinear power method every 25 steps), in numba; not part of the core.
 - every adaptive solver.method of avservo (the core's stats), for comparison.
 For each, the RHS-equivalents to reach 1e-3, 1e-5 and 1e-7 px (interpolated log-log as in

@@ -10,7 +10,7 @@ use crate::any_controller::{supervised_of, AnyController};
 use crate::sensors::{CameraSensor, Encoders, Frame};
 use crate::supervisor::Event;
 use crate::error::{AvError, Divergence};
-use crate::integrate::{Dop853, Dopri5, DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsit5, Tsitouras54};
+use crate::integrate::{DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsitouras54};
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 /// What a run resolved from its config.
@@ -161,9 +161,9 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
     };
     let mut prog = |t: f64| progress(t / duration);
     let out = match cfg.solver.method {
-        Method::Dopri5 => solver_of(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
-        Method::Tsit5 => Tsit5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
-        Method::Dop853 => Dop853::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Dopri5 => erk::<DormandPrince54>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Tsit5 => erk::<Tsitouras54>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Dop853 => erk::<DormandPrince853>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Rk4 => Rk4 { dt: cfg.solver.dt, max_steps: cfg.solver.max_steps }.integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
     };
     match out {
@@ -206,16 +206,16 @@ fn finished(traj: Trajectory, nan_allowed: bool) -> Result<Trajectory, SimError>
     }
 }
 
-fn solver_of(cfg: &Config) -> Dopri5 {
-    Dopri5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps)
+/// The adaptive pair T with the config's tolerances and step budget.
+fn erk<T>(cfg: &Config) -> Erk<T> {
+    Erk::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps)
 }
 
 /// The analytic arm of `cfg` from its initial state, integrated by the pair T.
 fn arm_plant<T: Tableau<S, W>, const S: usize, const W: usize>(cfg: &Config, sys: &ClosedLoop) -> Integrated<ArmPlant, 4, T, S, W> {
     let i = &cfg.initial;
     let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
-    let solver = Erk::<T>::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
-    Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, solver, 0.0, &x0)
+    Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, erk::<T>(cfg), 0.0, &x0)
 }
 
 /// The hybrid loop of `cfg`, resolved as `sys` (docs/architecture.md): the analytic arm, the camera sensor, the

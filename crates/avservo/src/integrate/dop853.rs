@@ -200,21 +200,7 @@ const A13: [[f64; 13]; 13] = [
         0.0,
         0.0,
     ],
-    [
-        0.054293734116568765,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        4.450312892752409,
-        1.8915178993145003,
-        -5.801203960010585,
-        0.3111643669578199,
-        -0.1521609496625161,
-        0.20136540080403034,
-        0.04471061572777259,
-        0.0,
-    ],
+    B13,
 ];
 const B13: [f64; 13] = [
     0.054293734116568765,
@@ -400,7 +386,7 @@ impl Tableau<13, 10> for DormandPrince853 {
     const ERR_EXP: f64 = 1.0 / 8.0;
 
     /// err5^2 / sqrt(N (err5^2 + 0.01 err3^2)) with err5, err3 the scaled 2-norms of the fifth-
-    /// and third-order estimates (Hairer et al., eq. (10.17) of Sec. II.10).
+    /// and third-order estimates (Hairer et al., Sec. II.10; as scipy's DOP853).
     #[inline]
     fn err_norm<const N: usize>(k: &[SVector<f64, N>; 13], h: f64, scale: &SVector<f64, N>) -> f64 {
         let mut e5 = SVector::<f64, N>::zeros();
