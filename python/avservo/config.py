@@ -46,6 +46,15 @@ def _auto(v: Any) -> Any:
     return v
 
 
+def _nan_none(v: Any) -> Any:
+    """nan (the schema's "not set"), 'nan' or 'auto' mean None (JSON carries no nan)."""
+    if isinstance(v, str) and v in ("auto", "nan"):
+        return None
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    return v
+
+
 def _nonfinite(x: Any, path: str) -> Optional[str]:
     """Path of the first non-finite number in a dumped config, if any."""
     if isinstance(x, float):
@@ -349,6 +358,45 @@ class Robust(_Section):
     a_max: Annotated[Optional[Five], BeforeValidator(_auto)] = None
 
 
+class Compensation(_Section):
+    """Delay compensation of the real-camera variant (docs/real-camera.md, sampled loop):
+    exposure_encoders (frames carry the encoder angles latched at exposure), latency [s] known
+    (None/nan: from the frame's exposure time), predictor (image point advanced to now with K_p_hat
+    from theta), time_aligned (error and regressor of (41) at the exposure time)."""
+
+    exposure_encoders: bool = False
+    latency: Annotated[Optional[float], BeforeValidator(_nan_none)] = None
+    predictor: bool = False
+    time_aligned: bool = False
+
+
+class Adaptation(_Section):
+    """The sampled adaptation of a_hat and theta (docs/real-camera.md): discretization 'euler' |
+    'implicit', normalized gradient with mu_theta, mu_a, per-parameter gains gamma_theta_1 (3),
+    gamma_theta_2 (2) (None: control.gamma_1, gamma_2), warn_ratio of the event adaptation_stiff."""
+
+    discretization: Literal["euler", "implicit"] = "euler"
+    normalized: bool = False
+    mu_theta: float = 0.0
+    mu_a: float = 0.0
+    gamma_theta_1: Annotated[Optional[Triple], BeforeValidator(_auto)] = None
+    gamma_theta_2: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+    warn_ratio: float = 1.0
+
+
+class Start(_Section):
+    """A start a real robot can make (docs/real-camera.md): reference_blend [s], theta0 'config' |
+    'guess' | 'identify', guess_phi [rad], guess_scale [px/m] (f alpha / Z, signed; None/nan: unset),
+    identify_duration [s], identify_amplitude [rad]."""
+
+    reference_blend: float = 0.0
+    theta0: Literal["config", "guess", "identify"] = "config"
+    guess_phi: float = 0.0
+    guess_scale: Annotated[Optional[float], BeforeValidator(_nan_none)] = None
+    identify_duration: float = 0.5
+    identify_amplitude: float = 0.05
+
+
 class Config(_Section):
     """A complete closed-loop simulation config. Build it with :func:`preset`."""
 
@@ -370,6 +418,9 @@ class Config(_Section):
     broyden: Broyden = Field(default_factory=Broyden)
     adaptive_jacobian: AdaptiveJacobian = Field(default_factory=AdaptiveJacobian)
     robust: Robust = Field(default_factory=Robust)
+    compensation: Compensation = Field(default_factory=Compensation)
+    adaptation: Adaptation = Field(default_factory=Adaptation)
+    start: Start = Field(default_factory=Start)
 
     def to_json(self) -> str:
         """The JSON document the core reads; non-finite numbers are refused by field name
@@ -612,7 +663,7 @@ def flatten(cfg: Config) -> dict[str, Any]:
 
 __all__ = [
     "Config", "Camera", "Arm", "Control", "Initial", "Solver", "Sampling", "Vision", "Encoder", "Actuator",
-    "Supervisor", "ControllerChoice", "Calibration", "Kelly", "Ibvs", "Broyden", "AdaptiveJacobian", "Robust",
+    "Supervisor", "ControllerChoice", "Calibration", "Kelly", "Ibvs", "Broyden", "AdaptiveJacobian", "Robust", "Compensation", "Adaptation", "Start",
     "PaperReference", "ConstantReference",
     "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
     "dump_config", "load_config", "provenance", "flatten", "ConfigError",

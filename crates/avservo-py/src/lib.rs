@@ -2,6 +2,7 @@
 
 use avservo::config::{ArmConfig, CameraConfig, Config};
 use avservo::blocks::Controller as _;
+use avservo::blocks::FrameIn;
 use avservo::any_controller::{supervised, AnyController};
 use avservo::sensors::Frame;
 use avservo::simulate::{SimError, Trajectory};
@@ -534,9 +535,10 @@ impl PyController {
         guard(|| Ok(PyController { inner: supervised(&parse(config_json)?).map_err(cfg_err)?, t_last: None }))
     }
 
-    /// step(t, q, qdot, y_c=None, out=None) -> tau (2,). y_c: the frame that arrived since the
-    /// previous step, or None. t [s] strictly increasing.
-    #[pyo3(signature = (t, q, qdot, y_c=None, out=None))]
+    /// step(t, q, qdot, y_c=None, out=None, q_exposure=None, t_exposure=None) -> tau (2,). y_c: the
+    /// frame that arrived since the previous step, or None; q_exposure, t_exposure: the encoder
+    /// angles latched at its exposure and its exposure time [s] (docs/real-camera.md). t [s] strictly increasing.
+    #[pyo3(signature = (t, q, qdot, y_c=None, out=None, q_exposure=None, t_exposure=None))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -545,6 +547,8 @@ impl PyController {
         qdot: &Bound<'py, PyAny>,
         y_c: Option<&Bound<'py, PyAny>>,
         out: Option<Bound<'py, PyArray1<f64>>>,
+        q_exposure: Option<&Bound<'py, PyAny>>,
+        t_exposure: Option<f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         if !(t.is_finite() && t >= 0.0 && t < 1.8e10) {
             return Err(cfg_err(AvError::range("t", t, "finite, >= 0 and < 1.8e10 s")));
@@ -560,8 +564,17 @@ impl PyController {
             Some(o) if !o.is_none() => Some(pair(o, "y_c")?),
             _ => None,
         };
+        let q_e = match q_exposure {
+            Some(o) if !o.is_none() => pair(o, "q_exposure")?,
+            _ => Vector2::repeat(f64::NAN),
+        };
+        let t_e = t_exposure.unwrap_or(f64::NAN);
+        if t_exposure.is_some() && !(t_e.is_finite() && t_e <= t) {
+            return Err(cfg_err(AvError::range("t_exposure", t_e, &format!("finite and <= t = {t} s"))));
+        }
+        let fr = y.map(|y_c| FrameIn { y_c, t_exposure: t_e, q_exposure: q_e });
         self.t_last = Some(tn);
-        let tau = self.inner.step(tn, &q, &qdot, y.as_ref());
+        let tau = self.inner.step_frame(tn, &q, &qdot, fr.as_ref());
         match out {
             Some(o) => {
                 {

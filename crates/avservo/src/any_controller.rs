@@ -39,7 +39,7 @@ impl AnyController {
         match cfg.controller.kind {
             ControllerKind::Paper => {
                 let t_c = 1.0 / cfg.sampling.controller_rate;
-                AnyController::Paper(SampledPaper::new(sys.controller.clone(), t_c, cfg.sampling.vs_update, &cfg.initial, a0))
+                AnyController::Paper(SampledPaper::new(sys.controller.clone(), t_c, cfg.sampling.vs_update, &cfg.initial, a0).with_variant(cfg))
             }
             ControllerKind::Kelly => AnyController::Kelly(Baseline::new(Kelly::new(cfg, kin, a0), cfg)),
             ControllerKind::Ibvs => AnyController::Ibvs(Baseline::new(Ibvs::new(cfg, kin, a0), cfg)),
@@ -91,6 +91,9 @@ impl Controller for AnyController {
     }
     fn y_cd_at(&self, t: f64) -> Vector2<f64> {
         each!(self, c => c.y_cd_at(t))
+    }
+    fn stiffness(&self) -> (f64, f64) {
+        each!(self, c => c.stiffness())
     }
 }
 

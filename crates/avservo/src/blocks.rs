@@ -53,6 +53,18 @@ pub struct Measurements {
     pub qdot: Vector2<f64>,
     pub y_c: Vector2<f64>,
     pub new_frame: bool,
+    /// the frame's exposure time [s] and the encoder angles latched then; NaN: not carried
+    pub t_exposure: f64,
+    pub q_exposure: Vector2<f64>,
+}
+
+/// A delivered frame: the image point, and (NaN when not carried) its exposure time [s] and the
+/// encoder angles latched at exposure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameIn {
+    pub y_c: Vector2<f64>,
+    pub t_exposure: f64,
+    pub q_exposure: Vector2<f64>,
 }
 
 /// A discrete-time controller: `step` advances its state from the previous tick to t, then
@@ -70,6 +82,11 @@ pub trait Controller {
     /// y_cd propagated from the last step to t (the reference model, if any).
     fn y_cd_at(&self, _t: f64) -> Vector2<f64> {
         Vector2::repeat(f64::NAN)
+    }
+    /// rho of the last adaptation step measured against its stability limit, and the ratio at
+    /// which to warn (docs/real-camera.md, (RC8)); 0: not monitored.
+    fn stiffness(&self) -> (f64, f64) {
+        (0.0, f64::INFINITY)
     }
 }
 

@@ -454,6 +454,87 @@ pub struct RobustConfig {
     pub a_max: Option<[f64; 5]>,
 }
 
+/// Delay compensation of the real-camera variant (docs/real-camera.md, Sec. 2). Sampled loop only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompensationConfig {
+    /// frames carry the encoder angles latched at exposure (else: q at t_e from the tick history)
+    pub exposure_encoders: bool,
+    /// known latency [s]; None (nan): from the frame's exposure time
+    pub latency: Option<f64>,
+    /// y = y_meas + K_p_hat(theta) (k(q_now) - k(q_e))
+    pub predictor: bool,
+    /// error and regressor of (41) taken at the exposure time
+    pub time_aligned: bool,
+}
+
+/// How the sampled updates of a_hat and theta are discretized.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Discretization {
+    /// forward Euler (the paper's sampled scheme)
+    #[default]
+    Euler,
+    /// linearly implicit gradient step (I + h Gamma Y'Y)^{-1}: stable for any gain
+    Implicit,
+}
+
+/// The sampled adaptation of the real-camera variant (docs/real-camera.md, Sec. 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptationConfig {
+    pub discretization: Discretization,
+    /// normalized gradient: gamma / (1 + mu_theta |Psi|^2), Gamma / (1 + mu_a |Y|^2)
+    pub normalized: bool,
+    pub mu_theta: f64,
+    pub mu_a: f64,
+    /// per-parameter gains of theta_1 (3) and theta_2 (2); None: control.gamma_1, gamma_2
+    pub gamma_theta_1: Option<[f64; 3]>,
+    pub gamma_theta_2: Option<[f64; 2]>,
+    /// event `adaptation_stiff` when the Euler step's h Psi'Gamma Psi or h lambda_max(Y Gamma Y') reaches this
+    pub warn_ratio: f64,
+}
+impl Default for AdaptationConfig {
+    fn default() -> Self {
+        AdaptationConfig { discretization: Discretization::Euler, normalized: false, mu_theta: 0.0, mu_a: 0.0, gamma_theta_1: None, gamma_theta_2: None, warn_ratio: 1.0 }
+    }
+}
+
+/// Where theta(0) comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Theta0 {
+    /// initial.theta_1, initial.theta_2
+    #[default]
+    Config,
+    /// from a rough camera guess (guess_phi, guess_scale)
+    Guess,
+    /// from an identification motion at start-up
+    Identify,
+}
+
+/// A start a real robot can make (docs/real-camera.md, Sec. 4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartConfig {
+    /// [s] the reference blended in from the first frame's y_c; 0: none
+    pub reference_blend: f64,
+    pub theta0: Theta0,
+    /// [rad] rough camera roll
+    pub guess_phi: f64,
+    /// [px/m] rough image scale f alpha / Z (signed); None (nan): unset
+    pub guess_scale: Option<f64>,
+    /// [s] identification motion (theta0 = "identify")
+    pub identify_duration: f64,
+    /// [rad] its joint moves
+    pub identify_amplitude: f64,
+}
+impl Default for StartConfig {
+    fn default() -> Self {
+        StartConfig { reference_blend: 0.0, theta0: Theta0::Config, guess_phi: 0.0, guess_scale: None, identify_duration: 0.5, identify_amplitude: 0.05 }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
@@ -487,6 +568,12 @@ pub struct Config {
     pub adaptive_jacobian: AdaptiveJacobianConfig,
     #[serde(default)]
     pub robust: RobustConfig,
+    #[serde(default)]
+    pub compensation: CompensationConfig,
+    #[serde(default)]
+    pub adaptation: AdaptationConfig,
+    #[serde(default)]
+    pub start: StartConfig,
 }
 
 /// Longest latency, in camera periods (the delivery ring holds LATENCY_RING frames).
@@ -647,7 +734,63 @@ impl Config {
             }
         }
         self.validate_sampling()?;
-        self.validate_controllers()
+        self.validate_controllers()?;
+        self.validate_variant()
+    }
+
+    /// Whether any option of the real-camera variant (compensation, adaptation, start) is set.
+    pub fn variant_on(&self) -> bool {
+        self.compensation != CompensationConfig::default() || self.adaptation != AdaptationConfig::default() || self.start != StartConfig::default()
+    }
+
+    /// Ranges of the real-camera variant (docs/real-camera.md).
+    fn validate_variant(&self) -> Result<(), AvError> {
+        let c = &self.compensation;
+        if let Some(l) = c.latency {
+            nonneg("compensation.latency", l)?;
+        }
+        let a = &self.adaptation;
+        nonneg("adaptation.mu_theta", a.mu_theta)?;
+        nonneg("adaptation.mu_a", a.mu_a)?;
+        if let Some(g) = &a.gamma_theta_1 {
+            all("adaptation.gamma_theta_1", g, nonneg)?;
+        }
+        if let Some(g) = &a.gamma_theta_2 {
+            all("adaptation.gamma_theta_2", g, nonneg)?;
+        }
+        positive("adaptation.warn_ratio", a.warn_ratio)?;
+        let s = &self.start;
+        nonneg("start.reference_blend", s.reference_blend)?;
+        finite("start.guess_phi", s.guess_phi)?;
+        if let Some(g) = s.guess_scale {
+            if !(g.is_finite() && g != 0.0) {
+                return Err(AvError::range("start.guess_scale", g, "finite and nonzero"));
+            }
+        } else if s.theta0 == Theta0::Guess {
+            return Err(AvError::range("start.guess_scale", "nan", "set (finite, nonzero px/m) when start.theta0 = \"guess\""));
+        }
+        positive("start.identify_duration", s.identify_duration)?;
+        positive("start.identify_amplitude", s.identify_amplitude)?;
+        if !self.variant_on() {
+            return Ok(());
+        }
+        let field = if c != &CompensationConfig::default() { "compensation" } else if a != &AdaptationConfig::default() { "adaptation" } else { "start" };
+        if self.sampling.mode != LoopMode::Sampled {
+            return Err(AvError::range(field, "set", "at its defaults in sampling.mode = \"continuous\" (the real-camera options act in the sampled loop: set sampling.mode = \"sampled\")"));
+        }
+        if self.controller.kind != ControllerKind::Paper {
+            return Err(AvError::range("controller.kind", self.controller.kind.as_str(), &format!("\"paper\" when {field}.* is set (the real-camera options modify the paper's scheme)")));
+        }
+        if self.robust != RobustConfig::default() {
+            return Err(AvError::range(field, "set", "at its defaults when a robust.* modification is set (the two are not combined)"));
+        }
+        let lag = self.vision.latency.max(c.latency.unwrap_or(0.0));
+        let cap = (crate::delay_comp::HIST - 4) as f64 / self.sampling.controller_rate;
+        if lag > cap {
+            let f = if c.latency.unwrap_or(0.0) > self.vision.latency { "compensation.latency" } else { "vision.latency" };
+            return Err(AvError::range(f, lag, &format!("<= {cap:.6} s ({} controller ticks of history)", crate::delay_comp::HIST - 4)));
+        }
+        Ok(())
     }
 
     /// The baselines' and the robust modifications' ranges (docs/baselines.md).
@@ -886,6 +1029,9 @@ impl Config {
             broyden: BroydenConfig::default(),
             adaptive_jacobian: AdaptiveJacobianConfig::default(),
             robust: RobustConfig::default(),
+            compensation: CompensationConfig::default(),
+            adaptation: AdaptationConfig::default(),
+            start: StartConfig::default(),
         }
     }
 

@@ -7,7 +7,7 @@
 //! are taken after its events; rows between events come from the plant's dense output.
 
 use crate::arm::Arm;
-use crate::blocks::{Controller, SteppedPlant};
+use crate::blocks::{Controller, FrameIn, SteppedPlant};
 use crate::camera::Camera;
 use crate::error::Divergence;
 use crate::integrate::Stopped;
@@ -66,7 +66,7 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
             if t == next_exp {
                 let (cam, kin) = (&self.camera, &self.kinematics);
                 let y_c = self.plant.image(t as f64 / 1e9, &q).unwrap_or_else(|| cam.project(&kin.forward_kinematics(&q)));
-                let f = self.sensor.expose(t, &y_c);
+                let f = self.sensor.expose(t, &y_c, &self.encoders.latch(&q));
                 self.frames.push(f);
                 j += 1;
                 next_exp = self.sensor.exposure_time(j);
@@ -78,7 +78,8 @@ impl<P: SteppedPlant, C: Controller> HybridLoop<P, C> {
             // 3. tick
             if t == next_tick {
                 let (qm, qdm) = self.encoders.read(&q, &qdot);
-                tau = self.ctrl.step(t, &qm, &qdm, pending.as_ref().map(|f| &f.y_c_meas));
+                let fr = pending.as_ref().map(|f| FrameIn { y_c: f.y_c_meas, t_exposure: f.t_exposure as f64 / 1e9, q_exposure: f.q_exposure });
+                tau = self.ctrl.step_frame(t, &qm, &qdm, fr.as_ref());
                 pending = None;
                 k += 1;
                 next_tick = crate::config::schedule_ns(k, self.rate_c);

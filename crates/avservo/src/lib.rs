@@ -6,6 +6,7 @@
 //! integrated by [`integrate`], driven by [`simulate`].
 
 pub mod actuator;
+pub mod adaptation;
 pub mod any_controller;
 pub mod arm;
 pub mod baselines;
@@ -15,8 +16,10 @@ pub mod cascade;
 pub mod closed_loop;
 pub mod config;
 pub mod controller;
+pub mod delay_comp;
 pub mod error;
 pub mod hybrid_loop;
+pub mod identification;
 pub mod integrate;
 pub mod plant;
 pub mod reference;
@@ -27,7 +30,9 @@ pub mod sdu;
 pub mod sensors;
 pub mod simulate;
 pub mod slotine_li;
+pub mod start;
 pub mod supervisor;
+pub mod variant;
 pub mod visual_servo;
 
 pub use closed_loop::{ClosedLoop, State, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};

@@ -24,21 +24,23 @@ pub struct SampledPaper {
     pub law: PaperController,
     pub period: f64,
     pub vs_update: VsUpdate,
-    initial: InitialConfig,
-    a_hat0: Vector5<f64>,
+    pub(crate) initial: InitialConfig,
+    pub(crate) a_hat0: Vector5<f64>,
     /// state at the last step, and its derivative there
-    x: CtrlState,
-    f: CtrlState,
-    t_last: Option<f64>,
-    r_last: Vector2<f64>,
-    frozen: bool,
+    pub(crate) x: CtrlState,
+    pub(crate) f: CtrlState,
+    pub(crate) t_last: Option<f64>,
+    pub(crate) r_last: Vector2<f64>,
+    pub(crate) frozen: bool,
     // on_frame: the visual servo's own step
-    t_vs: f64,
-    f_vs: CtrlState,
-    v_held: Vector2<f64>,
-    frozen_vs: bool,
-    last: CtrlEval,
-    y_c_last: Vector2<f64>,
+    pub(crate) t_vs: f64,
+    pub(crate) f_vs: CtrlState,
+    pub(crate) v_held: Vector2<f64>,
+    pub(crate) frozen_vs: bool,
+    pub(crate) last: CtrlEval,
+    pub(crate) y_c_last: Vector2<f64>,
+    /// the real-camera variant (docs/real-camera.md); None: the paper's sampled scheme
+    pub(crate) rc: Option<Box<crate::variant::RealCam>>,
 }
 
 /// Exact ZOH of the reference model (18) over h with r held.
@@ -84,7 +86,19 @@ impl SampledPaper {
             frozen_vs: false,
             last,
             y_c_last: nan2,
+            rc: None,
         }
+    }
+
+    /// With the real-camera options of `cfg` (none set: unchanged).
+    pub fn with_variant(mut self, cfg: &crate::config::Config) -> Self {
+        self.rc = crate::variant::RealCam::of(cfg, &self.law);
+        self
+    }
+
+    /// The variant's K_p_hat that gave theta(0) (start.theta0 = "guess" or "identify").
+    pub fn k_p_hat0(&self) -> Option<nalgebra::Matrix2<f64>> {
+        self.rc.as_ref().and_then(|r| r.k_p_hat0)
     }
 
     /// The state at the last step (STATE_LAYOUT order after q, qdot); NaN before the first frame.
@@ -97,7 +111,7 @@ impl SampledPaper {
 
     /// The visual-servo states advanced over h with their derivative f.
     #[inline]
-    fn advance_vs(&mut self, f: &CtrlState, h: f64, frozen: bool) {
+    pub(crate) fn advance_vs(&mut self, f: &CtrlState, h: f64, frozen: bool) {
         let vs = &self.law.visual_servo;
         let w0 = filter_step(vs.lambda_0, h);
         let wc = filter_step(vs.lambda_c, h);
@@ -117,7 +131,7 @@ impl SampledPaper {
 
     /// Everything but the visual servo advanced over h.
     #[inline]
-    fn advance_motion(&mut self, h: f64) {
+    pub(crate) fn advance_motion(&mut self, h: f64) {
         let f = self.f;
         if !self.frozen {
             add(&mut self.x, &f, cidx::A_HAT, 5, h);
@@ -138,6 +152,9 @@ impl SampledPaper {
 impl Controller for SampledPaper {
     #[inline]
     fn step(&mut self, t: f64, m: &Measurements) -> Option<Vector2<f64>> {
+        if self.rc.is_some() {
+            return self.step_variant(t, m);
+        }
         let trig = Trig::new(&m.q);
         match self.t_last {
             None => {
@@ -202,8 +219,18 @@ impl Controller for SampledPaper {
     }
 
     fn reset(&mut self) {
+        let mut rc = self.rc.take();
+        if let Some(r) = rc.as_mut() {
+            r.reset();
+            self.law.visual_servo.sgn_d = r.sgn_d_cfg;
+        }
         let fresh = SampledPaper::new(self.law.clone(), self.period, self.vs_update, &self.initial, self.a_hat0);
         *self = fresh;
+        self.rc = rc;
+    }
+
+    fn stiffness(&self) -> (f64, f64) {
+        self.rc.as_ref().map_or((0.0, f64::INFINITY), |r| r.stiffness())
     }
 
     fn period(&self) -> f64 {
@@ -239,6 +266,6 @@ impl Controller for SampledPaper {
 /// (`any_controller::supervised` gives the controller of `controller.kind`.)
 pub fn supervised_paper(cfg: &crate::config::Config) -> Result<crate::supervisor::Supervised<SampledPaper>, crate::AvError> {
     let cl = crate::ClosedLoop::new(cfg)?;
-    let ctrl = SampledPaper::new(cl.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
+    let ctrl = SampledPaper::new(cl.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg)).with_variant(cfg);
     Ok(crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator)))
 }

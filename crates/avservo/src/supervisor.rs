@@ -9,7 +9,7 @@
 //! 6. actuator: rate limit, saturation; 7. optional anti-windup freeze; 8. the torque is finite.
 
 use crate::actuator::Actuator;
-use crate::blocks::{Controller, Measurements};
+use crate::blocks::{Controller, FrameIn, Measurements};
 use crate::config::Config;
 use nalgebra::Vector2;
 
@@ -24,6 +24,8 @@ pub enum EventKind {
     SafeStop,
     SaturationStart,
     SaturationEnd,
+    /// the Euler adaptation step reached adaptation.warn_ratio of its stability measure (RC8)
+    AdaptationStiff,
 }
 
 impl EventKind {
@@ -38,6 +40,7 @@ impl EventKind {
             EventKind::SafeStop => "safe_stop",
             EventKind::SaturationStart => "saturation_start",
             EventKind::SaturationEnd => "saturation_end",
+            EventKind::AdaptationStiff => "adaptation_stiff",
         }
     }
 }
@@ -82,7 +85,8 @@ pub struct Supervised<C> {
     pub events: Vec<Event>,
     good_q: Option<(Vector2<f64>, Vector2<f64>)>,
     bad_encoder_ticks: u32,
-    frame: Option<Vector2<f64>>,
+    frame: Option<FrameIn>,
+    stiff: bool,
     t_good: Option<u64>,
     missed: u64,
     stopped: bool,
@@ -100,6 +104,7 @@ impl<C: Controller> Supervised<C> {
             good_q: None,
             bad_encoder_ticks: 0,
             frame: None,
+            stiff: false,
             t_good: None,
             missed: 0,
             stopped: false,
@@ -116,6 +121,7 @@ impl<C: Controller> Supervised<C> {
         self.good_q = None;
         self.bad_encoder_ticks = 0;
         self.frame = None;
+        self.stiff = false;
         self.t_good = None;
         self.missed = 0;
         self.stopped = false;
@@ -145,6 +151,13 @@ impl<C: Controller> Supervised<C> {
     /// tick (None: no new frame). Returns the torque to hold until the next tick; always finite.
     #[inline]
     pub fn step(&mut self, t: u64, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: Option<&Vector2<f64>>) -> Vector2<f64> {
+        let n2 = Vector2::repeat(f64::NAN);
+        self.step_frame(t, q, qdot, y_c.map(|y| FrameIn { y_c: *y, t_exposure: f64::NAN, q_exposure: n2 }).as_ref())
+    }
+
+    /// [`Supervised::step`] with a frame that may carry its exposure time and encoder reading.
+    #[inline]
+    pub fn step_frame(&mut self, t: u64, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: Option<&FrameIn>) -> Vector2<f64> {
         let h = self.t_prev.map_or(0.0, |tp| (t - tp) as f64 / 1e9);
         self.t_prev = Some(t);
         // 1. encoders
@@ -163,9 +176,9 @@ impl<C: Controller> Supervised<C> {
         // 2. frames
         let t_good = *self.t_good.get_or_insert(t);
         let mut new_frame = false;
-        if let Some(y) = y_c {
-            if y.iter().all(|v| v.is_finite()) {
-                self.frame = Some(*y);
+        if let Some(fr) = y_c {
+            if fr.y_c.iter().all(|v| v.is_finite()) {
+                self.frame = Some(*fr);
                 self.t_good = Some(t);
                 self.missed = 0;
                 new_frame = true;
@@ -191,9 +204,16 @@ impl<C: Controller> Supervised<C> {
         // 4. the controller
         let mut tau = None;
         if !self.stopped {
-            if let Some(y) = self.frame {
-                let m = Measurements { q, qdot, y_c: y, new_frame };
+            if let Some(fr) = self.frame {
+                let m = Measurements { q, qdot, y_c: fr.y_c, new_frame, t_exposure: fr.t_exposure, q_exposure: fr.q_exposure };
                 tau = self.ctrl.step(t as f64 / 1e9, &m);
+                let (rho, warn) = self.ctrl.stiffness();
+                if rho >= warn && !self.stiff {
+                    self.stiff = true;
+                    self.log(t, EventKind::AdaptationStiff, rho);
+                } else if rho < 0.5 * warn {
+                    self.stiff = false;
+                }
                 if let Some(tc) = tau {
                     if !tc.iter().all(|v| v.is_finite()) {
                         self.stop(t, EventKind::NonFiniteTorque, f64::NAN);

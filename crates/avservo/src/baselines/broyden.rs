@@ -105,7 +105,7 @@ mod tests {
         let cam = crate::camera::camera_matrix(&cfg.camera);
         let project = |q: &Vector2<f64>| cam * arm.forward_kinematics(q);
         let mut q = Vector2::new(-0.15, 1.5);
-        b.start(&Measurements { q, qdot: Vector2::zeros(), y_c: project(&q), new_frame: true });
+        b.start(&Measurements { q, qdot: Vector2::zeros(), y_c: project(&q), new_frame: true, t_exposure: f64::NAN, q_exposure: Vector2::repeat(f64::NAN) });
         let mut state = 12345u64;
         let mut rnd = || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);

@@ -16,6 +16,8 @@ pub struct Frame {
     pub outlier: Vector2<f64>,
     pub y_c_true: Vector2<f64>,
     pub y_c_meas: Vector2<f64>,
+    /// encoder angles latched at exposure
+    pub q_exposure: Vector2<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -59,7 +61,7 @@ impl CameraSensor {
     }
 
     /// Exposes at `t` (ns) on the true image point and queues the frame; returns it.
-    pub fn expose(&mut self, t: u64, y_c_true: &Vector2<f64>) -> Frame {
+    pub fn expose(&mut self, t: u64, y_c_true: &Vector2<f64>, q_exposure: &Vector2<f64>) -> Frame {
         let c = &self.cfg;
         let u: [f64; 6] = std::array::from_fn(|_| self.rng.uniform());
         let dropped = match c.drop_model {
@@ -81,7 +83,7 @@ impl CameraSensor {
         };
         let raw = y_c_true + noise + outlier;
         let y_c_meas = Vector2::new(quantize(raw[0], c.quantization), quantize(raw[1], c.quantization));
-        let f = Frame { t_exposure: t, t_delivery: t + self.latency, dropped, noise, outlier, y_c_true: *y_c_true, y_c_meas };
+        let f = Frame { t_exposure: t, t_delivery: t + self.latency, dropped, noise, outlier, y_c_true: *y_c_true, y_c_meas, q_exposure: *q_exposure };
         debug_assert!(self.len < LATENCY_RING, "latency ring overflow (checked in Config::validate)");
         self.ring[(self.head + self.len) % LATENCY_RING] = Some(f);
         self.len += 1;

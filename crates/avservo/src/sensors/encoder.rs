@@ -26,6 +26,12 @@ impl Encoders {
         Encoders { resolution, velocity: cfg.velocity, b, t_c, prev: None, qdot_f: Vector2::zeros() }
     }
 
+    /// q~ latched at an exposure (the quantization only; the velocity filter is not touched).
+    #[inline]
+    pub fn latch(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        q.map(|v| quantize(v, self.resolution))
+    }
+
     /// (q~, qdot~) at a tick from the true (q, qdot).
     #[inline]
     pub fn read(&mut self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
