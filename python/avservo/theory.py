@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from .config import Arm, Camera, Config, ConfigError
+from .config import Arm, Camera, Config, ConfigError, with_overrides
 
 
 class SDU(NamedTuple):
@@ -185,11 +185,14 @@ def theta_error(K_p: ArrayLike, theta_1: ArrayLike, theta_2: ArrayLike) -> tuple
     return float(abs(np.angle(ev[k]))), float(math.sqrt(abs(np.linalg.det(g))))
 
 
-def _vs_law(x: NDArray[Any], lc: float, l0: float, gamma: NDArray[np.float64], sgn: NDArray[np.float64],
-            mu: float, theta0: tuple[NDArray[np.float64], NDArray[np.float64]], dirs: list[NDArray[np.float64]],
+def _vs_law(x: NDArray[Any], lc: float, l0: float, gains: tuple[NDArray[np.float64], NDArray[np.float64]],
+            sgn: NDArray[np.float64], mu: float, implicit: bool,
+            theta0: tuple[NDArray[np.float64], NDArray[np.float64]], dirs: list[NDArray[np.float64]],
             r: NDArray[np.float64], h: float) -> NDArray[Any]:
     """One visual-servo step of the core's law at x = (zeta_y, zeta_v, omega_f, m (theta along dirs), y, e):
-    returns (v (2), next state). Works on complex x (complex step)."""
+    returns (v (2), next state). Works on complex x (complex step). (41) with the options of
+    ``adaptation``: G_n = G / (1 + mu |Psi|^2) (normalized), rate scaled by 1 / (1 + h Psi' G_n Psi)
+    (implicit), as in the core's adaptation.rs (RC7)-(RC9)."""
     zy, zv, wf = x[0:2], x[2:4], x[4:6]
     nm = len(dirs)
     m = x[6:6 + nm]
@@ -199,11 +202,16 @@ def _vs_law(x: NDArray[Any], lc: float, l0: float, gamma: NDArray[np.float64], s
     omega = 2 * lc * l0 * l0 * zy - (lc * lc + 2 * lc * l0) * y + lc * lc * r          # (24)
     psi2 = wf
     psi1 = np.array([wf[0], wf[1], th2 @ psi2])                                         # (39)
-    g2 = gamma[1] / (1 + mu * (psi2 @ psi2))                                            # normalized gradient
-    g1 = gamma[0] / (1 + mu * (psi1 @ psi1))
-    dth2 = -g2 * sgn[1] * e[1] * psi2                                                   # (41)
+
+    def rate(g: NDArray[np.float64], psi: NDArray[Any], s_d: float, ei: Any) -> NDArray[Any]:
+        gn = g * psi / (1 + mu * (psi @ psi))
+        scale = 1 / (1 + h * (psi @ gn)) if implicit else 1.0
+        out: NDArray[Any] = -s_d * ei * scale * gn
+        return out
+
+    dth2 = rate(gains[1], psi2, sgn[1], e[1])                                           # (41)
     vh2 = dth2 @ psi2 + th2 @ omega                                                     # (42)
-    dth1 = -g1 * sgn[0] * e[0] * psi1
+    dth1 = rate(gains[0], psi1, sgn[0], e[0])
     vh1 = dth1 @ psi1 + th1 @ np.array([omega[0], omega[1], vh2])                      # (42)-(43)
     v = np.array([vh1, vh2]) - 2 * lc * zv                                              # (28)
     c0 = (1 - math.exp(-l0 * h)) / l0
@@ -229,7 +237,7 @@ def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optio
                  theta: Optional[ArrayLike] = None, beta: Optional[float] = None, scale: float = 1.0,
                  psi: Optional[ArrayLike] = None, predictor: Optional[bool] = None,
                  vs_update: Optional[str] = None, time_aligned: Optional[bool] = None,
-                 mu_theta: Optional[float] = None) -> SampledLoop:
+                 mu_theta: Optional[float] = None, implicit: Optional[bool] = None) -> SampledLoop:
     """The sampled image loop of ``config`` linearized over one frame (see the simplifications above).
 
     Loop, per tick k of h seconds (tick maps composed over N ticks into Phi):
@@ -242,8 +250,8 @@ def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optio
     Arguments override the config: ``rate`` [Hz], ``latency`` [s], ``lambda_c`` [1/s], ``gamma`` (gamma_1,
     gamma_2), ``theta`` (a 2x2 Theta), or ``beta`` [rad] and ``scale`` (Theta = scale R(beta) K_p^{-1}), ``psi``
     (omega_f [px/s] at which the adaptive loop is frozen; None: theta held), the predictor and time alignment
-    (default: the config's ``compensation`` section when it has one, else off), ``mu_theta`` (normalized
-    gradient gamma / (1 + mu |Psi|^2)).
+    (default: the config's ``compensation`` section), ``mu_theta`` (normalized gradient gamma / (1 + mu |Psi|^2);
+    default: the config's ``adaptation``), ``implicit`` (the implicit step of (41); default: the config's).
 
     Example (the paper's camera, lambda_c = lambda_0 = 10 1/s): rho = 0.905 per frame at 60 Hz, theta = theta*,
     no latency; with the paper's theta(0) (beta = 1 rad) rho = 1.0006 per ms at 1 kHz (the probe's number)."""
@@ -255,11 +263,17 @@ def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optio
     lc = float(c.control.lambda_c if lambda_c is None else lambda_c)
     l0 = float(c.control.lambda_0)
     gam = np.array([c.control.gamma_1, c.control.gamma_2] if gamma is None else gamma, dtype=float)
+    g1 = np.full(3, gam[0])
+    g2 = np.full(2, gam[1])
+    if gamma is None and adapt is not None and adapt.gamma_theta_1 is not None:
+        g1 = np.asarray(adapt.gamma_theta_1, dtype=float)
+    if gamma is None and adapt is not None and adapt.gamma_theta_2 is not None:
+        g2 = np.asarray(adapt.gamma_theta_2, dtype=float)
     pred = bool(getattr(comp, "predictor", False) if predictor is None else predictor)
     aligned = bool(getattr(comp, "time_aligned", False) if time_aligned is None else time_aligned)
-    mu = float(getattr(adapt, "mu_theta", 0.0) if mu_theta is None else mu_theta)
-    if mu and not bool(getattr(adapt, "normalized", True)) and mu_theta is None:
-        mu = 0.0
+    normalized = bool(getattr(adapt, "normalized", False))
+    mu = float((adapt.mu_theta if normalized and adapt is not None else 0.0) if mu_theta is None else mu_theta)
+    impl = bool(getattr(adapt, "discretization", "euler") == "implicit") if implicit is None else implicit
     every = pred or (c.sampling.vs_update if vs_update is None else vs_update) == "every_tick"
     K = camera_matrix(c.camera)
     sgn = np.asarray(resolved_sgn_d(c), dtype=float)
@@ -280,9 +294,9 @@ def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optio
     # operating point: e = 0, omega_f = psi, omega = lambda_c psi (r chosen for it with y = zeta_y = 0)
     dirs: list[NDArray[np.float64]] = []
     wf0 = np.zeros(2) if psi is None else _f64(psi, "psi", (2,))
-    if psi is not None and np.any(gam > 0):
+    if psi is not None and (np.any(g1 > 0) or np.any(g2 > 0)):
         p1 = np.array([wf0[0], wf0[1], th2 @ wf0])
-        for p in (p1, wf0):
+        for p in (g1 * p1, g2 * wf0):          # theta_i moves along G_i Psi_i
             n = float(np.linalg.norm(p))
             if n == 0.0:
                 break
@@ -294,7 +308,7 @@ def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optio
     x0 = np.concatenate([np.zeros(4), wf0, np.zeros(nm), np.zeros(4)])
 
     def law(x: NDArray[Any]) -> NDArray[Any]:
-        return _vs_law(x, lc, l0, gam, sgn, mu, (th1, th2), dirs, r0, h_vs)
+        return _vs_law(x, lc, l0, (g1, g2), sgn, mu, impl, (th1, th2), dirs, r0, h_vs)
 
     ns = 6 + nm
     J = _complex_step_jacobian(law, x0, 2 + ns)
@@ -370,13 +384,21 @@ def tolerated_rotation(config: Config, *, scale: float = 1.0, tol: float = 1e-4,
     return lo
 
 
-def lambda_c_max(config: Config, *, tol: float = 1e-3, lo: float = 0.1, hi: float = 1000.0, **kw: Any) -> float:
-    """The largest lambda_c [1/s] with rho < 1 for the calibrated, held Theta (bisection in log lambda_c),
-    lambda_0 as configured; ``kw`` as for :func:`sampled_loop` (rate, latency, predictor, ...)."""
+def lambda_c_max(config: Config, *, tie_lambda_0: bool = False, tol: float = 1e-3, lo: float = 0.1,
+                 hi: float = 1000.0, **kw: Any) -> float:
+    """The largest lambda_c [1/s] with rho < 1 for the calibrated, held Theta (bisection in log lambda_c);
+    lambda_0 as configured, or = lambda_c (``tie_lambda_0``); ``kw`` as for :func:`sampled_loop`.
+
+    With lambda_0 = lambda_c: lambda_c,max T (1 + d) = 1.10, 1.24, 1.13, 1.08 for d = 0, 1, 2, 3 frames at 30,
+    60 and 120 Hz (the probe's rule lambda_c <~ 1.1 rate / (1 + d), confirmed). With the paper's lambda_0 = 10 held,
+    the limit at 0-1 frames is lambda_c T ~ 1 (120 Hz: 120 1/s at 0, 1 and 2 frames): the explicit step of the
+    filter (28), zeta_v+ = (e^{-lambda_0 T} - 2 lambda_c (1 - e^{-lambda_0 T}) / lambda_0) zeta_v + ..., whose
+    coefficient passes -1 near lambda_c T = 1; latency limits it only at 2+ frames at 30 Hz (12.5 1/s)."""
     kw.setdefault("beta", 0.0)
 
     def rho(x: float) -> float:
-        return sampled_loop(config, lambda_c=x, **kw).rho
+        c = with_overrides(config, {"control.lambda_0": x}) if tie_lambda_0 else config
+        return sampled_loop(c, lambda_c=x, **kw).rho
 
     if rho(lo) >= 1.0:
         return 0.0
@@ -399,14 +421,15 @@ class InnerLoop(NamedTuple):
 
 def inner_loop(config: Config, q: ArrayLike, qddot_r: ArrayLike, *, qdot: ArrayLike = (0.0, 0.0),
                Gamma: Optional[ArrayLike] = None, K_D: Optional[ArrayLike] = None,
-               controller_rate: Optional[float] = None, mu_a: float = 0.0) -> InnerLoop:
+               controller_rate: Optional[float] = None, mu_a: float = 0.0, implicit: bool = False) -> InnerLoop:
     """The joint-space Slotine-Li loop (8)-(10) at the controller period h, linearized at sigma = 0,
     a_hat = a, with the regressor Y = Y(q, qdot, qdot_r = qdot, qddot_r) frozen.
 
     Per tick (tau_k = Y a_hat_k - K_D sigma_k held; a_hat_{k+1} = a_hat_k - h Gamma Y' sigma_k, the core's
     explicit step), with the cascade's lambda sigma inside qddot_r (eq. (16)) and a~ = Gamma Y' m:
       sigma_{k+1} = sigma_k + c M^{-1} (Y Gamma Y' m_k - K_D sigma_k),  c = (1 - e^{-lambda h}) / lambda
-      m_{k+1}     = m_k - h sigma_k / (1 + mu_a |Y|^2)     (mu_a: the normalized gradient, 0: off)
+      m_{k+1}     = m_k - h W sigma_k,  W = I / n (Euler) or (I + h Y Gamma Y' / n)^{-1} / n (implicit, (RC9)),
+      n = 1 + mu_a |Y|^2 (the normalized gradient; mu_a = 0: off)
     (a~ outside the range of Gamma Y' is neutral and left out; the Coriolis term is dropped.)
     Stable iff rho < 1. Per mode the characteristic polynomial is z^2 - (2 - c d) z + (1 - c d + c h g) with
     d an eigenvalue of M^{-1} K_D and g of M^{-1} Y Gamma Y' (when they share eigenvectors), so the product of
@@ -425,8 +448,11 @@ def inner_loop(config: Config, q: ArrayLike, qddot_r: ArrayLike, *, qdot: ArrayL
     Minv = np.linalg.inv(arm_matrices(c, qv, qd)["M"])
     cc = (1.0 - math.exp(-lam * h)) / lam if lam > 0 else h
     norm = 1.0 + mu_a * float(np.sum(Y * Y))
+    W = np.eye(2) / norm
+    if implicit:                               # (RC9): rate = -G_n Y' (I + h Y G_n Y')^{-1} sigma
+        W = np.linalg.inv(np.eye(2) + h * Y @ G @ Y.T / norm) / norm
     Phi = np.block([[np.eye(2) - cc * Minv @ KD, cc * Minv @ Y @ G @ Y.T],
-                    [-h / norm * np.eye(2), np.eye(2)]])
+                    [-h * W, np.eye(2)]])
     rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
     gain = float(np.max(np.real(np.linalg.eigvals(h * h / norm * Minv @ Y @ G @ Y.T))))
     damping = float(np.max(np.real(np.linalg.eigvals(h * Minv @ KD))))
