@@ -22,6 +22,7 @@ EXTRA_OF: dict[str, str] = {
     "imageio": "mujoco",
     "imageio_ffmpeg": "mujoco",
     "pandas": "pandas",
+    "optuna": "design",
 }
 
 

@@ -457,3 +457,58 @@ def inner_loop(config: Config, q: ArrayLike, qddot_r: ArrayLike, *, qdot: ArrayL
     gain = float(np.max(np.real(np.linalg.eigvals(h * h / norm * Minv @ Y @ G @ Y.T))))
     damping = float(np.max(np.real(np.linalg.eigvals(h * Minv @ KD))))
     return InnerLoop(Phi, rho, gain, damping)
+
+
+def psi_along_reference(config: Config, *, blend: Optional[float] = None, duration: Optional[float] = None,
+                        dt: float = 1e-3) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(t, omega_f) along the converged trajectory y_c = y_cd: the reference model (18) driven by r (blended in
+    from y_cd(0) over ``blend`` s by (RC11)'s quintic, default ``start.reference_blend``), zeta_y = Lambda^{-1} y_c
+    (21) and omega_f = L^{-1} omega (24), (31), each filter by its exact zero-order-hold step of ``dt``.
+    Psi_2 = omega_f is the regressor (39) at which the adaptive loop is frozen (:func:`sampled_loop`, ``psi``)."""
+    c = config
+    tb = float(getattr(getattr(c, "start", None), "reference_blend", 0.0) if blend is None else blend)
+    dur = float(c.solver.duration if duration is None else duration)
+    lc, l0 = float(c.control.lambda_c), float(c.control.lambda_0)
+    t = np.arange(0.0, dur + 0.5 * dt, dt)
+    r = _reference(c, t)
+    y0 = np.asarray(c.initial.y_cd, dtype=float)
+    if tb > 0:
+        s = np.clip(t / tb, 0.0, 1.0)
+        b = s ** 3 * (10 - 15 * s + 6 * s * s)
+        r = y0 + b[:, None] * (r - y0)
+    y, yd = y0.copy(), np.asarray(c.initial.ydot_cd, dtype=float).copy()
+    zy = y0 / l0                               # steady-state filters (docs/choices.md)
+    wf = np.zeros(2)
+    out = np.empty((t.size, 2))
+    E, E0 = math.exp(-lc * dt), math.exp(-l0 * dt)
+    for k in range(t.size):
+        out[k] = wf
+        omega = 2 * lc * l0 * l0 * zy - (lc * lc + 2 * lc * l0) * y + lc * lc * r[k]   # (24) at y_c = y_cd
+        zy = E0 * zy + (1 - E0) / l0 * y
+        wf = E * wf + (1 - E) / lc * omega
+        z = y - r[k]                           # (18), exact step with r held (docs/architecture.md)
+        y, yd = r[k] + E * ((1 + lc * dt) * z + dt * yd), E * (-lc * lc * dt * z + (1 - lc * dt) * yd)
+    return t, out
+
+
+def _reference(c: Config, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """r(t) of the config's reference section (docs/api.md)."""
+    ref = c.reference
+    kind = ref.kind
+    if kind == "paper":
+        w = ref.w_r  # type: ignore[union-attr]
+        a = ref  # type: ignore[assignment]
+        r1 = a.c1 * np.sin(w * t) + a.c2 + a.c4 * np.sin(1.5 * w * t)  # type: ignore[union-attr]
+        r2 = a.c1 * np.sin(w * t + a.c5) + a.c3 + a.c4 * np.sin(1.5 * w * t + a.c5)  # type: ignore[union-attr]
+        return np.stack([r1, r2], axis=1)
+    if kind == "constant":
+        return np.tile(np.asarray(ref.value, dtype=float), (t.size, 1))  # type: ignore[union-attr]
+    if kind == "sinusoids":
+        out = np.tile(np.asarray(ref.offset, dtype=float), (t.size, 1))  # type: ignore[union-attr]
+        for term in ref.terms:  # type: ignore[union-attr]
+            for i in range(2):
+                out[:, i] += term.amplitude[i] * np.sin(term.omega * t + term.phase[i])
+        return out
+    tt = np.asarray(ref.t, dtype=float)  # type: ignore[union-attr]
+    vv = np.asarray(ref.values, dtype=float)  # type: ignore[union-attr]
+    return np.stack([np.interp(t, tt, vv[:, i]) for i in range(2)], axis=1)
