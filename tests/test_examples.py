@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+import avservo
+
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 # each example and the files it must write (relative to its OUT)
@@ -21,6 +23,7 @@ OUTPUTS = {
     "external_plant.py": ["external_plant.npz", "external_plant.json"],
     "animation.py": ["run.gif", "saved/signals.npz", "saved.mp4"],
     "baselines.py": ["baselines.md", "baselines.csv", "baselines.png"],
+    "design_30hz.py": ["designed.toml", "design_30hz.json"],
 }
 
 
@@ -60,6 +63,12 @@ def test_example_numbers(tmp_path: Path):
     r = _run("camera.py", tmp_path / "c", tmp_path)
     s = json.loads((tmp_path / "c" / "camera.json").read_text())
     assert s["new camera"]["camera"]["phi"] == -0.6 and s["default camera"]["camera"]["phi"] == 1.0
+    r = _run("design_30hz.py", tmp_path / "d", tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "d" / "design_30hz.json").read_text())
+    assert s["designed"]["completed"] and s["designed"]["rms_e_c_last_5s_px"] < 3.0
+    assert not s["paper as configured"]["completed"]
+    assert avservo.load_config(tmp_path / "d" / "designed.toml").compensation.predictor
 
 
 def test_default_output_is_a_temporary_directory(tmp_path: Path):

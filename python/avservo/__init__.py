@@ -9,6 +9,7 @@ Quick start::
 
 from .api import SIGNAL_NAMES, DivergenceError, Event, Result, arm_open_loop, load_result, simulate, simulate_many
 from .controller import Controller
+from .design import Design, design
 from .config import (
     PRESETS,
     Config,
@@ -37,8 +38,8 @@ from .theory import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "Config", "ConfigError", "Controller", "DivergenceError", "Event", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",
-    "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "dump_config", "forward_kinematics", "load_config",
+    "Config", "ConfigError", "Controller", "Design", "DivergenceError", "Event", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",
+    "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "design", "dump_config", "forward_kinematics", "load_config",
     "load_result", "preset", "provenance", "regressor", "resolved_sgn_d", "resolved_y_c0", "sdu", "simulate",
     "simulate_many", "spr_certificate", "theta_star",
     "with_overrides",

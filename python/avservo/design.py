@@ -166,8 +166,7 @@ def default_design(config: Config) -> Design:
     put("start.identify_duration", round(t_id, 6),
         f"at least {MIN_ID_FRAMES} good frames at {rate:g} Hz with {float(v.drop_rate):.0%} dropped")
     # 3. lambda_c
-    lmax = T.lambda_c_max(c, rate=rate, latency=lat, predictor=True, beta=BETA_ID,
-                          **({"vs_update": "every_tick"}))
+    lmax = T.lambda_c_max(c, rate=rate, latency=lat, predictor=True, beta=BETA_ID, vs_update="every_tick")
     an["lambda_c_max"] = lmax
     lc = float(c.control.lambda_c)
     if lc > LAMBDA_MARGIN * lmax:
@@ -252,6 +251,7 @@ def search_design(d: Design, *, trials: int = 24, seeds: Sequence[int] = (0, 1, 
     "local" or a scheduler address) and scores mean rms |e_c| over the last quarter of the run, a failed run
     counting 1e3 px. The default design is trial 0, so the result is never worse on this score."""
     from . import _extras
+    from .api import simulate_many
     optuna = _extras.need("optuna", "avservo.design(search=True)")
     base = d.config
     dur = float(base.solver.duration if duration is None else duration)

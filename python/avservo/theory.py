@@ -476,39 +476,47 @@ def psi_along_reference(config: Config, *, blend: Optional[float] = None, durati
         s = np.clip(t / tb, 0.0, 1.0)
         b = s ** 3 * (10 - 15 * s + 6 * s * s)
         r = y0 + b[:, None] * (r - y0)
-    y, yd = y0.copy(), np.asarray(c.initial.ydot_cd, dtype=float).copy()
-    zy = y0 / l0                               # steady-state filters (docs/choices.md)
-    wf = np.zeros(2)
-    out = np.empty((t.size, 2))
+    # per axis, x = (y_cd, ydot_cd, zeta_y, omega_f): x_{k+1} = A x_k + B r_k (the steps below, r held)
     E, E0 = math.exp(-lc * dt), math.exp(-l0 * dt)
-    for k in range(t.size):
-        out[k] = wf
-        omega = 2 * lc * l0 * l0 * zy - (lc * lc + 2 * lc * l0) * y + lc * lc * r[k]   # (24) at y_c = y_cd
-        zy = E0 * zy + (1 - E0) / l0 * y
-        wf = E * wf + (1 - E) / lc * omega
-        z = y - r[k]                           # (18), exact step with r held (docs/architecture.md)
-        y, yd = r[k] + E * ((1 + lc * dt) * z + dt * yd), E * (-lc * lc * dt * z + (1 - lc * dt) * yd)
+    c0, cc = (1 - E0) / l0, (1 - E) / lc
+    A = np.array([[E * (1 + lc * dt), E * dt, 0.0, 0.0],                       # (18), exact step
+                  [-E * lc * lc * dt, E * (1 - lc * dt), 0.0, 0.0],
+                  [c0, 0.0, E0, 0.0],                                          # (21) at y_c = y_cd
+                  [cc * -(lc * lc + 2 * lc * l0), 0.0, cc * 2 * lc * l0 * l0, E]])   # (31) with omega of (24)
+    B = np.array([1.0 - E * (1 + lc * dt), E * lc * lc * dt, 0.0, cc * lc * lc])
+    out = np.empty((t.size, 2))
+    yd0 = np.asarray(c.initial.ydot_cd, dtype=float)
+    for i in range(2):                         # steady-state filters (docs/choices.md): zeta_y = y/lambda_0
+        x0, x1, x2, x3 = float(y0[i]), float(yd0[i]), float(y0[i]) / l0, 0.0
+        (a00, a01, _, _), (a10, a11, _, _), (a20, _, a22, _), (a30, _, a32, a33) = A.tolist()
+        b0, b1, _, b3 = B.tolist()
+        col = out[:, i]
+        ri = r[:, i].tolist()
+        for k in range(t.size):
+            col[k] = x3
+            rk = ri[k]
+            x0, x1, x2, x3 = (a00 * x0 + a01 * x1 + b0 * rk, a10 * x0 + a11 * x1 + b1 * rk,
+                              a20 * x0 + a22 * x2, a30 * x0 + a32 * x2 + a33 * x3 + b3 * rk)
     return t, out
 
 
 def _reference(c: Config, t: NDArray[np.float64]) -> NDArray[np.float64]:
     """r(t) of the config's reference section (docs/api.md)."""
+    from .config import ConstantReference, PaperReference, SinusoidsReference
     ref = c.reference
-    kind = ref.kind
-    if kind == "paper":
-        w = ref.w_r  # type: ignore[union-attr]
-        a = ref  # type: ignore[assignment]
-        r1 = a.c1 * np.sin(w * t) + a.c2 + a.c4 * np.sin(1.5 * w * t)  # type: ignore[union-attr]
-        r2 = a.c1 * np.sin(w * t + a.c5) + a.c3 + a.c4 * np.sin(1.5 * w * t + a.c5)  # type: ignore[union-attr]
+    if isinstance(ref, PaperReference):
+        w = ref.w_r
+        r1 = ref.c1 * np.sin(w * t) + ref.c2 + ref.c4 * np.sin(1.5 * w * t)          # (48)
+        r2 = ref.c1 * np.sin(w * t + ref.c5) + ref.c3 + ref.c4 * np.sin(1.5 * w * t + ref.c5)   # (49)
         return np.stack([r1, r2], axis=1)
-    if kind == "constant":
-        return np.tile(np.asarray(ref.value, dtype=float), (t.size, 1))  # type: ignore[union-attr]
-    if kind == "sinusoids":
-        out = np.tile(np.asarray(ref.offset, dtype=float), (t.size, 1))  # type: ignore[union-attr]
-        for term in ref.terms:  # type: ignore[union-attr]
+    if isinstance(ref, ConstantReference):
+        return np.tile(np.asarray(ref.value, dtype=float), (t.size, 1))
+    if isinstance(ref, SinusoidsReference):
+        out = np.tile(np.asarray(ref.offset, dtype=float), (t.size, 1))
+        for term in ref.terms:
             for i in range(2):
                 out[:, i] += term.amplitude[i] * np.sin(term.omega * t + term.phase[i])
         return out
-    tt = np.asarray(ref.t, dtype=float)  # type: ignore[union-attr]
-    vv = np.asarray(ref.values, dtype=float)  # type: ignore[union-attr]
+    tt = np.asarray(ref.t, dtype=float)
+    vv = np.asarray(ref.values, dtype=float)
     return np.stack([np.interp(t, tt, vv[:, i]) for i in range(2)], axis=1)
