@@ -22,6 +22,7 @@ nav:
       - Python API (contract): api.md
       - Architecture and the sampling model: architecture.md
       - Baselines and robust modifications: baselines.md
+      - Designing for a camera: design.md
       - avservo compare: compare.md
       - The comparison report: compare-output/report.md
       - Modelling choices: choices.md
@@ -34,6 +35,7 @@ nav:
       - Configs: reference/config.md
       - Controller: reference/controller.md
       - Theory helpers: reference/theory.md
+      - Design: reference/design.md
       - Sweeps: reference/study.md
       - Animation: reference/animate.md
       - MuJoCo: reference/mujoco.md

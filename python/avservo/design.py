@@ -321,3 +321,40 @@ def run_score(cfg: dict[str, Any]) -> float:
     from .api import simulate
     c = Config.model_validate(cfg).validate()
     return _score(simulate(c, on_divergence="return"), float(c.solver.duration))
+
+
+def stable_region(config: Config, rates: Sequence[float] = (15.0, 30.0, 60.0, 120.0, 250.0),
+                  frames: Sequence[int] = (0, 1, 2, 3)) -> dict[str, Any]:
+    """The tolerated theta rotation [rad] of the fixed loop (theory.tolerated_rotation) over frame rate x
+    latency (in frames), on frames alone (``vs_update`` on_frame) and with the predictor."""
+    out: dict[str, Any] = {"rates": list(rates), "frames": list(frames)}
+    for key, pred in (("plain", False), ("predictor", True)):
+        out[key] = [[T.tolerated_rotation(config, rate=r, latency=d / r, predictor=pred,
+                                          vs_update="every_tick" if pred else "on_frame") for r in rates]
+                    for d in frames]
+    return out
+
+
+def figure_stable_region(config: Config, region: Optional[dict[str, Any]] = None) -> Any:
+    """The stable region of the fixed loop: tolerated theta rotation against frame rate, one line per latency,
+    without and with the predictor; the paper's theta(0) rotation as a horizontal line."""
+    from matplotlib.figure import Figure
+    reg = stable_region(config) if region is None else region
+    beta0, _ = T.theta_error(T.camera_matrix(config), config.initial.theta_1, config.initial.theta_2)
+    fig = Figure(figsize=(8.0, 3.4), layout="constrained")
+    axs = fig.subplots(1, 2, sharey=True)
+    for ax, key, title in ((axs[0], "plain", "frames alone (on_frame)"), (axs[1], "predictor", "with the predictor")):
+        for d, row in zip(reg["frames"], reg[key]):
+            ax.plot(reg["rates"], row, marker="o", label=f"{d} frame{'s' if d != 1 else ''} latency")
+        ax.axhline(beta0, color="k", ls="--", lw=0.8, label=f"paper's theta(0): {beta0:.2f} rad")
+        ax.set_xscale("log")
+        ax.set_xticks(reg["rates"], [f"{r:g}" for r in reg["rates"]])
+        ax.minorticks_off()
+        ax.set_xlabel("frame rate [Hz]")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, alpha=0.3)
+    axs[0].set_ylabel("tolerated theta rotation [rad]")
+    axs[1].legend(fontsize=8)
+    fig.suptitle(f"Stable region of the sampled loop, theta held (lambda_c = {config.control.lambda_c:g}, "
+                 f"lambda_0 = {config.control.lambda_0:g} 1/s, ideal inner loop)", fontsize=10)
+    return fig
