@@ -18,8 +18,9 @@ import tempfile
 from pathlib import Path
 
 import avservo
-from avservo import animate, atomic
-from avservo.cli import main as avservo_cli
+from avservo import animate
+from avservo import atomic
+from avservo.cli.main import main as avservo_cli
 
 
 def main(argv=None) -> dict:

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from avservo import atomic
-from avservo import study as S
-from avservo import study_figures as SF
+from avservo import sweep
+from avservo.sweep import figures as sweep_figures
 
 
 def main(argv=None):
@@ -29,7 +29,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     n_phi, n_gamma, T = (3, 2, 4.0) if args.quick else (9, 5, 20.0)
 
-    spec = S.parse_spec({
+    spec = sweep.parse_spec({
         "base": {"preset": "default", "set": {"solver.duration": T}},
         "axis": [
             {"field": "camera.phi", "linspace": [-1.2, 1.2, n_phi]},
@@ -37,8 +37,8 @@ def main(argv=None):
         ],
         "sweep": {"metrics": ["rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px"]},
     }, name="phi_gamma")
-    tab = S.sweep(spec, out / "study")          # in-process, one thread per core; or runner=S.DaskRunner.local(2)
-    cols = S.table_columns(tab)
+    tab = sweep.sweep(spec, out / "study")          # in-process, one thread per core; or runner=S.DaskRunner.local(2)
+    cols = sweep.table_columns(tab)
 
     lines = ["| phi [rad] | gamma | status | rms \\|e_c\\|, last window [px] | peak \\|tau\\| [N m] |", "|---|---|---|---|---|"]
     for i in np.argsort(cols["run_id"]):
@@ -48,9 +48,9 @@ def main(argv=None):
     atomic.write_text(out / "sweep.md", f"# Sweep `{spec.name}`: {len(cols['run_id'])} runs of {T:g} s\n\n" + table)
     print(table)
 
-    plan = S.make_plan(spec)
-    figs = SF.sweep_figures(tab, plan, S.METRICS)
-    paths = SF.save_all(figs, out / "figures", "png")   # each written atomically
+    plan = sweep.make_plan(spec)
+    figs = sweep_figures.sweep_figures(tab, plan, sweep.METRICS)
+    paths = sweep_figures.save_all(figs, out / "figures", "png")   # each written atomically
     best = int(np.nanargmin(np.where(cols["status"] == "ok", cols["rms_e_c_last"], np.nan)))
     print(f"best: phi = {cols['camera.phi'][best]:.2f} rad, gamma = {cols['gamma'][best]:.2g}: "
           f"rms |e_c| {cols['rms_e_c_last'][best]:.3g} px")

@@ -15,7 +15,7 @@ import pytest
 
 import avservo
 from avservo import animate as AN
-from avservo.cli import main
+from avservo.cli.main import main
 
 SHORT = {"solver": {"duration": 2.0}}
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import avservo
-from avservo.cli import main
+from avservo.cli.main import main
 
 OPTIONS = ("--out", "--force", "--preset", "--config", "--duration", "--format", "--quick", "--no-studies", "--workers")
 
@@ -137,11 +137,11 @@ def test_subprocess_error_has_no_traceback(tmp_path):
 def test_config_file_preset_key_sets_provenance_base(tmp_path):
     import argparse
 
-    from avservo.cli import _load_config
+    from avservo.cli.options import load_config
     f = tmp_path / "p.toml"
     f.write_text('preset = "paper"\n')
-    cfg, source, base = _load_config(argparse.Namespace(config=str(f), preset=None, duration=None))
+    cfg, source, base = load_config(argparse.Namespace(config=str(f), preset=None, duration=None))
     assert base == "paper" and "p.toml" in source
     assert cfg.control.gamma_1 == avservo.preset("paper").control.gamma_1
     f.write_text(avservo.dump_config(avservo.preset("default")))
-    assert _load_config(argparse.Namespace(config=str(f), preset=None, duration=None))[2] == "default"
+    assert load_config(argparse.Namespace(config=str(f), preset=None, duration=None))[2] == "default"

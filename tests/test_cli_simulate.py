@@ -15,7 +15,7 @@ import pytest
 
 import avservo
 from avservo import metrics as M
-from avservo.cli import main
+from avservo.cli.main import main
 
 CONT_STEMS = ("tracking_error", "image_trajectory", "torques", "theta", "a_hat", "lyapunov")
 FRAME_COLS = ["t_exposure", "t_delivery", "dropped", "noise_1", "noise_2", "outlier_1", "outlier_2",
@@ -190,7 +190,7 @@ def test_continuous_npz_csv_and_metrics(cont: Path):
 def test_continuous_report_sentences_follow_the_numbers(cont: Path):
     met = json.loads((cont / "metrics.json").read_text())["main"]
     md = (cont / "report.md").read_text(encoding="utf-8")
-    from avservo.report import g
+    from avservo.output.numbers import g
     assert f"{g(met['rms_e_c_last_px'])} px over the last {g(met['window_s'])} s" in md
     assert f"peak {g(met['max_e_c_px'])} px" in md
     t1 = met["time_below_px"]["1"]

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo import compare as C
-from avservo.cli import main
-from avservo.report import g
+from avservo import compare
+from avservo.cli.main import main
+from avservo.output.numbers import g
 
 STEMS = ("compare_noise", "compare_scale_error", "compare_phi_error", "compare_a_hat_ratio", "compare_rate_latency",
          "compare_effort", "compare_failures")
@@ -61,11 +61,11 @@ def test_outputs_exist_and_the_html_is_self_contained(quick):
 def test_every_cell_has_every_controller_with_20_seeds(quick):
     out, cols, summ = quick
     an = summ["analysis"]
-    grid = C.Grid.quick_grid()
-    cells, _ = C.layout(grid)
-    assert len(cols["run_id"]) == len(cells) * len(C.CONTROLLERS) * 20 == an["n_runs"]
+    grid = compare.Grid.quick_grid()
+    cells, _ = compare.layout(grid)
+    assert len(cols["run_id"]) == len(cells) * len(compare.CONTROLLERS) * 20 == an["n_runs"]
     for c in cells:
-        for k in C.CONTROLLERS:
+        for k in compare.CONTROLLERS:
             m = (cols["cell"] == c.key) & (cols["controller"] == k)
             assert sorted(cols["seed"][m].tolist()) == list(range(20))
     csv_rows = (out / "runs.csv").read_text().strip().splitlines()
@@ -86,8 +86,8 @@ def test_report_failure_rates_match_the_table(quick):
     out, cols, summ = quick
     md = (out / "report.md").read_text()
     rows = _md_table(md, "## Failures")
-    assert len(rows) == len(C.CONTROLLERS)
-    by_label = {C.label(k): k for k in C.CONTROLLERS}
+    assert len(rows) == len(compare.CONTROLLERS)
+    by_label = {compare.label(k): k for k in compare.CONTROLLERS}
     for r in rows:
         k = by_label[r[0]]
         m = cols["controller"] == k
@@ -95,15 +95,15 @@ def test_report_failure_rates_match_the_table(quick):
         assert (int(r[1]), int(r[2])) == (n, nf)
         assert r[3] == f"{g(100 * nf / n)} %"
         kinds = [x for x in cols["fail_kind"][m] if x is not None]
-        assert [int(x) for x in r[4:]] == [kinds.count(x) for x in C.FAIL_KINDS]
+        assert [int(x) for x in r[4:]] == [kinds.count(x) for x in compare.FAIL_KINDS]
 
 
 def test_report_nominal_means_match_the_table(quick):
     out, cols, summ = quick
     md = (out / "report.md").read_text()
     rows = _md_table(md, "## Summary table")
-    nom = C.Grid.quick_grid().nominal.key
-    by_label = {C.label(k): k for k in C.CONTROLLERS}
+    nom = compare.Grid.quick_grid().nominal.key
+    by_label = {compare.label(k): k for k in compare.CONTROLLERS}
     for r in rows:
         k = by_label[r[0]]
         m = (cols["cell"] == nom) & (cols["controller"] == k) & ~cols["failed"].astype(bool)
@@ -116,7 +116,7 @@ def test_verdict_sentences_in_the_report_are_those_of_the_analysis(quick):
     out, _, summ = quick
     md = (out / "report.md").read_text()
     v = summ["analysis"]["verdict"]
-    assert len(v["summary"]) == len(C.CONTROLLERS) - 1
+    assert len(v["summary"]) == len(compare.CONTROLLERS) - 1
     for s in v["summary"]:
         assert s["sentence"] in md
     for cell in v["cells"].values():
@@ -126,12 +126,12 @@ def test_verdict_sentences_in_the_report_are_those_of_the_analysis(quick):
 
 def test_a_run_of_the_table_is_recomputed_from_a_fresh_simulation(quick):
     out, cols, _ = quick
-    grid, var = C.Grid.quick_grid(), C.Variants()
+    grid, var = compare.Grid.quick_grid(), compare.Variants()
     base = avservo.load_config(out / "config.toml")
     i = int(np.flatnonzero((cols["controller"] == "paper") & (cols["cell"] == grid.nominal.key) & (cols["seed"] == 3))[0])
     cell = grid.nominal
-    cfg = avservo.with_overrides(C.prepared_base(base, grid), {**C.cell_overrides(cell),
-                                 **C.controller_overrides("paper", cell, base, var), "sampling": {"seed": 3}})
+    cfg = avservo.with_overrides(compare.prepared_base(base, grid), {**compare.cell_overrides(cell),
+                                 **compare.controller_overrides("paper", cell, base, var), "sampling": {"seed": 3}})
     r = avservo.simulate(cfg)
     t, e, tau = r.t, np.linalg.norm(r.e_c, axis=1), r.tau
     last = t >= t[-1] - grid.window
@@ -146,16 +146,16 @@ def test_a_run_of_the_table_is_recomputed_from_a_fresh_simulation(quick):
 
 def test_the_paper_ignores_the_calibration_and_a_noise_free_cell_is_deterministic(quick):
     _, cols, _ = quick
-    grid = C.Grid.quick_grid()
+    grid = compare.Grid.quick_grid()
     nom = grid.nominal
     from dataclasses import replace
-    for k in C.PAPER_VARIANTS:
+    for k in compare.PAPER_VARIANTS:
         a = (cols["controller"] == k) & (cols["cell"] == nom.key)
         b = (cols["controller"] == k) & (cols["cell"] == replace(nom, scale_error=0.5).key)
         assert np.array_equal(np.array(cols["rms_e_c_last"][a], dtype=float),
                               np.array(cols["rms_e_c_last"][b], dtype=float))
     z = replace(nom, noise=0.0).key
-    for k in C.CONTROLLERS:
+    for k in compare.CONTROLLERS:
         v = np.array(cols["rms_e_c_last"][(cols["controller"] == k) & (cols["cell"] == z)], dtype=float)
         assert np.all(v == v[0]) or np.all(np.isnan(v))
 
@@ -163,9 +163,9 @@ def test_the_paper_ignores_the_calibration_and_a_noise_free_cell_is_deterministi
 def test_compare_toml_repeats_the_same_plan(quick):
     out, _, _ = quick
     doc = tomllib.loads((out / "compare.toml").read_text())
-    base, _, grid, var = C.parse_doc(doc, out)
-    p1, _ = C.make_plan(base, grid, var)
-    p0, _ = C.make_plan(avservo.preset("default"), C.Grid.quick_grid(), C.Variants())
+    base, _, grid, var = compare.parse_doc(doc, out)
+    p1, _ = compare.make_plan(base, grid, var)
+    p0, _ = compare.make_plan(avservo.preset("default"), compare.Grid.quick_grid(), compare.Variants())
     assert p1.fingerprint == p0.fingerprint
 
 
@@ -216,7 +216,7 @@ def test_out_under_a_regular_file_is_one_line(capsys, tmp_path):
 # ---------------------------------------------------------------- verdict logic (synthetic statistics)
 
 def _st(mean=None, lo=None, hi=None, n=20, failed=0):
-    fl, fh = C.wilson(failed, n)
+    fl, fh = compare.wilson(failed, n)
     done = n - failed
     return {"n_runs": n, "n_broken": failed, "n_completed": done, "failure_rate": failed / n,
             "failure_lo": fl, "failure_hi": fh, "mean_rms_px": mean if done else None,
@@ -234,9 +234,9 @@ def _st(mean=None, lo=None, hi=None, n=20, failed=0):
     (_st(1.0, 1.0, 1.0), _st(1.0, 1.0, 1.0), "indistinguishable", "ratio paper / Kelly = 1"),
 ])
 def test_pair_outcome_every_branch(a, b, outcome, word):
-    o = C.pair_outcome(a, b)
+    o = compare.pair_outcome(a, b)
     assert o["outcome"] == outcome
-    s = C.pair_sentence("paper", "kelly", a, b, o)
+    s = compare.pair_sentence("paper", "kelly", a, b, o)
     assert word in s
     if outcome in ("wins", "loses", "indistinguishable") and a["n_completed"] and b["n_completed"]:
         assert o["ratio"] == pytest.approx(a["mean_rms_px"] / b["mean_rms_px"])
@@ -249,25 +249,25 @@ def test_pair_outcome_every_branch(a, b, outcome, word):
 
 def test_failure_rates_are_compared_only_when_their_intervals_separate():
     a, b = _st(1.0, 0.9, 1.1, failed=0), _st(2.0, 1.9, 2.1, failed=15)
-    o = C.pair_outcome(a, b)
+    o = compare.pair_outcome(a, b)
     assert o["fail"] == "less" and o["outcome"] == "wins"
-    s = C.pair_sentence("paper", "kelly", a, b, o)
+    s = compare.pair_sentence("paper", "kelly", a, b, o)
     assert "paper fails less often: 0 of 20 against 15 of 20" in s and "Kelly failed in 15 of 20 runs" in s
-    assert C.pair_outcome(b, a)["fail"] == "more"
-    assert C.pair_outcome(_st(1.0, 0.9, 1.1, failed=1), _st(1.0, 0.9, 1.1, failed=3))["fail"] is None
+    assert compare.pair_outcome(b, a)["fail"] == "more"
+    assert compare.pair_outcome(_st(1.0, 0.9, 1.1, failed=1), _st(1.0, 0.9, 1.1, failed=3))["fail"] is None
 
 
 def test_best_outcome_separated_tied_and_all_failed():
     by = {"paper": _st(1.0, 0.9, 1.1), "kelly": _st(2.0, 1.9, 2.1), "ibvs": _st(failed=20)}
-    o = C.best_outcome(by)
+    o = compare.best_outcome(by)
     assert o == {"best": "paper", "tied": [], "all_failed": ["ibvs"]}
-    s = C.best_sentence(by, o)
+    s = compare.best_sentence(by, o)
     assert "paper, 1 px [0.9, 1.1]; its interval separates" in s and "IBVS (20 of 20 failed)" in s
     by["kelly"] = _st(1.05, 1.0, 1.2)
-    o = C.best_outcome(by)
-    assert o["tied"] == ["kelly"] and "not distinguishable from Kelly" in C.best_sentence(by, o)
-    assert C.best_outcome({"paper": _st(failed=20)})["best"] is None
-    assert C.best_sentence({"paper": _st(failed=20)}) == "Every controller failed in every run of this cell."
+    o = compare.best_outcome(by)
+    assert o["tied"] == ["kelly"] and "not distinguishable from Kelly" in compare.best_sentence(by, o)
+    assert compare.best_outcome({"paper": _st(failed=20)})["best"] is None
+    assert compare.best_sentence({"paper": _st(failed=20)}) == "Every controller failed in every run of this cell."
 
 
 def test_summary_sentence_counts_and_spans():
@@ -275,32 +275,32 @@ def test_summary_sentence_counts_and_spans():
                                                            {"value": 1.0, "cell": "y"}, {"value": 3.0, "cell": "z"}]}}}
     res = [("n", {"outcome": "wins", "ratio": 0.5}), ("x", {"outcome": "loses", "ratio": 2.0}),
            ("y", {"outcome": "wins_b_failed", "ratio": None}), ("z", {"outcome": "indistinguishable", "ratio": 1.1})]
-    s = C.summary_sentence("paper", "kelly", res, an)
+    s = compare.summary_sentence("paper", "kelly", res, an)
     assert s == ("paper against Kelly: **wins in 2 of 4 cells** (ratio 0.5 at the nominal cell; in 1 of them Kelly "
                  "failed in every run), **loses in 1** (ratio 2 at noise 2 px), is not distinguishable in 1.")
     res = [("n", {"outcome": "indistinguishable", "ratio": 1.0})]
-    assert C.summary_sentence("paper", "kelly", res, an) == ("paper against Kelly: wins in none of the 1 cells, "
+    assert compare.summary_sentence("paper", "kelly", res, an) == ("paper against Kelly: wins in none of the 1 cells, "
                                                              "loses in none, is not distinguishable in 1.")
 
 
 def test_failure_kind_and_wilson():
     nan = math.nan
-    assert C.failure_kind("ok", nan, 0.0, 1.0) is None
-    assert C.failure_kind("diverged", 0.3, 0.0, nan) == "safe_stop"
-    assert C.failure_kind("diverged", nan, 0.0, nan) == "diverged"
-    assert C.failure_kind("error", nan, nan, nan) == "error"
-    assert C.failure_kind("ok", nan, 3.0, 1.0) == "nonfinite"
-    assert C.failure_kind("ok", nan, 0.0, nan) == "nonfinite"
-    lo, hi = C.wilson(0, 20)
+    assert compare.failure_kind("ok", nan, 0.0, 1.0) is None
+    assert compare.failure_kind("diverged", 0.3, 0.0, nan) == "safe_stop"
+    assert compare.failure_kind("diverged", nan, 0.0, nan) == "diverged"
+    assert compare.failure_kind("error", nan, nan, nan) == "error"
+    assert compare.failure_kind("ok", nan, 3.0, 1.0) == "nonfinite"
+    assert compare.failure_kind("ok", nan, 0.0, nan) == "nonfinite"
+    lo, hi = compare.wilson(0, 20)
     assert lo == 0.0 and hi == pytest.approx(0.16113, abs=1e-5)
-    lo, hi = C.wilson(10, 20)
+    lo, hi = compare.wilson(10, 20)
     assert (lo, hi) == pytest.approx((0.29929, 0.70071), abs=1e-5)
 
 
 def test_projection_box_keeps_the_signs_and_contains_the_start():
     base = avservo.preset("default")
-    cell = C.Grid().nominal
-    box = C.projection_box(base, cell, 5.0)
+    cell = compare.Grid().nominal
+    box = compare.projection_box(base, cell, 5.0)
     th0 = list(base.initial.theta_1) + list(base.initial.theta_2)
     assert all(lo <= x <= hi for lo, x, hi in zip(box["theta_min"], th0, box["theta_max"]))
     assert box["theta_min"][0] > 0 and box["theta_max"][4] < 0
@@ -309,7 +309,7 @@ def test_projection_box_keeps_the_signs_and_contains_the_start():
 
 
 def test_the_help_example_is_the_default_grid():
-    from avservo.compare_cmd import CONFIG_EXAMPLE
-    base, _, grid, var = C.parse_doc(tomllib.loads(CONFIG_EXAMPLE))
-    assert grid == C.Grid() and var == C.Variants()
+    from avservo.cli.compare import CONFIG_EXAMPLE
+    base, _, grid, var = compare.parse_doc(tomllib.loads(CONFIG_EXAMPLE))
+    assert grid == compare.Grid() and var == compare.Variants()
     assert base.model_dump() == avservo.preset("default").model_dump()

@@ -299,7 +299,7 @@ def test_rendered_closed_loop_converges_and_follows_the_exact_camera_within_the_
 def test_cli_mujoco_render_writes_report_video_and_converges(tmp_path, capsys):
     import json
 
-    from avservo.cli import main
+    from avservo.cli.main import main
     out = tmp_path / "mj"
     rc = main(["mujoco", "--render", "--task", "setpoint", "--duration", "6", "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
@@ -327,7 +327,7 @@ def test_cli_mujoco_render_writes_report_video_and_converges(tmp_path, capsys):
 
 
 def test_cli_mujoco_without_render_and_bad_options(tmp_path, capsys):
-    from avservo.cli import main
+    from avservo.cli.main import main
     out = tmp_path / "mj"
     assert main(["mujoco", "--duration", "2", "--out", str(out)]) == 0
     assert (out / "report.md").is_file() and not (out / "camera.mp4").exists()

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from avservo import atomic
-from avservo.cli import main
-from avservo.outdir import MANIFEST, read_manifest
+from avservo.cli.main import main
+from avservo.output.outdir import MANIFEST, read_manifest
 
 PKG = Path(__file__).resolve().parents[1] / "python" / "avservo"
 SPEC = """

@@ -11,8 +11,8 @@ import pytest
 
 import avservo
 from avservo import metrics as M
-from avservo.cli import main
-from avservo.sweep import StudyPlan
+from avservo.cli.main import main
+from avservo.reproduce.studies import StudyPlan
 
 FIG_STEMS = ("fig2_tracking_error", "fig3_image_trajectory", "fig4_torques", "fig5_theta", "fig6_a_hat",
              "fig7_lyapunov", "gamma_sweep", "filters", "cascade", "sign", "long", "sensing_noise", "sensing_rate",
@@ -146,7 +146,7 @@ def test_csv_has_all_signals(run: Path):
 def test_printed_and_reported_numbers_come_from_the_run(run: Path):
     saved = json.loads((run / "metrics.json").read_text())["main"]
     md = (run / "report.md").read_text(encoding="utf-8")
-    from avservo.report import g
+    from avservo.output.numbers import g
     assert f"rms |e_c|, last {g(saved['window_s'])} s | {g(saved['rms_e_c_last_px'])} px" in md.replace("\\|", "|")
     assert g(saved["peak_tau_Nm"][0]) in md
     for w in saved["windows"]:
@@ -278,7 +278,7 @@ def test_every_figure_is_a_300_dpi_png_and_an_svg(run: Path):
 
 
 def test_report_cites_nothing_a_reader_cannot_see(run: Path):
-    from avservo.report import cite_items
+    from avservo.reproduce.report import cite_items
     for text in (_md(run), (run / "report.html").read_text(encoding="utf-8")):
         low = text.lower()
         for bad in ("pitfall", "core issue", "frequency-domain margin", "or diverged"):
@@ -291,12 +291,13 @@ def test_report_cites_nothing_a_reader_cannot_see(run: Path):
 
 def test_log_plots_start_at_the_first_nonzero_sample(run: Path):
     """|e_c|(0) = 0 exactly (y_c0 auto): the log curves start at the next sample, and the caption says so."""
-    from avservo import figures as F
+    from avservo.output import figstyle
+    from avservo.reproduce import figures
     z = np.load(run / "signals.npz")
     sig = {k: z[k] for k in z.files}
     e = M.err_norm(sig["e_c"])
     assert e[0] == 0.0 and e[1] > 0
-    fig = F.fig_tracking_error(sig)
+    fig = figures.fig_tracking_error(sig)
     ax = fig.axes[2]
     assert ax.get_yscale() == "log"
     line = next(ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2)
@@ -308,19 +309,20 @@ def test_log_plots_start_at_the_first_nonzero_sample(run: Path):
     assert "starts at its first nonzero sample, t = " in _md(run)
     # the same for the other log plots of |e_c| (two runs, the long run)
     res = avservo.simulate(avservo.load_config(run / "config.toml"))
-    for fig in (F.fig_compare(res, res, "a", "b", "t"), F.fig_long(res, 1.0)):
+    for fig in (figures.fig_compare(res, res, "a", "b", "t"), figures.fig_long(res, 1.0)):
         ax = fig.axes[0]
         for ln in ax.get_lines():
             yy = np.asarray(ln.get_ydata(), dtype=float)
             if yy.size > 2:
                 assert yy[0] > 0 and np.all(np.isnan(yy) | (yy > 0))
         assert "e_c(0) = 0" in ax.get_title() + " ".join(ln.get_label() for ln in ax.get_lines())
-    assert F.log_zero_start(np.arange(3.0), np.array([0.0, 0.0, 2.0])) == 2.0
-    assert F.log_zero_start(np.arange(3.0), np.array([1.0, 0.0, 2.0])) is None
+    assert figures.log_zero_start(np.arange(3.0), np.array([0.0, 0.0, 2.0])) == 2.0
+    assert figures.log_zero_start(np.arange(3.0), np.array([1.0, 0.0, 2.0])) is None
 
 
 def test_gamma_sweep_figure_marks_and_ticks():
-    from avservo import figures as F
+    from avservo.output import figstyle
+    from avservo.reproduce import figures
     rows = [{"gamma": 1e-6, "completed": True, "rms_e_c_last_px": 1.2, "max_e_c_px": 30.0, "time_below_1px_s": None,
              "rhs_per_sim_s": 900.0, "n_output_samples": 10001, "reason": None},
             {"gamma": 1e-5, "completed": True, "rms_e_c_last_px": 0.3, "max_e_c_px": 33.0, "time_below_1px_s": 70.0,
@@ -329,9 +331,9 @@ def test_gamma_sweep_figure_marks_and_ticks():
              "rhs_per_sim_s": 5e7, "n_output_samples": 4, "reason": "step budget of 300000 steps exhausted"},
             {"gamma": 10.0, "completed": False, "rms_e_c_last_px": None, "max_e_c_px": 0.0, "time_below_1px_s": None,
              "rhs_per_sim_s": 2e8, "n_output_samples": 1, "reason": "step budget of 300000 steps exhausted"}]
-    fig = F.fig_gamma_sweep(rows, chosen=1e-5, window=10.0, duration=100.0)
+    fig = figures.fig_gamma_sweep(rows, chosen=1e-5, window=10.0, duration=100.0)
     fig.canvas.draw()
-    red = matplotlib_color(F.c(4))
+    red = matplotlib_color(figstyle.c(4))
     for ax in fig.axes:
         for ln in ax.get_lines():
             if ln.get_marker() in ("x", "s"):  # stopped runs: red in every panel
@@ -364,14 +366,14 @@ def test_peaks_are_refined_between_output_samples(run: Path):
         assert c["peak"] >= c["grid_peak"]
     assert fp["max_rel_diff_shared"] < 1e-6 and fp["n_shared_samples"] >= 3  # the same run, sampled more finely
     md = _md(run).replace("\\|", "|")
-    from avservo.report import g
+    from avservo.output.numbers import g
     assert (f"peak |τ₁|, |τ₂| between output samples (refined grid) | {g(fp['tau'][0]['peak'])}, "
             f"{g(fp['tau'][1]['peak'])} N m") in md
     assert "peak |τ₁|, |τ₂| on the output grid" in md
 
 
 def test_peak_windows_pick_the_grid_maxima():
-    from avservo.reproduce_checks import peak_windows
+    from avservo.reproduce.checks import peak_windows
     t = np.linspace(0.0, 1.0, 11)
     x = np.array([0, 1, 5, 2, 1, 4.5, 1, 0, 0, 1, 0.5])
     assert peak_windows(t, x) == [pytest.approx((0.1, 0.3)), pytest.approx((0.4, 0.6))]  # 1 at t = 0.9: below half
@@ -391,7 +393,7 @@ def test_a_hat_bound_is_said_to_be_nearly_circular(run: Path):
 
 
 def test_a_hat_drift_unit():
-    from avservo.reproduce_checks import a_hat_drift
+    from avservo.reproduce.checks import a_hat_drift
     t = np.linspace(0.0, 10.0, 11)
     a = np.array([1.0, 2.0])
     ah = np.column_stack([np.full(11, 0.5), np.linspace(1.8, 6.0, 11)])
@@ -413,12 +415,12 @@ def test_gamma10_extrapolation_uses_the_wall_time_shown(run: Path):
     if d.get("extrapolated_wall_s_for_main_duration"):
         rate = pr["main"]["n_rhs"] / saved["wall_time_s"]["main"]
         assert d["extrapolated_wall_s_for_main_duration"] == pytest.approx(d["extrapolated_rhs_for_main_duration"] / rate)
-        from avservo.report import g
+        from avservo.output.numbers import g
         assert f"{g(pr['main']['n_rhs'])} evaluations in the main run's {g(saved['wall_time_s']['main'])} s" in _md(run)
 
 
 def test_stopped_runs_are_named_by_reason():
-    from avservo.report import stop_kind, stopped_by_kind
+    from avservo.output.numbers import stop_kind, stopped_by_kind
     rows = [{"gamma": 1.0, "completed": False, "reason": "step budget of 300000 steps exhausted"},
             {"gamma": 10.0, "completed": False, "reason": "state became non-finite"},
             {"gamma": 0.1, "completed": False, "reason": "step budget of 300000 steps exhausted"},
@@ -449,7 +451,7 @@ def test_integration_artefact_claim_only_for_rerun_runs(run: Path):
 def test_tolerance_sentence_withholds_the_claim_when_a_rerun_disagrees():
     from types import SimpleNamespace
 
-    from avservo.report import _tolerance_sentence
+    from avservo.reproduce.report import _tolerance_sentence
     cfg = avservo.preset("default")
     tol = {"method": "dopri5", "rtol": 1e-10, "atol": 1e-10, "dt": 1e-4, "max_abs_diff_e_c_px": 1e-7,
            "rms_last_main_px": 0.3, "rms_last_tight_px": 0.3, "max_abs_diff_tau_Nm": 1e-6}

@@ -9,31 +9,31 @@ import pyarrow.parquet as pq
 import pytest
 
 import avservo
-from avservo import robustness as RB
-from avservo.report import Doc
+from avservo.reproduce import robustness
+from avservo.output.document import Doc
 
 
 def test_sdu_boundary_and_sign_change_at_half_pi():
     cfg = avservo.preset("default")
     phi = np.array([-math.pi / 2 - 0.1, -1.0, 0.0, 1.0, math.pi / 2 + 0.1])
-    d1, d2 = RB.minors(cfg, phi)
+    d1, d2 = robustness.minors(cfg, phi)
     K = [avservo.camera_matrix(cfg.camera.model_copy(update={"phi": 1.0}))]
     assert d1[3] == pytest.approx(K[0][0, 0]) and d2[3] == pytest.approx(np.linalg.det(K[0]))
-    s1, s2 = RB.sgn_d(d1, d2)
+    s1, s2 = robustness.sgn_d(d1, d2)
     inside = avservo.sdu(K[0]).sgn_d
     assert list(s1[1:4]) == [inside[0]] * 3 and list(s2[1:4]) == [inside[1]] * 3
     assert s1[0] == s1[4] == -inside[0] and s2[0] == s2[4] == -inside[1]      # both flip beyond +-pi/2
-    assert abs(RB.minors(cfg, np.array([math.pi / 2]))[0][0]) < 1e-12 * abs(d1[2])
+    assert abs(robustness.minors(cfg, np.array([math.pi / 2]))[0][0]) < 1e-12 * abs(d1[2])
     assert np.all(d2 < 0)                                                     # Delta_2 never vanishes
     # the matching parameter u = U[0, 1] grows without bound at the limit
-    u = [abs(RB.u_of_phi(cfg, math.pi / 2 - d)) for d in (0.5, 1e-1, 1e-2, 1e-3)]
+    u = [abs(robustness.u_of_phi(cfg, math.pi / 2 - d)) for d in (0.5, 1e-1, 1e-2, 1e-3)]
     assert all(b > 5 * a for a, b in zip(u[1:], u[2:])) and u[-1] > 1e3   # |u| ~ 2 / (pi/2 - phi)
-    assert RB.phis(RB.MapPlan())[0] > -math.pi / 2 and RB.phis(RB.MapPlan())[-1] < math.pi / 2
+    assert robustness.phis(robustness.MapPlan())[0] > -math.pi / 2 and robustness.phis(robustness.MapPlan())[-1] < math.pi / 2
 
 
 def test_reachability_limit():
     cfg = avservo.preset("default")
-    r = RB.reach_limit_scale(cfg, duration=5.0)
+    r = robustness.reach_limit_scale(cfg, duration=5.0)
     s = np.asarray(r["s_min"], dtype=float)
     assert np.all(np.isfinite(s)) and 0.05 < r["s_min_main"] < 1.0
     assert r["radius_max_m"] < r["outer_m"]
@@ -41,8 +41,8 @@ def test_reachability_limit():
 
 def test_quick_maps_tables_figures_section(tmp_path):
     cfg = avservo.preset("default")
-    an, figs = RB.reproduce_maps(cfg, tmp_path, quick=True, workers=2)
-    mp = RB.MapPlan.quick_plan()
+    an, figs = robustness.reproduce_maps(cfg, tmp_path, quick=True, workers=2)
+    mp = robustness.MapPlan.quick_plan()
     assert set(figs) == {"map_phi_scale", "map_phi_limit", "map_ahat_gamma", "map_theta_gamma"}
     for stem, f in figs.items():
         assert (tmp_path / f.path).is_file() and f.data[:4] == b"\x89PNG"
@@ -52,11 +52,11 @@ def test_quick_maps_tables_figures_section(tmp_path):
         tab = pq.read_table(tmp_path / "maps" / name / "results.parquet")
         assert tab.num_rows == k == an[name]["n_runs"]
     assert sum(n.values()) == mp.n_runs()
-    md = RB.markdown(an, cfg, {k: f.path for k, f in figs.items()})
+    md = robustness.markdown(an, cfg, {k: f.path for k, f in figs.items()})
     for needle in ("## Robustness maps", "Why φ is limited to (−π/2, π/2)", "Δ_1 = −(f/Z) α_1 cos φ",
                    "sgn(d_1)", "Near the limit", "Quick mode", "figures/map_phi_scale.png", "ε = −1"):
         assert needle in md, needle
     d = Doc()
-    RB.add_section(d, an, cfg, figs)
+    robustness.add_section(d, an, cfg, figs)
     assert sum(1 for b in d.blocks if b[0] == "fig") == 4
     assert "<h2>Robustness maps</h2>" in d.to_html("t") or "Robustness maps" in d.to_html("t")

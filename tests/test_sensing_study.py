@@ -12,10 +12,11 @@ import pytest
 
 import avservo
 from avservo import metrics as M
-from avservo import sensing as SS
-from avservo.cli import main
-from avservo.report import g
-from avservo.sweep import StudyPlan
+from avservo import metrics
+from avservo.reproduce import sensing
+from avservo.cli.main import main
+from avservo.output.numbers import g
+from avservo.reproduce.studies import StudyPlan
 
 SENSING_STEMS = ("sensing_noise", "sensing_rate", "sensing_latency", "sensing_drops", "sensing_convergence",
                  "sensing_vs_update")
@@ -32,12 +33,12 @@ def _tiny_plan() -> StudyPlan:
 def study():
     base = avservo.preset("default")
     plan = _tiny_plan()
-    runs, layout, wall = SS.run_sensing(base, plan, workers=2)
-    return base, plan, runs, layout, SS.analyse_sensing(runs, layout, plan)
+    runs, layout, wall = sensing.run_sensing(base, plan, workers=2)
+    return base, plan, runs, layout, sensing.analyse_sensing(runs, layout, plan)
 
 
 def _all_cells(an):
-    for f in SS.FACTORS:
+    for f in sensing.FACTORS:
         for c in an["factors"][f]["cells"]:
             yield c
     yield from an["diagnostic"]["cells"]
@@ -67,14 +68,14 @@ def test_per_seed_rms_is_recomputed_from_a_fresh_run(study):
     base, plan, runs, layout, an = study
     cell = next(c for c in an["factors"]["noise"]["cells"] if c["value"] == 0.5)
     assert cell["n_runs"] == plan.sensing_seeds and len(set(cell["rms_per_seed_px"])) > 1  # seeds differ
-    cfgs, _ = SS.build_sensing_configs(base, plan)
+    cfgs, _ = sensing.build_sensing_configs(base, plan)
     k = next(i for i, x in enumerate(cell["rms_per_seed_px"]) if x is not None)
     cfg = cfgs[cell["runs"][k]]
     assert cfg.sampling.mode == "sampled" and cfg.vision.noise_std == 0.5 and cfg.sampling.seed == cell["seeds"][k]
     res = avservo.simulate(cfg)
     t = np.asarray(res.t)
     e = np.hypot(res.e_c[:, 0], res.e_c[:, 1])
-    last = t >= t[-1] - SS.sensing_window(plan)
+    last = t >= t[-1] - sensing.sensing_window(plan)
     assert cell["rms_per_seed_px"][k] == pytest.approx(math.sqrt(float(np.mean(e[last] ** 2))), rel=1e-12)
 
 
@@ -83,9 +84,9 @@ def test_a_cell_without_randomness_is_run_once_and_does_not_depend_on_the_seed(s
     for f in ("rate", "latency"):
         for c in an["factors"][f]["cells"]:
             assert c["n_runs"] == 1 and c["deterministic"]
-    cfgs, _ = SS.build_sensing_configs(base, plan)
+    cfgs, _ = sensing.build_sensing_configs(base, plan)
     c0 = cfgs[an["factors"]["rate"]["cells"][0]["runs"][0]]
-    assert not SS.is_random(c0)
+    assert not sensing.is_random(c0)
     a, b = avservo.simulate_many([c0, avservo.with_overrides(c0, {"sampling": {"seed": 7}})], workers=2)
     assert np.array_equal(a.e_c, b.e_c) and np.array_equal(a.tau, b.tau)
 
@@ -104,14 +105,14 @@ def test_a_latched_safe_stop_counts_as_broken():
     base = avservo.preset("default")
     plan = _tiny_plan()
     # measured: gamma / 10 at 60 Hz (every_tick) makes the supervisor latch a singularity stop at t = 0.603 s
-    cfg = SS._sampled(base, plan, noise=0.0, rate=60.0, lat_frames=0.0, drop=0.0, gf=0.1, vs="every_tick", duration=1.0)
+    cfg = sensing._sampled(base, plan, noise=0.0, rate=60.0, lat_frames=0.0, drop=0.0, gf=0.1, vs="every_tick", duration=1.0)
     res = avservo.simulate(cfg)
     assert res.completed and any(e.kind == "safe_stop" for e in res.events)
-    s = SS.summarize_run("x", cfg, res, 0.5)
+    s = sensing.summarize_run("x", cfg, res, 0.5)
     assert s["broken"] and s["rms_e_c_last_px"] is None
     assert s["reason_kind"].startswith("supervisor safe stop") and s["t_stop_s"] == pytest.approx(
         next(e.t for e in res.events if e.kind == "safe_stop"))
-    c = SS.cell_stats([s, {**s, "broken": False, "rms_e_c_last_px": 1.0, "seed": 1, "name": "y"}])
+    c = sensing.cell_stats([s, {**s, "broken": False, "rms_e_c_last_px": 1.0, "seed": 1, "name": "y"}])
     assert c["n_broken"] == 1 and c["mean_rms_px"] == 1.0
 
 
@@ -144,7 +145,7 @@ def test_report_has_one_figure_per_factor_and_the_study_figures(repro: Path):
         assert f.is_file() and f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", stem
         assert md.count(f"](figures/{stem}.png)") == 1, stem
     assert "## Sensing study" in md and "Sensing study" in html
-    for f in SS.FACTORS:
+    for f in sensing.FACTORS:
         assert f"figures/sensing_{f}.png" in md
 
 
@@ -170,7 +171,7 @@ def test_report_tables_match_metrics_json(repro: Path):
     for c in se["factors"]["noise"]["cells"]:
         assert f"| {g(c['mean_rms_px'])} |" in md
     # every cell whose runs all stopped is said so in words
-    for f in SS.FACTORS:
+    for f in sensing.FACTORS:
         for c in se["factors"][f]["cells"]:
             if c["n_runs"] and c["n_broken"] == c["n_runs"]:
                 assert f"**{c['n_broken']} of {c['n_runs']} run" in md or "**every run stops**" in md
@@ -188,8 +189,8 @@ def test_t_quantile_matches_scipy_without_importing_it():
     from scipy.stats import t as student_t
     for df in list(range(1, 40)) + [57, 100, 1000]:
         for level in (0.5, 0.9, 0.95, 0.99):
-            assert SS.t_quantile_two_sided(level, df) == pytest.approx(student_t.ppf(0.5 + level / 2, df), rel=1e-13)
+            assert metrics.t_quantile_two_sided(level, df) == pytest.approx(student_t.ppf(0.5 + level / 2, df), rel=1e-13)
     with pytest.raises(ValueError):
-        SS.t_quantile_two_sided(1.0, 3)
+        metrics.t_quantile_two_sided(1.0, 3)
     with pytest.raises(ValueError):
-        SS.t_quantile_two_sided(0.95, 0)
+        metrics.t_quantile_two_sided(0.95, 0)

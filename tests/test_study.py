@@ -18,8 +18,8 @@ import pytest
 
 import avservo
 from avservo import metrics as M
-from avservo import study as S
-from avservo.cli import main
+from avservo import sweep
+from avservo.cli.main import main
 
 SPEC = """\
 [base]
@@ -85,8 +85,8 @@ def no_wall(tab):
 # ---------------------------------------------------------------- spec and plan
 
 def test_plan_grid_values_and_order(tmp_path):
-    sp = S.load_spec(write(tmp_path, SPEC))
-    plan = S.make_plan(sp)
+    sp = sweep.load_spec(write(tmp_path, SPEC))
+    plan = sweep.make_plan(sp)
     assert [a.name for a in sp.axes] == ["camera.phi", "gamma"]
     assert sp.axes[0].values == (-0.5, 0.25, 1.0)
     assert sp.axes[1].values == pytest.approx((1e-6, 1e-5))
@@ -96,9 +96,9 @@ def test_plan_grid_values_and_order(tmp_path):
     assert plan.overrides[1]["control"] == {"gamma_1": sp.axes[1].values[1], "gamma_2": sp.axes[1].values[1]}
     assert sp.base.solver.duration == 2.0
     # the fingerprint depends on the plan, not on the spec's text
-    plan2 = S.make_plan(S.load_spec(write(tmp_path, "# a comment\n" + SPEC, "other.toml")))
+    plan2 = sweep.make_plan(sweep.load_spec(write(tmp_path, "# a comment\n" + SPEC, "other.toml")))
     assert plan2.fingerprint == plan.fingerprint
-    plan3 = S.make_plan(S.load_spec(write(tmp_path, SPEC.replace("window = 1.0", "window = 0.5"), "w.toml")))
+    plan3 = sweep.make_plan(sweep.load_spec(write(tmp_path, SPEC.replace("window = 1.0", "window = 0.5"), "w.toml")))
     assert plan3.fingerprint != plan.fingerprint
 
 
@@ -108,8 +108,8 @@ def test_random_and_lhs_designs(tmp_path):
 [[axis]]\nfield = "control.cascade"\nvalues = ["consistent", "literal"]\n"""
     for design in ("random", "lhs"):
         text = base + f'[sweep]\ndesign = "{design}"\nsamples = 40\nseed = 3\n'
-        p1 = S.make_plan(S.load_spec(write(tmp_path, text, f"{design}.toml")))
-        p2 = S.make_plan(S.load_spec(write(tmp_path, text, f"{design}2.toml")))
+        p1 = sweep.make_plan(sweep.load_spec(write(tmp_path, text, f"{design}.toml")))
+        p2 = sweep.make_plan(sweep.load_spec(write(tmp_path, text, f"{design}2.toml")))
         assert p1.points == p2.points and p1.n_runs == 40
         x = np.array([p["initial.a_hat_ratio"] for p in p1.points])
         g = np.array([p["gamma"] for p in p1.points])
@@ -119,7 +119,7 @@ def test_random_and_lhs_designs(tmp_path):
             assert sorted(np.floor((x - 0.5) / 1.0 * 40).astype(int)) == list(range(40))
             lg = (np.log(g) - np.log(1e-7)) / (np.log(1e-5) - np.log(1e-7))
             assert sorted(np.floor(lg * 40).astype(int)) == list(range(40))
-        other = S.make_plan(S.load_spec(write(tmp_path, text.replace("seed = 3", "seed = 4"), f"{design}3.toml")))
+        other = sweep.make_plan(sweep.load_spec(write(tmp_path, text.replace("seed = 3", "seed = 4"), f"{design}3.toml")))
         assert other.points != p1.points
 
 
@@ -127,7 +127,7 @@ def test_seeds_and_indexed_fields(tmp_path):
     text = """[base]\nset = { "solver.duration" = 1.0, "sampling.mode" = "sampled", "vision.noise_std" = 0.3 }
 [[axis]]\nfield = "initial.q[1]"\nvalues = [1.4, 1.5]\n[[axis]]\nfield = "initial.q[0]"\nvalues = [-0.2]
 [sweep]\nseeds = [5, 9, 11]\n"""
-    plan = S.make_plan(S.load_spec(write(tmp_path, text)))
+    plan = sweep.make_plan(sweep.load_spec(write(tmp_path, text)))
     assert plan.n_points == 2 and plan.n_runs == 6
     assert plan.overrides[0]["initial"]["q"] == [-0.2, 1.4]
     assert [plan.run(i)[1] for i in range(6)] == [5, 9, 11, 5, 9, 11]
@@ -260,15 +260,15 @@ def test_failures_signals_and_recorded_invalid_points(tmp_path, capsys):
         bad = rows[(g, 1.6)]
         assert bad["status"] == "config_error" and "camera.phi" in bad["reason"] and bad["wall_s"] is None
     # signals of the runs that ran, compressed Parquet, equal to a direct simulate
-    sig = S.load_signals(out, ok["run_id"])
+    sig = sweep.load_signals(out, ok["run_id"])
     res = avservo.simulate(avservo.preset("default", {"solver": {"duration": 1.0, "max_steps": 400},
                                                       "camera": {"phi": 0.5},
                                                       "control": {"gamma_1": 1e-6, "gamma_2": 1e-6}}))
     assert set(sig) == {"t", "e_c_1", "e_c_2", "tau_1", "tau_2"}
     assert np.array_equal(sig["t"], res.t) and np.array_equal(sig["e_c_2"], res.e_c[:, 1])
-    assert len(S.load_signals(out, div["run_id"])["t"]) >= 1
+    assert len(sweep.load_signals(out, div["run_id"])["t"]) >= 1
     with pytest.raises(KeyError):
-        S.load_signals(out, rows[(1e-6, 1.6)]["run_id"])
+        sweep.load_signals(out, rows[(1e-6, 1.6)]["run_id"])
     assert pq.read_metadata(next((out / "signals").glob("part-*.parquet"))).row_group(0).column(1).compression == "ZSTD"
     # resuming with other --signals is refused (the parts would differ)
     rc, _, se = run_cli(capsys, "sweep", str(tmp_path / "spec.toml"), "--out", str(out))
@@ -276,12 +276,12 @@ def test_failures_signals_and_recorded_invalid_points(tmp_path, capsys):
 
 
 def test_chunk_size_rule():
-    assert S.chunk_size(10_000, 2, None) == S.CHUNK_FIRST
-    assert S.chunk_size(10_000, 2, 1e-3) == 1000         # 1 s of work at 1 ms per run
-    assert S.chunk_size(10_000, 2, 1e-6) == S.CHUNK_MAX
-    assert S.chunk_size(100, 2, 1e-4) == 25              # at most remaining / (2 workers)
-    assert S.chunk_size(3, 2, 1e-4) == 1 and S.chunk_size(1, 8, 10.0) == 1
-    assert S.chunk_size(10_000, 2, 1e-3, fixed=7) == 7 and S.chunk_size(3, 2, None, fixed=7) == 3
+    assert sweep.chunk_size(10_000, 2, None) == sweep.CHUNK_FIRST
+    assert sweep.chunk_size(10_000, 2, 1e-3) == 1000         # 1 s of work at 1 ms per run
+    assert sweep.chunk_size(10_000, 2, 1e-6) == sweep.CHUNK_MAX
+    assert sweep.chunk_size(100, 2, 1e-4) == 25              # at most remaining / (2 workers)
+    assert sweep.chunk_size(3, 2, 1e-4) == 1 and sweep.chunk_size(1, 8, 10.0) == 1
+    assert sweep.chunk_size(10_000, 2, 1e-3, fixed=7) == 7 and sweep.chunk_size(3, 2, None, fixed=7) == 3
 
 
 def test_damaged_part_and_leftover_temp_files(tmp_path, capsys):
@@ -323,7 +323,7 @@ def _wait_parts(out: Path, n: int, proc: subprocess.Popen, timeout: float = 60.0
 def kill_reference(tmp_path_factory):
     d = tmp_path_factory.mktemp("killref")
     spec = write(d, KILL_SPEC)
-    return spec, S.sweep(spec, d / "ref", workers=2)
+    return spec, sweep.sweep(spec, d / "ref", workers=2)
 
 
 def test_sigkill_at_any_moment_then_resume(tmp_path, kill_reference):
@@ -343,7 +343,7 @@ def test_sigkill_at_any_moment_then_resume(tmp_path, kill_reference):
     p.send_signal(signal.SIGKILL)
     p.wait()
     assert p.returncode == -signal.SIGKILL
-    done = S.Store(out).done_ids()
+    done = sweep.Store(out).done_ids()
     assert 0 < len(done) < 3000, len(done)
     assert not (out / "results.parquet").exists()
     # 3. resumed to the end (other chunking, two workers)
@@ -372,9 +372,9 @@ def test_ctrl_c_stops_cleanly_and_keeps_what_is_done(tmp_path, kill_reference):
     so, se = p.communicate(timeout=60)
     assert p.returncode == 130, (so, se)
     assert "interrupted" in se and "re-run the same command" in se and "Traceback" not in se
-    done = S.Store(out).done_ids()
+    done = sweep.Store(out).done_ids()
     assert 0 < len(done) < 3000
-    part = S.load_results(out)                     # what is done is readable as it is
+    part = sweep.load_results(out)                     # what is done is readable as it is
     assert part.num_rows == len(done)
     p = _start(spec, out, "--workers", "2")
     so, se = p.communicate(timeout=120)

@@ -9,8 +9,8 @@ import pyarrow.parquet as pq
 import pytest
 from dask.distributed import Client, LocalCluster
 
-from avservo import study as S
-from avservo.cli import main
+from avservo import sweep
+from avservo.cli.main import main
 
 # sampled loop with noise and 2 seeds per point, a run that exhausts its step budget (gamma = 10) and a point
 # kept as a config error (phi = 1.6): every status and every source of randomness
@@ -85,7 +85,7 @@ def test_scheduler_bit_identical_to_in_process(tmp_path, cluster, spec_and_refer
     assert n_parts == 1 + -(-144 // 7)
     ok = tab.filter(tab.column("status").to_numpy(zero_copy_only=False) == "ok").column("run_id").to_pylist()
     for rid in ok[:3] + ok[-3:]:
-        a, b = S.load_signals(out, rid), S.load_signals(ref_dir, rid)
+        a, b = sweep.load_signals(out, rid), sweep.load_signals(ref_dir, rid)
         assert all(np.array_equal(a[k], b[k]) for k in a)
 
 
@@ -102,24 +102,24 @@ def test_dask_local_two_workers(tmp_path, spec_and_reference, capsys):
 def test_dask_runner_api_resume_across_back_ends(tmp_path, cluster, spec_and_reference):
     """Half the sweep in-process, the rest on the cluster: the same table."""
     spec, _, ref = spec_and_reference
-    sp = S.load_spec(spec)
-    plan = S.make_plan(sp)
-    store = S.Store(tmp_path / "mixed")
+    sp = sweep.load_spec(spec)
+    plan = sweep.make_plan(sp)
+    store = sweep.Store(tmp_path / "mixed")
     store.lock()
     try:
         store.start(plan, signals=None, command="test")
         done = store.done_ids()
-        S.record_invalid(plan, store, done)
+        sweep.record_invalid(plan, store, done)
         todo = [i for i in range(plan.n_runs) if i not in done]
-        th = S.ThreadRunner(1)
-        S.execute(plan, store, th, todo[: len(todo) // 2])
+        th = sweep.ThreadRunner(1)
+        sweep.execute(plan, store, th, todo[: len(todo) // 2])
         th.close()
         with Client(cluster) as client:
-            dr = S.DaskRunner(client, None, "test cluster")
+            dr = sweep.DaskRunner(client, None, "test cluster")
             dr.check_workers()
             assert dr.workers == 2
             rest = [i for i in range(plan.n_runs) if i not in store.done_ids()]
-            st = S.execute(plan, store, dr, rest)
+            st = sweep.execute(plan, store, dr, rest)
         assert st.ran == len(rest) and not st.stopped
         tab = store.merge(plan)
     finally:

@@ -406,7 +406,7 @@ def animate(src: Any, out: str | Path, *, fps: float = DEFAULT_FPS, duration: Op
     picture and :func:`frame_indices` for the frames. ``progress(done, total)`` is called after each
     frame. Returns a summary: file, frames, fps, video_s, t0, t1 (simulated window [s]), speed
     (simulated seconds per video second), size, trail_s, bytes, wall_s."""
-    from . import atomic as IO
+    from avservo import atomic
 
     t_start = time.perf_counter()
     out = Path(out)
@@ -416,7 +416,7 @@ def animate(src: Any, out: str | Path, *, fps: float = DEFAULT_FPS, duration: Op
     sc = _Scene(run, idx, trail, size)
     info = sc.info()
     n = info["frames"]
-    IO.write_with(out, lambda tmp: _encode(fmt, tmp, sc.frames_rgb(), sc.size, float(fps), n, progress), suffix=fmt)
+    atomic.write_with(out, lambda tmp: _encode(fmt, tmp, sc.frames_rgb(), sc.size, float(fps), n, progress), suffix=fmt)
     vid = n / float(fps)
     info.update(file=str(out), fps=float(fps), video_s=vid, speed=(info["t1"] - info["t0"]) / vid,
                 bytes=out.stat().st_size, wall_s=time.perf_counter() - t_start)

@@ -128,7 +128,7 @@ class Result:
         """Write the run to one ``.npz`` file (written atomically): t, every signal, the states,
         K_p, y_c0, sgn_d, a, x0, frames and events, stats, and the config as JSON. It loads without
         pickle; :func:`load_result` gives back an equal Result."""
-        from . import atomic
+        from avservo import atomic
 
         arrays: dict[str, np.ndarray] = {"t": self.t, **self.signals}
         arrays.update({f"state_{k}": v for k, v in self.states.items()})

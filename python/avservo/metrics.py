@@ -6,6 +6,7 @@ read back from ``signals.npz`` / ``signals.csv``), so the CLI and the tests comp
 """
 from __future__ import annotations
 
+import functools
 import math
 from os import PathLike
 from typing import Any, Mapping, Optional, Sequence
@@ -247,3 +248,55 @@ def json_safe(x: Any) -> Any:
     if isinstance(x, np.bool_):
         return bool(x)
     return x
+
+
+# ---------------------------------------------------------------- statistics over seeds
+def t_interval(x: Sequence[float], level: float = 0.95) -> tuple[Optional[float], Optional[float], Optional[float]]:
+    """Mean and the two-sided t-interval of the mean; (mean, None, None) for a single value. The quantile
+    is :func:`t_quantile_two_sided` (no scipy at run time)."""
+    a = np.asarray([v for v in x if v is not None], dtype=float)
+    if a.size == 0:
+        return None, None, None
+    m = float(a.mean())
+    if a.size < 2:
+        return m, None, None
+    half = float(t_quantile_two_sided(level, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
+    return m, m - half, m + half
+
+
+def _t_central(theta: float, df: int) -> float:
+    """P(|T| <= sqrt(df) tan(theta)) for Student's t with an integer df >= 1 (Abramowitz and Stegun
+    26.7.3-4: finite sums in cos(theta))."""
+    s, c = math.sin(theta), math.cos(theta)
+    c2 = c * c
+    if df % 2:  # odd
+        term, acc = c, (c if df > 1 else 0.0)
+        for k in range(3, df - 1, 2):
+            term *= c2 * (k - 1) / k
+            acc += term
+        return 2.0 / math.pi * (theta + s * acc)
+    term, acc = 1.0, 1.0
+    for k in range(2, df - 1, 2):
+        term *= c2 * (k - 1) / k
+        acc += term
+    return s * acc
+
+
+@functools.lru_cache(maxsize=256)
+def t_quantile_two_sided(level: float, df: int) -> float:
+    """t with P(|T| <= t) = level for Student's t with df degrees of freedom (an integer >= 1), i.e.
+    the quantile at 0.5 + level/2; bisection on theta = atan(t / sqrt(df)) (relative error below 1e-14
+    at level 0.95, about 1e-13 at 0.999)."""
+    if not (0.0 < level < 1.0) or int(df) != df or df < 1:
+        raise ValueError(f"level = {level!r} must be in (0, 1) and df = {df!r} an integer >= 1")
+    df = int(df)
+    lo, hi = 0.0, math.pi / 2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if _t_central(mid, df) < level:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(df) * math.tan(0.5 * (lo + hi))

@@ -14,7 +14,7 @@ import numpy as np
 
 import avservo
 
-from . import metrics as M
+from avservo import metrics as M
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,261 @@
+"""The verdict of `avservo compare`: pairwise outcomes per cell and the sentences that state them.
+"""
+from __future__ import annotations
+import math
+from collections import Counter
+from typing import Any, Mapping, Optional, Sequence
+from .cases import BASELINES, FACTORS, PAPER, PAPER_VARIANTS, label
+
+
+def pair_outcome(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
+    """Scheme a against scheme b in one cell, from their cell statistics.
+
+    outcome: "wins" / "loses" (a's rms |e_c| interval lies wholly below / above b's), "indistinguishable" (the
+    intervals overlap, or one has fewer than two completed runs), "wins_b_failed" / "loses_a_failed" (only one
+    of them completed any run), "both_failed". ratio = mean(a) / mean(b) where both have completed runs.
+    fail: "less" / "more" when a's failure proportion's Wilson interval lies wholly below / above b's."""
+    na, nb = a["n_completed"], b["n_completed"]
+    out: dict[str, Any] = {"ratio": None, "fail": None}
+    if na == 0 and nb == 0:
+        out["outcome"] = "both_failed"
+    elif na == 0:
+        out["outcome"] = "loses_a_failed"
+    elif nb == 0:
+        out["outcome"] = "wins_b_failed"
+    else:
+        ma, mb = a["mean_rms_px"], b["mean_rms_px"]
+        out["ratio"] = ma / mb if mb > 0 else (1.0 if ma == mb else math.inf)
+        la, ha, lb, hb = a["ci95_lo_px"], a["ci95_hi_px"], b["ci95_lo_px"], b["ci95_hi_px"]
+        if None in (la, ha, lb, hb):
+            out["outcome"] = "indistinguishable"
+            out["why"] = "fewer than two completed runs"
+        elif ha < lb:
+            out["outcome"] = "wins"
+        elif la > hb:
+            out["outcome"] = "loses"
+        else:
+            out["outcome"] = "indistinguishable"
+            out["why"] = "the intervals overlap"
+    if a["n_runs"] and b["n_runs"]:
+        if a["failure_hi"] < b["failure_lo"]:
+            out["fail"] = "less"
+        elif a["failure_lo"] > b["failure_hi"]:
+            out["fail"] = "more"
+    return out
+
+
+def best_outcome(by: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The controller with the lowest mean rms |e_c| in a cell, and the others whose interval overlaps its own
+    (not distinguishable from it); controllers without a completed run are listed apart."""
+    done = {k: v for k, v in by.items() if v["n_completed"]}
+    none = [k for k, v in by.items() if not v["n_completed"]]
+    if not done:
+        return {"best": None, "tied": [], "all_failed": none}
+    best = min(done, key=lambda k: done[k]["mean_rms_px"])
+    b = done[best]
+    tied = []
+    for k, v in done.items():
+        if k == best:
+            continue
+        if None in (b["ci95_hi_px"], v["ci95_lo_px"]) or not b["ci95_hi_px"] < v["ci95_lo_px"]:
+            tied.append(k)
+    return {"best": best, "tied": tied, "all_failed": none}
+
+
+def _g(x: Any) -> str:
+    from avservo.output.numbers import g
+    return g(x)
+
+
+def interval_text(mean: Optional[float], lo: Optional[float], hi: Optional[float], unit: str = "",
+                  none: str = "no completed run", one: str = "one completed run") -> str:
+    """'1.2 px [1.1, 1.3]'; 'none' without a value, the mean and '(one)' without an interval."""
+    if mean is None:
+        return none
+    u = f" {unit}" if unit else ""
+    if lo is None:
+        return f"{_g(mean)}{u}" + (f" ({one})" if one else "")
+    return f"{_g(mean)}{u} [{_g(lo)}, {_g(hi)}]"
+
+
+def _ci(c: Mapping[str, Any]) -> str:
+    return interval_text(c["mean_rms_px"], c["ci95_lo_px"], c["ci95_hi_px"], "px")
+
+
+def _fails(name: str, c: Mapping[str, Any]) -> str:
+    return f"{label(name)} failed in {c['n_broken']} of {c['n_runs']} runs"
+
+
+def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str, Any],
+                  o: Optional[Mapping[str, Any]] = None) -> str:
+    """One sentence for a against b in a cell; every claim carries its numbers."""
+    o = o or pair_outcome(a, b)
+    A, B = label(a_name), label(b_name)
+    k = o["outcome"]
+    if k == "both_failed":
+        s = f"{A} and {B} both failed in every run ({a['n_runs']} and {b['n_runs']})."
+    elif k == "loses_a_failed":
+        s = (f"**{A} loses** against {B}: {A} failed in all {a['n_runs']} runs, {B} completed {b['n_completed']} "
+             f"of {b['n_runs']} (rms |e_c| {_ci(b)}).")
+    elif k == "wins_b_failed":
+        s = (f"**{A} wins** against {B}: {B} failed in all {b['n_runs']} runs, {A} completed {a['n_completed']} "
+             f"of {a['n_runs']} (rms |e_c| {_ci(a)}).")
+    else:
+        nums = f"rms |e_c| {_ci(a)} against {_ci(b)}, ratio {A} / {B} = {_g(o['ratio'])}"
+        if k == "wins":
+            s = f"**{A} wins** against {B}: {nums} (the intervals separate)."
+        elif k == "loses":
+            s = f"**{A} loses** against {B}: {nums} (the intervals separate)."
+        else:
+            s = f"{A} and {B} are not distinguishable: {nums} ({o.get('why', 'the intervals overlap')})."
+        parts = [_fails(n, c) for n, c in ((a_name, a), (b_name, b)) if c["n_broken"]]
+        if parts:
+            s = s[:-1] + "; " + " and ".join(parts) + " (excluded from the means)."
+    if o.get("fail") in ("less", "more"):
+        word = "less" if o["fail"] == "less" else "more"
+        s += (f" {A} fails {word} often: {a['n_broken']} of {a['n_runs']} against {b['n_broken']} of {b['n_runs']} "
+              f"(95 % Wilson intervals [{_g(a['failure_lo'])}, {_g(a['failure_hi'])}] and "
+              f"[{_g(b['failure_lo'])}, {_g(b['failure_hi'])}] separate).")
+    return s
+
+
+def best_sentence(by: Mapping[str, Mapping[str, Any]], o: Optional[Mapping[str, Any]] = None) -> str:
+    o = o or best_outcome(by)
+    if o["best"] is None:
+        return "Every controller failed in every run of this cell."
+    b = o["best"]
+    s = f"Lowest mean rms |e_c|: {label(b)}, {_ci(by[b])}"
+    if not o["tied"]:
+        s += "; its interval separates from every other controller's."
+    else:
+        s += "; not distinguishable from " + ", ".join(f"{label(k)} ({_ci(by[k])})" for k in o["tied"]) + "."
+    if o["all_failed"]:
+        s += " No completed run: " + ", ".join(f"{label(k)} ({by[k]['n_broken']} of {by[k]['n_runs']} failed)"
+                                               for k in o["all_failed"]) + "."
+    return s
+
+
+WIN = ("wins", "wins_b_failed")
+
+
+LOSE = ("loses", "loses_a_failed")
+
+
+def level_name(factor: str, value: Any) -> str:
+    if factor == "rate_latency":
+        r, lat = value
+        return f"{_g(float(r))} Hz, latency {_g(float(lat))} frame{'' if float(lat) == 1 else 's'}"
+    unit = FACTORS[factor]["unit"]
+    pre = {"noise": "noise", "scale_error": "scale error", "phi_error": "rotation error",
+           "a_hat_ratio": "a_hat(0) ="}[factor]
+    return f"{pre} {_g(float(value))}{(' ' + unit) if unit else ''}"
+
+
+def cell_name(an: Mapping[str, Any], key: str) -> str:
+    """The cell by the factor levels that define it ("nominal" for the nominal cell)."""
+    if key == an["nominal"]:
+        return "the nominal cell"
+    names = []
+    for f, fd in an["factors"].items():
+        for lv in fd["levels"]:
+            if lv["cell"] == key:
+                names.append(level_name(f, tuple(lv["value"]) if isinstance(lv["value"], list) else lv["value"]))
+    return " / ".join(dict.fromkeys(names)) or key
+
+
+def _span(items: Sequence[tuple[Optional[float], str]]) -> str:
+    """'ratio 0.31 at X to 0.8 at Y' for (ratio, cell name) pairs; one item: 'ratio 0.31 at X'."""
+    fin = [(r, n) for r, n in items if r is not None and math.isfinite(r)]
+    if not fin:
+        return ""
+    lo, hi = min(fin), max(fin)
+    if lo == hi or len(fin) == 1:
+        return f"ratio {_g(lo[0])} at {lo[1]}"
+    return f"ratio {_g(lo[0])} at {lo[1]} to {_g(hi[0])} at {hi[1]}"
+
+
+def _group(word: str, items: Sequence[tuple[Optional[float], str]], n_failed: int, who: str, of: str = "") -> str:
+    extra = [x for x in (_span(items), f"in {n_failed} of them {who} failed in every run" if n_failed else "") if x]
+    return f"**{word} in {len(items)}{of}**" + (f" ({'; '.join(extra)})" if extra else "")
+
+
+def summary_sentence(a_name: str, b_name: str, res: Sequence[tuple[str, Mapping[str, Any]]],
+                     an: Mapping[str, Any], words: tuple[str, str] = ("wins", "loses"), what: str = "") -> str:
+    """Over the cells: where a wins against b, where it loses, by how much (ratios of the means, a / b).
+    words/what: for another metric than rms |e_c| ("lower", "higher"; what names it); there a cell where one of
+    the two completed no run is not compared."""
+    A, B = label(a_name), label(b_name)
+    n = len(res)
+    rms = words == ("wins", "loses")
+    win, lose = (WIN, LOSE) if rms else (("wins",), ("loses",))
+    w = [(o.get("ratio"), cell_name(an, k)) for k, o in res if o["outcome"] in win]
+    lo = [(o.get("ratio"), cell_name(an, k)) for k, o in res if o["outcome"] in lose]
+    ind = sum(1 for _, o in res if o["outcome"] == "indistinguishable")
+    wf = sum(1 for _, o in res if o["outcome"] == "wins_b_failed") if rms else 0
+    lf = sum(1 for _, o in res if o["outcome"] == "loses_a_failed") if rms else 0
+    parts = [_group(words[0], w, wf, B, f" of {n} cells") if w else f"{words[0]} in none of the {n} cells",
+             _group(words[1], lo, lf, A) if lo else f"{words[1]} in none"]
+    if ind:
+        parts.append(f"{'is ' if rms else ''}not distinguishable in {ind}")
+    if rms:
+        both = sum(1 for _, o in res if o["outcome"] == "both_failed")
+        if both:
+            parts.append(f"both failed in every run in {both}")
+    else:
+        nc = sum(1 for _, o in res if o["outcome"] in ("wins_b_failed", "loses_a_failed", "both_failed"))
+        if nc:
+            parts.append(f"not compared in {nc} (no completed run of one of them)")
+    return f"{what}{A} against {B}: " + ", ".join(parts) + "."
+
+
+# the other metrics the verdict compares (the paper's scheme against the baselines): key of cell_stats, title
+OTHER_METRICS = {"rms_tau": "Control effort (rms |τ|), ", "chatter_last": "Torque chatter (rms |dτ/dt|, last window), "}
+
+
+def as_metric(st: Mapping[str, Any], key: str) -> dict[str, Any]:
+    """A cell's statistics with another metric's mean and interval in the keys of the rms |e_c| (mean_rms_px,
+    ci95_lo_px, ci95_hi_px), so that pair_outcome, best_outcome and the figures' series read it."""
+    m = st[key]
+    return {**st, "mean_rms_px": m["mean"], "ci95_lo_px": m["lo"], "ci95_hi_px": m["hi"]}
+
+
+def verdict(an: Mapping[str, Any]) -> dict[str, Any]:
+    """Per cell: the best controller and the outcome of the paper's scheme against each other controller; over
+    the cells: a summary per baseline and per robust variant (docs/compare.md, "Verdict")."""
+    ctrls = an["controllers"]
+    per_cell: dict[str, Any] = {}
+    for key, cd in an["cells"].items():
+        by = cd["by_controller"]
+        best = best_outcome(by)
+        pairs, sents = {}, [best_sentence(by, best)]
+        if PAPER in by:
+            for other in ctrls:
+                if other == PAPER:
+                    continue
+                a, b = (by[other], by[PAPER]) if other in PAPER_VARIANTS else (by[PAPER], by[other])
+                an_, bn_ = (other, PAPER) if other in PAPER_VARIANTS else (PAPER, other)
+                o = pair_outcome(a, b)
+                pairs[other] = {**o, "a": an_, "b": bn_}
+                sents.append(pair_sentence(an_, bn_, a, b, o))
+        others = {m: {b: pair_outcome(as_metric(by[PAPER], m), as_metric(by[b], m)) for b in ctrls if b in BASELINES}
+                  for m in OTHER_METRICS} if PAPER in by else {}
+        per_cell[key] = {"best": best, "pairs": pairs, "sentences": sents, "other_metrics": others}
+    summary = []
+    if PAPER in ctrls:
+        for other in ctrls:
+            if other == PAPER:
+                continue
+            res = [(k, v["pairs"][other]) for k, v in per_cell.items()]
+            a_, b_ = (other, PAPER) if other in PAPER_VARIANTS else (PAPER, other)
+            summary.append({"a": a_, "b": b_, "sentence": summary_sentence(a_, b_, res, an),
+                            "counts": dict(Counter(o["outcome"] for _, o in res))})
+    other_summary = []
+    if PAPER in ctrls:
+        for m, what in OTHER_METRICS.items():
+            for b in ctrls:
+                if b in BASELINES:
+                    res = [(k, v["other_metrics"][m][b]) for k, v in per_cell.items()]
+                    other_summary.append({"metric": m, "a": PAPER, "b": b, "sentence": summary_sentence(
+                        PAPER, b, res, an, ("lower", "higher"), what)})
+    best_counts = Counter(v["best"]["best"] for v in per_cell.values() if v["best"]["best"] is not None)
+    return {"cells": per_cell, "summary": summary, "other_summary": other_summary, "best_counts": dict(best_counts)}

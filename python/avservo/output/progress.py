@@ -1,0 +1,44 @@
+"""A simulation under a rich progress bar, shared by the commands.
+"""
+from __future__ import annotations
+from typing import TYPE_CHECKING, Any, Optional
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import Progress, TaskID
+    from avservo.config import Config
+
+
+class _ProgressCallback:
+    """simulate(progress=...) callback driving a rich progress bar (throttled)."""
+
+    def __init__(self, progress: Progress, task: TaskID) -> None:
+        self.p, self.task, self.last = progress, task, -1.0
+
+    def __call__(self, frac: float) -> None:
+        f = float(frac)
+        if f - self.last >= 0.002 or f >= 1.0:
+            self.last = f
+            self.p.update(self.task, completed=min(max(f, 0.0), 1.0) * 1000)
+
+
+def run_with_progress(console: Console, cfg: Config, label: str, **simulate_kw: Any) -> tuple[Any, Optional[str], float]:
+    """avservo.simulate under a progress bar: (result or partial result, reason it stopped or None,
+    time it stopped). A ConfigError raised at run time propagates."""
+    import avservo
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    failed: Optional[str] = None
+    t_fail = float("nan")
+    with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                  TimeElapsedColumn(), console=console, transient=False) as prog:
+        task = prog.add_task(label, total=1000)
+        res: Optional[avservo.Result]
+        try:
+            res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task), **simulate_kw)
+        except avservo.DivergenceError as e:
+            res = getattr(e, "partial", None)
+            failed = str(getattr(e, "reason", e))
+            t_fail = float(getattr(e, "t", float("nan")))
+        if failed is None:
+            prog.update(task, completed=1000)
+    return res, failed, t_fail

@@ -1,0 +1,127 @@
+"""Parameter studies (`avservo sweep`): a TOML spec, its plan of runs, their execution in-process or on a
+Dask cluster, a Parquet table of results, and resume after a crash or a kill.
+
+Modules, in the order a sweep uses them: :mod:`~avservo.sweep.spec` (the spec; its field paths in
+:mod:`~avservo.sweep.fields`), :mod:`~avservo.sweep.plan` (every run, validated before anything runs),
+:mod:`~avservo.sweep.chunk` (the one function that runs simulations, in-process or on a Dask worker),
+:mod:`~avservo.sweep.store` (Parquet parts, resume), :mod:`~avservo.sweep.runners` (threads, Dask),
+:mod:`~avservo.sweep.execute` (the scheduler loop and :func:`sweep`), :mod:`~avservo.sweep.reading`
+(the table back as numpy columns and a summary); the figures in :mod:`~avservo.sweep.figures` and the
+progress bar in :mod:`~avservo.sweep.progress`. Every public name of the first nine is importable from
+``avservo.sweep`` itself (``from avservo import sweep as S; S.load_spec(...)``).
+"""
+from __future__ import annotations
+
+from .fields import (  # noqa: F401
+    Overrides,
+    SpecError,
+    PATH,
+    parse_path,
+    field_value,
+    coerce,
+    set_path,
+    apply_overrides,
+    flatten_set,
+)
+from .spec import (  # noqa: F401
+    DESIGNS,
+    Axis,
+    Spec,
+    parse_base,
+    parse_spec,
+    load_spec,
+)
+from .metrics import (  # noqa: F401
+    Metric,
+    Run,
+    METRICS,
+    DEFAULT_METRICS,
+    default_window,
+)
+from .plan import (  # noqa: F401
+    FORMAT,
+    Plan,
+    design_points,
+    make_plan,
+)
+from .chunk import (  # noqa: F401
+    STATUSES,
+    run_chunk,
+    worker_info,
+)
+from .store import (  # noqa: F401
+    schema,
+    chunk_table,
+    StoreError,
+    Store,
+    load_results,
+    load_signals,
+)
+from .runners import (  # noqa: F401
+    ThreadRunner,
+    DaskRunner,
+)
+from .execute import (  # noqa: F401
+    CHUNK_TARGET_S,
+    CHUNK_FIRST,
+    CHUNK_MAX,
+    INFLIGHT_PER_WORKER,
+    chunk_size,
+    ExecStats,
+    execute,
+    record_invalid,
+    sweep,
+)
+from .reading import (  # noqa: F401
+    table_columns,
+    summarize,
+)
+
+__all__ = [
+    "Overrides",
+    "SpecError",
+    "PATH",
+    "parse_path",
+    "field_value",
+    "coerce",
+    "set_path",
+    "apply_overrides",
+    "flatten_set",
+    "DESIGNS",
+    "Axis",
+    "Spec",
+    "parse_base",
+    "parse_spec",
+    "load_spec",
+    "Metric",
+    "Run",
+    "METRICS",
+    "DEFAULT_METRICS",
+    "default_window",
+    "FORMAT",
+    "Plan",
+    "design_points",
+    "make_plan",
+    "STATUSES",
+    "run_chunk",
+    "worker_info",
+    "schema",
+    "chunk_table",
+    "StoreError",
+    "Store",
+    "load_results",
+    "load_signals",
+    "ThreadRunner",
+    "DaskRunner",
+    "CHUNK_TARGET_S",
+    "CHUNK_FIRST",
+    "CHUNK_MAX",
+    "INFLIGHT_PER_WORKER",
+    "chunk_size",
+    "ExecStats",
+    "execute",
+    "record_invalid",
+    "sweep",
+    "table_columns",
+    "summarize",
+]
