@@ -248,11 +248,8 @@ def _write_outputs(out: Path, args: argparse.Namespace, argv: Sequence[str], bas
              ("compare.toml", "the grid and the variant rules; `--config compare.toml` repeats this comparison"),
              ("store/", "the runs as the sweep machinery stored them (resume)")]
     files += [(f.path, f.caption) for f in figs.values()]
-    try:
-        from importlib.metadata import version
-        ver = version("avservo")
-    except Exception:  # noqa: BLE001
-        ver = getattr(avservo, "__version__", "unknown")
+    import avservo
+    ver = avservo.__version__
     n_runs = len(cols["run_id"])
     meta = {"command": "avservo " + shlex.join(list(argv)), "version": ver, "base_source": source,
             "ran": ran, "run_wall_s": wall_runs, "runs_per_s": (ran / wall_runs) if wall_runs > 0 else None,

@@ -12,11 +12,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="avservo", description=(
         "Adaptive visual servoing of a planar two-link arm without image velocity "
         "(Rust core, Python front end). Run 'avservo reproduce' to reproduce Section 6 of the paper."))
-    try:
-        from importlib.metadata import version
-        ver = version("avservo")
-    except Exception:  # noqa: BLE001
-        ver = "unknown"
+    import avservo
+    ver = avservo.__version__
     p.add_argument("--version", action="version", version=f"avservo {ver}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     presets = preset_names()

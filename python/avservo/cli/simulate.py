@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Optional, Sequence
 
 from avservo.cli.options import FORMATS, load_config, positive_seconds, preset_names, output_set, write_out
 from avservo.output.errors import UsageError, one_line
+from avservo.output.numbers import pct
+from avservo.output.params import same, value_text
 from avservo.output.progress import run_with_progress
 
 if TYPE_CHECKING:
@@ -229,11 +231,8 @@ def _run_into(args: argparse.Namespace, argv: list[str], t_start: float, cfg: Co
 
     # ---- report
     from avservo.output import document, numbers
-    try:
-        from importlib.metadata import version
-        ver = version("avservo")
-    except Exception:  # noqa: BLE001
-        ver = getattr(avservo, "__version__", "unknown")
+    import avservo
+    ver = avservo.__version__
     changed = _changed(cfg, base_name)
     doc = _report(cfg=cfg, command="avservo " + shlex.join(argv), version=ver, source=source, run=run_info,
                   met=met, bounds=bounds, a_bound=a_bound, samp=samp, stats=dict(res.stats), wall=wall_run,
@@ -398,18 +397,9 @@ def _changed(cfg: Config, base_name: str) -> list[tuple[str, Any, Any]]:
     except Exception:  # noqa: BLE001
         return []
     used = flatten(cfg)
-    return [(k, v, base.get(k)) for k, v in used.items() if not _same(v, base.get(k))]
+    return [(k, v, base.get(k)) for k, v in used.items() if not same(v, base.get(k))]
 
 
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
-        return float(a) == float(b)
-    same: bool = a == b
-    return same
 
 
 # ---------------------------------------------------------------- figures
@@ -469,10 +459,6 @@ def _figures(out: Path, fmt: str, sig: _Arrays, K_p: NDArray[np.float64], u_sdu:
 
 
 # ---------------------------------------------------------------- report
-
-def _pct(x: Optional[float]) -> str:
-    return "n/a" if x is None else f"{100.0 * x:.3g} %"
-
 
 def _loop_sentence(g: Callable[..., str], cfg: Config, stats: dict[str, Any], samp: Optional[dict[str, Any]], T: float,
                    wall: float) -> str:
@@ -626,7 +612,7 @@ def _report(*, cfg: Config, command: str, version: str, source: str, run: dict[s
     if changed:
         d.p(f"Values that differ from preset `{base}` ({len(changed)}); every other value is the preset's "
             "(all of them are in `config.toml`):")
-        d.table(["field", "value used", f"preset `{base}`"], [(f"`{k}`", _val(g, v), _val(g, b)) for k, v, b in changed])
+        d.table(["field", "value used", f"preset `{base}`"], [(f"`{k}`", value_text(v), value_text(b)) for k, v, b in changed])
     else:
         d.p(f"Every value is that of preset `{base}` (all of them are in `config.toml`).")
 
@@ -635,16 +621,6 @@ def _report(*, cfg: Config, command: str, version: str, source: str, run: dict[s
     return d
 
 
-def _val(g: Callable[..., str], v: Any) -> str:
-    if v is None:
-        return "auto"
-    if isinstance(v, str):
-        return v
-    if isinstance(v, dict):
-        return ", ".join(f"{k} = {_val(g, x)}" for k, x in v.items())
-    if isinstance(v, (list, tuple)) and len(v) > 6:
-        return f"[{len(v)} values]"
-    return g(v, 6)
 
 
 def _sampled_section(d: Doc, g: Callable[..., str], samp: dict[str, Any], cfg: Config,
@@ -654,7 +630,7 @@ def _sampled_section(d: Doc, g: Callable[..., str], samp: dict[str, Any], cfg: C
     items: list[str] = []
     if fr["exposed"]:
         txt = f"The camera exposed {fr['exposed']} frames; " + (
-            f"{fr['dropped']} {'was' if fr['dropped'] == 1 else 'were'} dropped ({_pct(fr['drop_fraction'])}; "
+            f"{fr['dropped']} {'was' if fr['dropped'] == 1 else 'were'} dropped ({pct(fr['drop_fraction'])}; "
             f"configured drop rate {g(cfg.vision.drop_rate)}, {cfg.vision.drop_model})" if fr["dropped"] else
             f"none was dropped (configured drop rate {g(cfg.vision.drop_rate)})")
         txt += (f", at most {fr['max_consecutive_dropped']} in a row (the supervisor holds the last good frame for up "

@@ -64,3 +64,8 @@ def tsec(x: Optional[float], t_end: Optional[float] = None) -> str:
     if x is None:
         return "never (within the run)" if t_end is None else f"never within {g(t_end)} s"
     return f"{g(x)} s"
+
+
+def pct(x: Optional[float]) -> str:
+    """A fraction as a percentage (``g(100 x) %``); None or not finite: n/a."""
+    return "n/a" if x is None or not math.isfinite(x) else f"{g(100.0 * x)} %"

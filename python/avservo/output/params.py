@@ -19,20 +19,27 @@ def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _same(a: Any, b: Any) -> bool:
+def same(a: Any, b: Any) -> bool:
+    """Whether two config values are equal as values: lists and tuples item by item, dicts key by key,
+    numbers as floats (so 1 and 1.0 are the same; booleans are not numbers)."""
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return set(a) == set(b) and all(same(a[k], b[k]) for k in a)
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         return float(a) == float(b)
     same: bool = a == b
     return same
 
 
-def _val(v: Any) -> str:
+def value_text(v: Any) -> str:
+    """A config value as a report shows it: None is "auto", a dict "k = v, ...", a long list its length."""
     if v is None:
         return "auto"
     if isinstance(v, str):
         return v
+    if isinstance(v, dict):
+        return ", ".join(f"{k} = {value_text(x)}" for k, x in v.items())
     if isinstance(v, (list, tuple)) and len(v) > 6:
         return f"[{len(v)} values]"
     return g(v, 6)
@@ -47,11 +54,11 @@ def parameter_rows(cfg: Any, base_name: str, prov_base: dict[str, Any], prov_pap
     rows = []
     for k, v in used.items():
         src, note = prov_base.get(k, ("-", ""))
-        if k not in base or not _same(v, base[k]):
-            src, note = "user", f"preset {base_name!r} has {_val(base.get(k))}"
+        if k not in base or not same(v, base[k]):
+            src, note = "user", f"preset {base_name!r} has {value_text(base.get(k))}"
         psrc, pnote = prov_paper.get(k, ("", ""))
         printed = re.match(r"paper: ([^,;(]+?)\s*[,;(]", pnote) if psrc == "choice" else None
-        pv = (_val(paper[k]) if (k in paper and psrc == "paper") else
+        pv = (value_text(paper[k]) if (k in paper and psrc == "paper") else
               printed.group(1) if printed else "not given")  # a "choice" note "paper: X, ..." names the printed X
-        rows.append([f"`{k}`", _val(v), pv, src, cite_items(note)])
+        rows.append([f"`{k}`", value_text(v), pv, src, cite_items(note)])
     return rows

@@ -1,14 +1,15 @@
 """A simulation under a rich progress bar, shared by the commands.
 """
 from __future__ import annotations
-from typing import TYPE_CHECKING, Any, Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.progress import Progress, TaskID
+    from avservo.api import Result
     from avservo.config import Config
 
 
-class _ProgressCallback:
+class ProgressCallback:
     """simulate(progress=...) callback driving a rich progress bar (throttled)."""
 
     def __init__(self, progress: Progress, task: TaskID) -> None:
@@ -21,20 +22,22 @@ class _ProgressCallback:
             self.p.update(self.task, completed=min(max(f, 0.0), 1.0) * 1000)
 
 
-def run_with_progress(console: Console, cfg: Config, label: str, **simulate_kw: Any) -> tuple[Any, Optional[str], float]:
-    """avservo.simulate under a progress bar: (result or partial result, reason it stopped or None,
-    time it stopped). A ConfigError raised at run time propagates."""
+def progress_run(console: Console, label: str, fn: Callable[[Callable[[float], object]], Result], *,
+                 title: str = "simulating", description: str = "") -> tuple[Optional[Result], Optional[str], float]:
+    """``fn(progress)`` (a run that reports its progress as a fraction) under a progress bar: (result or
+    partial result, reason it stopped or None, time it stopped). A :class:`avservo.DivergenceError` is caught
+    and returned; anything else propagates. The bar reads "TITLE DESCRIPTION" (DESCRIPTION default: label)."""
     import avservo
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     failed: Optional[str] = None
     t_fail = float("nan")
-    with Progress(TextColumn("[bold]simulating[/] {task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+    with Progress(TextColumn(f"[bold]{title}[/] {{task.description}}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
                   TimeElapsedColumn(), console=console, transient=False) as prog:
-        task = prog.add_task(label, total=1000)
-        res: Optional[avservo.Result]
+        task = prog.add_task(description or label, total=1000)
+        res: Optional[Result]
         try:
-            res = avservo.simulate(cfg, progress=_ProgressCallback(prog, task), **simulate_kw)
+            res = fn(ProgressCallback(prog, task))
         except avservo.DivergenceError as e:
             res = getattr(e, "partial", None)
             failed = str(getattr(e, "reason", e))
@@ -42,3 +45,11 @@ def run_with_progress(console: Console, cfg: Config, label: str, **simulate_kw: 
         if failed is None:
             prog.update(task, completed=1000)
     return res, failed, t_fail
+
+
+def run_with_progress(console: Console, cfg: Config, label: str, **simulate_kw: Any) -> tuple[Any, Optional[str], float]:
+    """avservo.simulate under a progress bar: (result or partial result, reason it stopped or None,
+    time it stopped). A ConfigError raised at run time propagates."""
+    import avservo
+
+    return progress_run(console, label, lambda cb: avservo.simulate(cfg, progress=cb, **simulate_kw))

@@ -234,11 +234,8 @@ def reproduce(args: argparse.Namespace, argv: Sequence[str], t_start: float, cfg
               ("manifest.json", "every file of this output with its size and SHA-256, written last")]
 
     # ---- report
-    try:
-        from importlib.metadata import version
-        ver = version("avservo")
-    except Exception:  # noqa: BLE001
-        ver = getattr(avservo, "__version__", "unknown")
+    import avservo
+    ver = avservo.__version__
     prov_paper = avservo.provenance("paper")
     prov_base = avservo.provenance(base_name)
     params = parameter_rows(cfg, base_name, prov_base, prov_paper, avservo.preset(base_name), avservo.preset("paper"))

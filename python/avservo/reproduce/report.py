@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Optional
 if TYPE_CHECKING:
     import numpy.typing as npt
 from avservo.output.document import Doc, Figure, FileEntry
-from avservo.output.numbers import frac, g, human_s, stopped_by_kind, tsec
+from avservo.output.numbers import frac, g, human_s, pct, stopped_by_kind, tsec
 
 
 @dataclass
@@ -222,9 +222,6 @@ def _sub(i: int) -> str:
     return str(i).translate(SUB)
 
 
-def _pct(x: Optional[float]) -> str:
-    return "n/a" if x is None or not math.isfinite(x) else f"{g(100.0 * x)} %"
-
 
 def _peak_tau_phrase(inp: ReportInputs) -> str:
     """Peak |τ_j|: from the refined grid when the check ran, with the output-grid values beside it."""
@@ -257,19 +254,19 @@ def _a_hat_sentences(inp: ReportInputs, decreasing: bool) -> str:
     top = max(cs, key=lambda c: c["share_of_V0"] or 0.0)
     k = top["i"]
     if (top["share_of_V0"] or 0.0) >= 0.9:
-        txt += (f" **This check is nearly circular:** {_pct(top['share_of_V0'])} of V_r(0) = {g(dr['V_r0'])} is the "
+        txt += (f" **This check is nearly circular:** {pct(top['share_of_V0'])} of V_r(0) = {g(dr['V_r0'])} is the "
                 f"initial error of â{_sub(k)} alone (½ã{_sub(k)}(0)²/Γ{_sub(k)} = {g(top['share_of_V0'] * dr['V_r0'])}; "
                 f"the σ part of V_r(0) is {g(dr['sigma_part'])}), so the bound is barely above |ã{_sub(k)}(0)| = {g(top['abs_err_0'], 4)} and holds "
                 f"at t = 0 by construction; the run adds only that |ã{_sub(k)}| stayed within it after t = 0 (largest "
                 f"{g(top['max_abs_err_after_0'], 4)} at t = {g(top['t_max_after_0_s'])} s, "
-                f"{_pct(frac(top['max_abs_err_after_0'], top['bound']))} of the bound).")
+                f"{pct(frac(top['max_abs_err_after_0'], top['bound']))} of the bound).")
     drift = sorted((c for c in cs if c["drift"] > 0.5), key=lambda c: -c["drift"])
     lo = dr.get("long")
     if drift:
         txt += (" For the other estimates the bound is loose: "
                 + ", ".join(f"â{_sub(c['i'])} went from {g(c['ratio_0'])} a{_sub(c['i'])} to {g(c['ratio_end'])} "
                             f"a{_sub(c['i'])} (|ã{_sub(c['i'])}| up to {g(c['max_abs_err'])}, "
-                            f"{_pct(frac(c['max_abs_err'], c['bound']))} of the bound)" for c in drift)
+                            f"{pct(frac(c['max_abs_err'], c['bound']))} of the bound)" for c in drift)
                 + (f"; over the {g(lo['t_end_s'])} s run " + ", ".join(
                     f"â{_sub(c['i'])}/a{_sub(c['i'])} ranges over [{g(lo['ratio_min'][c['i'] - 1])}, "
                     f"{g(lo['ratio_max'][c['i'] - 1])}] and ends at {g(lo['ratio_end'][c['i'] - 1])}" for c in drift)
@@ -372,7 +369,7 @@ def _metrics_section(d: Doc, inp: ReportInputs) -> None:
         wins = fp["windows_s"]
         d.p(f"Peaks between output samples: a dedicated run of the main configuration with an output grid "
             f"{g(fp['factor'])} times finer (every {g(fp['spacing_s'])} s) over [t_(i-1), t_(i+1)] around every "
-            f"output-grid local maximum of |τ_j| and |v_j| of at least {_pct(fp['rel'])} of its peak (the "
+            f"output-grid local maximum of |τ_j| and |v_j| of at least {pct(fp['rel'])} of its peak (the "
             f"{g(fp['max_windows'])} largest per component; {len(wins)} window{'s' if len(wins) != 1 else ''} between t = {g(wins[0][0])} and {g(wins[-1][1])} s). "
             "The integrator's steps do not depend on the output grid (the rows come from its dense output), so this "
             f"is the main run sampled more finely: at the {g(fp['n_shared_samples'])} times both grids share, the two "
@@ -392,7 +389,7 @@ def _metrics_section(d: Doc, inp: ReportInputs) -> None:
                "share of V_r(0)"] + ([f"â_i/a_i at {g(lo['t_end_s'])} s (long run)"] if lo else [])
         d.table(hdr, [[str(c["i"]), g(c["a"]), g(c["ratio_0"]), g(c["ratio_end"]),
                        f"[{g(c['ratio_min'])}, {g(c['ratio_max'])}]", f"{g(c['max_abs_err'])} ({g(c['t_max_s'])} s)",
-                       g(c["bound"]), _pct(c["share_of_V0"])]
+                       g(c["bound"]), pct(c["share_of_V0"])]
                       + ([g(lo["ratio_end"][c["i"] - 1])] if lo else []) for c in dr["components"]])
     d.p(f"rms and max of |e_c| over successive {g(W)} s windows:")
     d.table(["window [s]", "rms |e_c| [px]", "max |e_c| [px]"],
@@ -677,11 +674,11 @@ def _tolerance_sentence(inp: ReportInputs) -> str:
                 f"{g(tol['max_abs_diff_e_c_px'])} px and τ by at most {g(tol['max_abs_diff_tau_Nm'])} N m; the rms of "
                 f"|e_c| in the last window goes from {g(tol['rms_last_main_px'])} to {g(tol['rms_last_tight_px'])} px. ")
         if mr["agrees"]:
-            txt += (f"The largest change is {_pct(mr['rel_diff_e_c'])} of that rms (and {_pct(mr['rel_diff_tau'])} of "
+            txt += (f"The largest change is {pct(mr['rel_diff_e_c'])} of that rms (and {pct(mr['rel_diff_tau'])} of "
                     "the peak |τ| in τ), so the main run's numbers are not integration artefacts.")
         else:
-            txt += (f"**The largest change in e_c is {_pct(mr['rel_diff_e_c'])} of the main run's rms |e_c| over the "
-                    f"last window** ({_pct(mr['rel_diff_tau'])} of the peak |τ| in τ).")
+            txt += (f"**The largest change in e_c is {pct(mr['rel_diff_e_c'])} of the main run's rms |e_c| over the "
+                    f"last window** ({pct(mr['rel_diff_tau'])} of the peak |τ| in τ).")
     elif tol:
         txt += f" The tightened-tolerance re-run did not complete ({tol.get('reason')})."
     ck = inp.checks or {}
@@ -696,14 +693,14 @@ def _tolerance_sentence(inp: ReportInputs) -> str:
         parts = []
         if agree:
             worst = max(agree, key=lambda r: max(r["rel_diff_e_c"], r["rel_diff_tau"]))
-            parts.append(f"{len(agree)} change by less than {_pct(ck.get('rel_ok', 0.01))} of their rms |e_c| over the "
+            parts.append(f"{len(agree)} change by less than {pct(ck.get('rel_ok', 0.01))} of their rms |e_c| over the "
                          f"last window (in e_c) and of their peak |τ| (in τ), at most "
-                         f"{_pct(max(worst['rel_diff_e_c'], worst['rel_diff_tau']))} ({run_label(worst['name'])}), so "
+                         f"{pct(max(worst['rel_diff_e_c'], worst['rel_diff_tau']))} ({run_label(worst['name'])}), so "
                          "their numbers are not integration artefacts either")
         if bad:
             one = len(bad) == 1
-            parts.append("**" + ", ".join(f"{run_label(r['name'])} ({_pct(r['rel_diff_e_c'])} in e_c, "
-                                          f"{_pct(r['rel_diff_tau'])} in τ; rms |e_c| over the last window "
+            parts.append("**" + ", ".join(f"{run_label(r['name'])} ({pct(r['rel_diff_e_c'])} in e_c, "
+                                          f"{pct(r['rel_diff_tau'])} in τ; rms |e_c| over the last window "
                                           f"{g(r.get('rms_last_px'))} → {g(r.get('rms_last_tight_px'))} px)"
                                           for r in bad)
                          + (" changes by more: its numbers depend on the tolerance**" if one else
@@ -1163,7 +1160,7 @@ def _tolerance_table(d: Doc, inp: ReportInputs) -> None:
               g(r.get("max_abs_diff_e_c_px")),
               f"{g(r.get('rms_last_px'))} → {g(r.get('rms_last_tight_px'))}" if r.get("rms_last_px") is not None
               else f"re-run stopped: {r.get('reason')}",
-              _pct(r.get("rel_diff_e_c")), _pct(r.get("rel_diff_tau")),
+              pct(r.get("rel_diff_e_c")), pct(r.get("rel_diff_tau")),
               g(r.get("agrees")) if r.get("agrees") is not None else "n/a") for r in rows])
 
 

@@ -102,7 +102,7 @@ def coerce(v: Any, ref: Any, path: str) -> Any:
 
 
 def set_path(over: Overrides, base: Mapping[str, Any], sec: str, key: str, idx: Optional[int], v: Any) -> None:
-    """over[sec][key] = v (a whole vector rebuilt from the base, or an earlier override, for an index)."""
+    """``over[sec][key] = v`` (a whole vector rebuilt from the base, or an earlier override, for an index)."""
     s = over.setdefault(sec, {})
     if idx is None:
         s[key] = v

@@ -5,6 +5,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Optional
 import numpy as np
+
+from avservo.metrics import rms
 from numpy.typing import ArrayLike, NDArray
 if TYPE_CHECKING:
     from avservo.api import Result
@@ -53,8 +55,8 @@ def _nanmax(x: np.ndarray) -> float:
 
 
 def _rms(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+    """rms over the finite samples (nan if none)."""
+    return rms(x[np.isfinite(x)])
 
 
 def _settle(r: Run, thr: float) -> float:
