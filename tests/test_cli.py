@@ -137,11 +137,11 @@ def test_subprocess_error_has_no_traceback(tmp_path):
 def test_config_file_preset_key_sets_provenance_base(tmp_path):
     import argparse
 
-    from avservo.cli.options import load_config
+    from avservo.cli.options import config_from_args
     f = tmp_path / "p.toml"
     f.write_text('preset = "paper"\n')
-    cfg, source, base = load_config(argparse.Namespace(config=str(f), preset=None, duration=None))
+    cfg, source, base = config_from_args(argparse.Namespace(config=str(f), preset=None, duration=None))
     assert base == "paper" and "p.toml" in source
     assert cfg.control.gamma_1 == avservo.preset("paper").control.gamma_1
     f.write_text(avservo.dump_config(avservo.preset("default")))
-    assert load_config(argparse.Namespace(config=str(f), preset=None, duration=None))[2] == "default"
+    assert config_from_args(argparse.Namespace(config=str(f), preset=None, duration=None))[2] == "default"

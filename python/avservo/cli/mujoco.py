@@ -17,7 +17,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, TypedDict
 
-from avservo.cli.options import FORMATS, load_config, positive_seconds, preset_names, output_set, write_out
+from avservo.cli.options import FORMATS, config_from_args, positive_seconds, preset_names, output_set, write_out
 from avservo.output.errors import UsageError, one_line
 from avservo.output.progress import progress_run
 
@@ -156,7 +156,7 @@ def _config(args: argparse.Namespace) -> tuple[Config, str, str]:
     import avservo
 
     duration = args.duration
-    cfg, source, base = load_config(argparse.Namespace(config=args.config, preset=args.preset, duration=duration))
+    cfg, source, base = config_from_args(argparse.Namespace(config=args.config, preset=args.preset, duration=duration))
     over: dict[str, Any] = {"sampling": {"mode": "sampled"}}
     if args.render and duration is None and cfg.solver.duration > RENDER_DEFAULT_S:
         over["solver"] = {"duration": RENDER_DEFAULT_S}
@@ -467,7 +467,7 @@ def _fig_cross(runs: dict[str, _Run]) -> MplFigure:
     a, b = _res(runs["avservo"]), _res(runs["mujoco"])
     n = min(len(a.t), len(b.t))
     fig: MplFigure
-    fig, axs = figstyle.fig(1, 1, size=(7.4, 3.6))
+    fig, axs = figstyle.new_figure(1, 1, size=(7.4, 3.6))
     ax = axs[0, 0]
     t = np.asarray(a.t[:n])
     ax.semilogy(t, figures._log_floor(np.abs(a.q[:n] - b.q[:n]).max(axis=1), 1e-17), color=figstyle.c(1), label="max_i |q_i diff| [rad]")
@@ -484,7 +484,7 @@ def _fig_tracking(runs: dict[str, _Run], met: dict[str, Any]) -> MplFigure:
 
     from avservo import metrics as M
     fig: MplFigure
-    fig, axs = figstyle.fig(1, 1, size=(7.4, 3.8))
+    fig, axs = figstyle.new_figure(1, 1, size=(7.4, 3.8))
     ax = axs[0, 0]
     labels = {"avservo": ("avservo plant", figstyle.c(1), "-"), "mujoco": ("MuJoCo, exact camera", figstyle.c(2), "--"),
               "rendered": ("MuJoCo, rendered frames", figstyle.c(4), "-")}
@@ -510,7 +510,7 @@ def _fig_detection(frames: _Frames) -> MplFigure:
     det = frames["y_c_detected"] - frames["y_c_true"]
     ok = np.all(np.isfinite(det), axis=1)
     fig: MplFigure
-    fig, axs = figstyle.fig(1, 2, size=(8.6, 3.4))
+    fig, axs = figstyle.new_figure(1, 2, size=(8.6, 3.4))
     ax = axs[0, 0]
     ax.plot(frames["t"][ok], det[ok, 0], ".", ms=2.5, color=figstyle.c(1), label="u (y_c1)")
     ax.plot(frames["t"][ok], det[ok, 1], ".", ms=2.5, color=figstyle.c(2), label="v (y_c2)")

@@ -63,7 +63,7 @@ def default_duration() -> str:
         return ""
 
 
-def load_config(args: argparse.Namespace) -> tuple[Any, str, str]:
+def config_from_args(args: argparse.Namespace) -> tuple[Any, str, str]:
     """The config to run, a description of its source, and the preset it is compared against."""
     import avservo
     try:

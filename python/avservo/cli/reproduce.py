@@ -5,13 +5,13 @@ import argparse
 import time
 from pathlib import Path
 from typing import Any, Sequence
-from .options import DEFAULT_OUT, FORMATS, Parser, default_duration, load_config, output_set, positive_seconds, workers, write_out
+from .options import DEFAULT_OUT, FORMATS, Parser, config_from_args, default_duration, output_set, positive_seconds, workers, write_out
 from avservo.reproduce.pipeline import reproduce
 
 
 def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     t_start = time.perf_counter()
-    cfg, source, base_name = load_config(args)
+    cfg, source, base_name = config_from_args(args)
     od = output_set(Path(args.out), args.force)
     return write_out(od, lambda out: reproduce(args, argv, t_start, cfg, source, base_name, out, od.path), argv)
 

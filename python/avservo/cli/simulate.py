@@ -20,7 +20,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Optional, Sequence
 
-from avservo.cli.options import FORMATS, load_config, positive_seconds, preset_names, output_set, write_out
+from avservo.cli.options import FORMATS, config_from_args, positive_seconds, preset_names, output_set, write_out
 from avservo.output.errors import UsageError, one_line
 from avservo.output.numbers import pct
 from avservo.output.params import same, value_text
@@ -124,7 +124,7 @@ def _load(args: argparse.Namespace) -> tuple[Any, str, str]:
         if p.is_dir():
             hint = f" (e.g. '{p / 'config.toml'}')" if (p / "config.toml").is_file() else ""
             raise UsageError(f"config '{p}' is a directory; expected a TOML file{hint}")
-    return load_config(argparse.Namespace(config=args.config, preset=args.preset, duration=args.duration))
+    return config_from_args(argparse.Namespace(config=args.config, preset=args.preset, duration=args.duration))
 
 
 def _run(args: argparse.Namespace, argv: list[str]) -> int:

@@ -20,7 +20,7 @@ import matplotlib  # noqa: E402
 import numpy as np  # noqa: E402
 
 from avservo.output.figstyle import RC, finish, legend_below, plain_log_y, rms_series, positive_range
-from avservo.output.figstyle import fig as _fig
+from avservo.output.figstyle import new_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -80,7 +80,7 @@ def _duration(an: Mapping[str, Any]) -> str:
 
 def fig_factor(an: Mapping[str, Any], factor: str) -> Figure:
     """rms |e_c| over the last window against one factor (the others at the nominal cell)."""
-    fig, axs = _fig(1, 1, size=(8.0, 5.4))
+    fig, axs = new_figure(1, 1, size=(8.0, 5.4))
     ax = axs[0, 0]
     _series_panel(ax, an, factor)
     nom = an["grid"]["nominal"]
@@ -105,7 +105,7 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     ctrls = an["controllers"]
     ncol = min(4, len(ctrls))
     nrow = math.ceil(len(ctrls) / ncol)
-    fig, axs = _fig(nrow, ncol, size=(3.5 * ncol + 1.2, 3.0 * nrow + 0.9))
+    fig, axs = new_figure(nrow, ncol, size=(3.5 * ncol + 1.2, 3.0 * nrow + 0.9))
     cells_of: dict[str, dict[tuple[float, float], dict[str, Any]]] = {}
     vals: list[float] = []
     for name in ctrls:
@@ -154,7 +154,7 @@ def _outline() -> list[AbstractPathEffect]:
 def fig_effort(an: Mapping[str, Any]) -> Figure:
     """Control effort (rms |tau| over the run) and torque chatter (rms |d tau/dt| over the last window, from the
     held torque tick by tick) against the pixel noise."""
-    fig, axs = _fig(1, 2, size=(12.5, 5.2))
+    fig, axs = new_figure(1, 2, size=(12.5, 5.2))
     for ax, key, ylab in ((axs[0, 0], "rms_tau", "rms $|\\tau|$ over the run [N m] (log)"),
                           (axs[0, 1], "chatter_last",
                            f"rms $|d\\tau/dt|$, last {an['grid']['window']:g} s [N m/s] (log)")):
@@ -177,7 +177,7 @@ def fig_failures(an: Mapping[str, Any]) -> Figure:
     keys = list(an["cells"])
     Z = np.array([[an["cells"][k]["by_controller"][c]["failure_rate"] for k in keys] for c in ctrls], dtype=float)
     N = np.array([[an["cells"][k]["by_controller"][c]["n_broken"] for k in keys] for c in ctrls])
-    fig, axs = _fig(1, 1, size=(max(7.0, 0.42 * len(keys) + 3.0), 0.45 * len(ctrls) + 3.6))
+    fig, axs = new_figure(1, 1, size=(max(7.0, 0.42 * len(keys) + 3.0), 0.45 * len(ctrls) + 3.6))
     ax = axs[0, 0]
     with matplotlib.rc_context(RC):
         cm = matplotlib.colormaps["Reds"]

@@ -39,7 +39,7 @@ def c(i: int) -> str:
     return COLORS[(i - 1) % len(COLORS)]
 
 
-def fig(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.2),
+def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.2),
          **kw: Any) -> tuple[Figure, np.ndarray]:
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=size, layout="constrained")

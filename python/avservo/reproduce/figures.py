@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from avservo import metrics as M  # noqa: E402
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-from avservo.output.figstyle import GREY, RC, c, fig, finish, legend_below, plain_log_y, positive_range, rms_series
+from avservo.output.figstyle import GREY, RC, c, new_figure, finish, legend_below, plain_log_y, positive_range, rms_series
 
 
 FIG_TITLES = {
@@ -88,7 +88,7 @@ def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds: Sequence[float
     """Fig. 2: e_c1, e_c2 against t (whole run, after the first transient) and |e_c| on a log scale."""
     t, e = sig["t"], sig["e_c"]
     z0 = _zoom_start(t)
-    fig, axs = fig(3, 1, size=(7.4, 7.6))
+    fig, axs = new_figure(3, 1, size=(7.4, 7.6))
     a0, a1, a2 = axs[:, 0]
     with matplotlib.rc_context(RC):
         for ax in (a0, a1):
@@ -116,7 +116,7 @@ def fig_tracking_error(sig: Mapping[str, np.ndarray], thresholds: Sequence[float
 def fig_image_trajectory(sig: Mapping[str, np.ndarray], first: float = 10.0) -> Figure:
     """Fig. 3: y_c against y_cd in the image plane, and both coordinates against t over the first seconds."""
     t, yc, yd = sig["t"], sig["y_c"], sig["y_cd"]
-    fig, axs = fig(1, 2, size=(10.5, 4.5))
+    fig, axs = new_figure(1, 2, size=(10.5, 4.5))
     a0, a1 = axs[0, 0], axs[0, 1]
     with matplotlib.rc_context(RC):
         a0.plot(yc[:, 0], yc[:, 1], color=c(3), lw=1.8, alpha=0.9, label="$y_c$ (end effector)", zorder=2)
@@ -140,7 +140,7 @@ def fig_torques(sig: Mapping[str, np.ndarray], first: float = 2.0) -> Figure:
     t, tau = sig["t"], sig["tau"]
     z0 = _zoom_start(t)
     T1 = min(first, float(t[-1]))
-    fig, axs = fig(2, 1, size=(7.4, 5.8))
+    fig, axs = new_figure(2, 1, size=(7.4, 5.8))
     with matplotlib.rc_context(RC):
         for ax in axs[:, 0]:
             for i in (1, 2):
@@ -166,7 +166,7 @@ def fig_theta(sig: Mapping[str, np.ndarray], K_p: np.ndarray, u_sdu: float) -> F
     u_end = float(-th1[-1, 2])
     t1c, t2s = M.theta_family(K_p, u_end)
     t1s, _ = M.theta_family(K_p, u_sdu)
-    fig, axs = fig(2, 1, size=(7.2, 6.2), sharex=True)
+    fig, axs = new_figure(2, 1, size=(7.2, 6.2), sharex=True)
     a0, a1 = axs[0, 0], axs[1, 0]
     # entries 1-2 are m/px, entry 3 is dimensionless: entry 3 on its own right-hand axis
     with matplotlib.rc_context(RC):
@@ -209,7 +209,7 @@ def fig_a_hat(sig: Mapping[str, np.ndarray], a: np.ndarray) -> Figure:
     """a_hat_i / a_i against t; the true values are the dashed line at 1."""
     t, ah = sig["t"], sig["a_hat"]
     a = np.asarray(a, dtype=float)
-    fig, axs = fig(1, 1, size=(7.2, 4.0))
+    fig, axs = new_figure(1, 1, size=(7.2, 4.0))
     ax = axs[0, 0]
     with matplotlib.rc_context(RC):
         for i in range(1, ah.shape[1] + 1):
@@ -223,7 +223,7 @@ def fig_a_hat(sig: Mapping[str, np.ndarray], a: np.ndarray) -> Figure:
 def fig_lyapunov(sig: Mapping[str, np.ndarray]) -> Figure:
     """V_r of eq. (11) against t (log scale)."""
     t, V = sig["t"], np.asarray(sig["V_r"], dtype=float)
-    fig, axs = fig(1, 1, size=(7.2, 3.8))
+    fig, axs = new_figure(1, 1, size=(7.2, 3.8))
     ax = axs[0, 0]
     with matplotlib.rc_context(RC):
         if np.all(V > 0) and V.max() > 10 * V.min():
@@ -238,7 +238,7 @@ def fig_lyapunov(sig: Mapping[str, np.ndarray]) -> Figure:
 def fig_filters(res_zero: Any, res_ss: Any, horizon: float, stopped: Optional[Mapping[str, str]] = None) -> Figure:
     """First-second transient of |e_c|, |tau|, |v| for the two filter starts; x marks a run that stopped. A curve
     that is exactly 0 at t = 0 starts at its first nonzero sample (said in the panel's title)."""
-    fig, axs = fig(1, 3, size=(11.5, 4.3))
+    fig, axs = new_figure(1, 3, size=(11.5, 4.3))
     styles = {"zero": dict(color=c(4), ls="-"), "steady_state": dict(color=c(1), ls="-")}
     stopped = stopped or {}
     keys = (("e_c", "e_c", "$|e_c|$", "px"), ("tau", "\\tau", "$|\\tau|$", "N m"), ("v", "v", "$|v|$", "m/s$^2$"))
@@ -326,7 +326,7 @@ def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] =
 
     kinds = list(dict.fromkeys(stop_kind(r.get("reason")) for r in rows if not r["completed"]))
     why = kinds[0] if len(kinds) == 1 else "reasons in the table"
-    fig, axs = fig(2, 2, size=(10.5, 7.6))
+    fig, axs = new_figure(2, 2, size=(10.5, 7.6))
     specs = ((axs[0, 0], "rms_e_c_last_px", f"rms $|e_c|$ over the last {window:g} s [px]", True),
              (axs[0, 1], "max_e_c_px", "peak $|e_c|$ [px]", True),
              (axs[1, 0], "time_below_1px_s", "$|e_c|$ stays below 1 px after [s]", False),
@@ -394,7 +394,7 @@ def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] =
 def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
                 stopped: Optional[Mapping[str, Optional[str]]] = None) -> Figure:
     """|e_c| of two runs on a log scale; stopped = {label: why} marks a run that stopped early with x."""
-    fig, axs = fig(1, 1, size=(7.4, 3.9))
+    fig, axs = new_figure(1, 1, size=(7.4, 3.9))
     ax = axs[0, 0]
     stopped = stopped or {}
     es, ts = [], []
@@ -424,7 +424,7 @@ def fig_compare(a: Any, b: Any, label_a: str, label_b: str, title: str,
 
 def fig_long(res: Any, window: float) -> Figure:
     """|e_c| over the long-horizon run, with the rms of each window as steps."""
-    fig, axs = fig(1, 1, size=(7.4, 3.9))
+    fig, axs = new_figure(1, 1, size=(7.4, 3.9))
     ax = axs[0, 0]
     t = np.asarray(res.t, dtype=float)
     e = M.err_norm(res.e_c)
@@ -451,7 +451,7 @@ def fig_sensing_factor(factor: str, fac: Mapping[str, Any], window: float, durat
     cells = list(fac["cells"])
     v = np.array([c["value"] for c in cells], dtype=float)
     xs = v * 100.0 if factor == "drops" else v
-    fig, axs = fig(1, 1, size=(7.2, 5.0))
+    fig, axs = new_figure(1, 1, size=(7.2, 5.0))
     ax = axs[0, 0]
     tr = blended_transform_factory(ax.transData, ax.transAxes)
     with matplotlib.rc_context(RC):
@@ -498,7 +498,7 @@ def fig_sensing_factor(factor: str, fac: Mapping[str, Any], window: float, durat
 def fig_convergence(conv: Mapping[str, Any]) -> Figure:
     """max |e_c(sampled) - e_c(continuous)| against the period T = controller = camera period (log-log)."""
     rows = [r for r in conv["rows"] if r.get("max_diff_e_c_px")]
-    fig, axs = fig(1, 1, size=(6.4, 4.2))
+    fig, axs = new_figure(1, 1, size=(6.4, 4.2))
     ax = axs[0, 0]
     with matplotlib.rc_context(RC):
         if rows:
@@ -526,7 +526,7 @@ def fig_vs_update(vs: Mapping[str, Any], continuous_rms: Optional[float] = None)
     """rms |e_c| against the camera rate for the visual servo at every tick and only at frames."""
     from matplotlib.transforms import blended_transform_factory
 
-    fig, axs = fig(1, 1, size=(7.2, 5.0))
+    fig, axs = new_figure(1, 1, size=(7.2, 5.0))
     ax = axs[0, 0]
     tr = blended_transform_factory(ax.transData, ax.transAxes)
     lo, hi = math.inf, 0.0
@@ -597,7 +597,7 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
     err = np.sqrt(np.sum((meas - true) ** 2, axis=1)) if te.size else np.zeros(0)
     show_err = bool(np.any(err[good] > 0)) if te.size else False
     n = 4 if show_err else 3
-    fig, axs = fig(n, 1, size=(8.2, 2.3 * n + 1.2), sharex=True, gridspec_kw={"height_ratios": [3, 3] + [2] * (n - 2)})
+    fig, axs = new_figure(n, 1, size=(8.2, 2.3 * n + 1.2), sharex=True, gridspec_kw={"height_ratios": [3, 3] + [2] * (n - 2)})
     axs = axs[:, 0]
     ms = 3.5 if te.size <= 300 else (2.0 if te.size <= 3000 else 1.2)
     stops = [float(e[0]) for e in events if e[1] == "safe_stop"]

@@ -28,7 +28,7 @@ def reproduce(args: argparse.Namespace, argv: Sequence[str], t_start: float, cfg
     from avservo.reproduce import figures
     from avservo import metrics
     from avservo.output import document, figfiles
-    from avservo.output.params import parameter_rows
+    from avservo.reproduce.params import parameter_rows
     from avservo.reproduce import report
     from avservo.reproduce import checks as reproduce_checks
     from avservo.reproduce import studies as reproduce_studies

@@ -252,10 +252,10 @@ def fig_phi_scale(r: MapResult, cfg: Any, reach: Optional[dict[str, Any]] = None
     from matplotlib.patches import Rectangle
 
     from avservo.output.figstyle import RC, finish, legend_below
-    from avservo.output.figstyle import fig as _fig
+    from avservo.output.figstyle import new_figure
     from avservo.sweep.figures import heatmap
 
-    fig, axs = _fig(1, len(metrics), size=(6.4 * len(metrics), 5.2))
+    fig, axs = new_figure(1, len(metrics), size=(6.4 * len(metrics), 5.2))
     xv, yv = _axes_vals(r, "camera.phi"), _axes_vals(r, "scale")
     ext = 0.28
     d1_in, d2_in = minors(cfg, np.array([0.0]))
@@ -302,7 +302,7 @@ def fig_phi_limit(r: MapResult, cfg: Any) -> Figure:
     import matplotlib
 
     from avservo.output.figstyle import RC, finish, c
-    from avservo.output.figstyle import fig as _fig
+    from avservo.output.figstyle import new_figure
     c_ = r.cols
     phi = np.asarray(c_["camera.phi"], dtype=float)
     ok = c_["status"] == "ok"
@@ -312,7 +312,7 @@ def fig_phi_limit(r: MapResult, cfg: Any) -> Figure:
     panels = (("peak_e_c", np.asarray(c_["peak_e_c"], dtype=float), "peak $|e_c|$ up to the end or the stop [px]"),
               ("t_end", t_end, f"time reached [s] (of {T:g} s)"),
               ("rhs", nrhs / np.maximum(t_end, 1e-9), "RHS evaluations per simulated second"))
-    fig, axs = _fig(1, 3, size=(14.0, 4.4))
+    fig, axs = new_figure(1, 3, size=(14.0, 4.4))
     with matplotlib.rc_context(RC):
         for ax, (key, y, lab) in zip(axs[0], panels):
             for side, col, sl in ((1, c(1), "$\\varphi \\to +\\pi/2$"), (-1, c(2), "$\\varphi \\to -\\pi/2$")):
@@ -348,10 +348,10 @@ def fig_gamma_map(r: MapResult, xname: str, xlabel: str, lines: Mapping[float, s
     import matplotlib
 
     from avservo.output.figstyle import RC, finish, legend_below
-    from avservo.output.figstyle import fig as _fig
+    from avservo.output.figstyle import new_figure
     from avservo.sweep.figures import heatmap
 
-    fig, axs = _fig(1, len(metrics), size=(6.2 * len(metrics), 5.0))
+    fig, axs = new_figure(1, len(metrics), size=(6.2 * len(metrics), 5.0))
     xv, yv = _axes_vals(r, xname), _axes_vals(r, "gamma")
     styles = ["--", ":", "-."]
     for ax, m in zip(axs[0], metrics):

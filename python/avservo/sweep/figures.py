@@ -21,7 +21,7 @@ from numpy.typing import NDArray  # noqa: E402
 
 from avservo.output import figstyle
 from avservo.output.figstyle import GREY, RC, finish, legend_below, c
-from avservo.output.figstyle import fig as _fig
+from avservo.output.figstyle import new_figure
 
 if TYPE_CHECKING:
     from os import PathLike
@@ -173,7 +173,7 @@ def line_plot(tab_cols: Mapping[str, np.ndarray], axis: Any, metrics: Sequence[s
     order = np.argsort(xs)
     n = len(metrics)
     fig: Figure
-    fig, axs = _fig(n, 1, size=(7.4, 2.5 * n + 0.9), sharex=True)
+    fig, axs = new_figure(n, 1, size=(7.4, 2.5 * n + 0.9), sharex=True)
     for k, (m, ax) in enumerate(zip(metrics, axs[:, 0])):
         y = np.asarray(tab_cols[m], dtype=float)
         cells = cell_stats(xv_all, [xv_all], y, ok)
@@ -211,7 +211,7 @@ def heatmaps(tab_cols: Mapping[str, np.ndarray], ax_x: Any, ax_y: Any, metrics: 
     ncol = 1 if n == 1 else 2
     nrow = math.ceil(n / ncol)
     fig: Figure
-    fig, axs = _fig(nrow, ncol, size=(6.2 * ncol, 4.3 * nrow + 0.4))
+    fig, axs = new_figure(nrow, ncol, size=(6.2 * ncol, 4.3 * nrow + 0.4))
     flat = list(axs.ravel())
     for k, (m, ax) in enumerate(zip(metrics, flat)):
         cells = cell_stats(xv_all, [xv_all, yv_all], np.asarray(tab_cols[m], dtype=float), ok)
@@ -233,7 +233,7 @@ def scatter_plots(tab_cols: Mapping[str, np.ndarray], axes: Sequence[Any], metri
     axes = list(axes)[:4]
     ok = tab_cols["status"] == "ok"
     fig: Figure
-    fig, axs = _fig(len(metrics), len(axes), size=(3.6 * len(axes) + 0.8, 2.6 * len(metrics) + 0.8))
+    fig, axs = new_figure(len(metrics), len(axes), size=(3.6 * len(axes) + 0.8, 2.6 * len(metrics) + 0.8))
     from matplotlib.transforms import blended_transform_factory
     for i, m in enumerate(metrics):
         y = np.asarray(tab_cols[m], dtype=float)
