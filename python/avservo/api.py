@@ -186,7 +186,7 @@ def load_result(path: str | Path) -> Result:
         meta = json.loads(str(z["meta_json"]))
         if meta.get("format") != RESULT_FORMAT:
             raise ValueError(f"{path}: format {meta.get('format')!r}, expected {RESULT_FORMAT!r}")
-        cfg = _as_config(json.loads(str(z["config_json"])))
+        cfg = as_config(json.loads(str(z["config_json"])))
         events = [Event(float(t), str(k), float(v)) for t, k, v in zip(z["events_t"], z["events_kind"], z["events_value"])]
         return Result(
             t=z["t"], **{n: z[n] for n in SIGNAL_NAMES}, states={k: z[f"state_{k}"] for k in meta["states"]},
@@ -232,13 +232,13 @@ def _outcome(d: Mapping[str, Any], cfg: Config, wall: float, on_divergence: str 
     return res
 
 
-def _as_config(cfg: Config | dict[str, Any]) -> Config:
+def as_config(cfg: Config | dict[str, Any]) -> Config:
     if isinstance(cfg, Config):
         return cfg
     if isinstance(cfg, dict):
-        from .config import _validated
+        from .config import validated
 
-        return _validated(cfg)
+        return validated(cfg)
     raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
 
 
@@ -261,7 +261,7 @@ def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float
     """
     if on_divergence not in ("raise", "return"):
         raise ConfigError(f"on_divergence = {on_divergence!r}: must be 'raise' or 'return'")
-    cfg = _as_config(config)
+    cfg = as_config(config)
     t0 = time.perf_counter()
     if plant is not None:
         for m in ("state", "advance"):
@@ -284,7 +284,7 @@ def simulate_many(configs: Sequence[Config | dict[str, Any]], workers: Optional[
     cfgs: list[Config | ConfigError] = []
     for given in configs:
         try:
-            cfgs.append(_as_config(given))
+            cfgs.append(as_config(given))
         except ConfigError as e:
             cfgs.append(e)
     good = [c for c in cfgs if isinstance(c, Config)]
@@ -317,6 +317,6 @@ def arm_open_loop(config: Config | dict[str, Any], t_knots: ArrayLike, tau: Arra
     ``config`` from its initial q, qdot, integrated as in the sampled loop (Dopri5 at the config's
     solver tolerances) with ``tau[k]`` (n - 1, 2) held on [t_knots[k], t_knots[k + 1]).
     Returns [q1, q2, qdot1, qdot2] at ``t_out`` (m, 4), nondecreasing within the knots."""
-    cfg = _as_config(config)
+    cfg = as_config(config)
     f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (t_knots, tau, t_out)]
     return _core.arm_open_loop(cfg.to_json(), *f64)

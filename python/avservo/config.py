@@ -395,7 +395,7 @@ class Config(_Section):
         with warnings.catch_warnings():  # a wrong type changed in place: the error below says which
             warnings.simplefilter("ignore")
             d = self.model_dump()
-        _validated(d)
+        validated(d)
         return self
 
     def model_copy(self, *, update: Optional[Mapping[str, Any]] = None, deep: bool = False) -> "Config":
@@ -464,7 +464,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[s
     return out
 
 
-def _validated(d: dict[str, Any]) -> Config:
+def validated(d: dict[str, Any]) -> Config:
     try:
         cfg = Config.model_validate(d)
     except ValidationError as e:
@@ -484,13 +484,13 @@ def preset(name: str = "default", overrides: Optional[Mapping[str, Any]] = None)
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}")
     base = json.loads(_core.preset_json(name))
-    return _validated(_merge(base, _nest(overrides or {})))
+    return validated(_merge(base, _nest(overrides or {})))
 
 
 def with_overrides(cfg: Config, overrides: Mapping[str, Any]) -> Config:
     """A copy of ``cfg`` with overrides (nested, dotted or both, as :func:`preset`) applied and
     validated; ``cfg`` is not changed."""
-    return _validated(_merge(cfg.model_dump(), _nest(overrides)))
+    return validated(_merge(cfg.model_dump(), _nest(overrides)))
 
 
 def _toml_ready(x: Any) -> Any:

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from .api import STATE_LAYOUT, Event, _as_config
+from .api import STATE_LAYOUT, Event, as_config
 from .config import Config
 
 _CTRL_LAYOUT = tuple((n, o - 4, w) for n, o, w in STATE_LAYOUT if n not in ("q", "qdot"))
@@ -38,7 +38,7 @@ class Controller(_core.Controller):
     config: Config
 
     def __new__(cls, config: Config | dict[str, Any]) -> Controller:
-        cfg = _as_config(config)
+        cfg = as_config(config)
         # the stub's _core.Controller.__new__ returns the base class, not cls
         obj = cast(Controller, super().__new__(cls, cfg.to_json()))
         obj.config = cfg

@@ -58,7 +58,7 @@ import mujoco as mujoco  # noqa: E402  (as: re-exported, avservo.mujoco_cmd uses
 import numpy as np  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
-from .api import _as_config  # noqa: E402
+from .api import as_config  # noqa: E402
 from .config import Config  # noqa: E402
 
 __all__ = ["GL_BACKEND", "CameraGeometry", "MujocoArm", "RenderedArm", "Views", "camera_geometry", "detect_marker",
@@ -77,7 +77,7 @@ def resolved_y_c0(cfg: _ConfigLike) -> _F64:
     """y_c0 as the core resolves it: the config's value, or y_cd(0) - K_p k(q(0)) when auto."""
     from .theory import camera_matrix
 
-    cfg = _as_config(cfg)
+    cfg = as_config(cfg)
     if cfg.camera.y_c0 is not None:
         return np.asarray(cfg.camera.y_c0, dtype=float)
     y_c0: _F64 = np.asarray(cfg.initial.y_cd, dtype=float) - camera_matrix(cfg.camera) @ kinematics(cfg, cfg.initial.q)
@@ -133,7 +133,7 @@ def camera_geometry(cfg: _ConfigLike, width: int = 320, height: int = 240,
     e_y = s (-sin phi, cos phi, 0) (up), s = sign(-Z), maps a point p of the plane to the pixel
     u = u_0 + (f alpha_1 / d) e_x.(p - c), v = v_0 - (f alpha_2 / d) e_y.(p - c) (v down), which is
     K_p p + const for both signs of Z; the camera's position c in the plane sets const = y_c0."""
-    cfg = _as_config(cfg)
+    cfg = as_config(cfg)
     cam = cfg.camera
     if not (cam.Z != 0 and cam.f > 0 and cam.alpha_1 > 0 and cam.alpha_2 > 0):
         raise ValueError("camera: need f > 0, alpha_1 > 0, alpha_2 > 0 and Z != 0 for a pinhole camera")
@@ -182,7 +182,7 @@ def mjcf(cfg: _ConfigLike, *, width: int = 320, height: int = 240, sensor_px: Se
 
     Camera ``camera``: see :func:`camera_geometry`; ``side`` (if ``side_view``): an oblique view
     of the arm for videos."""
-    cfg = _as_config(cfg)
+    cfg = as_config(cfg)
     a = cfg.arm
     geo = camera_geometry(cfg, width, height, sensor_px)
     r = float(marker_radius)
@@ -268,7 +268,7 @@ class MujocoArm:
     def __init__(self, cfg: _ConfigLike, *, timestep: float = 1e-3, integrator: str = "RK4", xml: Optional[str] = None,
                  damping: Sequence[float] = (0.0, 0.0), frictionloss: Sequence[float] = (0.0, 0.0),
                  singular_stop: bool = True, **mjcf_kw: Any) -> None:
-        self.cfg = _as_config(cfg)
+        self.cfg = as_config(cfg)
         if not (timestep > 0 and math.isfinite(timestep)):
             raise ValueError(f"timestep = {timestep!r}: must be a finite number > 0 [s]")
         if integrator not in INTEGRATORS:

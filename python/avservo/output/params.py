@@ -26,8 +26,8 @@ def same(a: Any, b: Any) -> bool:
         return set(a) == set(b) and all(same(a[k], b[k]) for k in a)
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         return float(a) == float(b)
-    same: bool = a == b
-    return same
+    equal: bool = a == b
+    return equal
 
 
 def value_text(v: Any) -> str:

@@ -259,7 +259,7 @@ def run_checks(cfg: Any, sig: Mapping[str, np.ndarray], outs: Optional[Mapping[s
     """Run the check simulations in one batch; returns (numbers for metrics.json and the report, wall time)."""
     import avservo
 
-    from avservo.reproduce.studies import _outcome
+    from avservo.reproduce.studies import outcome
 
     t0 = time.perf_counter()
     cfgs: dict[str, Any] = {}
@@ -282,7 +282,7 @@ def run_checks(cfg: Any, sig: Mapping[str, np.ndarray], outs: Optional[Mapping[s
                 pr.config, {"solver": {"max_steps": max(1, int(PROBE_FRACTION * budget))}})
     keys = list(cfgs)
     raw = avservo.simulate_many([cfgs[k] for k in keys], workers=workers) if keys else []
-    got = {k: _outcome(k, cfgs[k], r) for k, r in zip(keys, raw)}
+    got = {k: outcome(k, cfgs[k], r) for k, r in zip(keys, raw)}
     out: dict[str, Any] = {"fine_peaks": None, "tolerance": [], "probe_steps": None,
                            "tight_factor": TIGHT, "rel_ok": REL_OK}
     if fp is not None and "fine" in got:

@@ -95,7 +95,7 @@ class Outcome:
         return float(self.config.solver.duration)
 
 
-def _outcome(name: str, cfg: Any, r: Any) -> Outcome:
+def outcome(name: str, cfg: Any, r: Any) -> Outcome:
     if isinstance(r, avservo.DivergenceError):
         part = getattr(r, "partial", None)
         t = float(getattr(r, "t", float("nan")))
@@ -164,7 +164,7 @@ def run_studies(base: Any, plan: StudyPlan, workers: Optional[int] = None) -> tu
     t0 = time.perf_counter()
     res = avservo.simulate_many([cfgs[n] for n in names], workers=workers)
     wall = time.perf_counter() - t0
-    return {n: _outcome(n, cfgs[n], r) for n, r in zip(names, res)}, wall
+    return {n: outcome(n, cfgs[n], r) for n, r in zip(names, res)}, wall
 
 
 # ---------------------------------------------------------------- analysis of the outcomes
