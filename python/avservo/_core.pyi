@@ -156,10 +156,13 @@ class Controller:
     config JSON document; :class:`avservo.Controller` wraps it with a Config."""
 
     def __new__(cls, config_json: str) -> "Controller": ...
-    def step(self, t: float, q: Any, qdot: Any, y_c: Any = None, out: Optional[_F64] = None) -> _F64:
+    def step(self, t: float, q: Any, qdot: Any, y_c: Any = None, out: Optional[_F64] = None,
+             q_exposure: Any = None, t_exposure: Optional[float] = None) -> _F64:
         """tau (2,) [N m], always finite, at time t [s] (strictly increasing) from the encoder
         readings q, qdot (2,) and the frame y_c (2,) [px] that arrived since the previous step, or
-        None. Writes into ``out`` (float64, (2,)) when given and returns it."""
+        None; q_exposure (2,) [rad] and t_exposure [s]: the encoder angles latched at the frame's
+        exposure and its exposure time (docs/real-camera.md), or None. Writes into ``out``
+        (float64, (2,)) when given and returns it."""
     def reset(self) -> None:
         """Back to the state before the first step; the event log is cleared."""
     def state_vector(self) -> _F64:

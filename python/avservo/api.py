@@ -227,6 +227,13 @@ def _unpack(d: Mapping[str, Any], cfg: Config, wall: float) -> Result:
 
 def _outcome(d: Mapping[str, Any], cfg: Config, wall: float, on_divergence: str = "raise") -> Result:
     res = _unpack(d, cfg, wall)
+    stiff = [e for e in res.events if e.kind == "adaptation_stiff"]
+    if stiff:
+        import warnings
+
+        warnings.warn(f"the Euler adaptation step reached adaptation.warn_ratio = {cfg.adaptation.warn_ratio:g} of its stability "
+                      f"measure {len(stiff)} time(s), first at t = {stiff[0].t:g} s (rho = {stiff[0].value:.3g}); consider "
+                      "adaptation.discretization = 'implicit' (docs/real-camera.md)", RuntimeWarning, stacklevel=3)
     if d.get("error") is not None and on_divergence == "raise":
         raise DivergenceError(d["error"]["reason"], d["error"]["t"], res)
     return res

@@ -1446,6 +1446,8 @@ def parameter_rows(cfg: Any, base_name: str, prov_base: dict[str, Any], prov_pap
     paper = _flatten(paper_cfg.model_dump(mode="json"))
     rows = []
     for k, v in used.items():
+        if k.split(".")[0] in ("compensation", "adaptation", "start") and k in base and _same(v, base[k]):
+            continue  # the real-camera variant (docs/real-camera.md), off: not part of the reproduction
         src, note = prov_base.get(k, ("-", ""))
         if k not in base or not _same(v, base[k]):
             src, note = "user", f"preset {base_name!r} has {_val(base.get(k))}"

@@ -973,7 +973,7 @@ impl Config {
 pub const MAX_OUTPUT_SAMPLES: usize = 5_000_000;
 
 /// Names of the built-in presets.
-pub const PRESETS: [&str; 2] = ["paper", "default"];
+pub const PRESETS: [&str; 3] = ["paper", "default", "real_camera"];
 
 impl Config {
     /// Section 6 of the paper, literally: gamma_1 = gamma_2 = 10 and all other initial states null.
@@ -1047,10 +1047,30 @@ impl Config {
         c
     }
 
+    /// The real-camera variant (docs/real-camera.md): `default` in the sampled loop with a 60 Hz
+    /// camera and 0.5 px noise, the delay compensation, the implicit adaptation, the blended start
+    /// and theta(0) identified at start-up. A first design: gamma 1e-6, Gamma 2 (docs/real-camera.md).
+    pub fn real_camera() -> Config {
+        let mut c = Config::default_preset();
+        c.sampling.mode = LoopMode::Sampled;
+        c.sampling.vs_update = VsUpdate::EveryTick;
+        c.vision.rate = 60.0;
+        c.vision.noise_std = 0.5;
+        c.control.gamma_1 = 1e-6;
+        c.control.gamma_2 = 1e-6;
+        c.control.gamma_a = [2.0; 5];
+        c.compensation = CompensationConfig { exposure_encoders: true, latency: None, predictor: true, time_aligned: true };
+        c.adaptation.discretization = Discretization::Implicit;
+        c.start.reference_blend = 3.0;
+        c.start.theta0 = Theta0::Identify;
+        c
+    }
+
     pub fn preset(name: &str) -> Result<Config, AvError> {
         match name {
             "paper" => Ok(Config::paper()),
             "default" => Ok(Config::default_preset()),
+            "real_camera" => Ok(Config::real_camera()),
             _ => Err(AvError::Parse(format!("unknown preset {name:?}; valid presets: {}", PRESETS.join(", ")))),
         }
     }

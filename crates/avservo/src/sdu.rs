@@ -104,7 +104,7 @@ pub fn theta_star(k_p: &Matrix2<f64>, u: f64) -> Result<([f64; 3], [f64; 2]), Av
     if !u.is_finite() {
         return Err(AvError::range("u", u, "finite"));
     }
-    let inv = k_p.try_inverse().ok_or(AvError::Singular { what: "K_p".into(), det: k_p.determinant() })?;
+    let inv = k_p.try_inverse().ok_or_else(|| AvError::Singular { what: "K_p".into(), det: k_p.determinant() })?;
     let t1 = [inv[(0, 0)] + u * inv[(1, 0)], inv[(0, 1)] + u * inv[(1, 1)], -u];
     let t2 = [inv[(1, 0)], inv[(1, 1)]];
     Ok((t1, t2))

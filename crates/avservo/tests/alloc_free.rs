@@ -199,3 +199,31 @@ fn rk4_closed_loop_run_allocates_nothing() {
     assert_eq!(stats.n_accepted, 1000);
     assert_eq!(n, 0, "Rk4 over 1 s allocated {n} times");
 }
+
+#[test]
+fn real_camera_variant_steps_and_runs_without_allocating() {
+    // issue 17: the exposure histories, the predictor, the implicit adaptation and the
+    // identification start allocate only at construction
+    for (vs, theta0) in [
+        (avservo::config::VsUpdate::EveryTick, avservo::config::Theta0::Identify),
+        (avservo::config::VsUpdate::OnFrame, avservo::config::Theta0::Guess),
+    ] {
+        let mut cfg = Config::real_camera();
+        cfg.sampling.vs_update = vs;
+        cfg.start.theta0 = theta0;
+        cfg.start.guess_scale = Some(-900.0);
+        cfg.vision.latency = 2.0 / 60.0;
+        cfg.adaptation.discretization = avservo::config::Discretization::Euler;
+        cfg.adaptation.normalized = true;
+        cfg.adaptation.mu_theta = 1e-6;
+        let cl = ClosedLoop::new(&cfg).unwrap();
+        let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl);
+        let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
+        lp.frames.reserve(300);
+        let (r, n) = count_allocs(|| lp.run(1_000_000_000, &grid, &mut |row| { black_box(row.q); }, &mut |_| true));
+        r.unwrap();
+        assert_eq!(lp.ticks, 1001);
+        assert!(lp.ctrl.ctrl.started(), "{vs:?}: the controller started after the identification");
+        assert_eq!(n, 0, "a 1 s real_camera run ({vs:?}, {theta0:?}) allocated {n} times");
+    }
+}
