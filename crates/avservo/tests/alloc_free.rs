@@ -211,11 +211,14 @@ fn real_camera_variant_steps_and_runs_without_allocating() {
         let mut cfg = Config::real_camera();
         cfg.sampling.vs_update = vs;
         cfg.start.theta0 = theta0;
-        cfg.start.guess_scale = Some(-900.0);
+        cfg.start.guess_scale = Some(-920.0);
+        cfg.start.guess_phi = 0.9;
         cfg.vision.latency = 2.0 / 60.0;
-        cfg.adaptation.discretization = avservo::config::Discretization::Euler;
-        cfg.adaptation.normalized = true;
-        cfg.adaptation.mu_theta = 1e-6;
+        if vs == avservo::config::VsUpdate::EveryTick {
+            cfg.adaptation.discretization = avservo::config::Discretization::Euler;
+            cfg.adaptation.normalized = true;
+            cfg.adaptation.mu_theta = 1e-6;
+        }
         let cl = ClosedLoop::new(&cfg).unwrap();
         let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl);
         let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
