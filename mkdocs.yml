@@ -21,6 +21,7 @@ nav:
   - Guides:
       - Python API (contract): api.md
       - Architecture and the sampling model: architecture.md
+      - The paper's scheme on a real camera: real-camera.md
       - Baselines and robust modifications: baselines.md
       - avservo compare: compare.md
       - The comparison report: compare-output/report.md
