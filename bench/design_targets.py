@@ -25,6 +25,7 @@ import numpy as np
 import avservo
 from avservo import atomic
 from avservo import compare as C
+from avservo.metrics import t_interval
 
 DESIGNED = "paper_designed"
 DROPS = (("bernoulli", 0.05), ("bernoulli", 0.2), ("gilbert", 0.05), ("gilbert", 0.2))
@@ -55,10 +56,9 @@ def metrics(res: Any, window: float) -> dict[str, float]:
 
 
 def ci(x: np.ndarray) -> tuple[float, float, float]:
-    """mean and 95 % t-interval over the completed runs (compare's statistics, avservo.compare._mean_ci)."""
-    m = C._mean_ci(np.asarray(x, dtype=float))
-    f = [m.get(k) for k in ("mean", "lo", "hi")]
-    return tuple(math.nan if v is None else float(v) for v in f)  # type: ignore[return-value]
+    """mean and 95 % t-interval over the completed runs (compare's statistics: avservo.metrics.t_interval)."""
+    m = t_interval([float(v) for v in np.asarray(x, dtype=float) if math.isfinite(v)])
+    return tuple(math.nan if v is None else float(v) for v in m)  # type: ignore[return-value]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     cells, _ = C.layout(grid)
     plan: list[tuple[str, C.Cell, tuple[str, float] | None]] = [(c.key, c, None) for c in cells]
     plan += [(f"{grid.nominal.key},drops={m}:{d:g}", grid.nominal, (m, d)) for m, d in DROPS]
-    names = list(C.CONTROLLERS) + [DESIGNED]
+    names = [n for n in C.CONTROLLERS if n != DESIGNED] + [DESIGNED]
     t0 = time.time()
     rows: list[dict[str, Any]] = []
     design_s = 0.0

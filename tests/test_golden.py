@@ -27,6 +27,12 @@ GOLDEN = Path(__file__).parent / "golden"
 DURATION = {"paper": 0.05}
 DEFAULT_DURATION = 2.0
 MODES = ("continuous", "sampled")
+# presets whose options act only in the sampled loop (they refuse sampling.mode = "continuous")
+SAMPLED_ONLY = ("real_camera",)
+
+
+def _modes(preset: str) -> tuple[str, ...]:
+    return ("sampled",) if preset in SAMPLED_ONLY else MODES
 
 # wall-clock quantities: masked on the lines that report wall time, and in the table "Cost per run"
 _TIME_QTY = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)? ?(min|ms|s)\b")
@@ -92,7 +98,7 @@ def record() -> None:
             shutil.rmtree(GOLDEN)
         GOLDEN.mkdir()
         for p in _presets():
-            for m in MODES:
+            for m in _modes(p):
                 out = _simulate(p, m, work)
                 np.savez_compressed(GOLDEN / f"sim-{p}-{m}.npz", **_npz_arrays(out / "signals.npz"))
                 (GOLDEN / f"sim-{p}-{m}.md").write_text("\n".join(_stable((out / "report.md").read_text(), out)) + "\n")
@@ -136,7 +142,7 @@ def test_simulate_is_bit_identical(preset: str, mode: str, work: Path) -> None:
 
 def test_every_preset_has_a_golden_record() -> None:
     for p in _presets():
-        for m in MODES:
+        for m in _modes(p):
             assert (GOLDEN / f"sim-{p}-{m}.npz").is_file(), f"no golden record for preset {p!r}, {m}"
             assert zipfile.is_zipfile(GOLDEN / f"sim-{p}-{m}.npz")
 

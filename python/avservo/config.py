@@ -634,6 +634,12 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
         "alpha", "K_p", "K_v", "K", "L_k", "L_d", "velocity_cutoff")},
     **{f"robust.{k}": ("choice", "robust modification of (10) and (41), not in the paper (Ioannou and Sun 1996; docs/baselines.md)") for k in (
         "leakage", "sigma_theta", "sigma_a", "dead_zone_e", "dead_zone_sigma", "theta_min", "theta_max", "a_min", "a_max")},
+    **{f"compensation.{k}": ("choice", "real-camera variant: delay compensation, not in the paper (docs/real-camera.md)") for k in (
+        "exposure_encoders", "latency", "predictor", "time_aligned")},
+    **{f"adaptation.{k}": ("choice", "real-camera variant: the sampled updates of θ and â, not in the paper (docs/real-camera.md)") for k in (
+        "discretization", "normalized", "mu_theta", "mu_a", "gamma_theta_1", "gamma_theta_2", "warn_ratio")},
+    **{f"start.{k}": ("choice", "real-camera variant: the start, not in the paper (docs/real-camera.md)") for k in (
+        "reference_blend", "theta0", "guess_phi", "guess_scale", "identify_duration", "identify_amplitude")},
 }
 _DEFAULT_CHOICES = {
     "control.gamma_1": ("choice", "paper: 10, numerically intractable in pixel units; chosen from the gamma sweep of the reproduction report (pitfalls 4)"),

@@ -266,7 +266,7 @@ def search_design(d: Design, *, trials: int = 24, seeds: Sequence[int] = (0, 1, 
 
     runner: Any = None
     if dask is not None:
-        from .study import DaskRunner
+        from .sweep import DaskRunner
         runner = DaskRunner.local() if dask == "local" else DaskRunner.connect(dask)
 
     def score(cfgs: list[Config]) -> float:
