@@ -313,3 +313,83 @@ def test_the_help_example_is_the_default_grid():
     base, _, grid, var = compare.parse_doc(tomllib.loads(CONFIG_EXAMPLE))
     assert grid == compare.Grid() and var == compare.Variants()
     assert base.model_dump() == avservo.preset("default").model_dump()
+
+
+# ---------------------------------------------------------------- "paper, designed for the camera" and drops
+
+def _stm(mean=None, lo=None, hi=None, failed=0, peak=None, chatter=None, kinds=None):
+    st = _st(mean, lo, hi, failed=failed)
+    st["fail_kinds"] = kinds or ({"safe_stop": failed} if failed else {})
+    for key, v in (("peak_tau", peak), ("chatter_last", chatter)):
+        st[key] = {"mean": v if st["n_completed"] else None, "lo": None, "hi": None}
+    return st
+
+
+def test_designed_overrides_give_the_design_of_the_cell_and_skip_the_calibration():
+    base = avservo.preset("default")
+    grid, var = compare.Grid.quick_grid(), compare.Variants()
+    cell = compare.Cell(rate=30.0, latency=2.0, noise=0.5, scale_error=0.5, phi_error=0.0, a_hat_ratio=0.9,
+                        drop_model="gilbert", drop_rate=0.2)
+    cache: dict = {}
+    ov = compare.designed_overrides(base, grid, cell, var, cache)
+    pb = compare.prepared_base(base, grid)
+    cc = avservo.with_overrides(pb, {**compare.cell_overrides(cell, grid.burst_length),
+                                     **compare.controller_overrides(compare.PAPER, cell, base, var)})
+    assert avservo.with_overrides(cc, ov) == avservo.design(cc)
+    assert cc.vision.drop_model == "gilbert" and cc.vision.burst_length == grid.burst_length
+    assert "calibration" not in ov and ov["compensation"]["predictor"] is True
+    # a cell that differs only in the calibration shares the design (the designer does not read it)
+    from dataclasses import replace
+    assert compare.designed_overrides(base, grid, replace(cell, scale_error=0.0), var, cache) is ov
+
+
+def test_drops_factor_levels_keys_and_spec():
+    grid = compare.Grid()
+    cells, fac = compare.layout(grid)
+    drops = fac["drops"]
+    assert drops[0][1] == grid.nominal and len(drops) == len(grid.drops)
+    assert [c.key.endswith(f"drops={m}:{r:g}") for (m, r), c in drops[1:]] == [True] * (len(drops) - 1)
+    assert compare.Grid().nominal.key == "rate=60,lat=0,noise=0.5,scale=0,phi=0,ahat=0.9"  # keys of the old cells
+    assert compare.cell_overrides(grid.nominal)["vision"].keys() == {"rate", "latency", "noise_std"}
+    assert compare.level_name("drops", ("gilbert", 0.2)) == "20 % dropped, in bursts (Gilbert)"
+    assert compare.level_name("drops", ("bernoulli", 0.0)) == "no dropped frames"
+    _, _, g2, _ = compare.parse_doc({"grid": {"drops": [["gilbert", 0.1]], "burst_length": 3.0}})
+    assert g2.drops == (("gilbert", 0.1),) and g2.burst_length == 3.0
+    for bad in ([["poisson", 0.1]], [["gilbert", 1.0]], [], [["gilbert", 0.1], ["gilbert", 0.1]]):
+        with pytest.raises(ValueError, match="drops"):
+            compare.parse_doc({"grid": {"drops": bad}})
+
+
+def test_best_sentence_when_every_other_controller_failed():
+    by = {"paper": _st(failed=20), "kelly": _st(failed=20), "paper_designed": _st(0.5, 0.45, 0.55)}
+    s = compare.best_sentence(by)
+    assert "the only controller that completed any run: every other controller failed in every run" in s
+    assert "paper 20 of 20" in s and "Kelly 20 of 20" in s and "separates" not in s
+
+
+def test_designed_targets_met_missed_and_alone():
+    D = compare.DESIGNED
+    cells = {
+        "n": {"paper": _stm(1.5, 1.4, 1.6, peak=20, chatter=900), "kelly": _stm(0.9, 0.85, 0.95, peak=27, chatter=400),
+              D: _stm(0.5, 0.45, 0.55, peak=14, chatter=250)},
+        "a": {"paper": _stm(1.5, 1.4, 1.6), "kelly": _stm(0.9, 0.85, 0.95, peak=27, chatter=400),
+              D: _stm(1.9, 1.8, 2.0, peak=14, chatter=500, failed=2)},
+        "b": {"paper": _stm(failed=20), "kelly": _stm(failed=20), D: _stm(0.6, 0.5, 0.7, peak=14, chatter=200)},
+    }
+    an = {"controllers": ["paper", "kelly", D], "nominal": "n", "cells": {k: {"by_controller": v} for k, v in cells.items()},
+          "factors": {"noise": {"levels": [{"value": 0.5, "cell": "n"}, {"value": 2.0, "cell": "a"},
+                                           {"value": 3.0, "cell": "b"}]}}}
+    t = compare.designed_targets(an)
+    c = t["cells"]
+    assert c["n"]["lowest"] and c["n"]["zero_fails"] and c["n"]["peak_tau_le_kelly"] and not c["n"]["limits"]
+    assert not c["a"]["lowest"] and not c["a"]["zero_fails"] and c["a"]["chatter_last_le_kelly"] is False
+    lim = " ".join(c["a"]["limits"])
+    assert "2 of 20 runs failed (2 safe_stop)" in lim and "Kelly 0.9 px against 1.9 px" in lim
+    assert "3.8 × its value at the nominal cell" in lim and "chatter 500 against Kelly's 400" in lim
+    assert c["b"]["lowest"] and c["b"]["others_all_failed"] and c["b"]["peak_tau_le_kelly"] is None
+    s = " ".join(t["sentences"])
+    assert "**No failed run: missed** — in 2 of 3 cells; runs failed at noise 2 px (2 of 20)." in s
+    assert "in 2 of 3 cells (target: 2); in 1 of them every other controller failed in every run (noise 3 px)" in s
+    assert "**Nominal cell at most 0.7 px: met** — 0.5 px [0.45, 0.55]." in s
+    assert "**Torque chatter (last window) no higher than Kelly's: missed** — in 1 of the 2 cells" in s
+    assert compare.designed_targets({**an, "controllers": ["paper", "kelly"]}) is None

@@ -34,13 +34,15 @@ duration = 20.0            # s per run
 window = 5.0               # rms over the last window [s]
 seeds = 20                 # sampling.seed = 0 .. seeds - 1 in every cell
 controllers = ["paper", "paper_sigma", "paper_deadzone", "paper_projection",
-               "kelly", "ibvs", "broyden", "adaptive_jacobian"]
+               "kelly", "ibvs", "broyden", "adaptive_jacobian", "paper_designed"]
 noise = [0.0, 0.5, 1.0, 2.0]          # px
 rate = [30.0, 60.0, 120.0, 250.0]     # Hz, crossed with latency
 latency = [0.0, 1.0, 2.0]             # frames of the cell's rate
 scale_error = [-0.5, -0.2, 0.0, 0.2, 0.5]
 phi_error = [-0.5, -0.2, 0.0, 0.2, 0.5]   # rad
 a_hat_ratio = [0.5, 0.7, 0.9, 1.2, 1.5]
+drops = [["bernoulli", 0.0], ["bernoulli", 0.05], ["bernoulli", 0.2], ["gilbert", 0.05], ["gilbert", 0.2]]
+burst_length = 5.0         # frames: the mean burst of the gilbert levels
 max_steps_per_s = 5000
 nominal = { rate = 60.0, latency = 0.0, noise = 0.5, scale_error = 0.0, phi_error = 0.0, a_hat_ratio = 0.9 }
 

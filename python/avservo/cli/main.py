@@ -18,10 +18,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     presets = preset_names()
     # one module per command, each with its register(sub): python/avservo/cli/<command>.py
-    from . import animate, compare, mujoco, reproduce, simulate, sweep
+    from . import animate, compare, design, mujoco, reproduce, simulate, sweep
 
     reproduce.register(sub, presets)
-    for command in (simulate, sweep, mujoco, compare, animate):
+    for command in (simulate, sweep, mujoco, compare, design, animate):
         command.register(sub)
     return p
 

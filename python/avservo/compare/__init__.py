@@ -11,6 +11,7 @@ from __future__ import annotations
 from .cases import (  # noqa: F401
     CONTROLLERS,
     PAPER,
+    DESIGNED,
     PAPER_VARIANTS,
     BASELINES,
     label,
@@ -25,6 +26,7 @@ from .cases import (  # noqa: F401
     cell_overrides,
     projection_box,
     controller_overrides,
+    designed_overrides,
     case_id,
     Cases,
     build_cases,
@@ -56,6 +58,8 @@ from .verdict import (  # noqa: F401
     OTHER_METRICS,
     as_metric,
     verdict,
+    designed_cell,
+    designed_targets,
 )
 from .spec import (  # noqa: F401
     parse_doc,
@@ -65,6 +69,7 @@ from .spec import (  # noqa: F401
 __all__ = [
     "CONTROLLERS",
     "PAPER",
+    "DESIGNED",
     "PAPER_VARIANTS",
     "BASELINES",
     "label",
@@ -79,6 +84,7 @@ __all__ = [
     "cell_overrides",
     "projection_box",
     "controller_overrides",
+    "designed_overrides",
     "case_id",
     "Cases",
     "build_cases",
@@ -106,6 +112,8 @@ __all__ = [
     "OTHER_METRICS",
     "as_metric",
     "verdict",
+    "designed_cell",
+    "designed_targets",
     "parse_doc",
     "dump_doc",
 ]

@@ -3,7 +3,7 @@ each (controller, cell).
 """
 from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, Optional
 import numpy as np
 from avservo import sweep
 
@@ -23,13 +23,19 @@ CONTROLLERS: dict[str, tuple[str, str, str]] = {
                 "(docs/baselines.md §3)"),
     "adaptive_jacobian": ("adaptive_jacobian", "adaptive Jacobian", "Cheah, Liu and Slotine (2006) adaptive Jacobian "
                           "tracking with frame-difference image velocity (docs/baselines.md §4)"),
+    "paper_designed": ("paper", "paper, designed for the camera", "the paper's scheme designed for the camera: the real-camera "
+                       "variant (docs/real-camera.md) with the gains and options of avservo.design's default rules "
+                       "for each cell's camera (docs/design.md)"),
 }
 
 
 PAPER = "paper"
 
 
-PAPER_VARIANTS = ("paper", "paper_sigma", "paper_deadzone", "paper_projection")
+DESIGNED = "paper_designed"
+
+
+PAPER_VARIANTS = ("paper", "paper_sigma", "paper_deadzone", "paper_projection", DESIGNED)
 
 
 BASELINES = ("kelly", "ibvs", "broyden", "adaptive_jacobian")
@@ -48,6 +54,9 @@ FACTORS: dict[str, dict[str, str]] = {
     "phi_error": {"label": "calibration: rotation error", "unit": "rad", "field": "calibration.phi_error"},
     "a_hat_ratio": {"label": "initial arm-parameter error", "unit": "× a",
                     "field": "initial.a_hat_ratio (a_hat(0) = r a: the adaptive start and the computed-torque model)"},
+    "drops": {"label": "dropped frames", "unit": "",
+              "field": "vision.drop_model (bernoulli: independent; gilbert: bursts of mean vision.burst_length "
+                       "frames), vision.drop_rate"},
 }
 
 
@@ -64,11 +73,14 @@ class Cell:
     scale_error: float
     phi_error: float
     a_hat_ratio: float
+    drop_model: str = "bernoulli"     # vision.drop_model
+    drop_rate: float = 0.0            # vision.drop_rate (0: no frame dropped)
 
     @property
     def key(self) -> str:
-        return (f"rate={self.rate:g},lat={self.latency:g},noise={self.noise:g},scale={self.scale_error:g},"
-                f"phi={self.phi_error:g},ahat={self.a_hat_ratio:g}")
+        k = (f"rate={self.rate:g},lat={self.latency:g},noise={self.noise:g},scale={self.scale_error:g},"
+             f"phi={self.phi_error:g},ahat={self.a_hat_ratio:g}")
+        return k + (f",drops={self.drop_model}:{self.drop_rate:g}" if self.drop_rate > 0 else "")
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -90,6 +102,10 @@ class Grid:
     scale_error: tuple[float, ...] = (-0.5, -0.2, 0.0, 0.2, 0.5)
     phi_error: tuple[float, ...] = (-0.5, -0.2, 0.0, 0.2, 0.5)
     a_hat_ratio: tuple[float, ...] = (0.5, 0.7, 0.9, 1.2, 1.5)
+    # (drop_model, drop_rate): none at the nominal cell, independent drops and bursts
+    drops: tuple[tuple[str, float], ...] = (("bernoulli", 0.0), ("bernoulli", 0.05), ("bernoulli", 0.2),
+                                            ("gilbert", 0.05), ("gilbert", 0.2))
+    burst_length: float = 5.0         # vision.burst_length of the gilbert levels [frames]
     max_steps_per_s: int = 5000       # integrator budget: steps per simulated second (a run needs about 1040)
     quick: bool = False
 
@@ -97,11 +113,13 @@ class Grid:
     def quick_grid(cls) -> "Grid":
         """--quick: 9 cells, still 20 seeds per cell, 8 s runs (rms over the last 4 s)."""
         return cls(duration=8.0, window=4.0, noise=(0.0, 0.5, 2.0), rate=(60.0, 250.0), latency=(0.0, 2.0),
-                   scale_error=(0.0, 0.5), phi_error=(0.0, 0.5), a_hat_ratio=(0.5, 0.9), quick=True)
+                   scale_error=(0.0, 0.5), phi_error=(0.0, 0.5), a_hat_ratio=(0.5, 0.9),
+                   drops=(("bernoulli", 0.0), ("gilbert", 0.2)), quick=True)
 
     def as_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["nominal"] = self.nominal.as_dict()
+        d["drops"] = [list(x) for x in self.drops]
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
@@ -129,6 +147,8 @@ def layout(grid: Grid) -> tuple[list[Cell], dict[str, list[tuple[Any, Cell]]]]:
         "scale_error": [(v, replace(n, scale_error=float(v))) for v in grid.scale_error],
         "phi_error": [(v, replace(n, phi_error=float(v))) for v in grid.phi_error],
         "a_hat_ratio": [(v, replace(n, a_hat_ratio=float(v))) for v in grid.a_hat_ratio],
+        "drops": [((m, float(r)), n if float(r) == 0.0 else replace(n, drop_model=str(m), drop_rate=float(r)))
+                  for m, r in grid.drops],
     }
     cells = [n]
     for levels in fac.values():
@@ -153,8 +173,12 @@ def prepared_base(base: Any, grid: Grid) -> Any:
                    "output_dt": 1.0 / float(base.sampling.controller_rate)}})
 
 
-def cell_overrides(cell: Cell) -> dict[str, dict[str, Any]]:
-    return {"vision": {"rate": cell.rate, "latency": cell.latency / cell.rate, "noise_std": cell.noise},
+def cell_overrides(cell: Cell, burst_length: float = 5.0) -> dict[str, dict[str, Any]]:
+    """The cell's settings. Drops are set only in a cell with dropped frames (the other cells keep the base
+    config's vision.drop_*, none in the presets, so their runs are those of a grid without the drops factor)."""
+    drops = ({"drop_model": cell.drop_model, "drop_rate": cell.drop_rate, "burst_length": float(burst_length)}
+             if cell.drop_rate > 0 else {})
+    return {"vision": {"rate": cell.rate, "latency": cell.latency / cell.rate, "noise_std": cell.noise, **drops},
             "calibration": {"scale_error": cell.scale_error, "phi_error": cell.phi_error},
             "initial": {"a_hat": None, "a_hat_ratio": cell.a_hat_ratio}}
 
@@ -201,6 +225,32 @@ def controller_overrides(name: str, cell: Cell, base: Any, var: Variants) -> dic
     return {"controller": {"kind": CONTROLLERS[name][0]}, "robust": robust}
 
 
+def designed_overrides(base: Any, grid: Grid, cell: Cell, var: Variants,
+                       cache: Optional[dict[str, dict[str, dict[str, Any]]]] = None) -> dict[str, dict[str, Any]]:
+    """The overrides of "paper, designed for the camera" in one cell: the cell's config for the paper's scheme
+    (the prepared base, the cell, controller kind paper, no robust modification) designed by avservo.design's
+    default rules, as the fields that differ from that config (section -> field -> value). The design does not
+    read the calibration section (what the baselines believe), so cells that differ only there share one
+    design (``cache``)."""
+    import avservo
+    from avservo.config import flatten
+    from avservo.design import design
+    cc = avservo.with_overrides(prepared_base(base, grid), {**cell_overrides(cell, grid.burst_length),
+                                                            **controller_overrides(PAPER, cell, base, var)})
+    key = avservo.with_overrides(cc, {"calibration": {"scale_error": 0.0, "phi_error": 0.0}}).model_dump_json()
+    if cache is not None and key in cache:
+        return cache[key]
+    before, after = flatten(cc), flatten(design(cc))
+    out: dict[str, dict[str, Any]] = {}
+    for k, v in after.items():
+        if before.get(k) != v:
+            sec, f = k.split(".", 1)
+            out.setdefault(sec, {})[f] = v
+    if cache is not None:
+        cache[key] = out
+    return out
+
+
 def case_id(name: str, cell: Cell) -> str:
     return f"{name}@{cell.key}"
 
@@ -219,13 +269,17 @@ class Cases:
 def build_cases(base: Any, grid: Grid, var: Variants) -> Cases:
     cells, fac = layout(grid)
     ids, ctrl, cel, over = [], {}, {}, {}
+    cache: dict[str, dict[str, dict[str, Any]]] = {}
     for c in cells:
-        co = cell_overrides(c)
+        co = cell_overrides(c, grid.burst_length)
         for name in grid.controllers:
             k = case_id(name, c)
             ids.append(k)
             ctrl[k], cel[k] = name, c
             over[k] = {**co, **controller_overrides(name, c, base, var)}
+            if name == DESIGNED:
+                for sec, vals in designed_overrides(base, grid, c, var, cache).items():
+                    over[k][sec] = {**over[k].get(sec, {}), **vals}
     return Cases(ids, ctrl, cel, over, cells, fac)
 
 

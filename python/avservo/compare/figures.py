@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 STYLE = {
     "paper": ("#1f77b4", "o"), "paper_sigma": ("#17becf", "o"), "paper_deadzone": ("#9467bd", "o"),
     "paper_projection": ("#2ca02c", "o"), "kelly": ("#ff7f0e", "s"), "ibvs": ("#d62728", "s"),
-    "broyden": ("#8c564b", "s"), "adaptive_jacobian": ("#e377c2", "s"),
+    "broyden": ("#8c564b", "s"), "adaptive_jacobian": ("#e377c2", "s"), "paper_designed": ("#000000", "D"),
 }
 XLABEL = {"noise": "pixel noise $\\sigma_n$ [px]", "scale_error": "calibration scale error s (believed = (1 + s) × true)",
           "phi_error": "calibration rotation error [rad]", "a_hat_ratio": "initial arm parameters $\\hat a(0) / a$"}

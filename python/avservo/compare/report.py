@@ -51,10 +51,12 @@ def build(an: Mapping[str, Any], meta: Mapping[str, Any], figs: Mapping[str, Any
         + (" **Quick mode**: fewer cells and shorter runs than the default grid (see Setup); the numbers describe "
            "this grid only." if gr.get("quick") else ""))
     _verdict(d, an)
+    _designed_targets(d, an)
     _summary_table(d, an)
     _setup(d, an, meta)
-    for f in ("noise", "rate_latency", "scale_error", "phi_error", "a_hat_ratio"):
-        _factor_section(d, an, f, figs)
+    for f in ("noise", "rate_latency", "scale_error", "phi_error", "a_hat_ratio", "drops"):
+        if f in an["factors"]:
+            _factor_section(d, an, f, figs)
     _effort(d, an, figs)
     _failures(d, an, figs)
     _timing(d, an, meta)
@@ -82,7 +84,7 @@ def _verdict(d: Doc, an: Mapping[str, Any]) -> None:
         "from every mean and counted in the failure rates. Each cell counts once (the nominal cell belongs to every "
         f"factor); {an['n_cells']} cells in all.")
     base = [s for s in v["summary"] if s["a"] == compare.PAPER]
-    var = [s for s in v["summary"] if s["a"] != compare.PAPER]
+    var = [s for s in v["summary"] if s["a"] not in (compare.PAPER, compare.DESIGNED)]
     if base:
         d.p("**The paper's scheme against each baseline:**")
         d.ul([s["sentence"] for s in base])
@@ -284,3 +286,41 @@ def markdown_summary(an: Mapping[str, Any]) -> str:
     """The verdict's summary sentences as markdown bullets (printed by the command)."""
     return "\n".join("- " + s["sentence"] for s in an["verdict"]["summary"])
 
+
+
+# ------------------------------------------------- "paper, designed for the camera" (issue 17): its own section
+
+def _designed_targets(d: Doc, an: Mapping[str, Any]) -> None:
+    """The designed variant against the paper's scheme and against every controller, and issue 17's targets cell
+    by cell (avservo.compare.designed_targets): met or missed, and the numbers that limit a missed one."""
+    t = an["verdict"].get("designed")
+    if t is None:
+        return
+    D = compare.DESIGNED
+    d.h(2, "The paper's scheme designed for the camera")
+    d.p(f"**{compare.label(D)}** (`{D}`): {compare.CONTROLLERS[D][2]}. Each cell's config for the paper's scheme "
+        "is designed by `avservo.design` (default rules, no search); the runs use the same seeds as every other "
+        "controller.")
+    pair = [s for s in an["verdict"]["summary"] if s["a"] == D]
+    if pair:
+        d.ul([pair[0]["sentence"]])
+    d.p("**Targets** (issue 17; a cell's lowest counts only where the designed variant's interval separates from "
+        "every other controller's, or where no other controller completed a run):")
+    d.ul(t["sentences"])
+    rows = []
+    for key, c in t["cells"].items():
+        st = an["cells"][key]["by_controller"][D]
+        bo = c.get("best_other")
+        best = (f"{compare.label(bo)}, {_ci(an['cells'][key]['by_controller'][bo])}" if bo else
+                "every other controller failed in every run")
+        met = c["zero_fails"] and c["lowest"] and c["peak_tau_le_kelly"] is not False \
+            and c["chatter_last_le_kelly"] is not False
+        rows.append((compare.cell_name(an, key), _fails(st), _ci(st), best,
+                     "yes" if c["lowest"] else "no", _yn(c["peak_tau_le_kelly"]), _yn(c["chatter_last_le_kelly"]),
+                     "met" if met else "missed: " + "; ".join(c["limits"])))
+    d.table(["cell", "failed", "rms |e_c| [px]", "best other controller", "lowest (separated)",
+             "peak |τ| ≤ Kelly's", "chatter ≤ Kelly's", "targets"], rows)
+
+
+def _yn(x: Any) -> str:
+    return "—" if x is None else ("yes" if x else "no")

@@ -40,6 +40,9 @@ def runs_table(tab: Any, cases: Cases) -> dict[str, np.ndarray]:
                            "cell": np.array([cases.cell[k].key for k in case], dtype=object)}
     for f in CELL_FIELDS:
         out[f] = np.array([getattr(cases.cell[k], f) for k in case], dtype=float)
+    out["drop_model"] = np.array([cases.cell[k].drop_model if cases.cell[k].drop_rate > 0 else None for k in case],
+                                 dtype=object)
+    out["drop_rate"] = np.array([cases.cell[k].drop_rate for k in case], dtype=float)
     out["seed"] = np.asarray(cols["seed"], dtype=np.int64)
     out["status"] = cols["status"]
     out["reason"] = cols["reason"]
@@ -123,6 +126,7 @@ def cell_stats(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
         "rms_tau": _mean_ci(np.asarray(rows["rms_tau"], dtype=float)[ok]),
         "chatter_last": _mean_ci(np.asarray(rows["chatter_last"], dtype=float)[ok]),
         "chatter": _mean_ci(np.asarray(rows["chatter"], dtype=float)[ok]),
+        "peak_tau": _mean_ci(np.asarray(rows["peak_tau"], dtype=float)[ok]),
         "t_stop_max_s": max([t for t in tt if math.isfinite(t)], default=None),
         "t_stop_min_s": min([t for t in tt if math.isfinite(t)], default=None),
         "wall_median_s": float(np.nanmedian(rows["wall_s"])) if np.any(np.isfinite(rows["wall_s"])) else None,

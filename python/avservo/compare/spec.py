@@ -37,6 +37,23 @@ def _level_list(v: Any, where: str, lo: Optional[float] = None, lo_open: bool = 
     return out
 
 
+def _drop_levels(v: Any, where: str) -> tuple[tuple[str, float], ...]:
+    """[grid] drops: a non-empty list of [model, rate] pairs, model "bernoulli" or "gilbert", 0 <= rate < 1."""
+    if not isinstance(v, list) or not v:
+        raise sweep.SpecError(f"{where}: expected a non-empty list of [model, rate] pairs, got {v!r}")
+    out = []
+    for i, x in enumerate(v):
+        if not (isinstance(x, list) and len(x) == 2 and x[0] in ("bernoulli", "gilbert")):
+            raise sweep.SpecError(f"{where}[{i}]: expected [\"bernoulli\" or \"gilbert\", rate], got {x!r}")
+        r = _number(x[1], f"{where}[{i}] rate", 0.0)
+        if r >= 1.0:
+            raise sweep.SpecError(f"{where}[{i}] rate: must be < 1, got {r:g}")
+        out.append((str(x[0]), r))
+    if len({(m, r) if r > 0 else r for m, r in out}) != len(out):
+        raise sweep.SpecError(f"{where}: a level appears twice in {v!r}")
+    return tuple(out)
+
+
 _BOUNDS = {"rate": (0.0, True), "latency": (0.0, False), "noise": (0.0, False), "scale_error": (-1.0, True),
            "phi_error": (None, False), "a_hat_ratio": (0.0, True)}
 
@@ -74,11 +91,16 @@ def parse_doc(doc: Mapping[str, Any], base_dir: Any = None, quick: bool = False)
             if PAPER not in v:
                 raise sweep.SpecError(f"{w}: must include {PAPER!r} (the verdict compares every other controller with it)")
             upd[k] = tuple(x for x in CONTROLLERS if x in v)
+        elif k == "drops":
+            upd[k] = _drop_levels(v, w)
+        elif k == "burst_length":
+            upd[k] = _number(v, w, 1.0)
         elif k == "nominal":
             if not isinstance(v, Mapping):
                 raise sweep.SpecError(f"{w}: expected a table of {', '.join(CELL_FIELDS)}, got {v!r}")
             spec._unknown(v, CELL_FIELDS, w)
-            upd[k] = replace(grid.nominal, **{kk: _number(vv, f"{w}.{kk}", *_BOUNDS[kk]) for kk, vv in v.items()})
+            nv: dict[str, Any] = {kk: _number(vv, f"{w}.{kk}", *_BOUNDS[kk]) for kk, vv in v.items()}
+            upd[k] = replace(grid.nominal, **nv)
         else:  # a factor's levels
             upd[k] = _level_list(v, w, *_BOUNDS[k])
     grid = replace(grid, **upd)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from typing import Any, Mapping, Optional, Sequence
-from .cases import BASELINES, FACTORS, PAPER, PAPER_VARIANTS, label
+from .cases import BASELINES, DESIGNED, FACTORS, PAPER, PAPER_VARIANTS, label
 
 
 def pair_outcome(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
@@ -125,6 +125,10 @@ def best_sentence(by: Mapping[str, Mapping[str, Any]], o: Optional[Mapping[str, 
         return "Every controller failed in every run of this cell."
     b = o["best"]
     s = f"Lowest mean rms |e_c|: {label(b)}, {_ci(by[b])}"
+    if len(by) > 1 and len(o["all_failed"]) == len(by) - 1:
+        return (s + f"; the only controller that completed any run: every other controller failed in every run of "
+                f"this cell (" + ", ".join(f"{label(k)} {by[k]['n_broken']} of {by[k]['n_runs']}"
+                                          for k in o["all_failed"]) + ").")
     if not o["tied"]:
         s += "; its interval separates from every other controller's."
     else:
@@ -145,6 +149,11 @@ def level_name(factor: str, value: Any) -> str:
     if factor == "rate_latency":
         r, lat = value
         return f"{_g(float(r))} Hz, latency {_g(float(lat))} frame{'' if float(lat) == 1 else 's'}"
+    if factor == "drops":
+        m, r = value
+        if float(r) == 0.0:
+            return "no dropped frames"
+        return f"{_g(100 * float(r))} % dropped, " + ("in bursts (Gilbert)" if m == "gilbert" else "independently")
     unit = FACTORS[factor]["unit"]
     pre = {"noise": "noise", "scale_error": "scale error", "phi_error": "rotation error",
            "a_hat_ratio": "a_hat(0) ="}[factor]
@@ -258,4 +267,103 @@ def verdict(an: Mapping[str, Any]) -> dict[str, Any]:
                     other_summary.append({"metric": m, "a": PAPER, "b": b, "sentence": summary_sentence(
                         PAPER, b, res, an, ("lower", "higher"), what)})
     best_counts = Counter(v["best"]["best"] for v in per_cell.values() if v["best"]["best"] is not None)
-    return {"cells": per_cell, "summary": summary, "other_summary": other_summary, "best_counts": dict(best_counts)}
+    return {"cells": per_cell, "summary": summary, "other_summary": other_summary, "best_counts": dict(best_counts),
+            "designed": designed_targets(an)}
+
+
+# ------------------------------------------------------------- the designed variant's targets (issue 17)
+
+TARGET_LOWEST_SHARE = 2.0 / 3.0   # lowest mean rms |e_c|, intervals separating, in at least this share of cells
+TARGET_NOMINAL_PX = 0.7           # mean rms |e_c| at the nominal cell at most this [px]
+
+
+def _mean(st: Mapping[str, Any], key: str) -> Optional[float]:
+    m = st.get(key)
+    return None if m is None else m["mean"]
+
+
+def designed_cell(by: Mapping[str, Mapping[str, Any]], nominal_mean: Optional[float]) -> dict[str, Any]:
+    """The targets of "paper, designed for the camera" in one cell, from the cell statistics of every controller:
+    no failed run; the lowest mean rms |e_c| with its interval separating from every other controller's (or the
+    only controller that completed any run); peak torque and chatter (last window) no higher than Kelly's (means
+    over the completed runs). ``limits``: the sentences that say, from the same numbers, what misses a target."""
+    d = by[DESIGNED]
+    others = {k: v for k, v in by.items() if k != DESIGNED}
+    done = {k: v for k, v in others.items() if v["n_completed"]}
+    out: dict[str, Any] = {"fails": d["n_broken"], "n_runs": d["n_runs"], "zero_fails": d["n_broken"] == 0,
+                           "others_all_failed": not done, "limits": []}
+    lim: list[str] = out["limits"]
+    if d["n_broken"]:
+        kinds = ", ".join(f"{n} {k}" for k, n in sorted(d["fail_kinds"].items()))
+        lim.append(f"{d['n_broken']} of {d['n_runs']} runs failed ({kinds})")
+    if not d["n_completed"]:
+        out["lowest"] = False
+        lim.append("no completed run")
+    elif not done:
+        out["lowest"] = True
+        out["best_other"] = None
+    else:
+        best_other = min(done, key=lambda k: done[k]["mean_rms_px"])
+        out["best_other"] = best_other
+        b = done[best_other]
+        beat = [k for k, v in done.items() if v["mean_rms_px"] <= d["mean_rms_px"]]
+        overlap = [k for k, v in done.items() if k not in beat and not (
+            d["ci95_hi_px"] is not None and v["ci95_lo_px"] is not None and d["ci95_hi_px"] < v["ci95_lo_px"])]
+        out["lowest"] = not beat and not overlap
+        if beat:
+            lim.append("lower mean rms |e_c|: " + ", ".join(f"{label(k)} {_g(done[k]['mean_rms_px'])} px" for k in beat)
+                       + f" against {_g(d['mean_rms_px'])} px")
+        elif overlap:
+            lim.append("the lowest mean, but its interval overlaps " + ", ".join(
+                f"{label(k)}'s ({_ci(done[k])})" for k in overlap) + f" (its own: {_ci(d)})")
+        if (beat or overlap) and nominal_mean:
+            lim.append(f"its own rms |e_c| is {_g(d['mean_rms_px'] / nominal_mean)} × its value at the nominal cell")
+        out["ratio_best_other"] = d["mean_rms_px"] / b["mean_rms_px"] if b["mean_rms_px"] else None
+    if d["n_completed"] and nominal_mean:
+        out["ratio_to_nominal"] = d["mean_rms_px"] / nominal_mean
+    k = by.get("kelly")
+    for key, name in (("peak_tau", "peak |τ|"), ("chatter_last", "chatter")):
+        mine, kel = _mean(d, key), (_mean(k, key) if k is not None else None)
+        if mine is None or kel is None:
+            out[f"{key}_le_kelly"] = None
+        else:
+            out[f"{key}_le_kelly"] = mine <= kel
+            if mine > kel:
+                lim.append(f"{name} {_g(mine)} against Kelly's {_g(kel)} (ratio {_g(mine / kel)})")
+    return out
+
+
+def designed_targets(an: Mapping[str, Any]) -> Optional[dict[str, Any]]:
+    """The designed variant's targets over the cells (None without it in the grid), and one sentence per target,
+    every number counted from the cell statistics."""
+    if DESIGNED not in an["controllers"]:
+        return None
+    nom = an["cells"][an["nominal"]]["by_controller"][DESIGNED]
+    cells = {key: designed_cell(cd["by_controller"], nom["mean_rms_px"]) for key, cd in an["cells"].items()}
+    n = len(cells)
+    zero = [k for k, c in cells.items() if c["zero_fails"]]
+    low = [k for k, c in cells.items() if c["lowest"]]
+    alone = [k for k, c in cells.items() if c["others_all_failed"] and c["lowest"]]
+    need = math.ceil(TARGET_LOWEST_SHARE * n)
+    sent = []
+    miss = [f"{cell_name(an, k)} ({c['fails']} of {c['n_runs']})" for k, c in cells.items() if not c["zero_fails"]]
+    sent.append(f"**No failed run: {'met' if not miss else 'missed'}** — in {len(zero)} of {n} cells"
+                + (f"; runs failed at {', '.join(miss)}." if miss else "."))
+    s = (f"**Lowest mean rms |e_c|, interval separating from every other controller's: "
+         f"{'met' if len(low) >= need else 'missed'}** — in {len(low)} of {n} cells (target: {need})")
+    if alone:
+        s += (f"; in {len(alone)} of them every other controller failed in every run ("
+              + ", ".join(cell_name(an, k) for k in alone) + ")")
+    sent.append(s + ".")
+    nm = nom["mean_rms_px"]
+    sent.append(f"**Nominal cell at most {_g(TARGET_NOMINAL_PX)} px: "
+                f"{'met' if nm is not None and nm <= TARGET_NOMINAL_PX else 'missed'}** — {_ci(nom)}.")
+    for key, name in (("peak_tau", "Peak torque"), ("chatter_last", "Torque chatter (last window)")):
+        comp = [k for k, c in cells.items() if c[f"{key}_le_kelly"] is not None]
+        ok = [k for k in comp if cells[k][f"{key}_le_kelly"]]
+        sent.append(f"**{name} no higher than Kelly's: {'met' if len(ok) == len(comp) else 'missed'}** — in "
+                    f"{len(ok)} of the {len(comp)} cells where both completed runs"
+                    + (f"; higher at {', '.join(cell_name(an, k) for k in comp if k not in ok)}." if len(ok) < len(comp)
+                       else "."))
+    return {"cells": cells, "sentences": sent, "n_zero_fails": len(zero), "n_lowest": len(low), "lowest_needed": need,
+            "n_cells": n}
