@@ -28,8 +28,7 @@ fn main() {
                 tr.stats.n_rhs, tr.stats.n_accepted, tr.stats.n_rejected, tr.ticks, tr.t.len(), tr.frames.len(), tr.events.len());
         }
         "hybrid-norecord" => {
-            let cl = ClosedLoop::new(&hy).unwrap();
-            let mut lp = hybrid_loop(&hy, &cl);
+            let mut lp = hybrid_loop(&hy, &avservo::resolve::resolve(&hy).unwrap());
             let grid = output_grid(&hy);
             let t_end = (hy.solver.duration * 1e9).round() as u64;
             lp.run(t_end, &grid, &mut |r| { black_box(r.q); }, &mut |_| true).expect("100 s run");

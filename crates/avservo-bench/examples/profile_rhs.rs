@@ -2,7 +2,7 @@
 //!   cargo build --release -p avservo-bench --example profile_rhs
 //!   valgrind --tool=callgrind target/release/examples/profile_rhs core|fused|run-core|run-fused 100000
 //! `alt N`: both contenders alternating, wall and thread CPU ns per RHS.
-//! Inlining depends on the binary: this one has no other caller of Controller::evaluate_t, so the
+//! Inlining depends on the binary: this one has no other caller of Controller::evaluate_trig, so the
 //! core's blocks may inline here and not in the bench binary; compare with care.
 
 use avservo::config::Config;

@@ -8,7 +8,7 @@ use avservo::config::{schedule_ns, Config};
 use avservo::integrate::{Dopri5, Stats};
 use avservo::plant::Integrated;
 use avservo::simulate::hybrid_loop;
-use avservo::ClosedLoop;
+use avservo::resolve::resolve;
 use nalgebra::{Vector2, Vector4};
 
 /// What each tick of a hybrid run fed its controller and plant: (q, qdot) read at the tick, the
@@ -29,8 +29,7 @@ pub struct TickLog {
 /// (`encoder.counts_per_rev = 0`, velocity "exact"), so that the row's (q, qdot) is the reading.
 pub fn tick_log(cfg: &Config) -> TickLog {
     assert!(cfg.encoder.counts_per_rev == 0 && cfg.encoder.velocity == avservo::config::VelocitySource::Exact, "exact encoders only");
-    let cl = ClosedLoop::new(cfg).expect("hybrid config");
-    let mut lp = hybrid_loop(cfg, &cl);
+    let mut lp = hybrid_loop(cfg, &resolve(cfg).expect("hybrid config"));
     let t_end = (cfg.solver.duration * 1e9).round() as u64;
     let rate = cfg.sampling.controller_rate;
     let t_ns: Vec<u64> = (0..).map(|k| schedule_ns(k, rate)).take_while(|&t| t <= t_end).collect();

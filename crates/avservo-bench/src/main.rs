@@ -20,6 +20,7 @@ use avservo::config::Config;
 use avservo::controller::CtrlState;
 use avservo::integrate::{Dopri5, Integrator, OdeSystem, Stats};
 use avservo::plant::ArmPlant;
+use avservo::resolve::{resolve, Resolved};
 use avservo::simulate::{hybrid_loop, output_grid};
 use avservo::{simulate, ClosedLoop, State, N_STATE};
 use avservo_bench::fused::Fused;
@@ -179,8 +180,8 @@ fn ctrl_replay(cfg: &Config, log: &TickLog, taus: &mut [Vector2<f64>]) -> (bool,
 
 /// The whole hybrid loop without recording (a no-op recorder on the output grid).
 #[inline(never)]
-fn hybrid_norecord(cfg: &Config, cl: &ClosedLoop, grid: &[f64]) -> Wc {
-    let mut lp = hybrid_loop(cfg, cl);
+fn hybrid_norecord(cfg: &Config, sys: &Resolved, grid: &[f64]) -> Wc {
+    let mut lp = hybrid_loop(cfg, sys);
     let t_end = (cfg.solver.duration * 1e9).round() as u64;
     let (r, w) = timed(|| lp.run(t_end, grid, &mut |r| { black_box(r.q); }, &mut |_| true));
     r.expect("hybrid run");
@@ -278,7 +279,8 @@ fn hybrid_section(sz: &Sizes, out: &mut Map<String, Value>) {
     let (mut replay_rhs, mut replay_rhs_lin, mut identical) = (0usize, 0usize, true);
     let mut f_cont = || timed(|| black_box(simulate(&cont, &mut |_| true).expect("continuous run"))).1;
     let mut f_hy = || timed(|| black_box(simulate(&hy, &mut |_| true).expect("hybrid run"))).1;
-    let mut f_norec = || hybrid_norecord(&hy, &cl, &grid);
+    let hy_sys = resolve(&hy).expect("hybrid config");
+    let mut f_norec = || hybrid_norecord(&hy, &hy_sys, &grid);
     let mut f_plant = || {
         let (n, w) = plant_replay(&hy, plant, &log);
         replay_rhs = n;

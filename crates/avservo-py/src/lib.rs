@@ -2,11 +2,11 @@
 
 use avservo::config::{ArmConfig, CameraConfig, Config};
 use avservo::blocks::Controller as _;
-use avservo::any_controller::{supervised, AnyController};
+use avservo::controller_kind::{supervised, AnyController};
 use avservo::sensors::Frame;
 use avservo::simulate::{SimError, Trajectory};
 use avservo::supervisor::Supervised;
-use avservo::{arm, camera, regressor as reg, sdu as sdu_mod, AvError, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};
+use avservo::{arm, projection, regressor as reg, sdu as sdu_mod, AvError, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};
 use nalgebra::{Matrix2, Vector2};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
@@ -321,7 +321,7 @@ fn arm_open_loop<'py>(
         let grid: Vec<f64> = to.iter().copied().collect();
         let taus: Vec<Vector2<f64>> = (0..tk.len() - 1).map(|k| Vector2::new(tau[(k, 0)], tau[(k, 1)])).collect();
         let knots: Vec<f64> = tk.iter().copied().collect();
-        let rows = avservo::plant::arm_open_loop(&cfg, &knots, &taus, &grid)
+        let rows = avservo::open_loop::arm_open_loop(&cfg, &knots, &taus, &grid)
             .map_err(|e| match e {
                 SimError::Config(e) => cfg_err(e),
                 other => PyRuntimeError::new_err(format!("arm_open_loop: {other}")),
@@ -403,7 +403,7 @@ fn presets() -> Vec<&'static str> {
 /// Check a config document without running it (ranges, singular start, SDU existence).
 #[pyfunction]
 fn validate(config_json: &str) -> PyResult<()> {
-    guard(|| avservo::ClosedLoop::new(&parse(config_json)?).map(|_| ()).map_err(cfg_err))
+    guard(|| avservo::resolve::resolve(&parse(config_json)?).map(|_| ()).map_err(cfg_err))
 }
 
 #[pyfunction]
@@ -421,7 +421,7 @@ fn state_layout() -> Vec<(&'static str, usize, usize)> {
 fn camera_matrix<'py>(py: Python<'py>, f: f64, Z: f64, alpha_1: f64, alpha_2: f64, phi: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let c = CameraConfig { f, z: Z, alpha_1, alpha_2, phi, y_c0: None };
     c.validate().map_err(cfg_err)?;
-    Ok(mat2(py, &camera::camera_matrix(&c)))
+    Ok(mat2(py, &projection::camera_matrix(&c)))
 }
 
 #[pyfunction]

@@ -47,19 +47,20 @@ impl Trig {
 }
 
 impl Arm {
+    // `_trig`: the sines and cosines of q given (computed once per evaluation, shared by every term).
     pub fn new(c: &ArmConfig) -> Self {
         Arm { l1: c.l1, l2: c.l2, a: arm_parameters(c) }
     }
 
     /// y = k(q), eq. (46)-(47).
     #[inline]
-    pub fn forward_kinematics_t(&self, t: &Trig) -> Vector2<f64> {
+    pub fn forward_kinematics_trig(&self, t: &Trig) -> Vector2<f64> {
         Vector2::new(self.l1 * t.c1 + self.l2 * t.c12, self.l1 * t.s1 + self.l2 * t.s12)
     }
 
     /// J = dk/dq.
     #[inline]
-    pub fn jacobian_t(&self, t: &Trig) -> Matrix2<f64> {
+    pub fn jacobian_trig(&self, t: &Trig) -> Matrix2<f64> {
         Matrix2::new(
             -self.l1 * t.s1 - self.l2 * t.s12, -self.l2 * t.s12,
             self.l1 * t.c1 + self.l2 * t.c12, self.l2 * t.c12,
@@ -68,7 +69,7 @@ impl Arm {
 
     /// Jdot = dJ/dt along (q, qdot).
     #[inline]
-    pub fn jacobian_dot_t(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
+    pub fn jacobian_dot_trig(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
         let w1 = qdot[0];
         let w12 = qdot[0] + qdot[1];
         Matrix2::new(
@@ -78,50 +79,79 @@ impl Arm {
     }
 
     #[inline]
-    pub fn inertia_t(&self, t: &Trig) -> Matrix2<f64> {
+    pub fn inertia_trig(&self, t: &Trig) -> Matrix2<f64> {
         let a = &self.a;
         let m12 = a[2] + a[1] * t.c2;
         Matrix2::new(a[0] + 2.0 * a[1] * t.c2, m12, m12, a[2])
     }
 
     #[inline]
-    pub fn coriolis_t(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
+    pub fn coriolis_trig(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
         let h = self.a[1] * t.s2;
         Matrix2::new(-h * qdot[1], -h * (qdot[0] + qdot[1]), h * qdot[0], 0.0)
     }
 
     #[inline]
-    pub fn gravity_t(&self, t: &Trig) -> Vector2<f64> {
+    pub fn gravity_trig(&self, t: &Trig) -> Vector2<f64> {
         Vector2::new(self.a[3] * t.s1 + self.a[4] * t.s12, self.a[4] * t.s12)
     }
 
     /// Forward dynamics (3): qddot = M^{-1} (tau - C qdot - g).
     #[inline]
-    pub fn forward_dynamics_t(&self, t: &Trig, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
-        let rhs = tau - self.coriolis_t(t, qdot) * qdot - self.gravity_t(t);
-        solve2(&self.inertia_t(t), &rhs)
+    pub fn forward_dynamics_trig(&self, t: &Trig, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+        let rhs = tau - self.coriolis_trig(t, qdot) * qdot - self.gravity_trig(t);
+        solve2(&self.inertia_trig(t), &rhs)
     }
 
     pub fn forward_kinematics(&self, q: &Vector2<f64>) -> Vector2<f64> {
-        self.forward_kinematics_t(&Trig::new(q))
+        self.forward_kinematics_trig(&Trig::new(q))
     }
     pub fn jacobian(&self, q: &Vector2<f64>) -> Matrix2<f64> {
-        self.jacobian_t(&Trig::new(q))
+        self.jacobian_trig(&Trig::new(q))
     }
     pub fn jacobian_dot(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
-        self.jacobian_dot_t(&Trig::new(q), qdot)
+        self.jacobian_dot_trig(&Trig::new(q), qdot)
     }
     pub fn inertia(&self, q: &Vector2<f64>) -> Matrix2<f64> {
-        self.inertia_t(&Trig::new(q))
+        self.inertia_trig(&Trig::new(q))
     }
     pub fn coriolis(&self, q: &Vector2<f64>, qdot: &Vector2<f64>) -> Matrix2<f64> {
-        self.coriolis_t(&Trig::new(q), qdot)
+        self.coriolis_trig(&Trig::new(q), qdot)
     }
     pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
-        self.gravity_t(&Trig::new(q))
+        self.gravity_trig(&Trig::new(q))
     }
     pub fn forward_dynamics(&self, q: &Vector2<f64>, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
-        self.forward_dynamics_t(&Trig::new(q), qdot, tau)
+        self.forward_dynamics_trig(&Trig::new(q), qdot, tau)
+    }
+    // Former names: `_t` meant "trig given" (t is time everywhere else).
+    #[deprecated(note = "renamed forward_kinematics_trig")]
+    pub fn forward_kinematics_t(&self, t: &Trig) -> Vector2<f64> {
+        self.forward_kinematics_trig(t)
+    }
+    #[deprecated(note = "renamed jacobian_trig")]
+    pub fn jacobian_t(&self, t: &Trig) -> Matrix2<f64> {
+        self.jacobian_trig(t)
+    }
+    #[deprecated(note = "renamed jacobian_dot_trig")]
+    pub fn jacobian_dot_t(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        self.jacobian_dot_trig(t, qdot)
+    }
+    #[deprecated(note = "renamed inertia_trig")]
+    pub fn inertia_t(&self, t: &Trig) -> Matrix2<f64> {
+        self.inertia_trig(t)
+    }
+    #[deprecated(note = "renamed coriolis_trig")]
+    pub fn coriolis_t(&self, t: &Trig, qdot: &Vector2<f64>) -> Matrix2<f64> {
+        self.coriolis_trig(t, qdot)
+    }
+    #[deprecated(note = "renamed gravity_trig")]
+    pub fn gravity_t(&self, t: &Trig) -> Vector2<f64> {
+        self.gravity_trig(t)
+    }
+    #[deprecated(note = "renamed forward_dynamics_trig")]
+    pub fn forward_dynamics_t(&self, t: &Trig, qdot: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+        self.forward_dynamics_trig(t, qdot, tau)
     }
 }
 

@@ -13,7 +13,7 @@ pub trait Plant<const NX: usize> {
     /// Joint positions and velocities of a state.
     fn q_qdot(x: &SVector<f64, NX>) -> (Vector2<f64>, Vector2<f64>);
     /// Stop the run (e.g. a singular configuration); None: go on.
-    fn check(&self, _t: f64, _x: &SVector<f64, NX>) -> Option<crate::Divergence> {
+    fn check(&self, _t: f64, _x: &SVector<f64, NX>) -> Option<crate::error::Divergence> {
         None
     }
 }
@@ -86,7 +86,7 @@ pub struct CtrlSignals {
     pub omega_f: Vector2<f64>,
     pub y_c_meas: Vector2<f64>,
     /// the controller's whole state in STATE_LAYOUT order after (q, qdot); NaN if it has another layout
-    pub state: [f64; crate::controller::N_CTRL],
+    pub state: [f64; crate::state::N_CTRL],
 }
 
 impl Default for CtrlSignals {
@@ -102,7 +102,7 @@ impl Default for CtrlSignals {
             x_r: n2,
             omega_f: n2,
             y_c_meas: n2,
-            state: [f64::NAN; crate::controller::N_CTRL],
+            state: [f64::NAN; crate::state::N_CTRL],
         }
     }
 }

@@ -1,4 +1,5 @@
-//! The crate's one error type.
+//! The crate's errors: config errors ([`AvError`]), why an integration stopped ([`Divergence`]), and
+//! a run that failed ([`RunError`], with the partial result; `SimError` is it for a `Trajectory`).
 
 use thiserror::Error;
 
@@ -55,5 +56,33 @@ impl std::fmt::Display for Divergence {
             Divergence::Plant(m) => write!(f, "plant: {m}"),
             Divergence::NonFiniteSignal { name } => write!(f, "signal {name} became non-finite (the states stayed finite)"),
         }
+    }
+}
+
+/// A run that failed. `P` is the partial result it carries (`simulate::Trajectory`: that is
+/// `SimError`); generic so that this module needs nothing from the modules that use it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunError<P> {
+    Config(AvError),
+    /// The run stopped early; `partial` holds every output time reached.
+    Diverged { reason: Divergence, t: f64, partial: Box<P> },
+    /// A bug: a panic inside one run of a batch, caught so the other runs survive.
+    Internal(String),
+}
+
+impl<P> std::fmt::Display for RunError<P> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Config(e) => write!(f, "{e}"),
+            RunError::Diverged { reason, t, .. } => write!(f, "simulation stopped at t = {t:.6} s: {reason}"),
+            RunError::Internal(m) => write!(f, "internal error in avservo core: {m}"),
+        }
+    }
+}
+impl<P: std::fmt::Debug> std::error::Error for RunError<P> {}
+
+impl<P> From<AvError> for RunError<P> {
+    fn from(e: AvError) -> Self {
+        RunError::Config(e)
     }
 }

@@ -8,7 +8,7 @@
 
 use crate::arm::Arm;
 use crate::blocks::{Controller, SteppedPlant};
-use crate::camera::Camera;
+use crate::projection::Camera;
 use crate::error::Divergence;
 use crate::integrate::Stopped;
 use crate::sensors::{CameraSensor, Encoders, Frame};

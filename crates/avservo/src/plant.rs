@@ -6,7 +6,7 @@
 use crate::arm::{Arm, Trig};
 use crate::blocks::{Plant, SteppedPlant};
 use crate::error::Divergence;
-use crate::integrate::{Dopri5, DormandPrince54, Erk, ErkRun, OdeSystem, Stopped, Tableau};
+use crate::integrate::{DormandPrince54, Erk, ErkRun, OdeSystem, Stopped, Tableau};
 use nalgebra::{SVector, Vector2, Vector4};
 
 /// The arm with its stop rule: |sin q2| < singular_tol ends the run (assumption A2).
@@ -20,7 +20,7 @@ impl Plant<4> for ArmPlant {
     #[inline(always)]
     fn derivative(&self, _t: f64, x: &Vector4<f64>, tau: &Vector2<f64>, dx: &mut Vector4<f64>) {
         let (q, qdot) = Self::q_qdot(x);
-        let qddot = self.arm.forward_dynamics_t(&Trig::new(&q), &qdot, tau);
+        let qddot = self.arm.forward_dynamics_trig(&Trig::new(&q), &qdot, tau);
         *dx = Vector4::new(qdot[0], qdot[1], qddot[0], qddot[1]);
     }
 
@@ -103,53 +103,8 @@ impl<P: Plant<NX>, const NX: usize, T: Tableau<S, W>, const S: usize, const W: u
     }
 }
 
-/// The arm of `cfg` from its initial state, driven open loop: `tau[k]` held on
-/// [t_knots[k], t_knots[k+1]), integrated as in the hybrid loop; states [q, qdot] at `t_out`
-/// (nondecreasing, within the knots). For cross-checks against other engines.
-pub fn arm_open_loop(cfg: &crate::Config, t_knots: &[f64], tau: &[Vector2<f64>], t_out: &[f64]) -> Result<Vec<[f64; 4]>, crate::SimError> {
-    use crate::AvError;
-    if t_knots.len() < 2 || tau.len() != t_knots.len() - 1 {
-        return Err(AvError::Shape { field: "tau".into(), expected: format!("{} torques for {} knots", t_knots.len().saturating_sub(1), t_knots.len()), got: tau.len().to_string() }.into());
-    }
-    for w in t_knots.windows(2) {
-        if !(w[1] > w[0]) {
-            return Err(AvError::range("t_knots", w[1], "strictly increasing").into());
-        }
-    }
-    for w in t_out.windows(2) {
-        if !(w[1] >= w[0]) {
-            return Err(AvError::range("t_out", w[1], "nondecreasing").into());
-        }
-    }
-    let (t0, t1) = (t_knots[0], t_knots[t_knots.len() - 1]);
-    if let Some(&t) = t_out.iter().find(|&&t| !(t >= t0 && t <= t1)) {
-        return Err(AvError::range("t_out", t, &format!("within [t_knots[0], t_knots[-1]] = [{t0}, {t1}]")).into());
-    }
-    let sys = crate::ClosedLoop::new(cfg)?;
-    let i = &cfg.initial;
-    let x0 = Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
-    let solver = Dopri5::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps);
-    let mut plant = Integrated::new(ArmPlant { arm: sys.arm, singular_tol: 0.0 }, solver, t_knots[0], &x0);
-    let mut out = vec![[f64::NAN; 4]; t_out.len()];
-    let mut next = 0usize;
-    let row = |q: &Vector2<f64>, qd: &Vector2<f64>| [q[0], q[1], qd[0], qd[1]];
-    for (k, u) in tau.iter().enumerate() {
-        let (q, qd) = plant.q_qdot();
-        while next < t_out.len() && t_out[next] <= t_knots[k] {
-            out[next] = row(&q, &qd);
-            next += 1;
-        }
-        let n_inside = next + t_out[next..].partition_point(|&g| g < t_knots[k + 1]);
-        let mut obs = |j: usize, _t: f64, q: &Vector2<f64>, qd: &Vector2<f64>| out[j] = row(q, qd);
-        plant.advance(t_knots[k + 1], u, &t_out[..n_inside], &mut next, &mut obs, &mut |_| true).map_err(|s| crate::SimError::Diverged {
-            reason: s.reason,
-            t: s.t,
-            partial: Box::new(crate::simulate::Trajectory::default()),
-        })?;
-    }
-    let (q, qd) = plant.q_qdot();
-    for r in out.iter_mut().skip(next) {
-        *r = row(&q, &qd);
-    }
-    Ok(out)
+/// Moved to `open_loop::arm_open_loop` (a driver, not a plant).
+#[deprecated(note = "moved to avservo::open_loop::arm_open_loop")]
+pub fn arm_open_loop(cfg: &crate::config::Config, t_knots: &[f64], tau: &[Vector2<f64>], t_out: &[f64]) -> Result<Vec<[f64; 4]>, crate::simulate::SimError> {
+    crate::open_loop::arm_open_loop(cfg, t_knots, tau, t_out)
 }

@@ -1,27 +1,20 @@
 //! Closed-loop simulation driver: output grid, recorded signals, statistics, partial results.
 
-use crate::blocks::{Controller, CtrlSignals};
-use crate::closed_loop::{ClosedLoop, State, N_SIGNALS, N_STATE};
-use crate::config::{Config, LoopMode, Method};
-use crate::blocks::SteppedPlant;
+use crate::blocks::{Controller, CtrlSignals, SteppedPlant};
+use crate::closed_loop::ClosedLoop;
+use crate::config::{Config, ControllerKind, LoopMode, Method};
+use crate::controller_kind::{supervised_of, AnyController};
+use crate::error::{AvError, Divergence, RunError};
 use crate::hybrid_loop::{HybridLoop, Row};
-use crate::plant::{ArmPlant, Integrated};
-use crate::any_controller::{supervised_of, AnyController};
-use crate::sensors::{CameraSensor, Encoders, Frame};
-use crate::supervisor::Event;
-use crate::error::{AvError, Divergence};
 use crate::integrate::{DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsitouras54};
-use nalgebra::{Matrix2, Vector2, Vector5};
+use crate::plant::{ArmPlant, Integrated};
+use crate::resolve::{resolve, Resolved};
+use crate::sensors::{CameraSensor, Encoders, Frame};
+use crate::signals::{signal_name, val, Signals, N_SIGNALS};
+use crate::state::{join, N_STATE};
+use crate::supervisor::Event;
 
-/// What a run resolved from its config.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Setup {
-    pub k_p: Matrix2<f64>,
-    pub y_c0: Vector2<f64>,
-    pub sgn_d: Vector2<f64>,
-    pub a: Vector5<f64>,
-    pub x0: State,
-}
+pub use crate::resolve::Setup;
 
 /// Recorded run: `signals` holds one row of N_SIGNALS values (SIGNAL_LAYOUT) per output time.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -40,31 +33,8 @@ pub struct Trajectory {
     pub ticks: u64,
 }
 
-#[derive(Debug, Clone, PartialEq)]
-pub enum SimError {
-    Config(AvError),
-    /// The run stopped early; `partial` holds every output time reached.
-    Diverged { reason: Divergence, t: f64, partial: Box<Trajectory> },
-    /// A bug: a panic inside one run of a batch, caught so the other runs survive.
-    Internal(String),
-}
-
-impl std::fmt::Display for SimError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            SimError::Config(e) => write!(f, "{e}"),
-            SimError::Diverged { reason, t, .. } => write!(f, "simulation stopped at t = {t:.6} s: {reason}"),
-            SimError::Internal(m) => write!(f, "internal error in avservo core: {m}"),
-        }
-    }
-}
-impl std::error::Error for SimError {}
-
-impl From<AvError> for SimError {
-    fn from(e: AvError) -> Self {
-        SimError::Config(e)
-    }
-}
+/// A run that failed, with its partial trajectory (`error::RunError`).
+pub type SimError = RunError<Trajectory>;
 
 /// Output grid: solver.t_eval, or 0, output_dt, ..., duration (duration always included).
 pub fn output_grid(cfg: &Config) -> Vec<f64> {
@@ -92,10 +62,8 @@ pub fn memory_needed(cfg: &Config, n_rows: usize) -> usize {
 
 /// A trajectory with room for `n` rows (and the frame log) and the setup `sys` resolved from
 /// `cfg`; a config error naming the output grid when the memory cannot be had (instead of an abort).
-fn empty_trajectory(sys: &ClosedLoop, cfg: &Config, n: usize) -> Result<Trajectory, AvError> {
-    let x0 = sys.initial_state(cfg);
-    let setup = Setup { k_p: sys.camera.k_p, y_c0: sys.camera.y_c0, sgn_d: sys.controller.visual_servo.sgn_d, a: sys.arm.a, x0 };
-    let mut traj = Trajectory { setup, ..Default::default() };
+fn empty_trajectory(sys: &Resolved, cfg: &Config, n: usize) -> Result<Trajectory, AvError> {
+    let mut traj = Trajectory { setup: sys.setup(), ..Default::default() };
     let n_frames = if cfg.sampling.mode == LoopMode::Sampled { (cfg.solver.duration * cfg.vision.rate) as usize + 2 } else { 0 };
     let ok = traj.t.try_reserve_exact(n).is_ok()
         && traj.signals.try_reserve_exact(n).is_ok()
@@ -133,10 +101,9 @@ fn try_output_grid(cfg: &Config) -> Result<Vec<f64>, AvError> {
 /// false interrupts it (the partial result is kept).
 pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let start = std::time::Instant::now();
-    let sys = ClosedLoop::new(cfg)?;
+    let sys = resolve(cfg)?;
     let grid = try_output_grid(cfg)?;
     let mut traj = empty_trajectory(&sys, cfg, grid.len())?;
-    let x0 = traj.setup.x0;
     if cfg.sampling.mode == LoopMode::Sampled {
         // the arm integrated by the configured pair (rk4 is refused in sampled mode by validate)
         return match cfg.solver.method {
@@ -151,6 +118,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
             Method::Dopri5 | Method::Rk4 => simulate_sampled(cfg, &sys, &grid, traj, start, hybrid_loop(cfg, &sys), progress),
         };
     }
+    let (x0, sys) = (sys.x0, ClosedLoop::of(&sys));
     let duration = cfg.solver.duration;
     let mut observe = |_k: usize, t: f64, x: &nalgebra::SVector<f64, N_STATE>| {
         let mut row = [0.0; N_SIGNALS];
@@ -186,13 +154,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
 fn first_non_finite(traj: &Trajectory, nan_allowed: bool) -> Option<(f64, &'static str)> {
     for (t, row) in traj.t.iter().zip(&traj.signals) {
         if let Some(j) = row.iter().position(|v| v.is_infinite() || (!nan_allowed && v.is_nan())) {
-            let mut at = 0;
-            for (name, w) in crate::SIGNAL_LAYOUT {
-                if j < at + w {
-                    return Some((*t, name));
-                }
-                at += w;
-            }
+            return signal_name(j).map(|name| (*t, name));
         }
     }
     None
@@ -212,20 +174,18 @@ fn erk<T>(cfg: &Config) -> Erk<T> {
 }
 
 /// The analytic arm of `cfg` from its initial state, integrated by the pair T.
-fn arm_plant<T: Tableau<S, W>, const S: usize, const W: usize>(cfg: &Config, sys: &ClosedLoop) -> Integrated<ArmPlant, 4, T, S, W> {
-    let i = &cfg.initial;
-    let x0 = nalgebra::Vector4::new(i.q[0], i.q[1], i.qdot[0], i.qdot[1]);
-    Integrated::new(ArmPlant { arm: sys.arm, singular_tol: cfg.solver.singular_tol }, erk::<T>(cfg), 0.0, &x0)
+fn arm_plant<T: Tableau<S, W>, const S: usize, const W: usize>(cfg: &Config, sys: &Resolved) -> Integrated<ArmPlant, 4, T, S, W> {
+    Integrated::new(ArmPlant { arm: sys.arm, singular_tol: sys.singular_tol }, erk::<T>(cfg), 0.0, &sys.arm_x0())
 }
 
 /// The hybrid loop of `cfg`, resolved as `sys` (docs/architecture.md): the analytic arm, the camera sensor, the
 /// encoders and the supervised controller of `controller.kind`.
-pub fn hybrid_loop(cfg: &Config, sys: &ClosedLoop) -> HybridLoop<Integrated<ArmPlant, 4>, AnyController> {
+pub fn hybrid_loop(cfg: &Config, sys: &Resolved) -> HybridLoop<Integrated<ArmPlant, 4>, AnyController> {
     hybrid_loop_with(cfg, sys, arm_plant::<DormandPrince54, 7, 0>(cfg, sys))
 }
 
 /// The hybrid loop of `cfg` on another plant (e.g. a physics engine driven from Python).
-pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: P) -> HybridLoop<P, AnyController> {
+pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &Resolved, plant: P) -> HybridLoop<P, AnyController> {
     HybridLoop {
         plant,
         camera: sys.camera,
@@ -243,7 +203,7 @@ pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &ClosedLoop, plant: 
 /// a stepped plant needs the hybrid loop).
 pub fn simulate_with_plant<P: SteppedPlant>(cfg: &Config, plant: P, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let start = std::time::Instant::now();
-    let sys = ClosedLoop::new(cfg)?;
+    let sys = resolve(cfg)?;
     let grid = try_output_grid(cfg)?;
     let traj = empty_trajectory(&sys, cfg, grid.len())?;
     let lp = hybrid_loop_with(cfg, &sys, plant);
@@ -252,7 +212,7 @@ pub fn simulate_with_plant<P: SteppedPlant>(cfg: &Config, plant: P, progress: &m
 
 fn simulate_sampled<P: SteppedPlant>(
     cfg: &Config,
-    sys: &ClosedLoop,
+    sys: &Resolved,
     grid: &[f64],
     mut traj: Trajectory,
     start: std::time::Instant,
@@ -262,7 +222,7 @@ fn simulate_sampled<P: SteppedPlant>(
     // the frame log reserved by empty_trajectory
     lp.frames = std::mem::take(&mut traj.frames);
     let (arm, sl) = (sys.arm, sys.controller.slotine_li);
-    let paper = cfg.controller.kind == crate::config::ControllerKind::Paper;
+    let paper = cfg.controller.kind == ControllerKind::Paper;
     let mut record = |r: &Row<AnyController>| {
         let mut c = CtrlSignals::default();
         r.ctrl.ctrl.record(&mut c);
@@ -273,33 +233,27 @@ fn simulate_sampled<P: SteppedPlant>(
         // V_r (11) is the paper's Lyapunov function; a baseline has its own
         let v_r = if paper { sl.lyapunov(&c.sigma, &arm.inertia(&r.q), &c.a_hat, &arm.a) } else { f64::NAN };
         let mut row = [0.0; N_SIGNALS];
-        let mut k = 0;
-        let mut push = |s: &[f64]| {
-            row[k..k + s.len()].copy_from_slice(s);
-            k += s.len();
-        };
-        push(r.q.as_slice());
-        push(r.qdot.as_slice());
-        push(y.as_slice());
-        push(y_c.as_slice());
-        push(y_cd.as_slice());
-        push(e_c.as_slice());
-        push(c.r.as_slice());
-        push(r.tau.as_slice());
-        push(c.v.as_slice());
-        push(c.sigma.as_slice());
-        push(c.theta_1.as_slice());
-        push(c.theta_2.as_slice());
-        push(c.a_hat.as_slice());
-        push(&[v_r]);
-        push(c.x_r.as_slice());
-        push(c.omega_f.as_slice());
-        push(c.y_c_meas.as_slice());
-        debug_assert_eq!(k, N_SIGNALS);
-        let mut st = [0.0; N_STATE];
-        st[..2].copy_from_slice(r.q.as_slice());
-        st[2..4].copy_from_slice(r.qdot.as_slice());
-        st[4..].copy_from_slice(&c.state);
+        Signals {
+            q: val(&r.q),
+            qdot: val(&r.qdot),
+            y: val(&y),
+            y_c: val(&y_c),
+            y_cd: val(&y_cd),
+            e_c: val(&e_c),
+            r: val(&c.r),
+            tau: val(&r.tau),
+            v: val(&c.v),
+            sigma: val(&c.sigma),
+            theta_1: val(&c.theta_1),
+            theta_2: val(&c.theta_2),
+            a_hat: val(&c.a_hat),
+            V_r: [v_r],
+            x_r: val(&c.x_r),
+            omega_f: val(&c.omega_f),
+            y_c_meas: val(&c.y_c_meas),
+        }
+        .pack(&mut row);
+        let st = join(&val(&r.q), &val(&r.qdot), &c.state);
         traj.t.push(r.t);
         traj.signals.push(row);
         traj.states.push(st);

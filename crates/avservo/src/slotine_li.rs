@@ -15,7 +15,7 @@
 
 use crate::arm::Trig;
 use crate::config::MotionSpace;
-use crate::regressor::regressor_t;
+use crate::regressor::regressor_trig;
 use crate::robust::Modification;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
@@ -47,7 +47,7 @@ impl SlotineLi {
         a_hat: &Vector5<f64>,
         j: &Matrix2<f64>,
     ) -> SlotineLiOut {
-        let y = regressor_t(trig, qdot, qdot_r, qddot_r);
+        let y = regressor_trig(trig, qdot, qdot_r, qddot_r);
         let damping = match self.space {
             MotionSpace::Joint => self.k_d.component_mul(sigma),
             MotionSpace::Cartesian => j.transpose() * self.k_d.component_mul(&(j * sigma)),

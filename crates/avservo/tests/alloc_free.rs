@@ -138,8 +138,7 @@ fn hybrid_run_allocates_nothing_after_setup() {
     cfg.encoder.counts_per_rev = 1 << 20;
     cfg.encoder.velocity = avservo::config::VelocitySource::Difference;
     cfg.encoder.velocity_cutoff = 100.0;
-    let cl = ClosedLoop::new(&cfg).unwrap();
-    let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl);
+    let mut lp = avservo::simulate::hybrid_loop(&cfg, &avservo::resolve::resolve(&cfg).unwrap());
     let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
     lp.frames.reserve(300);
     let (r, n) = count_allocs(|| lp.run(1_000_000_000, &grid, &mut |row| { black_box(row.q); }, &mut |_| true));

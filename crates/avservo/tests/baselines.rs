@@ -35,7 +35,7 @@ fn adaptive_jacobian_v(rate: f64) -> Vec<f64> {
     let aj = &cfg.adaptive_jacobian;
     let (k_p, k_v, alpha) = (Vector2::from(aj.k_p), Vector2::from(aj.k_v), aj.alpha);
     let w = k_p + alpha * k_v;
-    let mut lp = hybrid_loop(&cfg, &cl);
+    let mut lp = hybrid_loop(&cfg, &avservo::resolve::resolve(&cfg).unwrap());
     let n_ticks = (cfg.solver.duration * rate).round() as usize;
     // rows every 5 ms at any rate (a true rise then shows equally at both rates), after the
     // tick there (its law values match its q, qdot)

@@ -16,7 +16,7 @@
 use super::{Law, Target};
 use crate::arm::{solve2, Arm, Trig};
 use crate::blocks::{CtrlSignals, Measurements};
-use crate::regressor::regressor_t;
+use crate::regressor::regressor_trig;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -85,8 +85,8 @@ impl Law for AdaptiveJacobian {
             self.t_prev = t;
         }
         let trig = Trig::new(&m.q);
-        let j = self.kinematics.jacobian_t(&trig);
-        let j_dot = self.kinematics.jacobian_dot_t(&trig, &m.qdot);
+        let j = self.kinematics.jacobian_trig(&trig);
+        let j_dot = self.kinematics.jacobian_dot_trig(&trig, &m.qdot);
         // (A1)
         let dy = m.y_c - g.y_cd;
         let dydot = self.ydot_hat - g.ydot_cd;
@@ -102,7 +102,7 @@ impl Law for AdaptiveJacobian {
         let qddot_r = solve2(&j_hat, &(yddot_r - j_hat_dot * qdot_r));
         self.s = m.qdot - qdot_r;
         // (A4), (A5)
-        let y = regressor_t(&trig, &m.qdot, &qdot_r, &qddot_r);
+        let y = regressor_trig(&trig, &m.qdot, &qdot_r, &qddot_r);
         self.da_hat = -(y.transpose() * self.s).component_mul(&self.l_d);
         -j_hat.transpose() * z - self.k.component_mul(&self.s) + y * self.a_hat
     }

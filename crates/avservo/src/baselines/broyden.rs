@@ -102,7 +102,7 @@ mod tests {
         let cfg = Config::default_preset();
         let arm = Arm::new(&cfg.arm);
         let mut b = Broyden::new(&cfg, super::super::kinematics(&arm), arm.a);
-        let cam = crate::camera::camera_matrix(&cfg.camera);
+        let cam = crate::projection::camera_matrix(&cfg.camera);
         let project = |q: &Vector2<f64>| cam * arm.forward_kinematics(q);
         let mut q = Vector2::new(-0.15, 1.5);
         b.start(&Measurements { q, qdot: Vector2::zeros(), y_c: project(&q), new_frame: true });

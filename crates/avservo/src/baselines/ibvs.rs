@@ -10,7 +10,7 @@
 use super::{Law, Target};
 use crate::arm::{solve2, Arm, Trig};
 use crate::blocks::{CtrlSignals, Measurements};
-use crate::regressor::regressor_t;
+use crate::regressor::regressor_trig;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -32,15 +32,15 @@ impl Ibvs {
 #[inline]
 pub fn velocity_loop(trig: &Trig, qdot: &Vector2<f64>, qdot_d: &Vector2<f64>, qddot_ff: &Vector2<f64>, k_v: &Vector2<f64>, a_hat: &Vector5<f64>) -> Vector2<f64> {
     let u = qddot_ff + k_v.component_mul(&(qdot_d - qdot));
-    regressor_t(trig, qdot, qdot, &u) * a_hat
+    regressor_trig(trig, qdot, qdot, &u) * a_hat
 }
 
 impl Law for Ibvs {
     #[inline]
     fn evaluate(&mut self, _t: f64, m: &Measurements, g: &Target, _frozen: bool) -> Vector2<f64> {
         let trig = Trig::new(&m.q);
-        let j = self.kinematics.jacobian_t(&trig);
-        let j_dot = self.kinematics.jacobian_dot_t(&trig, &m.qdot);
+        let j = self.kinematics.jacobian_trig(&trig);
+        let j_dot = self.kinematics.jacobian_dot_trig(&trig, &m.qdot);
         let l = self.k_p_hat * j;
         let e_c = m.y_c - g.y_cd;
         let qdot_d = solve2(&l, &(g.ydot_cd - self.lambda * e_c));

@@ -49,7 +49,7 @@ impl Law for Kelly {
     #[inline]
     fn evaluate(&mut self, _t: f64, m: &Measurements, g: &Target, _frozen: bool) -> Vector2<f64> {
         let trig = Trig::new(&m.q);
-        let j = self.kinematics.jacobian_t(&trig);
+        let j = self.kinematics.jacobian_trig(&trig);
         let y_tilde = g.y_cd - m.y_c;
         let qdot_d = if self.feedforward { solve2(&(self.k_p_hat * j), &g.ydot_cd) } else { Vector2::zeros() };
         j.transpose() * (self.s_r_hat.transpose() * self.k_p.component_mul(&y_tilde)) + self.k_v.component_mul(&(qdot_d - m.qdot)) + gravity_hat(&trig, &self.a_hat)

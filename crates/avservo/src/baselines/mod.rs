@@ -9,11 +9,11 @@ pub mod kelly;
 
 use crate::arm::{Arm, Trig};
 use crate::blocks::{Controller, CtrlSignals, Measurements};
-use crate::camera::camera_matrix;
+use crate::projection::camera_matrix;
 use crate::config::Config;
 use crate::reference::{reference_model, Reference};
-use crate::regressor::regressor_t;
-use crate::sampled::reference_model_zoh;
+use crate::regressor::regressor_trig;
+use crate::paper_sampled::reference_model_zoh;
 use nalgebra::{Matrix2, Vector2, Vector5};
 
 /// K_p_hat of (B1): the camera matrix (2) with the errors of `calibration`.
@@ -27,7 +27,7 @@ pub fn believed_camera(cfg: &Config) -> Matrix2<f64> {
 /// Nominal gravity g_hat(q) = Y(q, qdot, 0, 0) a_hat.
 #[inline]
 pub fn gravity_hat(trig: &Trig, a_hat: &Vector5<f64>) -> Vector2<f64> {
-    regressor_t(trig, &Vector2::zeros(), &Vector2::zeros(), &Vector2::zeros()) * a_hat
+    regressor_trig(trig, &Vector2::zeros(), &Vector2::zeros(), &Vector2::zeros()) * a_hat
 }
 
 /// The desired image trajectory at a step: y_cd, ydot_cd, yddot_cd = (18) at r(t), and r(t).

@@ -1,17 +1,13 @@
-//! Adaptive explicit Runge-Kutta pairs with dense output, one engine for every tableau: the step
-//! size control of scipy's RK45/DOP853 (error in the RMS norm scaled by atol + rtol max(|x|, |x_new|);
-//! factor = 0.9 err^(-1/(q+1)) clipped to [0.2, 10], q the order of the error estimator) and
-//! Hairer's initial step. The last stage slot holds f(t + h, x_new), reused as the next step's
-//! first stage (FSAL). Stage buffers live on the stack; a step does no heap allocation.
+//! Adaptive explicit Runge-Kutta pairs with dense output, one engine for every tableau; the step
+//! size is chosen by `step_size::StepSizeController` (scipy's RK45/DOP853 rule, Hairer's initial
+//! step). The last stage slot holds f(t + h, x_new), reused as the next step's first stage (FSAL).
+//! Stage buffers live on the stack; a step does no heap allocation.
 
+use super::step_size::{rms_scaled, StepSizeController};
 use super::{finite, OdeSystem, Stats, Stopped};
 use crate::error::Divergence;
 use nalgebra::SVector;
 use std::marker::PhantomData;
-
-const SAFETY: f64 = 0.9;
-const MIN_FACTOR: f64 = 0.2;
-const MAX_FACTOR: f64 = 10.0;
 
 /// A pair with S stage slots (the last one FSAL: A[S-1] = B) and W work vectors for its dense output.
 pub trait Tableau<const S: usize, const W: usize> {
@@ -48,11 +44,6 @@ pub trait Tableau<const S: usize, const W: usize> {
         k: &[SVector<f64, N>; S],
         work: &[SVector<f64, N>; W],
     ) -> SVector<f64, N>;
-}
-
-#[inline]
-pub(super) fn rms_scaled<const N: usize>(v: &SVector<f64, N>, scale: &SVector<f64, N>) -> f64 {
-    (v.component_div(scale).norm_squared() / N as f64).sqrt()
 }
 
 /// RMS norm of h sum_j E_j k_j / scale: the error of a pair whose weights differ by E.
@@ -150,34 +141,13 @@ impl<T> Erk<T> {
         }
     }
 
-    fn initial_step<const N: usize, Y: OdeSystem<N>>(
-        &self,
-        sys: &Y,
-        t0: f64,
-        x0: &SVector<f64, N>,
-        f0: &SVector<f64, N>,
-        err_exp: f64,
-        stats: &mut Stats,
-    ) -> f64 {
-        let scale = x0.map(|v| self.atol + v.abs() * self.rtol);
-        let d0 = rms_scaled(x0, &scale);
-        let d1 = rms_scaled(f0, &scale);
-        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
-            1e-6
-        } else {
-            0.01 * d0 / d1
-        };
-        let x1 = x0 + h0 * f0;
-        let mut f1 = SVector::<f64, N>::zeros();
-        sys.rhs(t0 + h0, &x1, &mut f1);
-        stats.n_rhs += 1;
-        let d2 = rms_scaled(&(f1 - f0), &scale) / h0;
-        let h1 = if d1 <= 1e-15 && d2 <= 1e-15 {
-            (h0 * 1e-3).max(1e-6)
-        } else {
-            (0.01 / d1.max(d2)).powf(err_exp)
-        };
-        (100.0 * h0).min(h1)
+    /// The step-size controller of this run (error exponent of T).
+    #[inline(always)]
+    pub fn controller<const S: usize, const W: usize>(&self) -> StepSizeController
+    where
+        T: Tableau<S, W>,
+    {
+        StepSizeController { rtol: self.rtol, atol: self.atol, err_exp: T::ERR_EXP }
     }
 }
 
@@ -204,7 +174,7 @@ impl<T: Tableau<S, W>, const N: usize, const S: usize, const W: usize> ErkRun<T,
         stats.n_rhs += 1;
         let h = match cfg.h0 {
             Some(h) => h,
-            None => cfg.initial_step(sys, t0, x0, &k[0].clone(), T::ERR_EXP, &mut stats),
+            None => cfg.controller().initial_step(sys, t0, x0, &k[0].clone(), &mut stats),
         };
         ErkRun {
             t: t0,
@@ -244,6 +214,7 @@ impl<T: Tableau<S, W>, const N: usize, const S: usize, const W: usize> ErkRun<T,
         let mut x = self.x;
         let mut h = self.h;
         let stats = &mut self.stats;
+        let ctl = cfg.controller();
         while t < t_end {
             let min_step = 10.0 * ((t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE));
             let mut rejected = false;
@@ -278,30 +249,10 @@ impl<T: Tableau<S, W>, const N: usize, const S: usize, const W: usize> ErkRun<T,
                 }
                 let x_new = stages::<T, Y, N, S, W>(sys, t, &x, h_try, t_new, k);
                 stats.n_rhs += S - 1;
-                let scale = x.zip_map(&x_new, |a, b| cfg.atol + a.abs().max(b.abs()) * cfg.rtol);
-                let err_norm = T::err_norm(k, h_try, &scale);
-                if err_norm < 1.0 && err_norm.is_finite() {
+                let err_norm = T::err_norm(k, h_try, &ctl.scale(&x, &x_new));
+                if StepSizeController::accepts(err_norm) {
                     stats.record(h_try);
-                    // a step cut short by t_end keeps the step size it would have had; when even
-                    // the largest factor cannot lift h_try above h that is h, and the factor (a
-                    // powf) is not needed (the hybrid loop's steps, cut by its events)
-                    h = if h_try < h && h_try * MAX_FACTOR <= h {
-                        h
-                    } else {
-                        let mut factor = if err_norm == 0.0 {
-                            MAX_FACTOR
-                        } else {
-                            MAX_FACTOR.min(SAFETY * err_norm.powf(-T::ERR_EXP))
-                        };
-                        if rejected {
-                            factor = factor.min(1.0);
-                        }
-                        if h_try < h {
-                            h.max(h_try * factor)
-                        } else {
-                            h_try * factor
-                        }
-                    };
+                    h = ctl.after_accept(h, h_try, err_norm, rejected);
                     break (x_new, t_new);
                 }
                 stats.n_rejected += 1;
@@ -316,11 +267,7 @@ impl<T: Tableau<S, W>, const N: usize, const S: usize, const W: usize> ErkRun<T,
                         stats: *stats,
                     });
                 }
-                h = if err_norm.is_finite() {
-                    h_try * MIN_FACTOR.max(SAFETY * err_norm.powf(-T::ERR_EXP))
-                } else {
-                    h_try * MIN_FACTOR
-                };
+                h = ctl.after_reject(h_try, err_norm);
             };
             // dense output on (t, t_new]
             let h_step = t_new - t;

@@ -10,12 +10,14 @@ mod dop853;
 mod dopri5;
 pub mod erk;
 mod rk4;
+pub mod step_size;
 mod tsit5;
 
 pub use dop853::{Dop853, Dop853Run, DormandPrince853};
 pub use dopri5::{Dopri5, Dopri5Run, DormandPrince54};
 pub use erk::{Erk, ErkRun, Tableau};
 pub use rk4::Rk4;
+pub use step_size::StepSizeController;
 pub use tsit5::{Tsit5, Tsit5Run, Tsitouras54};
 
 use crate::error::Divergence;

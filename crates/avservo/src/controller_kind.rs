@@ -1,13 +1,15 @@
-//! The controller of a config (`controller.kind`): the paper's or a baseline, as one type the
-//! loops are generic over (static dispatch per tick).
+//! The controller a config chooses (`controller.kind`): the sampled paper controller or a baseline,
+//! as one enum the loops are generic over (one match per call, static dispatch inside).
 
 use crate::baselines::{adaptive_jacobian::AdaptiveJacobian, broyden::Broyden, ibvs::Ibvs, kelly::Kelly, Baseline};
 use crate::blocks::{Controller, CtrlSignals, Measurements};
 use crate::config::{Config, ControllerKind};
-use crate::controller::CtrlState;
-use crate::sampled::SampledPaper;
+use crate::state::CtrlState;
+use crate::paper_sampled::SampledPaper;
 use crate::supervisor::{Supervised, Supervisor};
-use crate::ClosedLoop;
+use crate::actuator::Actuator;
+use crate::error::AvError;
+use crate::resolve::{resolve, Resolved};
 use nalgebra::Vector2;
 
 #[derive(Debug, Clone)]
@@ -32,10 +34,10 @@ macro_rules! each {
 }
 
 impl AnyController {
-    /// The controller of `cfg`, from the loop `sys` resolved from it (kinematics, a_hat(0), y_c0, sgn(d)).
-    pub fn of(sys: &ClosedLoop, cfg: &Config) -> AnyController {
+    /// The controller of `cfg`, from its resolved setup `sys` (kinematics, a_hat(0), y_c0, sgn(d)).
+    pub fn of(sys: &Resolved, cfg: &Config) -> AnyController {
         let kin = sys.controller.kinematics;
-        let a0 = sys.a_hat0(cfg);
+        let a0 = sys.a_hat0;
         match cfg.controller.kind {
             ControllerKind::Paper => {
                 let t_c = 1.0 / cfg.sampling.controller_rate;
@@ -95,11 +97,11 @@ impl Controller for AnyController {
 }
 
 /// The controller of `cfg` behind the supervisor and the actuator limits of `cfg`.
-pub fn supervised(cfg: &Config) -> Result<Supervised<AnyController>, crate::AvError> {
-    Ok(supervised_of(&ClosedLoop::new(cfg)?, cfg))
+pub fn supervised(cfg: &Config) -> Result<Supervised<AnyController>, AvError> {
+    Ok(supervised_of(&resolve(cfg)?, cfg))
 }
 
-/// [`supervised`] from a loop already resolved from `cfg`.
-pub fn supervised_of(sys: &ClosedLoop, cfg: &Config) -> Supervised<AnyController> {
-    Supervised::new(AnyController::of(sys, cfg), Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator))
+/// [`supervised`] from the setup already resolved from `cfg`.
+pub fn supervised_of(sys: &Resolved, cfg: &Config) -> Supervised<AnyController> {
+    Supervised::new(AnyController::of(sys, cfg), Supervisor::new(cfg), Actuator::new(&cfg.actuator))
 }

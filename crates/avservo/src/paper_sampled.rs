@@ -15,8 +15,13 @@
 
 use crate::arm::Trig;
 use crate::blocks::{Controller, CtrlSignals, Measurements};
-use crate::config::{InitialConfig, VsUpdate};
-use crate::controller::{cidx, put, v2, CtrlEval, CtrlState, PaperController, N_CTRL};
+use crate::actuator::Actuator;
+use crate::config::{Config, InitialConfig, VsUpdate};
+use crate::error::AvError;
+use crate::resolve::resolve;
+use crate::supervisor::{Supervised, Supervisor};
+use crate::paper_law::{CtrlEval, PaperController};
+use crate::state::{cidx, put, v2, CtrlState, N_CTRL};
 use nalgebra::{Vector2, Vector3, Vector5};
 
 #[derive(Debug, Clone)]
@@ -169,10 +174,10 @@ impl Controller for SampledPaper {
         self.frozen = false;
         self.t_last = Some(t);
         let e = match self.vs_update {
-            VsUpdate::EveryTick => self.law.evaluate_t(t, &self.x, &trig, &m.qdot, &m.y_c),
+            VsUpdate::EveryTick => self.law.evaluate_trig(t, &self.x, &trig, &m.qdot, &m.y_c),
             VsUpdate::OnFrame => {
                 if m.new_frame {
-                    let full = self.law.evaluate_t(t, &self.x, &trig, &m.qdot, &m.y_c);
+                    let full = self.law.evaluate_trig(t, &self.x, &trig, &m.qdot, &m.y_c);
                     self.f_vs = full.d;
                     self.t_vs = t;
                     self.v_held = full.v;
@@ -235,10 +240,10 @@ impl Controller for SampledPaper {
 }
 
 /// The paper's controller as a robot runs it: sampled at `sampling.controller_rate`, behind the
-/// supervisor and the actuator limits of `cfg`. Resolves y_c0 and sgn(d) as the continuous loop.
-/// (`any_controller::supervised` gives the controller of `controller.kind`.)
-pub fn supervised_paper(cfg: &crate::config::Config) -> Result<crate::supervisor::Supervised<SampledPaper>, crate::AvError> {
-    let cl = crate::ClosedLoop::new(cfg)?;
-    let ctrl = SampledPaper::new(cl.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, cl.a_hat0(cfg));
-    Ok(crate::supervisor::Supervised::new(ctrl, crate::supervisor::Supervisor::new(cfg), crate::actuator::Actuator::new(&cfg.actuator)))
+/// supervisor and the actuator limits of `cfg`, y_c0 and sgn(d) resolved as in the continuous loop.
+/// (`controller_kind::supervised` gives the controller of `controller.kind`.)
+pub fn supervised_paper(cfg: &Config) -> Result<Supervised<SampledPaper>, AvError> {
+    let r = resolve(cfg)?;
+    let ctrl = SampledPaper::new(r.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, r.a_hat0);
+    Ok(Supervised::new(ctrl, Supervisor::new(cfg), Actuator::new(&cfg.actuator)))
 }

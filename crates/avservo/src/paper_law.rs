@@ -4,7 +4,7 @@
 //!
 //! A pure law: (t, controller state, measurements) -> (tau, state derivative). It is used two ways:
 //! inside the continuous closed loop (its state derivative is integrated with the arm's), and
-//! discretized at the controller rate by [`crate::sampled::SampledPaper`].
+//! discretized at the controller rate by `paper_sampled::SampledPaper`.
 
 use crate::arm::{Arm, Trig};
 use crate::cascade::Cascade;
@@ -12,23 +12,10 @@ use crate::config::{FilterInit, InitialConfig};
 use crate::reference::{reference_model, Reference};
 use crate::slotine_li::SlotineLi;
 use crate::visual_servo::{VisualServo, VsState};
-use nalgebra::{SVector, Vector2, Vector3, Vector5};
+use nalgebra::{Vector2, Vector3, Vector5};
 
-/// Offsets in the controller state.
-pub mod cidx {
-    pub const A_HAT: usize = 0;
-    pub const X_R: usize = 5;
-    pub const ZETA_Y: usize = 7;
-    pub const ZETA_V: usize = 9;
-    pub const OMEGA_F: usize = 11;
-    pub const THETA_1: usize = 13;
-    pub const THETA_2: usize = 16;
-    pub const Y_CD: usize = 18;
-    pub const YDOT_CD: usize = 20;
-    pub const N: usize = 22;
-}
-pub const N_CTRL: usize = cidx::N;
-pub type CtrlState = SVector<f64, N_CTRL>;
+pub use crate::state::{cidx, CtrlState, N_CTRL};
+use crate::state::{put, v2};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PaperController {
@@ -49,17 +36,6 @@ pub struct CtrlEval {
     pub r: Vector2<f64>,
     pub v: Vector2<f64>,
     pub sigma: Vector2<f64>,
-}
-
-/// x[i..i+2] of a state vector.
-#[inline]
-pub(crate) fn v2<const N: usize>(x: &SVector<f64, N>, i: usize) -> Vector2<f64> {
-    Vector2::new(x[i], x[i + 1])
-}
-/// x[i..i+len] = v.
-#[inline]
-pub(crate) fn put<const N: usize>(x: &mut SVector<f64, N>, i: usize, v: &[f64]) {
-    x.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
 }
 
 impl PaperController {
@@ -92,12 +68,12 @@ impl PaperController {
     /// tau and the controller state derivative from the measurements (q, qdot, y_c) at time t.
     #[inline]
     pub fn evaluate(&self, t: f64, x: &CtrlState, q: &Vector2<f64>, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
-        self.evaluate_t(t, x, &Trig::new(q), qdot, y_c)
+        self.evaluate_trig(t, x, &Trig::new(q), qdot, y_c)
     }
 
     /// [`PaperController::evaluate`] with the sines and cosines of the measured q given.
     #[inline(always)]
-    pub fn evaluate_t(&self, t: f64, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
+    pub fn evaluate_trig(&self, t: f64, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, y_c: &Vector2<f64>) -> CtrlEval {
         let r = self.reference.eval(t);
         let e_c = y_c - v2(x, cidx::Y_CD);
         // visual servo (24)-(43)
@@ -132,8 +108,8 @@ impl PaperController {
         let x_r = v2(x, cidx::X_R);
         let y_cd = v2(x, cidx::Y_CD);
         let ydot_cd = v2(x, cidx::YDOT_CD);
-        let j = self.kinematics.jacobian_t(trig);
-        let j_dot = self.kinematics.jacobian_dot_t(trig, qdot);
+        let j = self.kinematics.jacobian_trig(trig);
+        let j_dot = self.kinematics.jacobian_dot_trig(trig, qdot);
         // reference model (18)
         let yddot_cd = reference_model(self.visual_servo.lambda_c, &y_cd, &ydot_cd, r);
         // cascade (14), (16)
