@@ -104,7 +104,7 @@ pub fn replay_plant<P: Plant<4>>(cfg: &Config, p: P, log: &TickLog) -> Stats {
 /// true if every torque is bit-identical to the run's.
 #[inline(never)]
 pub fn replay_ctrl(cfg: &Config, log: &TickLog, taus: &mut [Vector2<f64>]) -> bool {
-    let mut c = avservo::sampled::supervised_paper(cfg).expect("hybrid config");
+    let mut c = avservo::paper_sampled::supervised_paper(cfg).expect("hybrid config");
     for k in 0..log.t_ns.len() {
         taus[k] = c.step(std::hint::black_box(log.t_ns[k]), &log.q[k], &log.qdot[k], log.frame[k].as_ref());
     }

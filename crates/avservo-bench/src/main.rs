@@ -17,7 +17,7 @@
 
 use avservo::blocks::Plant;
 use avservo::config::Config;
-use avservo::controller::CtrlState;
+use avservo::paper_law::CtrlState;
 use avservo::integrate::{Dopri5, Integrator, OdeSystem, Stats};
 use avservo::plant::ArmPlant;
 use avservo::resolve::{resolve, Resolved};
@@ -522,7 +522,7 @@ fn main() {
     let mut overhead = Vec::with_capacity(sz.ctrl_calls);
     let mut batch = Vec::new();
     for _ in 0..sz.ctrl_repeats {
-        let mut ctrl = avservo::sampled::supervised_paper(&cfg).expect("default preset");
+        let mut ctrl = avservo::paper_sampled::supervised_paper(&cfg).expect("default preset");
         for k in 0..sz.ctrl_calls {
             let (_, _, q, qd, yc) = &inputs[k % inputs.len()];
             let frame = (k % 16 == 0).then_some(yc);
@@ -538,7 +538,7 @@ fn main() {
             overhead.push(black_box(el).as_nanos() as f64);
         }
         // the same calls timed as a batch (thread CPU time), no timer in the loop
-        let mut ctrl = avservo::sampled::supervised_paper(&cfg).expect("default preset");
+        let mut ctrl = avservo::paper_sampled::supervised_paper(&cfg).expect("default preset");
         let n = sz.ctrl_calls;
         let ((), w) = timed(|| {
             for k in 0..n {

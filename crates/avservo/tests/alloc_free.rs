@@ -82,7 +82,7 @@ fn sampled_controller_step_allocates_nothing() {
     let q = Vector2::new(x0[0], x0[1]);
     let qdot = Vector2::new(0.1, -0.2);
     let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
-    let mut ctrl = avservo::sampled::supervised_paper(&cfg).unwrap();
+    let mut ctrl = avservo::paper_sampled::supervised_paper(&cfg).unwrap();
     let (tau, n) = count_allocs(|| {
         let mut tau = Vector2::zeros();
         for k in 0..10_000u64 {
@@ -110,7 +110,7 @@ fn every_controller_kind_steps_without_allocating() {
         }
         let q = Vector2::new(x0[0], x0[1]);
         let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
-        let mut ctrl = avservo::any_controller::supervised(&cfg).unwrap();
+        let mut ctrl = avservo::controller_kind::supervised(&cfg).unwrap();
         let (tau, n) = count_allocs(|| {
             let mut tau = Vector2::zeros();
             for k in 0..10_000u64 {

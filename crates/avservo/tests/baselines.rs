@@ -3,7 +3,7 @@
 //! (its rise vanishes with the period), projection keeps the parameters in their box, the dead
 //! zone stops adaptation inside it. The Broyden secant condition is tested in its own file.
 
-use avservo::any_controller::AnyController;
+use avservo::controller_kind::AnyController;
 use avservo::config::{Config, ControllerKind, LoopMode, ReferenceConfig};
 use avservo::simulate::{hybrid_loop, simulate};
 use avservo::ClosedLoop;

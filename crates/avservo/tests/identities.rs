@@ -104,7 +104,7 @@ fn exact_parameters_keep_e_c_at_zero() {
     cfg.solver.atol = 1e-11;
     cfg.initial.filters = FilterInit::SteadyState;
     cfg.initial.a_hat_ratio = 1.0;
-    let k_p = avservo::camera::camera_matrix(&cfg.camera);
+    let k_p = avservo::projection::camera_matrix(&cfg.camera);
     let u = avservo::sdu::sdu(&k_p, 1e-12).unwrap().u[(0, 1)];
     let (t1, t2) = theta_star(&k_p, u).unwrap();
     cfg.initial.theta_1 = t1;

@@ -2,7 +2,7 @@
 //! for a fixed seed, and the exact zero-order-hold discretization of the reference model.
 
 use avservo::config::{Config, LoopMode};
-use avservo::sampled::reference_model_zoh;
+use avservo::paper_sampled::reference_model_zoh;
 use avservo::simulate::{simulate, Trajectory};
 use nalgebra::Vector2;
 

@@ -1,6 +1,6 @@
 //! SDU factorization and the SPR certificate of eq. (36).
 
-use avservo::camera::camera_matrix;
+use avservo::projection::camera_matrix;
 use avservo::config::Config;
 use avservo::sdu::{sdu, spr_certificate};
 use avservo::AvError;

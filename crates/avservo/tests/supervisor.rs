@@ -2,7 +2,7 @@
 //! per tick"), on the supervised sampled paper controller with hand-made measurements.
 
 use avservo::config::Config;
-use avservo::sampled::{supervised_paper, SampledPaper};
+use avservo::paper_sampled::{supervised_paper, SampledPaper};
 use avservo::supervisor::{EventKind, Supervised};
 use avservo::ClosedLoop;
 use nalgebra::Vector2;
