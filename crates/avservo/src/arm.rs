@@ -47,10 +47,11 @@ impl Trig {
 }
 
 impl Arm {
-    // `_trig`: the sines and cosines of q given (computed once per evaluation, shared by every term).
     pub fn new(c: &ArmConfig) -> Self {
         Arm { l1: c.l1, l2: c.l2, a: arm_parameters(c) }
     }
+
+    // `_trig`: the sines and cosines of q given (computed once per evaluation, shared by every term).
 
     /// y = k(q), eq. (46)-(47).
     #[inline]
