@@ -8,7 +8,7 @@ use avservo::config::{schedule_ns, Config};
 use avservo::integrate::{Dopri5, Stats};
 use avservo::plant::Integrated;
 use avservo::simulate::hybrid_loop;
-use avservo::ClosedLoop;
+use avservo::resolve::resolve;
 use nalgebra::{Vector2, Vector4};
 
 /// What each tick of a hybrid run fed its controller and plant: (q, qdot) read at the tick, the
@@ -29,8 +29,7 @@ pub struct TickLog {
 /// (`encoder.counts_per_rev = 0`, velocity "exact"), so that the row's (q, qdot) is the reading.
 pub fn tick_log(cfg: &Config) -> TickLog {
     assert!(cfg.encoder.counts_per_rev == 0 && cfg.encoder.velocity == avservo::config::VelocitySource::Exact, "exact encoders only");
-    let cl = ClosedLoop::new(cfg).expect("hybrid config");
-    let mut lp = hybrid_loop(cfg, &cl);
+    let mut lp = hybrid_loop(cfg, &resolve(cfg).expect("hybrid config"));
     let t_end = (cfg.solver.duration * 1e9).round() as u64;
     let rate = cfg.sampling.controller_rate;
     let t_ns: Vec<u64> = (0..).map(|k| schedule_ns(k, rate)).take_while(|&t| t <= t_end).collect();
@@ -105,7 +104,7 @@ pub fn replay_plant<P: Plant<4>>(cfg: &Config, p: P, log: &TickLog) -> Stats {
 /// true if every torque is bit-identical to the run's.
 #[inline(never)]
 pub fn replay_ctrl(cfg: &Config, log: &TickLog, taus: &mut [Vector2<f64>]) -> bool {
-    let mut c = avservo::sampled::supervised_paper(cfg).expect("hybrid config");
+    let mut c = avservo::paper_sampled::supervised_paper(cfg).expect("hybrid config");
     for k in 0..log.t_ns.len() {
         taus[k] = c.step(std::hint::black_box(log.t_ns[k]), &log.q[k], &log.qdot[k], log.frame[k].as_ref());
     }

@@ -82,7 +82,7 @@ fn sampled_controller_step_allocates_nothing() {
     let q = Vector2::new(x0[0], x0[1]);
     let qdot = Vector2::new(0.1, -0.2);
     let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
-    let mut ctrl = avservo::sampled::supervised_paper(&cfg).unwrap();
+    let mut ctrl = avservo::paper_sampled::supervised_paper(&cfg).unwrap();
     let (tau, n) = count_allocs(|| {
         let mut tau = Vector2::zeros();
         for k in 0..10_000u64 {
@@ -110,7 +110,7 @@ fn every_controller_kind_steps_without_allocating() {
         }
         let q = Vector2::new(x0[0], x0[1]);
         let y_c = cl.camera.project(&cl.arm.forward_kinematics(&q));
-        let mut ctrl = avservo::any_controller::supervised(&cfg).unwrap();
+        let mut ctrl = avservo::controller_kind::supervised(&cfg).unwrap();
         let (tau, n) = count_allocs(|| {
             let mut tau = Vector2::zeros();
             for k in 0..10_000u64 {
@@ -138,8 +138,7 @@ fn hybrid_run_allocates_nothing_after_setup() {
     cfg.encoder.counts_per_rev = 1 << 20;
     cfg.encoder.velocity = avservo::config::VelocitySource::Difference;
     cfg.encoder.velocity_cutoff = 100.0;
-    let cl = ClosedLoop::new(&cfg).unwrap();
-    let mut lp = avservo::simulate::hybrid_loop(&cfg, &cl);
+    let mut lp = avservo::simulate::hybrid_loop(&cfg, &avservo::resolve::resolve(&cfg).unwrap());
     let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.01).collect();
     lp.frames.reserve(300);
     let (r, n) = count_allocs(|| lp.run(1_000_000_000, &grid, &mut |row| { black_box(row.q); }, &mut |_| true));
