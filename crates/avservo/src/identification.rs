@@ -14,7 +14,7 @@
 //!   sgn(d) = the signs of K_p_hat's (Delta_1, Delta_2 / Delta_1) (unless control.sgn_d is set)    (RC14)
 
 use crate::arm::{Arm, Trig};
-use crate::regressor::regressor_t;
+use crate::regressor::regressor_trig;
 use nalgebra::{Matrix2, Vector2, Vector5};
 use std::f64::consts::TAU;
 
@@ -75,7 +75,7 @@ impl Identification {
         let qdot_r = qdd - lambda * (q - qd);
         let qddot_r = qddd - lambda * (qdot - qdd);
         let sigma = qdot - qdot_r;
-        regressor_t(&Trig::new(q), qdot, &qdot_r, &qddot_r) * a_hat - k_d.component_mul(&sigma)
+        regressor_trig(&Trig::new(q), qdot, &qdot_r, &qddot_r) * a_hat - k_d.component_mul(&sigma)
     }
 
     /// One frame (y at exposure, q at exposure) into the sums of (RC16).
