@@ -68,11 +68,12 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
         "sensing and modelling factors and write figures, a runs table and a report with a verdict",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
-            para("Run the paper's scheme, three robust variants of it (sigma-modification, dead zone, projection) and "
-                 "four baselines (Kelly's image PD, calibrated IBVS, Broyden IBVS, adaptive Jacobian) on the same "
+            para("Run the paper's scheme, three robust variants of it (sigma-modification, dead zone, projection), "
+                 "four baselines (Kelly's image PD, calibrated IBVS, Broyden IBVS, adaptive Jacobian) and the paper's "
+                 "scheme designed for each cell's camera (avservo.design's default rules) on the same "
                  "plant, reference and sampled camera model over a grid: pixel noise; frame rate x latency; "
                  "calibration scale and rotation error (they matter only for the calibrated schemes); the initial "
-                 "arm-parameter error. One factor at a time around a nominal cell (60 Hz, no latency, 0.5 px), the "
+                 "arm-parameter error; dropped frames (independent and in bursts). One factor at a time around a nominal cell (60 Hz, no latency, 0.5 px), the "
                  "rate x latency factor as a full product; every cell with 20 seeds, in parallel through "
                  "avservo.simulate_many. Writes into DIR: runs.parquet and runs.csv (one row per run), "
                  "summary.json, figures/, report.md and a self-contained report.html with the verdict, config.toml "
@@ -81,9 +82,8 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
                  "command is given again).") + "\n\n"
             "A --config file (TOML; unknown keys are refused):\n\n"
             + "\n".join("    " + ln for ln in CONFIG_EXAMPLE.splitlines()) + "\n\n"
-            + para("Default grid: 27 cells x 8 controllers x 20 seeds of 20 s (about 80 s of CPU time; 3 min of "
-                   "wall time on a busy 2-core machine); --quick: 9 cells, 20 seeds, 8 s runs (rms over the last "
-                   "4 s).")),
+            + para("Default grid: 31 cells x 9 controllers x 20 seeds of 20 s (docs/compare.md gives the measured "
+                   "wall time); --quick: 10 cells, 20 seeds, 8 s runs (rms over the last 4 s).")),
         epilog=("examples:  avservo compare --out cmp  |  avservo compare --quick --out cmp-quick  |  "
                 "avservo compare --config cmp/compare.toml --out cmp2.  Exit status: 0 done, 1 a chunk failed "
                 "outside the simulation, 2 bad option, config or directory (nothing run), 130 interrupted."))

@@ -90,7 +90,7 @@ class Cell:
 class Grid:
     """The grid: levels of every factor, the nominal cell the others stay at, runs and seeds.
 
-    Defaults: 27 cells x 8 controllers x 20 seeds = 4320 runs of 20 s (docs/compare.md)."""
+    Defaults: 31 cells x 9 controllers x 20 seeds = 5580 runs of 20 s (docs/compare.md)."""
     duration: float = 20.0            # simulated seconds per run
     window: float = 5.0               # rms over the last window [s]
     seeds: int = 20                   # sampling.seed = 0 .. seeds - 1 in every cell

@@ -1053,6 +1053,7 @@ def _sensing_section(d: Doc, inp: ReportInputs) -> None:
             f"{'none' if inp.cfg.actuator.tau_max is None else g(list(inp.cfg.actuator.tau_max))}), against a peak of "
             f"{g(max(inp.metrics['peak_tau_Nm']))} N m on the main run's output grid.")
 
+    _sensing_designed(d, se)
     cv = se["convergence"]
     d.h(3, "Convergence to the continuous loop")
     d.p(f"Controller and camera at the same period T, exact sensing (no noise, latency, drops, quantization; exact "
@@ -1179,6 +1180,10 @@ def _sensing_setup_rows(inp: ReportInputs) -> list[tuple[str, str, str, str]]:
              f"{g(se['convergence']['duration_s'])} s", f"rtol = atol = {g(se['convergence']['rtol'])}"),
             ("sensing: vs_update", str(sum(c["n_runs"] for c in se["vs_update"]["cells"])),
              f"{g(se['vs_update']['duration_s'])} s", f"{g(p['sensing_max_steps'])} steps")]
+    if se.get("designed"):
+        runs = {n for f in se["designed"].values() for c in f["cells"] for n in c["runs"]}
+        rows.append(("sensing: designed variant", str(len(runs)), f"{g(se['duration_s'])} s",
+                     f"{g(p['sensing_max_steps'])} steps"))
     return rows
 
 
@@ -1186,3 +1191,41 @@ def _mat(a: npt.ArrayLike) -> str:
     import numpy as np
     a = np.atleast_2d(np.asarray(a, dtype=float))
     return "[" + "; ".join(", ".join(g(float(x), 4) for x in row) for row in a) + "]"
+
+
+def _sensing_designed(d: Doc, se: Mapping[str, Any]) -> None:
+    """The paper's scheme as configured beside "paper, designed for the camera" in every factor cell (issue 17)."""
+    ds = se.get("designed")
+    if not ds:
+        return
+    base_rate = se["base_rate_hz"]
+    d.h(3, "The paper's scheme designed for the camera, beside it")
+    d.p("Every factor cell above run again with **paper, designed for the camera**: the real-camera variant "
+        "(docs/real-camera.md) with the options and gains `avservo.design` chooses for that cell's camera by its default "
+        "rules (docs/design.md), the same seeds and metric. Mean rms |e_c| [px] over the completed runs with the 95 % "
+        "interval; stopped runs (excluded) counted.")
+    rows: list[tuple[str, ...]] = []
+    n_p = n_d = n_cells = n_better = 0
+    for f in ("noise", "rate", "latency", "drops"):
+        for cp, cd in zip(se["factors"][f]["cells"], ds[f]["cells"]):
+            n_cells += 1
+            n_p += cp["n_broken"]
+            n_d += cd["n_broken"]
+            better = (cd["n_completed"] and (not cp["n_completed"] or (
+                cd.get("ci95_hi_px") is not None and cp.get("ci95_lo_px") is not None
+                and cd["ci95_hi_px"] < cp["ci95_lo_px"])))
+            n_better += bool(better)
+            rows.append((se["factors"][f]["label"], _fval(f, cp["value"], base_rate),
+                         _mean_interval(cp), f"{cp['n_broken']}/{cp['n_runs']}",
+                         _mean_interval(cd), f"{cd['n_broken']}/{cd['n_runs']}"))
+    d.table(["factor", "cell", "paper: rms |e_c| [px]", "paper: stopped", "designed: rms |e_c| [px]",
+             "designed: stopped"], rows)
+    d.p(f"Over these {n_cells} rows (the base cell appears once per factor) the paper's scheme stopped in {n_p} runs "
+        f"and the designed variant in {n_d}; the designed variant's interval lies wholly below the paper's (or only it "
+        f"completed runs) in {n_better} of the {n_cells} rows.")
+
+
+def _mean_interval(c: Mapping[str, Any]) -> str:
+    if c.get("mean_rms_px") is None:
+        return "— (no completed run)"
+    return f"{g(c['mean_rms_px'])} " + _interval(dict(c))

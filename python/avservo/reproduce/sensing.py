@@ -7,7 +7,9 @@ Three parts, all variants of the main configuration in ``sampling.mode = "sample
   over the last window; plus a labelled diagnostic (the latency row with smaller adaptation gains);
 - **convergence**: controller rate = camera rate = 1/T, exact sensing, against the continuous loop
   (same config, tight tolerances for both): max |e_c difference| per T and the observed order;
-- **vs_update**: the visual servo at every tick on the held frame against only at frames.
+- **vs_update**: the visual servo at every tick on the held frame against only at frames;
+- **designed**: every factor cell again with "paper, designed for the camera" (the real-camera variant,
+  ``avservo.design``'s default rules for that cell's camera), same seeds.
 
 A run that stops early (DivergenceError) or whose supervisor latched a safe stop is *broken*: it is
 counted per cell and excluded from the cell's mean. Runs are executed in chunks through
@@ -115,6 +117,26 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
         # the one key is a factor's keyword of cell(): noise, rate, lat_frames or drop
         layout["factors"][f] = [{"value": float(v), "runs": cell(**{arg[f]: float(v)})}  # type: ignore[arg-type]
                                 for v in factor_values(plan, f)]
+    # the same cells with the paper's scheme designed for each cell's camera (issue 17)
+    designs: dict[str, Any] = {}
+
+    def designed_cell(**kw: float) -> list[str]:
+        from avservo.design import design
+        p = {**b, **kw}
+        c0 = _sampled(base, plan, **p)
+        key = _cell_key(p["noise"], p["rate"], p["lat_frames"], p["drop"], 1.0, "designed", float(c0.solver.duration))
+        if key not in designs:
+            designs[key] = design(c0)
+        names = []
+        for s in _seeds(c0, plan.sensing_seeds):
+            name = f"sensing-designed/{key}/seed={s}"
+            if name not in cfgs:
+                cfgs[name] = avservo.with_overrides(designs[key], {"sampling": {"seed": s}})
+            names.append(name)
+        return names
+
+    layout["designed"] = {f: [{"value": float(v), "runs": designed_cell(**{arg[f]: float(v)})}
+                              for v in factor_values(plan, f)] for f in FACTORS}
     gf = plan.sensing_diag_gamma_factor
     if gf:
         layout["diagnostic"] = {"factor": "latency", "gamma_factor": gf,
@@ -311,6 +333,8 @@ def analyse_sensing(runs: dict[str, dict[str, Any]], layout: dict[str, Any], pla
                              "cells": cells(dg["cells"])}
         for c in out["diagnostic"]["cells"]:
             c["latency_s"] = c["value"] / plan.sensing_base_rate_hz
+    if layout.get("designed"):
+        out["designed"] = {f: {**FACTOR_INFO[f], "cells": cells(layout["designed"][f])} for f in FACTORS}
     out["breakage"] = breakage_summary(runs, layout)
     out["convergence"] = convergence_rows(runs, layout["convergence"], plan)
     vs = []
