@@ -315,7 +315,8 @@ def designed_cell(by: Mapping[str, Mapping[str, Any]], nominal_mean: Optional[fl
                        + f" against {_g(d['mean_rms_px'])} px")
         elif overlap:
             lim.append("the lowest mean, but its interval overlaps " + ", ".join(
-                f"{label(k)}'s ({_ci(done[k])})" for k in overlap) + f" (its own: {_ci(d)})")
+                f"{label(k)}'s ({_ci(done[k])}, {done[k]['n_completed']} completed runs)" for k in overlap)
+                + f" (its own: {_ci(d)})")
         if (beat or overlap) and nominal_mean:
             lim.append(f"its own rms |e_c| is {_g(d['mean_rms_px'] / nominal_mean)} × its value at the nominal cell")
         out["ratio_best_other"] = d["mean_rms_px"] / b["mean_rms_px"] if b["mean_rms_px"] else None
