@@ -27,6 +27,12 @@ GOLDEN = Path(__file__).parent / "golden"
 DURATION = {"paper": 0.05}
 DEFAULT_DURATION = 2.0
 MODES = ("continuous", "sampled")
+# presets that run in one loop only (the real-camera variant acts in the sampled loop)
+ONLY = {"real_camera": ("sampled",)}
+
+
+def _modes(preset: str) -> tuple[str, ...]:
+    return ONLY.get(preset, MODES)
 
 # wall-clock quantities: masked on the lines that report wall time, and in the table "Cost per run"
 _TIME_QTY = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)? ?(min|ms|s)\b")
@@ -92,7 +98,7 @@ def record() -> None:
             shutil.rmtree(GOLDEN)
         GOLDEN.mkdir()
         for p in _presets():
-            for m in MODES:
+            for m in _modes(p):
                 out = _simulate(p, m, work)
                 np.savez_compressed(GOLDEN / f"sim-{p}-{m}.npz", **_npz_arrays(out / "signals.npz"))
                 (GOLDEN / f"sim-{p}-{m}.md").write_text("\n".join(_stable((out / "report.md").read_text(), out)) + "\n")
@@ -115,8 +121,7 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("golden")
 
 
-@pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("preset", ["paper", "default"])
+@pytest.mark.parametrize("preset,mode", [(p, m) for p in ("paper", "default") for m in MODES] + [("real_camera", "sampled")])
 def test_simulate_is_bit_identical(preset: str, mode: str, work: Path) -> None:
     assert preset in _presets()
     out = _simulate(preset, mode, work)
@@ -136,7 +141,7 @@ def test_simulate_is_bit_identical(preset: str, mode: str, work: Path) -> None:
 
 def test_every_preset_has_a_golden_record() -> None:
     for p in _presets():
-        for m in MODES:
+        for m in _modes(p):
             assert (GOLDEN / f"sim-{p}-{m}.npz").is_file(), f"no golden record for preset {p!r}, {m}"
             assert zipfile.is_zipfile(GOLDEN / f"sim-{p}-{m}.npz")
 
