@@ -27,12 +27,12 @@ GOLDEN = Path(__file__).parent / "golden"
 DURATION = {"paper": 0.05}
 DEFAULT_DURATION = 2.0
 MODES = ("continuous", "sampled")
-# presets whose options act only in the sampled loop (they refuse sampling.mode = "continuous")
-SAMPLED_ONLY = ("real_camera",)
+# presets that run in one loop only (the real-camera variant acts in the sampled loop)
+ONLY = {"real_camera": ("sampled",)}
 
 
 def _modes(preset: str) -> tuple[str, ...]:
-    return ("sampled",) if preset in SAMPLED_ONLY else MODES
+    return ONLY.get(preset, MODES)
 
 # wall-clock quantities: masked on the lines that report wall time, and in the table "Cost per run"
 _TIME_QTY = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)? ?(min|ms|s)\b")
@@ -121,8 +121,7 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("golden")
 
 
-@pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("preset", ["paper", "default"])
+@pytest.mark.parametrize("preset,mode", [(p, m) for p in ("paper", "default") for m in MODES] + [("real_camera", "sampled")])
 def test_simulate_is_bit_identical(preset: str, mode: str, work: Path) -> None:
     assert preset in _presets()
     out = _simulate(preset, mode, work)
