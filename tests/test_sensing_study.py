@@ -194,3 +194,16 @@ def test_t_quantile_matches_scipy_without_importing_it():
         metrics.t_quantile_two_sided(1.0, 3)
     with pytest.raises(ValueError):
         metrics.t_quantile_two_sided(0.95, 0)
+
+
+def test_the_designed_cells_are_the_design_of_the_paper_cells_with_the_same_seeds(study):
+    base, plan, runs, layout, an = study
+    cfgs, lay = sensing.build_sensing_configs(base, plan)
+    for f in sensing.FACTORS:
+        for cp, cd in zip(lay["factors"][f], lay["designed"][f]):
+            assert cp["value"] == cd["value"] and len(cp["runs"]) == len(cd["runs"])
+            for rp, rd in zip(cp["runs"], cd["runs"]):
+                want = avservo.design(avservo.with_overrides(cfgs[rp], {"sampling": {"seed": 0}}))
+                assert cfgs[rd] == avservo.with_overrides(want, {"sampling": {"seed": cfgs[rp].sampling.seed}})
+    got = an["designed"]["noise"]["cells"]
+    assert [c["n_runs"] for c in got] == [c["n_runs"] for c in an["factors"]["noise"]["cells"]]

@@ -77,6 +77,10 @@ def _sampled(base: Any, plan: Any, *, noise: float, rate: float, lat_frames: flo
     return avservo.with_overrides(base, over)
 
 
+# avservo.design is a function of the config: one design per distinct cell config in a process
+_DESIGNS: dict[str, Any] = {}
+
+
 def is_random(cfg: Any) -> bool:
     """Whether the run depends on sampling.seed (the camera's stream is the only randomness)."""
     v = cfg.vision
@@ -126,7 +130,8 @@ def build_sensing_configs(base: Any, plan: Any) -> tuple[dict[str, Any], dict[st
         c0 = _sampled(base, plan, **p)
         key = _cell_key(p["noise"], p["rate"], p["lat_frames"], p["drop"], 1.0, "designed", float(c0.solver.duration))
         if key not in designs:
-            designs[key] = design(c0)
+            designs[key] = _DESIGNS.get(c0.model_dump_json()) or design(c0)
+            _DESIGNS[c0.model_dump_json()] = designs[key]
         names = []
         for s in _seeds(c0, plan.sensing_seeds):
             name = f"sensing-designed/{key}/seed={s}"
