@@ -98,8 +98,17 @@ def parse_doc(doc: Mapping[str, Any], base_dir: Any = None, quick: bool = False)
         elif k == "nominal":
             if not isinstance(v, Mapping):
                 raise sweep.SpecError(f"{w}: expected a table of {', '.join(CELL_FIELDS)}, got {v!r}")
-            spec._unknown(v, CELL_FIELDS, w)
-            nv: dict[str, Any] = {kk: _number(vv, f"{w}.{kk}", *_BOUNDS[kk]) for kk, vv in v.items()}
+            spec._unknown(v, (*CELL_FIELDS, "drop_model", "drop_rate"), w)
+            nv: dict[str, Any] = {kk: _number(vv, f"{w}.{kk}", *_BOUNDS[kk]) for kk, vv in v.items()
+                                  if kk in CELL_FIELDS}
+            if "drop_model" in v:
+                if v["drop_model"] not in ("bernoulli", "gilbert"):
+                    raise sweep.SpecError(f"{w}.drop_model: expected 'bernoulli' or 'gilbert', got {v['drop_model']!r}")
+                nv["drop_model"] = str(v["drop_model"])
+            if "drop_rate" in v:
+                nv["drop_rate"] = _number(v["drop_rate"], f"{w}.drop_rate", 0.0)
+                if nv["drop_rate"] >= 1.0:
+                    raise sweep.SpecError(f"{w}.drop_rate: must be < 1, got {nv['drop_rate']:g}")
             upd[k] = replace(grid.nominal, **nv)
         else:  # a factor's levels
             upd[k] = _level_list(v, w, *_BOUNDS[k])
