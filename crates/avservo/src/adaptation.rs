@@ -11,7 +11,7 @@
 //! a_hat (10), Y (2x5), s = sigma: rate = -G Y' (I_2 + h Y G Y')^{-1} sigma.
 //! In the implicit case h is the nominal period of the update, so (42) sees the same rate.
 
-use crate::regressor::regressor_t;
+use crate::regressor::regressor_trig;
 use crate::visual_servo::{VisualServo, VsOut, VsState};
 use nalgebra::{Matrix2, SVector, Vector2, Vector3, Vector5};
 
@@ -68,7 +68,7 @@ pub fn a_rate(g: &Vector5<f64>, y: &nalgebra::Matrix2x5<f64>, sigma: &Vector2<f6
 /// The regressor Y of (9) at the cascade's qdot_r, qddot_r.
 #[inline]
 pub fn regressor_of(trig: &crate::arm::Trig, qdot: &Vector2<f64>, qdot_r: &Vector2<f64>, qddot_r: &Vector2<f64>) -> nalgebra::Matrix2x5<f64> {
-    regressor_t(trig, qdot, qdot_r, qddot_r)
+    regressor_trig(trig, qdot, qdot_r, qddot_r)
 }
 
 /// What the adaptation (41) compares: its error and its regressor (Psi_2, and v_hat_f2 of Psi_1).

@@ -5,6 +5,10 @@
 use crate::error::AvError;
 use serde::{Deserialize, Serialize};
 
+
+/// Controller ticks of history the delay compensation keeps (`delay_comp::History`); bounds the latency it can align.
+pub const HISTORY_TICKS: usize = 1024;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraConfig {
@@ -785,10 +789,10 @@ impl Config {
             return Err(AvError::range(field, "set", "at its defaults when a robust.* modification is set (the two are not combined)"));
         }
         let lag = self.vision.latency.max(c.latency.unwrap_or(0.0));
-        let cap = (crate::delay_comp::HIST - 4) as f64 / self.sampling.controller_rate;
+        let cap = (HISTORY_TICKS - 4) as f64 / self.sampling.controller_rate;
         if lag > cap {
             let f = if c.latency.unwrap_or(0.0) > self.vision.latency { "compensation.latency" } else { "vision.latency" };
-            return Err(AvError::range(f, lag, &format!("<= {cap:.6} s ({} controller ticks of history)", crate::delay_comp::HIST - 4)));
+            return Err(AvError::range(f, lag, &format!("<= {cap:.6} s ({} controller ticks of history)", HISTORY_TICKS - 4)));
         }
         Ok(())
     }

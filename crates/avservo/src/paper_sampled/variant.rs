@@ -16,10 +16,11 @@ use crate::adaptation::{a_rate, visual_servo, Adapt, AdaptInput};
 use crate::arm::Trig;
 use crate::blocks::Measurements;
 use crate::config::{CompensationConfig, Config, Discretization, StartConfig, Theta0, VsUpdate};
-use crate::controller::{cidx, put, v2, CtrlEval, PaperController};
+use crate::paper_law::{CtrlEval, PaperController};
+use crate::state::{cidx, put, v2};
 use crate::delay_comp::{hidx, predict, History, ROW};
 use crate::identification::{guess_k_p, theta_of, Identification};
-use crate::sampled::SampledPaper;
+use super::SampledPaper;
 use nalgebra::{Matrix2, Vector2, Vector3};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -320,7 +321,7 @@ impl SampledPaper {
     /// da_hat of (10) replaced by (RC7)-(RC9); returns its rho.
     fn fix_a_hat(&self, rc: &RealCam, e: &mut CtrlEval, trig: &Trig, qdot: &Vector2<f64>) -> f64 {
         let kin = &self.law.kinematics;
-        let (j, j_dot) = (kin.jacobian_t(trig), kin.jacobian_dot_t(trig, qdot));
+        let (j, j_dot) = (kin.jacobian_trig(trig), kin.jacobian_dot_trig(trig, qdot));
         let cas = self.law.cascade.evaluate(&v2(&self.x, cidx::X_R), &e.v, qdot, &j, &j_dot);
         let y = crate::adaptation::regressor_of(trig, qdot, &cas.qdot_r, &cas.qddot_r);
         let (rate, rho) = a_rate(&self.law.slotine_li.gamma, &y, &cas.sigma, rc.ad.mu_a, rc.ad.h_a, rc.ad.implicit);
@@ -330,7 +331,7 @@ impl SampledPaper {
 }
 
 /// The time-aligned input of (41) at t_e (RC17 step 4).
-fn aligned(hist: &History, t_e: f64, y_meas: &Vector2<f64>, x: &crate::controller::CtrlState) -> AdaptInput {
+fn aligned(hist: &History, t_e: f64, y_meas: &Vector2<f64>, x: &crate::state::CtrlState) -> AdaptInput {
     let w = v2(x, cidx::OMEGA_F);
     let now = AdaptInput { e: Vector2::zeros(), psi_2: w, v_hat_f2: v2(x, cidx::THETA_2).dot(&w) };
     let Some(r) = hist.at(t_e) else { return now };
