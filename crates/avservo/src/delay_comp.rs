@@ -14,7 +14,7 @@ use crate::arm::Arm;
 use nalgebra::{Matrix2, Vector2};
 
 /// Ticks of history kept.
-pub const HIST: usize = 1024;
+pub const HIST: usize = crate::config::HISTORY_TICKS;
 /// Values per history row: q~ (2), y_cd (2), omega_f (2), v_hat_f2 (1), spare (1).
 pub const ROW: usize = 8;
 pub mod hidx {

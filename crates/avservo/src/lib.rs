@@ -38,7 +38,6 @@ pub mod slotine_li;
 pub mod start;
 pub mod state;
 pub mod supervisor;
-pub mod variant;
 pub mod visual_servo;
 
 pub use closed_loop::ClosedLoop;

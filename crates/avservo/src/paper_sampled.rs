@@ -13,6 +13,9 @@
 //! of (10) and (41); frozen, they do not move. With a projection box (`robust`), each update is
 //! clipped to the box (docs/baselines.md, Sec. 5).
 
+
+/// The real-camera variant's step (docs/real-camera.md), a part of this controller.
+pub mod variant;
 use crate::arm::Trig;
 use crate::blocks::{Controller, CtrlSignals, Measurements};
 use crate::actuator::Actuator;
@@ -45,7 +48,7 @@ pub struct SampledPaper {
     pub(crate) last: CtrlEval,
     pub(crate) y_c_last: Vector2<f64>,
     /// the real-camera variant (docs/real-camera.md); None: the paper's sampled scheme
-    pub(crate) rc: Option<Box<crate::variant::RealCam>>,
+    pub(crate) rc: Option<Box<variant::RealCam>>,
 }
 
 /// Exact ZOH of the reference model (18) over h with r held.
@@ -97,7 +100,7 @@ impl SampledPaper {
 
     /// With the real-camera options of `cfg` (none set: unchanged).
     pub fn with_variant(mut self, cfg: &crate::config::Config) -> Self {
-        self.rc = crate::variant::RealCam::of(cfg, &self.law);
+        self.rc = variant::RealCam::of(cfg, &self.law);
         self
     }
 

@@ -20,7 +20,7 @@ use crate::paper_law::{CtrlEval, PaperController};
 use crate::state::{cidx, put, v2};
 use crate::delay_comp::{hidx, predict, History, ROW};
 use crate::identification::{guess_k_p, theta_of, Identification};
-use crate::sampled::SampledPaper;
+use super::SampledPaper;
 use nalgebra::{Matrix2, Vector2, Vector3};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -331,7 +331,7 @@ impl SampledPaper {
 }
 
 /// The time-aligned input of (41) at t_e (RC17 step 4).
-fn aligned(hist: &History, t_e: f64, y_meas: &Vector2<f64>, x: &crate::controller::CtrlState) -> AdaptInput {
+fn aligned(hist: &History, t_e: f64, y_meas: &Vector2<f64>, x: &crate::state::CtrlState) -> AdaptInput {
     let w = v2(x, cidx::OMEGA_F);
     let now = AdaptInput { e: Vector2::zeros(), psi_2: w, v_hat_f2: v2(x, cidx::THETA_2).dot(&w) };
     let Some(r) = hist.at(t_e) else { return now };
