@@ -98,6 +98,7 @@ class Result:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The names of the arrays ``res[name]`` holds: ``t`` and every signal (:data:`SIGNAL_NAMES`)."""
         return ("t",) + SIGNAL_NAMES
 
     def __repr__(self) -> str:
@@ -233,6 +234,7 @@ def _outcome(d: Mapping[str, Any], cfg: Config, wall: float, on_divergence: str 
 
 
 def as_config(cfg: Config | dict[str, Any]) -> Config:
+    """``cfg`` as a validated :class:`~avservo.config.Config` (a dict is validated; ConfigError if it is not one)."""
     if isinstance(cfg, Config):
         return cfg
     if isinstance(cfg, dict):

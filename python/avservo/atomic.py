@@ -51,14 +51,17 @@ def write_with(path: str | Path, writer: Callable[[Path], Any], suffix: str = ""
 
 
 def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (a temporary name, then renamed); the path."""
     return write_with(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
 def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (a temporary name, then renamed); the path."""
     return write_with(path, lambda p: p.write_bytes(data))
 
 
 def savez(path: str | Path, **arrays: Any) -> Path:
+    """``numpy.savez`` of ``arrays`` to ``path``, atomically; the path."""
     def w(p: Path) -> None:
         with open(p, "wb") as f:
             np.savez(f, **arrays)
@@ -66,6 +69,7 @@ def savez(path: str | Path, **arrays: Any) -> Path:
 
 
 def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
+    """``numpy.savetxt`` of ``data`` (keywords ``kw``) to ``path``, atomically; the path."""
     def w(p: Path) -> None:
         with open(p, "wb") as f:
             np.savetxt(f, data, **kw)

@@ -164,11 +164,15 @@ class PaperReference(_Section):
 
 
 class ConstantReference(_Section):
+    """``reference.kind = "constant"``: r(t) = value [px]."""
+
     kind: Literal["constant"] = "constant"
     value: Annotated[Pair, BeforeValidator(_listify)]
 
 
 class SinusoidTerm(_Section):
+    """One term of a sinusoids reference: amplitude_i sin(omega t + phase_i) [px, rad/s, rad]."""
+
     amplitude: Pair
     omega: float
     phase: Pair
@@ -465,6 +469,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[s
 
 
 def validated(d: dict[str, Any]) -> Config:
+    """``d`` validated as a :class:`Config`; ConfigError naming the first bad field otherwise."""
     try:
         cfg = Config.model_validate(d)
     except ValidationError as e:

@@ -29,6 +29,7 @@ def err_norm(e_c: np.ndarray) -> NDArray[np.float64]:
 
 
 def rms(x: np.ndarray) -> float:
+    """Root mean square of ``x`` (NaN for an empty array)."""
     x = np.asarray(x, dtype=float)
     return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
 
@@ -53,6 +54,7 @@ def window_stats(t: np.ndarray, e: np.ndarray, window: float) -> list[dict[str, 
 
 
 def last_window_mask(t: np.ndarray, window: float) -> NDArray[np.bool_]:
+    """True at the samples of the last ``window`` seconds of ``t``."""
     t = np.asarray(t, dtype=float)
     m: NDArray[np.bool_] = t >= t[-1] - window
     return m
@@ -226,6 +228,7 @@ def columns_to_signals(names: Sequence[str], data: np.ndarray) -> dict[str, np.n
 
 
 def load_csv(path: str | PathLike[str]) -> dict[str, np.ndarray]:
+    """The signals of a signals.csv written by a command, by name (the inverse of :func:`flatten_columns`)."""
     with open(path, encoding="utf-8") as fh:
         names = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)

@@ -282,6 +282,7 @@ class MujocoArm:
         self.reset()
 
     def reset(self) -> None:
+        """Back to the config's initial state at t = 0."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.cfg.initial.q
         self.data.qvel[:] = self.cfg.initial.qdot
@@ -292,6 +293,7 @@ class MujocoArm:
         self.stopped: Optional[tuple[float, str]] = None
 
     def state(self) -> list[float]:
+        """The arm's state [q1, q2, qdot1, qdot2]."""
         x: list[float] = self.data.qpos.tolist() + self.data.qvel.tolist()
         return x
 
@@ -398,10 +400,12 @@ class Views:
 
     def render(self, data: mujoco.MjData, camera: str = "camera",
                out: Optional[NDArray[np.uint8]] = None) -> NDArray[np.uint8]:
+        """The image of ``camera`` (``"camera"`` or ``"side"``) for ``data``, into ``out`` if given."""
         self.renderer.update_scene(data, camera=camera)
         return self.renderer.render(out=out)
 
     def close(self) -> None:
+        """Free the renderer."""
         self.renderer.close()
 
 
@@ -432,6 +436,7 @@ class RenderedArm(MujocoArm):
         self.frames: list[NDArray[np.uint8]] = []
 
     def image(self, t: float, q: _Vec) -> Optional[list[float]]:
+        """Render the camera view at time ``t`` and detect the marker: its image point [px], or None if it is not seen."""
         import time as _time
 
         t0 = _time.perf_counter()
@@ -453,4 +458,5 @@ class RenderedArm(MujocoArm):
         return y
 
     def close(self) -> None:
+        """Free the renderer."""
         self.views.close()

@@ -7,6 +7,7 @@ path that holds no saved run, an unknown extension or an output that cannot be w
 anything is rendered); 130 interrupted (nothing left at FILE).
 """
 from __future__ import annotations
+
 import argparse
 import math
 import os
@@ -15,8 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
+
+from avservo.cli.options import add_force, add_out, positive_seconds, workers
 from avservo.output.errors import UsageError, one_line
-from avservo.cli.options import positive_seconds, workers
 
 
 #: Show a progress bar from this many frames on.
@@ -80,9 +82,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
             "Exit status: 0 written, 1 rendering failed, 2 bad option, path or output, 130 interrupted."))
     a.add_argument("source", metavar="RESULT_OR_DIR", help="a saved run: a file or directory written by Result.save, "
                    "an output directory of `avservo simulate` or `avservo reproduce`, or its signals.npz")
-    a.add_argument("--out", metavar="FILE.gif|mp4", required=True,
-                   help="the video to write (.gif or .mp4); missing parent directories are made")
-    a.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    add_out(a, help="the video to write (.gif or .mp4); missing parent directories are made", metavar="FILE.gif|mp4",
+            required=True)
+    add_force(a, "replace FILE if it exists")
     a.add_argument("--fps", metavar="N", type=_fps, default=DEFAULT_FPS,
                    help=f"frames per second of the video (default: {DEFAULT_FPS:g}; a GIF stores frame times in "
                    "1/100 s, so 10, 20, 25 or 50 play exactly)")
@@ -134,6 +136,7 @@ def _make_parent(out: Path) -> None:
 
 
 def cmd_animate(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """`avservo animate`: render the video; its exit status (a UsageError: one line, 2)."""
     try:
         return _run(args)
     except UsageError as e:  # also caught by cli.main; here too for `python -m avservo.cli` (a second cli module)

@@ -13,9 +13,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
-from avservo.cli.options import FORMATS
+from avservo.cli.options import FORMATS, add_config, add_force, add_format, add_out, add_workers
 from avservo.output.errors import UsageError, one_line
-from avservo.cli.options import workers as _workers
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -85,21 +84,16 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
         epilog=("examples:  avservo compare --out cmp  |  avservo compare --quick --out cmp-quick  |  "
                 "avservo compare --config cmp/compare.toml --out cmp2.  Exit status: 0 done, 1 a chunk failed "
                 "outside the simulation, 2 bad option, config or directory (nothing run), 130 interrupted."))
-    s.add_argument("--out", metavar="DIR", required=True,
-                   help="output directory: new or empty (or holding this same comparison, which then resumes); "
-                   "otherwise refused unless --force")
-    s.add_argument("--config", metavar="FILE.toml", default=None,
-                   help="base config, grid and variant rules (see above); keys it omits keep their defaults")
+    add_out(s, help="output directory: new or empty (or holding this same comparison, which then resumes); "
+            "otherwise refused unless --force", required=True)
+    add_config(s, "base config, grid and variant rules (see above); keys it omits keep their defaults")
     s.add_argument("--quick", action="store_true",
                    help="the quick grid (9 cells, 20 seeds, 8 s runs) as the defaults that --config overrides")
-    s.add_argument("--force", action="store_true",
-                   help="write into a non-empty DIR: its store of another comparison is discarded, files of the "
-                   "same name are overwritten, others are left alone")
-    s.add_argument("--workers", metavar="N", type=_workers, default=None,
-                   help="parallel threads (default: one per CPU core)")
-    s.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
-                   help=f"figure file format, one of: {', '.join(FORMATS)} (default: png; report.html always embeds "
-                   "the figures)")
+    add_force(s, "write into a non-empty DIR: its store of another comparison is discarded, files of the "
+              "same name are overwritten, others are left alone")
+    add_workers(s, "parallel threads (default: one per CPU core)")
+    add_format(s, f"figure file format, one of: {', '.join(FORMATS)} (default: png; report.html always embeds "
+               "the figures)")
     s.set_defaults(func=cmd_compare)
     return s
 
@@ -161,6 +155,7 @@ def _check_out(out: Path, force: bool, fingerprint: str) -> bool:
 
 
 def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """`avservo compare`: run (or resume) the comparison's runs, then write its outputs; the exit status."""
     from rich.console import Console
 
     from avservo import compare

@@ -1,14 +1,17 @@
 """The ``avservo`` command line: the parser with every command, and :func:`main`.
 """
 from __future__ import annotations
+
 import argparse
 import sys
 from typing import Optional, Sequence
-from .options import Parser, preset_names
+
+from avservo.cli.options import Parser, preset_names
 from avservo.output.errors import UsageError
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``avservo`` parser with every command's subparser."""
     p = Parser(prog="avservo", description=(
         "Adaptive visual servoing of a planar two-link arm without image velocity "
         "(Rust core, Python front end). Run 'avservo reproduce' to reproduce Section 6 of the paper."))
@@ -27,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``avservo ARGV`` (default: sys.argv[1:]); the exit status (2: a usage error, 130: interrupted)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:

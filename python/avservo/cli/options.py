@@ -1,14 +1,24 @@
-"""The command line's shared pieces: the argparse parser class, option types, the config and output
-directory every command takes.
+"""The command line's shared pieces: the argparse parser class, option types, and the options every
+command takes (``--out``, ``--force``, ``--format``, ``--preset``, ``--config``, ``--duration``,
+``--workers``), each defined once here by a function that adds it to a parser.
+
+Loading the config and the output set are steps of the command skeleton
+(:mod:`avservo.output.skeleton`); :func:`config_from_args`, :func:`output_set` and :func:`write_out`
+are its, re-exported here.
 """
 from __future__ import annotations
+
 import argparse
 import math
-import shlex
-import tomllib
-from pathlib import Path
-from typing import Any, NoReturn, Sequence
-from avservo.output.errors import UsageError, one_line
+from typing import Any, NoReturn, Optional, Sequence
+
+from avservo.output.skeleton import config_from_args, output_set, write_out
+
+__all__ = [
+    "DEFAULT_OUT", "FORCE_HELP", "FORMATS", "MAX_WORKERS", "OUT_HELP", "Parser", "add_config", "add_duration",
+    "add_force", "add_format", "add_out", "add_preset", "add_workers", "config_from_args", "default_duration",
+    "output_set", "positive_seconds", "preset_names", "workers", "write_out",
+]
 
 
 FORMATS = ("png", "svg", "pdf")
@@ -21,10 +31,12 @@ class Parser(argparse.ArgumentParser):
     """argparse that reports errors on one line (no usage dump) with exit code 2."""
 
     def error(self, message: str) -> NoReturn:  # noqa: D401
+        """Print ``message`` on one line and exit with status 2."""
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def positive_seconds(s: str) -> float:
+    """argparse type: a finite number of seconds > 0."""
     try:
         v = float(s)
     except ValueError:
@@ -38,6 +50,7 @@ MAX_WORKERS = 256  # as avservo.simulate_many
 
 
 def workers(s: str) -> int:
+    """argparse type: a count of parallel workers, 1 to :data:`MAX_WORKERS`."""
     try:
         v = int(s)
     except ValueError:
@@ -48,6 +61,7 @@ def workers(s: str) -> int:
 
 
 def preset_names() -> tuple[str, ...]:
+    """The preset names, for --preset's choices (a fallback if the extension cannot be imported)."""
     try:
         import avservo
         return tuple(avservo.PRESETS)
@@ -56,6 +70,7 @@ def preset_names() -> tuple[str, ...]:
 
 
 def default_duration() -> str:
+    """", N s in preset 'default'" for a help text ("" if the extension cannot be imported)."""
     try:
         import avservo
         return f", {avservo.preset('default').solver.duration:g} s in preset 'default'"
@@ -63,64 +78,55 @@ def default_duration() -> str:
         return ""
 
 
-def config_from_args(args: argparse.Namespace) -> tuple[Any, str, str]:
-    """The config to run, a description of its source, and the preset it is compared against."""
-    import avservo
-    try:
-        if args.config:
-            path = Path(args.config)
-            if not path.is_file():
-                raise FileNotFoundError(f"config file '{path}' not found")
-            cfg = avservo.load_config(str(path))
-            # provenance base: the file's own `preset` key, as load_config reads it
-            with open(path, "rb") as fh:
-                base = str(tomllib.load(fh).get("preset", "default"))
-            source = f"file `{path}`" + (f" (preset `{base}`)" if base != "default" else "")
-        else:
-            name = args.preset or "default"
-            cfg = avservo.preset(name)
-            source, base = f"preset `{name}`", name
-        if args.duration is not None:
-            cfg = avservo.with_overrides(cfg, {"solver": {"duration": args.duration}})
-            source += f", `--duration {args.duration:g}`"
-    except FileNotFoundError as e:
-        raise UsageError(one_line(e)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"config file '{args.config}' is not valid TOML: {one_line(e)}") from None
-    except ValueError as e:  # avservo.ConfigError, pydantic ValidationError, unknown preset
-        where = f"config file '{args.config}': " if args.config else ""
-        raise UsageError(where + one_line(e)) from None
-    return cfg, source, base
+# ---------------------------------------------------------------- the shared options
+
+#: --out's help for a command that writes one output set (default: the command's directory)
+OUT_HELP = "output directory (default: {default}); it must not exist or must be empty unless --force is given"
+
+#: --force's help for a command that writes one output set
+FORCE_HELP = ("write into DIR even if it already contains files: the files of the earlier run there (as its "
+              "manifest.json lists them) are replaced by the new set, other files are left alone")
+
+_Adder = Any  # an ArgumentParser or an argument group of one
 
 
-def _prepare_out(path: Path, force: bool) -> Path:
-    """Check --out before anything is computed (a regular file, a path under one, an unwritable place,
-    a non-empty directory without --force: UsageError); nothing is created. For a command that writes
-    in place; the commands that write a whole output set use :func:`_output_set`."""
-    from avservo.output.outdir import OutputError, check_out, check_writable
-    try:
-        check_out(path, force)
-        check_writable(path)
-    except OutputError as e:
-        raise UsageError(str(e)) from None
-    return path
+def add_out(p: _Adder, default: Optional[str] = None, help: Optional[str] = None, *, metavar: str = "DIR",
+            required: bool = False) -> None:
+    """Add ``--out``: the output directory (or file); help default :data:`OUT_HELP` with ``default``."""
+    p.add_argument("--out", metavar=metavar, default=default, required=required,
+                   help=OUT_HELP.format(default=default) if help is None else help)
 
 
-def output_set(path: Path, force: bool) -> Any:
-    """The output set of a command (avservo.outdir.OutputSet), checked as :func:`_prepare_out` does
-    before anything is computed; write into it with :func:`_write_out`."""
-    from avservo.output.outdir import OutputError, OutputSet
-    try:
-        return OutputSet(path, force)
-    except OutputError as e:
-        raise UsageError(str(e)) from None
+def add_force(p: _Adder, help: str = FORCE_HELP) -> None:
+    """Add ``--force``: write into (or over) an output that holds files."""
+    p.add_argument("--force", action="store_true", help=help)
 
 
-def write_out(od: Any, body: Any, argv: Sequence[str]) -> int:
-    """``od.run(body)``: the command's body writes into the staging directory it is given; its files
-    then replace the output set in --out, manifest.json last. A failed write is a UsageError."""
-    from avservo.output.outdir import OutputError
-    try:
-        return int(od.run(body, "avservo " + shlex.join(argv)))
-    except OutputError as e:
-        raise UsageError(str(e)) from None
+def add_format(p: _Adder, help: Optional[str] = None) -> None:
+    """Add ``--format``: the figure file format, one of :data:`FORMATS` (default png)."""
+    p.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
+                   help=f"figure file format, one of: {', '.join(FORMATS)} (default: png)" if help is None else help)
+
+
+def add_preset(p: _Adder, presets: Sequence[str], help: str) -> None:
+    """Add ``--preset NAME`` (one of ``presets``; default None: the command's choice)."""
+    p.add_argument("--preset", metavar="NAME", choices=presets, default=None, help=help)
+
+
+def add_config(p: _Adder, help: str, *, positional: bool = False) -> None:
+    """Add the config file: ``--config FILE.toml``, or with ``positional`` an optional ``CONFIG.toml``
+    argument (default None)."""
+    if positional:
+        p.add_argument("config", metavar="CONFIG.toml", nargs="?", default=None, help=help)
+    else:
+        p.add_argument("--config", metavar="FILE.toml", default=None, help=help)
+
+
+def add_duration(p: _Adder, help: str) -> None:
+    """Add ``--duration S``: the simulated time in seconds (default None: the config's)."""
+    p.add_argument("--duration", metavar="S", type=positive_seconds, default=None, help=help)
+
+
+def add_workers(p: _Adder, help: str) -> None:
+    """Add ``--workers N``: parallel workers, 1 to :data:`MAX_WORKERS` (default None: one per CPU core)."""
+    p.add_argument("--workers", metavar="N", type=workers, default=None, help=help)

@@ -6,25 +6,29 @@ point or output directory (nothing run); 130 stopped by Ctrl-C (what finished is
 command to run the rest).
 """
 from __future__ import annotations
+
 import argparse
 import json
 import shlex
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence, TypeVar, Union
-from avservo.cli.options import FORMATS
-from avservo.output.errors import UsageError, one_line
+
+from avservo.cli.options import add_force, add_format, add_out, add_workers
 from avservo.cli.options import workers as _workers
+from avservo.output.errors import UsageError, one_line
+from avservo.sweep.progress import run_with_progress
+
 if TYPE_CHECKING:
     import pyarrow as pa
     from rich.console import Console
+
     from avservo.sweep.execute import ExecStats
     from avservo.sweep.plan import Plan
     from avservo.sweep.runners import DaskRunner, ThreadRunner
     from avservo.sweep.spec import Spec
     from avservo.sweep.store import Store
     _Runner = Union[ThreadRunner, DaskRunner]
-from avservo.sweep.progress import run_with_progress
 
 
 _P = TypeVar("_P", bound=argparse.ArgumentParser)
@@ -87,30 +91,26 @@ def register(sub: argparse._SubParsersAction[_P]) -> _P:
             "avservo sweep study.toml --dry-run.  Exit status: 0 done, 1 a chunk failed outside the simulation, "
             "2 bad option, spec, point or directory (nothing run), 130 interrupted (re-run to resume)."))
     s.add_argument("spec", metavar="SPEC.toml", help="the sweep spec (TOML); see above")
-    s.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
-                   help=f"output directory (default: {DEFAULT_OUT}). New or empty: the sweep starts; holding this "
-                   "same sweep: it resumes; holding another one: refused unless --force")
+    add_out(s, DEFAULT_OUT, f"output directory (default: {DEFAULT_OUT}). New or empty: the sweep starts; holding "
+            "this same sweep: it resumes; holding another one: refused unless --force")
     eng = s.add_mutually_exclusive_group()
     eng.add_argument("--dask", metavar="local", choices=("local",), default=None,
                      help="run on a dask.distributed LocalCluster started here (N worker processes, one thread "
                      "each); needs the optional dependencies: pip install 'avservo[dask]'")
     eng.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                      help="run on an existing Dask cluster (every worker must have the same avservo installed)")
-    s.add_argument("--workers", metavar="N", type=_workers, default=None,
-                   help="in-process threads or LocalCluster worker processes (default: one per CPU core); not with "
-                   "--scheduler")
+    add_workers(s, "in-process threads or LocalCluster worker processes (default: one per CPU core); not with "
+                "--scheduler")
     s.add_argument("--signals", metavar="NAMES", nargs="?", const="all", default=None,
                    help="also store each run's signals (DIR/signals/, zstd-compressed Parquet, one row per run, one "
                    "list column per component: t, e_c_1, e_c_2, ...): all of them, or a comma-separated list such as "
                    "e_c,tau. Read one back with avservo.study.load_signals(DIR, run_id)")
     s.add_argument("--chunk-size", metavar="N", type=_workers, default=None,
                    help="runs per chunk (default: about 1 s of work per chunk from the measured cost per run)")
-    s.add_argument("--force", action="store_true",
-                   help="start over: remove the sweep files of DIR (sweep.json, parts/, signals/, results.parquet, "
-                   "summary, figures/) and run everything again")
+    add_force(s, "start over: remove the sweep files of DIR (sweep.json, parts/, signals/, results.parquet, "
+              "summary, figures/) and run everything again")
     s.add_argument("--dry-run", action="store_true", help="validate every point and print the plan; run nothing")
-    s.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
-                   help=f"figure file format, one of: {', '.join(FORMATS)} (default: png)")
+    add_format(s)
     s.add_argument("--no-figures", action="store_true", help="write no figures")
     s.set_defaults(func=cmd_sweep)
     return s
@@ -130,6 +130,7 @@ def _signal_names(arg: Optional[str]) -> Optional[list[str]]:
 
 
 def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """`avservo sweep`: validate the spec, run (or resume) the sweep, write the summary and figures; the exit status."""
     from rich.console import Console
 
     from avservo import sweep

@@ -36,6 +36,7 @@ BASELINES = ("kelly", "ibvs", "broyden", "adaptive_jacobian")
 
 
 def label(name: str) -> str:
+    """The report's label of controller ``name``."""
     return CONTROLLERS[name][1]
 
 
@@ -67,10 +68,12 @@ class Cell:
 
     @property
     def key(self) -> str:
+        """The cell as one string (every factor's value), part of a case id."""
         return (f"rate={self.rate:g},lat={self.latency:g},noise={self.noise:g},scale={self.scale_error:g},"
                 f"phi={self.phi_error:g},ahat={self.a_hat_ratio:g}")
 
     def as_dict(self) -> dict[str, float]:
+        """The factors' values by name."""
         return asdict(self)
 
 
@@ -100,6 +103,7 @@ class Grid:
                    scale_error=(0.0, 0.5), phi_error=(0.0, 0.5), a_hat_ratio=(0.5, 0.9), quick=True)
 
     def as_dict(self) -> dict[str, Any]:
+        """The grid as a plain dict (tuples as lists, the nominal cell as a dict), as compare.toml holds it."""
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["nominal"] = self.nominal.as_dict()
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
@@ -116,6 +120,7 @@ class Variants:
     box_factor: float = 5.0           # paper_projection: the box (see projection_box)
 
     def as_dict(self) -> dict[str, Any]:
+        """The variant rules by name."""
         return asdict(self)
 
 
@@ -139,6 +144,7 @@ def layout(grid: Grid) -> tuple[list[Cell], dict[str, list[tuple[Any, Cell]]]]:
 
 
 def factors_of(cell: Cell, fac: Mapping[str, list[tuple[Any, Cell]]]) -> list[str]:
+    """The factors of ``fac`` among whose levels ``cell`` is."""
     return [f for f, levels in fac.items() if any(c == cell for _, c in levels)]
 
 
@@ -154,6 +160,7 @@ def prepared_base(base: Any, grid: Grid) -> Any:
 
 
 def cell_overrides(cell: Cell) -> dict[str, dict[str, Any]]:
+    """The config overrides of a cell (camera rate, latency and noise; calibration error; a_hat(0))."""
     return {"vision": {"rate": cell.rate, "latency": cell.latency / cell.rate, "noise_std": cell.noise},
             "calibration": {"scale_error": cell.scale_error, "phi_error": cell.phi_error},
             "initial": {"a_hat": None, "a_hat_ratio": cell.a_hat_ratio}}
@@ -202,6 +209,7 @@ def controller_overrides(name: str, cell: Cell, base: Any, var: Variants) -> dic
 
 
 def case_id(name: str, cell: Cell) -> str:
+    """The id of controller ``name`` in ``cell``."""
     return f"{name}@{cell.key}"
 
 
@@ -217,6 +225,7 @@ class Cases:
 
 
 def build_cases(base: Any, grid: Grid, var: Variants) -> Cases:
+    """Every (controller, cell) of the grid in plan order, with its controller, cell and config overrides."""
     cells, fac = layout(grid)
     ids, ctrl, cel, over = [], {}, {}, {}
     for c in cells:

@@ -120,6 +120,7 @@ def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str
 
 
 def best_sentence(by: Mapping[str, Mapping[str, Any]], o: Optional[Mapping[str, Any]] = None) -> str:
+    """One sentence naming the controller with the lowest mean rms |e_c| in a cell (and any it ties with)."""
     o = o or best_outcome(by)
     if o["best"] is None:
         return "Every controller failed in every run of this cell."
@@ -142,6 +143,7 @@ LOSE = ("loses", "loses_a_failed")
 
 
 def level_name(factor: str, value: Any) -> str:
+    """A factor's level in words, with its unit (e.g. "60 Hz, latency 1 frame")."""
     if factor == "rate_latency":
         r, lat = value
         return f"{_g(float(r))} Hz, latency {_g(float(lat))} frame{'' if float(lat) == 1 else 's'}"

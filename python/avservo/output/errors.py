@@ -9,6 +9,7 @@ class UsageError(Exception):
 
 
 def one_line(e: BaseException) -> str:
+    """The message of ``e`` on one line (a pydantic ValidationError: its first three errors, located)."""
     try:
         from pydantic import ValidationError
     except Exception:  # noqa: BLE001

@@ -41,6 +41,7 @@ def c(i: int) -> str:
 
 def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.2),
          **kw: Any) -> tuple[Figure, np.ndarray]:
+    """A figure in the package's style with an (nrows, ncols) array of axes (constrained layout)."""
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=size, layout="constrained")
         FigureCanvasAgg(fig)
@@ -50,6 +51,7 @@ def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0,
 
 def finish(ax: Axes, xlabel: Optional[str] = None, ylabel: Optional[str] = None, title: Optional[str] = None,
             legend: bool = True, loc: LegendLocType = "best", ncol: int = 1) -> None:
+    """Label, title and (with ``legend``) the legend of ``ax``, in the package's style."""
     with matplotlib.rc_context(RC):
         if xlabel:
             ax.set_xlabel(xlabel)
@@ -131,10 +133,12 @@ def positive_range(cells: Sequence[Mapping[str, Any]],
 
 
 def c_red() -> str:
+    """The palette's red."""
     return c(4)
 
 
 def legend_below(ax: Axes, ncol: int = 2) -> None:
+    """The legend of ``ax`` below the axes, in ``ncol`` columns."""
     with matplotlib.rc_context(RC):
         h, lab = ax.get_legend_handles_labels()
         if h:
@@ -143,6 +147,7 @@ def legend_below(ax: Axes, ncol: int = 2) -> None:
 
 
 def save(fig: Figure, path_stem: Path, fmt: str) -> Path:
+    """Save ``fig`` as PATH_STEM.FMT atomically, at the style's dpi; the path."""
     path = Path(f"{path_stem}.{fmt}")
     with matplotlib.rc_context(RC):
         atomic.savefig(fig, path, format=fmt, dpi=RC["savefig.dpi"], metadata=_meta(fmt))
@@ -220,6 +225,7 @@ def _meta(fmt: str) -> dict[str, Optional[str]]:
 
 
 def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
+    """``fig`` as PNG bytes at ``dpi``, for embedding in a report."""
     buf = io.BytesIO()
     with matplotlib.rc_context(RC):
         fig.savefig(buf, format="png", dpi=dpi)

@@ -47,6 +47,7 @@ def stopped_by_kind(rows: Sequence[dict[str, Any]], key: str = "gamma") -> str:
 
 
 def frac(a: Optional[float], b: Optional[float]) -> Optional[float]:
+    """a / b, or None if a is None or b is zero or None."""
     return None if a is None or not b else a / b
 
 
@@ -61,6 +62,7 @@ def human_s(x: Optional[float]) -> str:
 
 
 def tsec(x: Optional[float], t_end: Optional[float] = None) -> str:
+    """A time in seconds as text, or "never" (within the run of length ``t_end``) for None."""
     if x is None:
         return "never (within the run)" if t_end is None else f"never within {g(t_end)} s"
     return f"{g(x)} s"

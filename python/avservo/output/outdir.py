@@ -145,6 +145,7 @@ class OutputSet:
             raise
 
     def discard(self) -> None:
+        """Remove the staging directory and the parents this set created."""
         shutil.rmtree(self.work, ignore_errors=True)
         self._unmake()
 
@@ -158,6 +159,7 @@ class OutputSet:
 
     # -- commit
     def files(self) -> list[Path]:
+        """The files staged so far, relative to the staging directory, sorted."""
         return sorted(p.relative_to(self.work) for p in self.work.rglob("*") if p.is_file() or p.is_symlink())
 
     def commit(self, command: str) -> Path:

@@ -6,6 +6,7 @@ from .numbers import g
 
 
 def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested dict (or config) as dotted paths to values."""
     out: dict[str, Any] = {}
     if isinstance(d, dict):
         for k, v in d.items():

@@ -58,20 +58,25 @@ class MapPlan:
 
     @classmethod
     def quick_plan(cls) -> "MapPlan":
+        """The quick maps (`reproduce --quick`): a few cells, short runs."""
         return cls(duration=2.0, window=1.0, max_steps=5_000, phi_n=3, scales=(0.5, 1.0, 2.0),
                    near_deltas=(0.1, 1e-3), ahat_ratios=(0.5, 1.0, 1.5), gammas=(1e-6, 1e-5),
                    theta_eps=(-1.5, 0.0, 1.0), quick=True)
 
     def n_runs(self) -> int:
+        """The number of runs of every map together."""
         return (self.phi_n * len(self.scales) + 2 * len(self.near_deltas)
                 + len(self.ahat_ratios) * len(self.gammas) + len(self.theta_eps) * len(self.gammas))
 
     def as_dict(self) -> dict[str, Any]:
+        """The plan as a plain dict (tuples as lists), for metrics.json."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 
 
 @dataclass
 class MapResult:
+    """One robustness map: its name, the sweep plan, the results table and its columns, the wall time."""
+
     name: str
     plan: Any                 # avservo.study.Plan
     table: Any                # pyarrow.Table
@@ -94,16 +99,19 @@ def phis(mp: MapPlan) -> list[float]:
 
 
 def near_phis(mp: MapPlan) -> list[float]:
+    """The camera rotations near ±π/2 the plan probes (π/2 - delta for each delta, both signs)."""
     return sorted([-(HALF_PI - d) for d in mp.near_deltas] + [HALF_PI - d for d in mp.near_deltas])
 
 
 def theta_star(cfg: Any) -> tuple[np.ndarray, np.ndarray]:
+    """theta*_1, theta*_2 of the config's camera matrix."""
     import avservo
     th1, th2 = avservo.theta_star(avservo.camera_matrix(cfg.camera))
     return np.asarray(th1, dtype=float), np.asarray(th2, dtype=float)
 
 
 def build_specs(cfg: Any, mp: MapPlan) -> dict[str, sweep.Spec]:
+    """The sweep spec of every map, by name."""
     base = _base(cfg, mp)
     alpha = float(cfg.camera.alpha_1)
     if abs(float(cfg.camera.alpha_2) - alpha) > 1e-9 * alpha:
@@ -379,6 +387,7 @@ FIG_CAPTIONS = {
 
 
 def figures(maps: Mapping[str, MapResult], cfg: Any, reach: Optional[dict[str, Any]] = None) -> dict[str, Figure]:
+    """The figure of every map that was run, by stem."""
     out: dict[str, Figure] = {}
     if "phi_scale" in maps:
         out["map_phi_scale"] = fig_phi_scale(maps["phi_scale"], cfg, reach)

@@ -43,6 +43,7 @@ INTERVAL = "95 % t-interval of the mean over the completed seeds (mean ± t(0.97
 
 
 def factor_values(plan: Any, factor: str) -> tuple[float, ...]:
+    """The levels of a sensing factor (noise, rate, latency, drops) in ``plan``."""
     values: tuple[float, ...] = {"noise": plan.sensing_noise_px, "rate": plan.sensing_rates_hz,
                                  "latency": plan.sensing_latency_frames, "drops": plan.sensing_drop_rates}[factor]
     return values
@@ -253,10 +254,12 @@ def _cpu_count() -> int:
 
 
 def sensing_window(plan: Any) -> float:
+    """The rms window of the sensing study: at most half a run."""
     return float(min(plan.sensing_window, 0.5 * plan.sensing_duration))
 
 
 def n_runs(base: Any, plan: Any) -> int:
+    """The number of runs of the sensing study."""
     return len(build_sensing_configs(base, plan)[0])
 
 
@@ -322,6 +325,7 @@ def analyse_sensing(runs: dict[str, dict[str, Any]], layout: dict[str, Any], pla
 
 
 def convergence_rows(runs: dict[str, dict[str, Any]], spec: dict[str, Any], plan: Any) -> dict[str, Any]:
+    """The convergence study: per controller period, the largest |e_c| difference to the continuous loop."""
     ref = runs[spec["reference"]]
     rows = []
     for c in spec["cells"]:

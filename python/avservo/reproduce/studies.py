@@ -61,10 +61,12 @@ class StudyPlan:
 
     @classmethod
     def full(cls) -> "StudyPlan":
+        """The full studies (the report's numbers)."""
         return cls()
 
     @classmethod
     def quick_plan(cls) -> "StudyPlan":
+        """The quick studies (`reproduce --quick`): short runs, numbers not meaningful."""
         return cls(sweep_gammas=(1e-6, 3e-6, 10.0), sweep_duration=2.0, sweep_max_steps=5_000, window=1.0,
                    filters_duration=0.5, filters_horizon=0.5, probe_duration=0.2, probe_max_steps=5_000,
                    probe_rk4_duration=0.01, cascade_duration=2.0, sign_duration=2.0, study_max_steps=20_000,
@@ -72,6 +74,7 @@ class StudyPlan:
                    sensing_seeds=3, conv_duration=1.0, vs_duration=10.0, vs_seeds=2, quick=True)
 
     def as_dict(self) -> dict[str, Any]:
+        """The plan as a plain dict (tuples as lists), for metrics.json."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 
 
@@ -88,14 +91,17 @@ class Outcome:
 
     @property
     def stats(self) -> dict[str, Any]:
+        """The run's solver statistics (empty without a result)."""
         return dict(getattr(self.result, "stats", None) or {})
 
     @property
     def duration(self) -> float:
+        """The simulated time the run asked for [s]."""
         return float(self.config.solver.duration)
 
 
 def outcome(name: str, cfg: Any, r: Any) -> Outcome:
+    """The Outcome of study run ``name``: ``r`` is its Result or the DivergenceError it raised."""
     if isinstance(r, avservo.DivergenceError):
         part = getattr(r, "partial", None)
         t = float(getattr(r, "t", float("nan")))
@@ -203,6 +209,7 @@ def _cost(o: Outcome) -> dict[str, Any]:
 
 
 def gamma_sweep_rows(outs: dict[str, Outcome], plan: StudyPlan) -> list[dict[str, Any]]:
+    """One row per gamma of the sweep: completed or why not, metrics, cost."""
     rows = []
     for g in plan.sweep_gammas:
         o = outs[f"sweep/{_gamma_label(g)}"]
@@ -214,6 +221,7 @@ def gamma_sweep_rows(outs: dict[str, Outcome], plan: StudyPlan) -> list[dict[str
 
 
 def filter_rows(outs: dict[str, Outcome], plan: StudyPlan) -> dict[str, dict[str, Any]]:
+    """The filter-start study: early peaks with the filters started at zero and at steady state."""
     rows = {}
     for f in ("zero", "steady_state"):
         o = outs[f"filters/{f}"]
@@ -228,6 +236,7 @@ def filter_rows(outs: dict[str, Outcome], plan: StudyPlan) -> dict[str, dict[str
 
 
 def probe_rows(outs: dict[str, Outcome], main_stats: dict[str, Any], main_duration: float) -> dict[str, dict[str, Any]]:
+    """The gamma = 10 probe with Dopri5 and RK4: how far each got and at what cost."""
     rows = {}
     for k in ("dopri5", "rk4"):
         o = outs[f"probe/{k}"]
@@ -260,10 +269,12 @@ def probe_rows(outs: dict[str, Outcome], main_stats: dict[str, Any], main_durati
 
 
 def cascade_rows(outs: dict[str, Outcome], plan: StudyPlan, K_p: np.ndarray, u_sdu: float) -> dict[str, dict[str, Any]]:
+    """The joint-space cascade study: metrics of the consistent and the literal reading."""
     return {c: _run_summary(outs[f"cascade/{c}"], plan.window, K_p, u_sdu) for c in ("consistent", "literal")}
 
 
 def sign_rows(outs: dict[str, Outcome], plan: StudyPlan, K_p: np.ndarray, u_sdu: float) -> dict[str, dict[str, Any]]:
+    """The sign study: metrics with sgn(d) derived from K_p and as Table 1 prints it."""
     rows = {}
     for k in ("derived", "table1"):
         o = outs[f"sign/{k}"]

@@ -55,6 +55,8 @@ def chunk_size(remaining: int, workers: int, per_run_s: Optional[float], fixed: 
 
 @dataclass
 class ExecStats:
+    """What one execution of a sweep did: runs run and failed, wall time, chunks, stopped by Ctrl-C."""
+
     ran: int = 0
     failed: int = 0
     wall_s: float = 0.0

@@ -51,6 +51,7 @@ def parse_path(path: Any, base: Mapping[str, Any], where: str) -> tuple[str, str
 
 
 def field_value(path: str, base: Mapping[str, Any], sec: str, key: str, idx: Optional[int]) -> Any:
+    """The base config's value at a parsed field path (section, key, index)."""
     v = base[sec][key]
     return v[idx] if idx is not None else v
 

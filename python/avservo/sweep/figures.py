@@ -286,6 +286,7 @@ def sweep_figures(tab: pa.Table, plan: Any, registry: Mapping[str, Any],
 
 
 def save_all(figs: Mapping[str, Figure], out_dir: str | PathLike[str], fmt: str = "png") -> list[Path]:
+    """Save every figure as OUT_DIR/STEM.FMT; the paths."""
     from pathlib import Path
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

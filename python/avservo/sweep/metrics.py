@@ -14,6 +14,8 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class Metric:
+    """A metric of a sweep: name, unit, description, the function of a run, and how it is computed and drawn."""
+
     name: str
     unit: str
     doc: str
@@ -42,10 +44,12 @@ class Run:
 
     @property
     def last(self) -> NDArray[np.bool_]:
+        """True at the samples of the metrics window (the last ``window`` seconds)."""
         m: NDArray[np.bool_] = self.t >= self.t[-1] - self.window
         return m
 
     def tau(self, j: int) -> NDArray[np.float64]:
+        """Torque of joint ``j`` (0 or 1) [N m]."""
         return np.asarray(self.res.signals["tau"][:, j], dtype=float)
 
 

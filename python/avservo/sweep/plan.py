@@ -21,6 +21,8 @@ FORMAT = 1
 
 @dataclass
 class Plan:
+    """A validated spec expanded: every point's values, config overrides and seeds, and the fingerprint."""
+
     spec: Spec
     points: list[dict[str, Any]]            # axis name -> value, per point
     overrides: list[Overrides]             # nested config overrides, per point
@@ -32,10 +34,12 @@ class Plan:
 
     @property
     def n_points(self) -> int:
+        """The number of points."""
         return len(self.points)
 
     @property
     def n_runs(self) -> int:
+        """The number of runs: points × seeds."""
         return len(self.points) * self.spec.n_seeds
 
     def run(self, run_id: int) -> tuple[int, int, Overrides]:

@@ -23,12 +23,15 @@ class ThreadRunner:
         self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="avservo-sweep")
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        """Run ``fn(*args)`` on the pool; its future."""
         return self._pool.submit(fn, *args)
 
     def describe(self) -> str:
+        """The runner in words, for the console."""
         return f"in-process, {self.workers} thread{'s' if self.workers != 1 else ''}"
 
     def close(self, wait: bool = True) -> None:
+        """Shut the pool down, cancelling what has not started."""
         self._pool.shutdown(wait=wait, cancel_futures=True)  # idempotent
 
 
@@ -53,6 +56,7 @@ class DaskRunner:
 
     @classmethod
     def local(cls, workers: Optional[int] = None) -> "DaskRunner":
+        """A runner on a LocalCluster started here: ``workers`` processes (default: one per CPU core), one thread each."""
         import logging
 
         import dask
@@ -66,12 +70,14 @@ class DaskRunner:
 
     @classmethod
     def connect(cls, address: str, timeout: float = 10.0) -> "DaskRunner":
+        """A runner on the existing Dask scheduler at ``address``."""
         from dask.distributed import Client
         client = Client(address, timeout=timeout)  # type: ignore[no-untyped-call]  # distributed leaves it unannotated
         return cls(client, None, f"dask scheduler {address}")
 
     @property
     def workers(self) -> int:
+        """The number of worker threads of the cluster."""
         info = self.client.scheduler_info()
         return max(1, sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values()))
 
@@ -88,12 +94,15 @@ class DaskRunner:
                                  "avservo build on every worker")
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:  # a distributed.Future
+        """Run ``fn(*args)`` on the cluster; its distributed future."""
         return self.client.submit(fn, *args, pure=False)
 
     def describe(self) -> str:
+        """The runner in words, for the console."""
         return f"{self.label} ({self.workers} thread{'s' if self.workers != 1 else ''})"
 
     def close(self, wait: bool = True) -> None:
+        """Close the client and, for a LocalCluster, the cluster."""
         if self.client is None:
             return
         client, cluster, self.client, self.cluster = self.client, self.cluster, None, None

@@ -31,6 +31,7 @@ class Axis:
 
     @property
     def numeric(self) -> bool:
+        """True if every value (or the range) of the axis is a number."""
         vals = self.values if self.values is not None else self.range
         assert vals is not None  # an axis has values or a range
         return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
@@ -38,6 +39,8 @@ class Axis:
 
 @dataclass
 class Spec:
+    """A parsed sweep spec: the base config, the axes, the design, the seeds, the metrics."""
+
     base: Any                        # avservo.Config
     base_source: str
     axes: list[Axis]
@@ -54,6 +57,7 @@ class Spec:
 
     @property
     def n_seeds(self) -> int:
+        """The number of seeds per point (1 without seeds)."""
         return len(self.seeds) if self.seeds else 1
 
 

@@ -96,6 +96,7 @@ class Store:
 
     # -- opening
     def lock(self) -> None:
+        """Take the directory's lock (StoreError if another sweep holds it)."""
         import fcntl
         self.out.mkdir(parents=True, exist_ok=True)
         fh = open(self.out / ".lock", "a+")
@@ -107,6 +108,7 @@ class Store:
         self._lock_fh = fh
 
     def unlock(self) -> None:
+        """Release the lock."""
         if self._lock_fh is not None:
             self._lock_fh.close()
             self._lock_fh = None
@@ -122,6 +124,7 @@ class Store:
                    for p in self.out.iterdir())
 
     def existing(self) -> Optional[dict[str, Any]]:
+        """The manifest of the sweep stored here, or None."""
         if not self.manifest.exists():
             return None
         try:
@@ -199,6 +202,7 @@ class Store:
         return done
 
     def write_part(self, plan: Plan, cols: Mapping[str, Any], sig: Optional[Mapping[int, Mapping[str, np.ndarray]]]) -> Path:
+        """Write one chunk's rows (and signals) as a part file, atomically; its path."""
         import pyarrow as pa
         import pyarrow.parquet as pq
         from avservo import atomic
