@@ -17,6 +17,7 @@ anim = AN.animation(res)                    # a FuncAnimation, e.g. for anim.to_
 
 The command line is ``avservo animate RESULT_OR_DIR --out FILE.gif|mp4`` (``avservo.animate_cmd``).
 """
+# long: the frame selection, the drawing of both panels and the two encoders (GIF, MP4) share one frame geometry
 from __future__ import annotations
 
 import math

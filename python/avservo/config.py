@@ -4,6 +4,7 @@ Structure and types are checked here (pydantic, unknown keys refused); every num
 checked once, in the Rust core (``Config::validate``), and reported with the field's path.
 Preset values live in the core too, so Rust and Python share one source.
 """
+# long: every config section with its fields, units, defaults and checks, the one contract docs/api.md describes
 
 from __future__ import annotations
 

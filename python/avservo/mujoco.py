@@ -18,6 +18,7 @@ If ``MUJOCO_GL`` is unset when this module is imported before ``mujoco``, it pic
 Mesa EGL library loads, else ``osmesa`` when libOSMesa loads (:data:`GL_BACKEND` says which). An
 EGL context belongs to the thread that made it: render from the thread that created the plant.
 """
+# long: the one optional extra: the MJCF model, the plant, the camera geometry, the renderer and the detector
 from __future__ import annotations
 
 import ctypes
@@ -166,6 +167,7 @@ def _v(xs: Iterable[float]) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+# long: the MJCF document, element by element, each with its source in the config
 def mjcf(cfg: _ConfigLike, *, width: int = 320, height: int = 240, sensor_px: Sequence[float] = (640.0, 480.0),
          marker_radius: float = 0.012, damping: Sequence[float] = (0.0, 0.0), frictionloss: Sequence[float] = (0.0, 0.0),
          side_view: bool = True) -> str:

@@ -4,6 +4,6 @@ imports the command line.
 """
 from __future__ import annotations
 
-from .main import main
+from avservo.cli.main import main
 
 __all__ = ["main"]

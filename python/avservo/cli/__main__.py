@@ -1,7 +1,7 @@
 """``python -m avservo.cli``: the ``avservo`` command line."""
 import sys
 
-from .main import main
+from avservo.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main())

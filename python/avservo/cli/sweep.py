@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from avservo.sweep.runners import DaskRunner, ThreadRunner
     from avservo.sweep.spec import Spec
     from avservo.sweep.store import Store
+
     _Runner = Union[ThreadRunner, DaskRunner]
 
 
@@ -129,6 +130,7 @@ def _signal_names(arg: Optional[str]) -> Optional[list[str]]:
     return list(dict.fromkeys(names))
 
 
+# long: the sweep's stages (spec, plan, store, runner, execute, outputs) with their exit statuses in one place
 def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """`avservo sweep`: validate the spec, run (or resume) the sweep, write the summary and figures; the exit status."""
     from rich.console import Console

@@ -8,7 +8,7 @@ are importable from ``avservo.compare`` itself.
 """
 from __future__ import annotations
 
-from .cases import (  # noqa: F401
+from avservo.compare.cases import (  # noqa: F401
     CONTROLLERS,
     PAPER,
     PAPER_VARIANTS,
@@ -31,7 +31,7 @@ from .cases import (  # noqa: F401
     METRIC_NAMES,
     make_plan,
 )
-from .runs import (  # noqa: F401
+from avservo.compare.runs import (  # noqa: F401
     FAIL_KINDS,
     failure_kind,
     runs_table,
@@ -42,7 +42,11 @@ from .runs import (  # noqa: F401
     cell_stats,
     analyse,
 )
-from .verdict import (  # noqa: F401
+from avservo.compare.spec import (  # noqa: F401
+    parse_doc,
+    dump_doc,
+)
+from avservo.compare.verdict import (  # noqa: F401
     pair_outcome,
     best_outcome,
     interval_text,
@@ -56,10 +60,6 @@ from .verdict import (  # noqa: F401
     OTHER_METRICS,
     as_metric,
     verdict,
-)
-from .spec import (  # noqa: F401
-    parse_doc,
-    dump_doc,
 )
 
 __all__ = [

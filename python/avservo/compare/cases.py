@@ -2,9 +2,12 @@
 each (controller, cell).
 """
 from __future__ import annotations
+
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Mapping
+
 import numpy as np
+
 from avservo import sweep
 
 

@@ -1,13 +1,16 @@
 """The runs table of `avservo compare` (one row per run) and its statistics per cell.
 """
 from __future__ import annotations
+
 import math
 from collections import Counter
 from typing import Any, Mapping, Optional
+
 import numpy as np
+
 from avservo import sweep
-from .cases import CELL_FIELDS, CONTROLLERS, Cases, FACTORS, Grid, METRIC_NAMES, factors_of, label
-from .verdict import verdict
+from avservo.compare.cases import CELL_FIELDS, CONTROLLERS, Cases, FACTORS, Grid, METRIC_NAMES, factors_of, label
+from avservo.compare.verdict import verdict
 
 
 FAIL_KINDS = ("safe_stop", "diverged", "nonfinite", "error")

@@ -1,12 +1,14 @@
 """The --config file of `avservo compare`: base, grid and variants, parsed and dumped.
 """
 from __future__ import annotations
+
 import math
 from dataclasses import fields, replace
 from typing import Any, Mapping, Optional
+
 from avservo import sweep
+from avservo.compare.cases import CELL_FIELDS, CONTROLLERS, Grid, PAPER, Variants
 from avservo.sweep import spec
-from .cases import CELL_FIELDS, CONTROLLERS, Grid, PAPER, Variants
 
 
 _DOC_KEYS = ("base", "grid", "variants")

@@ -1,10 +1,12 @@
 """The verdict of `avservo compare`: pairwise outcomes per cell and the sentences that state them.
 """
 from __future__ import annotations
+
 import math
 from collections import Counter
 from typing import Any, Mapping, Optional, Sequence
-from .cases import BASELINES, FACTORS, PAPER, PAPER_VARIANTS, label
+
+from avservo.compare.cases import BASELINES, FACTORS, PAPER, PAPER_VARIANTS, label
 
 
 def pair_outcome(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:

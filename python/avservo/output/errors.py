@@ -1,6 +1,7 @@
 """Errors of the commands: :class:`UsageError` (one line on stderr, exit code 2) and :func:`one_line`.
 """
 from __future__ import annotations
+
 from typing import TYPE_CHECKING
 
 

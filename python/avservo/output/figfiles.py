@@ -1,8 +1,10 @@
 """Saving a figure into an output directory as the :class:`~avservo.output.document.Figure` a report embeds."""
 from __future__ import annotations
+
 from pathlib import Path
 from typing import Any, Sequence
-from .document import Figure
+
+from avservo.output.document import Figure
 
 
 def figure_file(fig: Any, out_dir: Path, stem: str, fmt: str, caption: str) -> Figure:

@@ -6,11 +6,12 @@ matching values are dashed in the colour of their component.
 """
 from __future__ import annotations
 
-from avservo._extras import need as _need
 import io
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
+
+from avservo._extras import need as _need
 _need("matplotlib", "avservo.figures")
 import matplotlib  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402

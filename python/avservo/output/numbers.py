@@ -1,6 +1,7 @@
 """Number and time formatting shared by every report and console summary.
 """
 from __future__ import annotations
+
 import math
 import re
 from typing import Any, Optional, Sequence

@@ -1,8 +1,10 @@
 """Config values in a report: flattening a config, comparing two values, a value as text."""
 from __future__ import annotations
+
 import re
 from typing import Any
-from .numbers import g
+
+from avservo.output.numbers import g
 
 
 def flatten(d: Any, prefix: str = "") -> dict[str, Any]:

@@ -1,10 +1,13 @@
 """A simulation under a rich progress bar, shared by the commands.
 """
 from __future__ import annotations
+
 from typing import TYPE_CHECKING, Any, Callable, Optional
+
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.progress import Progress, TaskID
+
     from avservo.api import Result
     from avservo.config import Config
 

@@ -1,12 +1,15 @@
 """The animation `avservo reproduce` writes of its main run (animation.gif).
 """
 from __future__ import annotations
+
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from avservo.output.errors import one_line
+
 if TYPE_CHECKING:
     from avservo.output.document import FileEntry
-from avservo.output.errors import one_line
 
 
 #: The animation `avservo reproduce` writes of its main run: its first REPRO_WINDOW_S simulated seconds at

@@ -1,11 +1,13 @@
 """Figures of the reproduction (matplotlib Figure objects with the Agg canvas; no pyplot, and
 the global backend is left alone). Style and saving: :mod:`avservo.output.figstyle`.
 """
+# long: every figure of the reproduction report, one function each, sharing the log-scale helpers
 from __future__ import annotations
 
-from avservo._extras import need as _need
 import math
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
+
+from avservo._extras import need as _need
 _need("matplotlib", "avservo.figures")
 import matplotlib  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
@@ -303,6 +305,7 @@ def _math_log_axis(ax: Axes, axis: str = "y", lo: Optional[float] = None, hi: Op
     a.set_minor_formatter(NullFormatter())
 
 
+# long: four panels that share the sweep's rows and the marks of runs that stopped early
 def fig_gamma_sweep(rows: Sequence[Mapping[str, Any]], chosen: Optional[float] = None, window: float = 10.0,
                     duration: Optional[float] = None) -> Figure:
     """Against gamma: rms |e_c| in the last window, peak |e_c|, time to stay below 1 px, and solver cost.
@@ -577,6 +580,7 @@ def saturation_intervals(events: Sequence[Any], t_end: float) -> list[tuple[floa
     return out
 
 
+# long: the panels of one sampled run (frames, measurement error, events) on one time axis
 def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.ndarray], events: Sequence[Any],
                       latency: float = 0.0, t_end: Optional[float] = None, stopped_at: Optional[float] = None) -> Figure:
     """Sampled mode: every exposure's measured image point y_c_meas (dots at the exposure time; dropped frames

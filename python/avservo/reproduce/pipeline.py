@@ -2,6 +2,7 @@
 load, the main run, its metrics, the studies, the checks, the data, the figures, the report and the
 summary, each a method of :class:`Reproduce`.
 """
+# long: one class, a method per step of `avservo reproduce`, plus the studies' figures and captions
 from __future__ import annotations
 
 import sys

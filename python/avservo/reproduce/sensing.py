@@ -14,12 +14,15 @@ counted per cell and excluded from the cell's mean. Runs are executed in chunks 
 ``avservo.simulate_many`` and reduced to small summaries as they finish (bounded memory, progress).
 """
 from __future__ import annotations
+
 import math
 import re
 import time
 from collections import Counter
 from typing import Any, Callable, Mapping, Optional, Sequence
+
 import numpy as np
+
 import avservo
 from avservo import metrics as M
 from avservo.metrics import t_interval

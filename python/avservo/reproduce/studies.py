@@ -13,7 +13,6 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 import avservo
-
 from avservo import metrics as M
 
 

@@ -7,6 +7,7 @@ command line (:mod:`avservo.cli.mujoco`) builds it. This module imports without 
 :mod:`avservo.mujoco` is imported when the command loads. Every sentence of the report is computed
 from the runs.
 """
+# long: the steps of three runs, their figures, the camera video and the report of one command
 from __future__ import annotations
 
 import argparse

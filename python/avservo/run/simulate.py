@@ -5,6 +5,7 @@ The loop comes from the config (`[sampling] mode = "continuous" | "sampled"`). :
 in the steps of the command skeleton (:mod:`avservo.output.skeleton`); the command line
 (:mod:`avservo.cli.simulate`) builds it from the parsed arguments.
 """
+# long: the tool's steps and its report, whose every sentence is computed from the run (sampled and continuous)
 from __future__ import annotations
 
 import argparse
@@ -463,6 +464,7 @@ def _verdict(g: Callable[..., str], tsec: Callable[..., str], run: dict[str, Any
     return ("**Tracking: |e_c| did not decrease** (the last window's rms is not below the first's): " + nums + settle)
 
 
+# long: the report's sections in order, each sentence computed from the run (moved unchanged from the command)
 def _report(*, cfg: Config, command: str, version: str, source: str, run: dict[str, Any],
             met: Optional[dict[str, Any]], bounds: Optional[dict[str, dict[str, float]]],
             a_bound: Optional[dict[str, Any]], samp: Optional[dict[str, Any]], stats: dict[str, Any], wall: float,

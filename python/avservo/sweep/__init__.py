@@ -12,56 +12,12 @@ progress bar in :mod:`~avservo.sweep.progress`. Every public name of the first n
 """
 from __future__ import annotations
 
-from .fields import (  # noqa: F401
-    Overrides,
-    SpecError,
-    PATH,
-    parse_path,
-    field_value,
-    coerce,
-    set_path,
-    apply_overrides,
-    flatten_set,
-)
-from .spec import (  # noqa: F401
-    DESIGNS,
-    Axis,
-    Spec,
-    parse_base,
-    parse_spec,
-    load_spec,
-)
-from .metrics import (  # noqa: F401
-    Metric,
-    Run,
-    METRICS,
-    DEFAULT_METRICS,
-    default_window,
-)
-from .plan import (  # noqa: F401
-    FORMAT,
-    Plan,
-    design_points,
-    make_plan,
-)
-from .chunk import (  # noqa: F401
+from avservo.sweep.chunk import (  # noqa: F401
     STATUSES,
     run_chunk,
     worker_info,
 )
-from .store import (  # noqa: F401
-    schema,
-    chunk_table,
-    StoreError,
-    Store,
-    load_results,
-    load_signals,
-)
-from .runners import (  # noqa: F401
-    ThreadRunner,
-    DaskRunner,
-)
-from .execute import (  # noqa: F401
+from avservo.sweep.execute import (  # noqa: F401
     CHUNK_TARGET_S,
     CHUNK_FIRST,
     CHUNK_MAX,
@@ -72,9 +28,53 @@ from .execute import (  # noqa: F401
     record_invalid,
     sweep,
 )
-from .reading import (  # noqa: F401
+from avservo.sweep.fields import (  # noqa: F401
+    Overrides,
+    SpecError,
+    PATH,
+    parse_path,
+    field_value,
+    coerce,
+    set_path,
+    apply_overrides,
+    flatten_set,
+)
+from avservo.sweep.metrics import (  # noqa: F401
+    Metric,
+    Run,
+    METRICS,
+    DEFAULT_METRICS,
+    default_window,
+)
+from avservo.sweep.plan import (  # noqa: F401
+    FORMAT,
+    Plan,
+    design_points,
+    make_plan,
+)
+from avservo.sweep.reading import (  # noqa: F401
     table_columns,
     summarize,
+)
+from avservo.sweep.runners import (  # noqa: F401
+    ThreadRunner,
+    DaskRunner,
+)
+from avservo.sweep.spec import (  # noqa: F401
+    DESIGNS,
+    Axis,
+    Spec,
+    parse_base,
+    parse_spec,
+    load_spec,
+)
+from avservo.sweep.store import (  # noqa: F401
+    schema,
+    chunk_table,
+    StoreError,
+    Store,
+    load_results,
+    load_signals,
 )
 
 __all__ = [

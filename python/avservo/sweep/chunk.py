@@ -3,19 +3,23 @@ columns (and, on request, signals). It is the only function that runs simulation
 and Dask workers both call it, so a sweep gives the same numbers bit for bit whichever way it runs.
 """
 from __future__ import annotations
+
 import hashlib
 import json
 import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NotRequired, Optional, Sequence, TypedDict
+
 import numpy as np
 from numpy.typing import NDArray
+
+from avservo.sweep.fields import Overrides, apply_overrides
+from avservo.sweep.metrics import METRICS, Run
+
 if TYPE_CHECKING:
     from avservo.api import Result
     from avservo.config import Config, ConfigError
-from .fields import Overrides, apply_overrides
-from .metrics import METRICS, Run
 
 
 STATUSES = ("ok", "diverged", "config_error", "error")

@@ -3,20 +3,24 @@ of work each from the measured cost per run, at most two chunks in flight per wo
 each chunk finishes, a clean stop on request; and :func:`sweep`, a whole sweep from Python.
 """
 from __future__ import annotations
+
 import math
 import queue
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
+
 import numpy as np
+
+from avservo.sweep.chunk import run_chunk
+from avservo.sweep.plan import Plan, make_plan
+from avservo.sweep.runners import ThreadRunner
+from avservo.sweep.spec import Spec, load_spec
+from avservo.sweep.store import Store, StoreError
+
 if TYPE_CHECKING:
     import pyarrow as pa
-from .chunk import run_chunk
-from .plan import Plan, make_plan
-from .runners import ThreadRunner
-from .spec import Spec, load_spec
-from .store import Store, StoreError
 
 
 CHUNK_TARGET_S = 1.0       # wall seconds of work per chunk (see chunk_size())

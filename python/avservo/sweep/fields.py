@@ -2,9 +2,11 @@
 :class:`SpecError`, the error of a bad spec or field path.
 """
 from __future__ import annotations
+
 import math
 import re
 from typing import Any, Mapping, Optional
+
 import numpy as np
 
 

@@ -1,13 +1,16 @@
 """The metrics a sweep stores per run (:data:`METRICS`), all over |e_c| as :mod:`avservo.metrics`.
 """
 from __future__ import annotations
+
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Optional
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from avservo.metrics import rms
-from numpy.typing import ArrayLike, NDArray
+
 if TYPE_CHECKING:
     from avservo.api import Result
 

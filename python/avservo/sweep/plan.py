@@ -2,18 +2,22 @@
 validated by the same checks as ``avservo.simulate`` (pydantic + the core's ranges) before anything runs.
 """
 from __future__ import annotations
+
 import hashlib
 import itertools
 import json
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
+
 import numpy as np
+
+from avservo.sweep.fields import Overrides, SpecError, apply_overrides, parse_path, set_path
+from avservo.sweep.metrics import default_window
+from avservo.sweep.spec import Axis, Spec
+
 if TYPE_CHECKING:
     from avservo.config import Config, ConfigError
-from .fields import Overrides, SpecError, apply_overrides, parse_path, set_path
-from .metrics import default_window
-from .spec import Axis, Spec
 
 
 FORMAT = 1

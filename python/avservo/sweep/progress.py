@@ -1,19 +1,24 @@
 """A sweep run under a progress bar, with Ctrl-C handling (`avservo sweep`, `avservo compare`).
 """
 from __future__ import annotations
+
 import signal
 import sys
 import threading
 import time
 from types import FrameType
 from typing import TYPE_CHECKING, Collection, Literal, Optional, Sequence, Union
+
 from avservo.output.errors import one_line
+
 if TYPE_CHECKING:
     from rich.console import Console
+
     from avservo.sweep.execute import ExecStats
     from avservo.sweep.plan import Plan
     from avservo.sweep.runners import DaskRunner, ThreadRunner
     from avservo.sweep.store import Store
+
     _Runner = Union[ThreadRunner, DaskRunner]
 
 

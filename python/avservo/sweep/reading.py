@@ -1,13 +1,17 @@
 """Reading a sweep's table back: numpy columns and the summary per metric.
 """
 from __future__ import annotations
+
 import re
 from typing import TYPE_CHECKING, Any, Sequence
+
 import numpy as np
+
+from avservo._extras import need as _need
+from avservo.sweep.chunk import STATUSES
+
 if TYPE_CHECKING:
     import pyarrow as pa
-from avservo._extras import need as _need
-from .chunk import STATUSES
 
 
 def table_columns(tab: pa.Table) -> dict[str, np.ndarray]:

@@ -2,12 +2,15 @@
 cluster; dask is imported only here).
 """
 from __future__ import annotations
+
 import os
 from typing import TYPE_CHECKING, Any, Callable, Optional
+
+from avservo.sweep.chunk import worker_info
+from avservo.sweep.store import StoreError
+
 if TYPE_CHECKING:
     from concurrent.futures import Future
-from .chunk import worker_info
-from .store import StoreError
 
 
 class ThreadRunner:

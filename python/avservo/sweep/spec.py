@@ -2,16 +2,20 @@
 metrics. Errors are :class:`SpecError` (a ``ValueError``) naming the spec key, the field and the point.
 """
 from __future__ import annotations
+
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
+
 import numpy as np
+
+from avservo.sweep.fields import Overrides, PATH, SpecError, coerce, field_value, flatten_set, parse_path, set_path
+from avservo.sweep.metrics import DEFAULT_METRICS, METRICS
+
 if TYPE_CHECKING:
     from avservo.config import ConfigError
-from .fields import Overrides, PATH, SpecError, coerce, field_value, flatten_set, parse_path, set_path
-from .metrics import DEFAULT_METRICS, METRICS
 
 
 DESIGNS = ("grid", "random", "lhs")

@@ -6,18 +6,22 @@ pyarrow is imported only by this module's functions, so a Dask worker that runs
 :func:`avservo.sweep.chunk.run_chunk` does not import it.
 """
 from __future__ import annotations
+
 import json
 import re
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Optional, Sequence, TextIO
+
 import numpy as np
+
+from avservo._extras import need as _need
+from avservo.sweep.metrics import METRICS
+from avservo.sweep.plan import FORMAT, Plan
+from avservo.sweep.spec import Axis
+
 if TYPE_CHECKING:
     import pyarrow as pa
-from avservo._extras import need as _need
-from .metrics import METRICS
-from .plan import FORMAT, Plan
-from .spec import Axis
 
 
 def _axis_type(axis: Axis, values: Iterable[Any]) -> pa.DataType:
