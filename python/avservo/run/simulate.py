@@ -327,7 +327,6 @@ def _runs(mask: Iterable[object]) -> int:
 def _sampled_metrics(cfg: Config, res: Result, frames: _Arrays, events: _Events, t_end: float) -> dict[str, Any]:
     import numpy as np
 
-    from avservo.output import figstyle
     from avservo.reproduce import figures
     te = np.asarray(frames.get("t_exposure", []), dtype=float)
     td = np.asarray(frames.get("t_delivery", []), dtype=float)
