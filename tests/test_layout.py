@@ -49,3 +49,18 @@ def test_the_check_sees_a_private_import(tmp_path: Path) -> None:
     found = [n.names[0].name for n in ast.walk(ast.parse(tree)) if isinstance(n, ast.ImportFrom)
              and n.names[0].name.startswith("_") and not _is_module(n, n.names[0].name, f)]
     assert found == ["_hidden"]
+
+
+def test_the_skeleton_commands_are_thin_on_the_command_line() -> None:
+    """cli/reproduce.py, cli/simulate.py and cli/mujoco.py hold argparse registration and a one-line call into
+    their tool (a Command of avservo.output.skeleton), nothing else: no other public function, and cmd_NAME is
+    ``return Tool(args, argv).main()``."""
+    for name in ("reproduce", "simulate", "mujoco"):
+        tree = ast.parse((PKG / "cli" / f"{name}.py").read_text())
+        funcs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+        assert {f for f in funcs if not f.startswith("_")} == {"register", f"cmd_{name}"}, name
+        body = [s for s in funcs[f"cmd_{name}"].body if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))]
+        assert len(body) == 1 and isinstance(body[0], ast.Return), name
+        call = body[0].value
+        assert isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) and call.func.attr == "main", name
+        assert not [n for n in tree.body if isinstance(n, ast.ClassDef)], name

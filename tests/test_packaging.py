@@ -102,3 +102,11 @@ def test_no_runtime_import_of_scipy():
     hits = [p.name for p in (ROOT / "python" / "avservo").glob("*.py")
             if any(line.strip().startswith(("import scipy", "from scipy")) for line in p.read_text().splitlines())]
     assert hits == []
+
+
+def test_the_mujoco_tool_imports_without_mujoco():
+    """avservo.run.mujoco (and the command line that registers `avservo mujoco`) import without the extra;
+    MuJoCo is imported when the command runs."""
+    p = _run("import avservo.run.mujoco, avservo.cli.mujoco, avservo.cli.main; "
+             "avservo.cli.main.build_parser(); print('ok')", blocked=("mujoco", "imageio", "imageio_ffmpeg"))
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
