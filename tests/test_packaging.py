@@ -107,6 +107,6 @@ def test_no_runtime_import_of_scipy():
 def test_the_mujoco_tool_imports_without_mujoco():
     """avservo.run.mujoco (and the command line that registers `avservo mujoco`) import without the extra;
     MuJoCo is imported when the command runs."""
-    p = _run("import avservo.run.mujoco, avservo.cli.mujoco, avservo.cli.main; "
-             "avservo.cli.main.build_parser(); print('ok')", blocked=("mujoco", "imageio", "imageio_ffmpeg"))
+    p = _run("import avservo.run.mujoco, avservo.cli.mujoco; from avservo.cli.main import build_parser; "
+             "build_parser(); print('ok')", blocked=("mujoco", "imageio", "imageio_ffmpeg"))
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
