@@ -389,3 +389,9 @@ def test_safe_stop_is_reported_with_time_and_cause(capsys, tmp_path):
     md = (out / "report.md").read_text(encoding="utf-8")
     assert "ended by the supervisor's safe stop" in md and f"**Safe stop at t = " in md
     assert math.isclose(z["t"][-1], 1.0)
+
+
+def test_report_html_shows_the_markdown(cont: Path, samp: Path):
+    from test_report_html import assert_html_shows_markdown  # noqa: E402
+    for out in (cont, samp):
+        assert_html_shows_markdown(out)  # the same text and tables, every figure embedded

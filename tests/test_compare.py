@@ -313,3 +313,8 @@ def test_the_help_example_is_the_default_grid():
     base, _, grid, var = compare.parse_doc(tomllib.loads(CONFIG_EXAMPLE))
     assert grid == compare.Grid() and var == compare.Variants()
     assert base.model_dump() == avservo.preset("default").model_dump()
+
+
+def test_report_html_shows_the_markdown(quick):
+    from test_report_html import assert_html_shows_markdown  # noqa: E402
+    assert_html_shows_markdown(quick[0])  # the same text and tables, every figure embedded

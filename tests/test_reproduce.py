@@ -491,3 +491,8 @@ def test_animation_of_the_main_run(run: Path):
     m = json.loads((run / "metrics.json").read_text())["animation"]
     assert m["frames"] == 10 and m["speed"] == pytest.approx(2.0, rel=0.02) and m["t1"] == pytest.approx(2.0)
     assert "`animation.gif`: animation of the main run" in (run / "report.md").read_text()
+
+
+def test_report_html_shows_the_markdown(run: Path):
+    from test_report_html import assert_html_shows_markdown  # noqa: E402
+    assert_html_shows_markdown(run)  # the same text and tables, every figure embedded

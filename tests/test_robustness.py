@@ -52,11 +52,12 @@ def test_quick_maps_tables_figures_section(tmp_path):
         tab = pq.read_table(tmp_path / "maps" / name / "results.parquet")
         assert tab.num_rows == k == an[name]["n_runs"]
     assert sum(n.values()) == mp.n_runs()
-    md = robustness.markdown(an, cfg, {k: f.path for k, f in figs.items()})
+    md = robustness.markdown(an, cfg, figs)
     for needle in ("## Robustness maps", "Why φ is limited to (−π/2, π/2)", "Δ_1 = −(f/Z) α_1 cos φ",
                    "sgn(d_1)", "Near the limit", "Quick mode", "figures/map_phi_scale.png", "ε = −1"):
         assert needle in md, needle
     d = Doc()
-    robustness.add_section(d, an, cfg, figs)
-    assert sum(1 for b in d.blocks if b[0] == "fig") == 4
-    assert "<h2>Robustness maps</h2>" in d.to_html("t") or "Robustness maps" in d.to_html("t")
+    d.add(robustness.section(an, cfg, figs))
+    assert len(d.figures) == 4 and d.markdown() + "\n" == md
+    html = d.to_html("t")
+    assert '<h2 id="robustness-maps">Robustness maps</h2>' in html and html.count("data:image/png;base64,") == 4

@@ -16,6 +16,8 @@ EXTRA_OF: dict[str, str] = {
     "matplotlib": "plot",
     "rich": "report",
     "pyarrow": "report",
+    "jinja2": "report",
+    "markdown_it": "report",
     "dask": "dask",
     "distributed": "dask",
     "mujoco": "mujoco",

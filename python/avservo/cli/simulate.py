@@ -238,8 +238,7 @@ def _run_into(args: argparse.Namespace, argv: list[str], t_start: float, cfg: Co
                   met=met, bounds=bounds, a_bound=a_bound, samp=samp, stats=dict(res.stats), wall=wall_run,
                   figs=figs, fig_skipped=fig_skipped, fig_failed=fig_failed, files=files, changed=changed,
                   base=base_name, out=out)
-    atomic.write_text(out / "report.md", doc.to_markdown())
-    atomic.write_text(out / "report.html", doc.to_html("avservo simulate report"))
+    document.write(doc, out, title="avservo simulate report")
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     atomic.write_text(out / "metrics.json", json.dumps(M.json_safe(metrics_doc), indent=1))
 

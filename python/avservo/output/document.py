@@ -1,131 +1,290 @@
-"""The document model of every report: :class:`Doc` (headings, paragraphs, tables, figures, lists)
-written as report.md and as a self-contained report.html.
+"""The document model of every report, and the one place its markdown is written.
 
-Text blocks use a tiny inline markup shared by both outputs: `code` and **bold**.
+A report is a :class:`Doc`: a list of markdown blocks and the :class:`Figure` objects they show. Its
+pieces are :class:`Section` objects (a ``Doc`` is one), composed explicitly: a report's skeleton template
+names its slots and the builder fills each with a section
+(:func:`avservo.output.templates.compose`); nothing is placed by searching for heading text. Fixed prose
+lives in the templates; the block methods below (:meth:`Section.h`, :meth:`Section.p`, ...) and the
+module's block functions, which the templates use as filters, write the computed tables, lists and
+figures. report.md is :meth:`Doc.to_markdown`; report.html is rendered from that same markdown by
+:func:`avservo.output.html.render`.
 """
 from __future__ import annotations
-import base64
-import html
-import re
+
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence, Union
+from typing import Any, Iterable, Sequence, Union
 
 
 @dataclass
 class Figure:
-    path: str            # relative to the output dir
+    """A figure a report shows: its file and the bytes report.html embeds.
+
+    Parameters
+    ----------
+    path : str
+        The image file, relative to the output directory (the markdown links it).
+    caption : str
+        The caption (also the image's alt text).
+    data : bytes
+        The image bytes embedded in report.html.
+    mime : str
+        Their MIME type (``image/png``, ``image/svg+xml``).
+    also : list of str
+        The other files of the same figure (e.g. its SVG), relative.
+    """
+
+    path: str
     caption: str
-    data: bytes          # embedded image bytes
+    data: bytes
     mime: str
-    also: list[str] = field(default_factory=list)  # the other files of the same figure (e.g. its SVG), relative
+    also: list[str] = field(default_factory=list)
 
 
 #: One line of the report's file list: a file (or the files of one figure), relative, and its description.
 FileEntry = tuple[Union[str, list[str]], str]
 
 
+def heading(level: int, text: str) -> str:
+    """A markdown heading.
+
+    Parameters
+    ----------
+    level : int
+        1 for the title, 2 for a section, ...
+    text : str
+        The heading's text.
+
+    Returns
+    -------
+    str
+        ``"## text"`` for level 2.
+    """
+    return "#" * level + " " + text
+
+
+def bullets(items: Iterable[str]) -> str:
+    """A markdown bullet list, one item a line.
+
+    Parameters
+    ----------
+    items : iterable of str
+        The items' text (inline markdown).
+
+    Returns
+    -------
+    str
+        ``"- a\\n- b"``.
+    """
+    return "\n".join("- " + it for it in items)
+
+
+def table(header: Sequence[Any], rows: Iterable[Sequence[Any]]) -> str:
+    """A markdown (GFM) table; a ``|`` in a cell is escaped.
+
+    Parameters
+    ----------
+    header : sequence
+        The column headings.
+    rows : iterable of sequences
+        The rows; every cell is written with ``str``.
+
+    Returns
+    -------
+    str
+        The header line, the separator line and one line a row.
+    """
+    def esc(x: Any) -> str:
+        return str(x).replace("|", "\\|")
+    lines = ["| " + " | ".join(esc(h) for h in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(esc(x) for x in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def figure(f: Figure) -> str:
+    """A figure in markdown: the image, then its caption in italics.
+
+    Parameters
+    ----------
+    f : Figure
+        The figure.
+
+    Returns
+    -------
+    str
+        ``"![caption](path)\\n\\n*caption*"``.
+    """
+    return f"![{f.caption}]({f.path})\n\n*{f.caption}*"
+
+
+def code(text: str) -> str:
+    """A fenced code block.
+
+    Parameters
+    ----------
+    text : str
+        The block's text, verbatim.
+
+    Returns
+    -------
+    str
+        The text between two lines of three backticks.
+    """
+    return "```\n" + text + "\n```"
+
+
+def file_items(files: Iterable[FileEntry]) -> list[str]:
+    """The items of a report's "Files" list: each file (or the files of one figure) in code, then its
+    description.
+
+    Parameters
+    ----------
+    files : iterable of FileEntry
+        (file or list of files, description); an empty description leaves the colon out.
+
+    Returns
+    -------
+    list of str
+        One item per entry, e.g. ``"`config.toml`: the configuration used"``.
+    """
+    return [", ".join(f"`{n}`" for n in (f if isinstance(f, (list, tuple)) else [f])) + (f": {desc}" if desc else "")
+            for f, desc in files]
+
+
 @dataclass
-class Doc:
-    blocks: list[tuple[Any, ...]] = field(default_factory=list)
+class Section:
+    """A piece of a report: markdown blocks (separated by one blank line) and the figures they show.
+
+    Build one with the block methods, or from a template (:func:`avservo.output.templates.section`); add
+    another section's blocks with :meth:`add`.
+
+    Parameters
+    ----------
+    blocks : list of str
+        The markdown blocks, in order.
+    figures : list of Figure
+        The figures the blocks show (report.html embeds them).
+    """
+
+    blocks: list[str] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
 
     def h(self, level: int, text: str) -> None:
-        self.blocks.append(("h", level, text))
+        """Append a heading (see :func:`heading`)."""
+        self.blocks.append(heading(level, text))
 
     def p(self, text: str) -> None:
-        self.blocks.append(("p", text))
+        """Append a paragraph (inline markdown: `code`, **bold**, *italics*)."""
+        self.blocks.append(text)
 
     def ul(self, items: Sequence[str]) -> None:
-        self.blocks.append(("ul", list(items)))
+        """Append a bullet list (see :func:`bullets`)."""
+        self.blocks.append(bullets(items))
 
     def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
-        self.blocks.append(("table", list(header), [[str(x) for x in r] for r in rows]))
+        """Append a table (see :func:`table`)."""
+        self.blocks.append(table(header, rows))
 
     def fig(self, f: Figure) -> None:
-        self.blocks.append(("fig", f))
+        """Append a figure (see :func:`figure`) and keep it for report.html."""
+        self.blocks.append(figure(f))
+        self.figures.append(f)
 
     def code(self, text: str) -> None:
-        self.blocks.append(("code", text))
+        """Append a fenced code block (see :func:`code`)."""
+        self.blocks.append(code(text))
 
-    # -- markdown
+    def md(self, text: str, figures: Iterable[Figure] = ()) -> None:
+        """Append markdown written elsewhere (a rendered template) as one block, with the figures it shows.
+
+        Parameters
+        ----------
+        text : str
+            The markdown, without a trailing newline.
+        figures : iterable of Figure
+            The figures it shows.
+        """
+        self.blocks.append(text)
+        self.figures.extend(figures)
+
+    def add(self, other: "Section") -> None:
+        """Append another section's blocks and figures.
+
+        Parameters
+        ----------
+        other : Section
+            The section to append.
+        """
+        self.blocks.extend(other.blocks)
+        self.figures.extend(other.figures)
+
+    def markdown(self) -> str:
+        """The section's markdown: its blocks separated by a blank line, no trailing newline.
+
+        Returns
+        -------
+        str
+            The markdown.
+        """
+        return "\n\n".join(self.blocks)
+
+    def __bool__(self) -> bool:
+        return bool(self.blocks)
+
+
+@dataclass
+class Doc(Section):
+    """A whole report: a :class:`Section` written as report.md and rendered as report.html."""
+
     def to_markdown(self) -> str:
-        out = []
-        for b in self.blocks:
-            k = b[0]
-            if k == "h":
-                out.append("#" * b[1] + " " + b[2])
-            elif k == "p":
-                out.append(b[1])
-            elif k == "ul":
-                out.append("\n".join("- " + it for it in b[1]))
-            elif k == "table":
-                hdr, rows = b[1], b[2]
-                def esc(x: str) -> str:
-                    return x.replace("|", "\\|")
-                lines = ["| " + " | ".join(esc(h) for h in hdr) + " |", "|" + "---|" * len(hdr)]
-                lines += ["| " + " | ".join(esc(x) for x in r) + " |" for r in rows]
-                out.append("\n".join(lines))
-            elif k == "fig":
-                f = b[1]
-                out.append(f"![{f.caption}]({f.path})\n\n*{f.caption}*")
-            elif k == "code":
-                out.append("```\n" + b[1] + "\n```")
-        return "\n\n".join(out) + "\n"
+        """report.md: the markdown with a final newline.
 
-    # -- html
+        Returns
+        -------
+        str
+            The markdown file's text.
+        """
+        return self.markdown() + "\n"
+
     def to_html(self, title: str) -> str:
-        body = []
-        for b in self.blocks:
-            k = b[0]
-            if k == "h":
-                lvl = min(b[1], 6)
-                anchor = re.sub(r"[^a-z0-9]+", "-", b[2].lower()).strip("-")
-                body.append(f'<h{lvl} id="{anchor}">{_inline(b[2])}</h{lvl}>')
-            elif k == "p":
-                body.append(f"<p>{_inline(b[1])}</p>")
-            elif k == "ul":
-                body.append("<ul>" + "".join(f"<li>{_inline(it)}</li>" for it in b[1]) + "</ul>")
-            elif k == "table":
-                hdr = "".join(f"<th>{_inline(h)}</th>" for h in b[1])
-                rows = "".join("<tr>" + "".join(f"<td>{_inline(x)}</td>" for x in r) + "</tr>" for r in b[2])
-                body.append(f'<div class="tw"><table><thead><tr>{hdr}</tr></thead><tbody>{rows}</tbody></table></div>')
-            elif k == "fig":
-                f = b[1]
-                src = f"data:{f.mime};base64," + base64.b64encode(f.data).decode("ascii")
-                body.append(f'<figure><img src="{src}" alt="{html.escape(f.caption)}">'
-                            f"<figcaption>{_inline(f.caption)}</figcaption></figure>")
-            elif k == "code":
-                body.append(f"<pre>{html.escape(b[1])}</pre>")
-        css = ("body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;"
-               "padding:0 1em;line-height:1.45;color:#222}table{border-collapse:collapse;font-size:0.9em;margin:0.6em 0}"
-               "td,th{border:1px solid #ccc;padding:3px 7px;text-align:left;vertical-align:top}th{background:#f2f2f2}"
-               ".tw{overflow-x:auto}code,pre{background:#f5f5f5;border-radius:3px}code{padding:0 3px}"
-               "pre{padding:0.6em;overflow-x:auto}figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}"
-               "figcaption{font-size:0.9em;color:#555}h1{border-bottom:2px solid #ddd}h2{border-bottom:1px solid #eee;"
-               "margin-top:1.6em}")
-        return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-                f"<title>{html.escape(title)}</title><style>{css}</style></head><body>\n"
-                + "\n".join(body) + "\n</body></html>\n")
+        """report.html: the same markdown rendered by :func:`avservo.output.html.render`, figures embedded.
 
+        Parameters
+        ----------
+        title : str
+            The page's title.
 
-def _inline(s: str) -> str:
-    parts = re.split(r"(`[^`]*`)", s)
-    out = []
-    for p in parts:
-        if len(p) >= 2 and p.startswith("`") and p.endswith("`"):
-            out.append("<code>" + html.escape(p[1:-1]) + "</code>")
-        else:
-            e = html.escape(p)
-            e = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", e)
-            e = re.sub(r"\*([^*\s][^*]*?)\*", r"<em>\1</em>", e)
-            out.append(e)
-    return "".join(out)
+        Returns
+        -------
+        str
+            The self-contained HTML page.
+        """
+        from avservo.output import html
+        return html.render(self.to_markdown(), self.figures, title)
 
 
 def write(doc: Doc, out_dir: Path, title: str = "avservo reproduction report") -> tuple[Path, Path]:
+    """Write OUT/report.md and OUT/report.html (atomically) from one document.
+
+    Parameters
+    ----------
+    doc : Doc
+        The report.
+    out_dir : Path
+        The output directory.
+    title : str
+        The HTML page's title.
+
+    Returns
+    -------
+    (Path, Path)
+        The paths of report.md and report.html.
+    """
     md = out_dir / "report.md"
     ht = out_dir / "report.html"
     from avservo import atomic
-    atomic.write_text(md, doc.to_markdown())
-    atomic.write_text(ht, doc.to_html(title))
+    text = doc.to_markdown()
+    atomic.write_text(md, text)
+    from avservo.output import html
+    atomic.write_text(ht, html.render(text, doc.figures, title))
     return md, ht

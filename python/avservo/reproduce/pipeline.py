@@ -249,11 +249,11 @@ def reproduce(args: argparse.Namespace, argv: Sequence[str], t_start: float, cfg
                                             "total": wall_total},
         gamma_used=(float(cfg.control.gamma_1), float(cfg.control.gamma_2)),
         filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade), checks=checks)
-    doc = report.build(inp)
+    maps_section = None
     if maps_figs:
         assert studies is not None  # the maps are made with the studies
-        robustness.insert_section(doc, studies["robustness"], cfg, maps_figs)
-    document.write(doc, out)
+        maps_section = robustness.section(studies["robustness"], cfg, maps_figs)
+    document.write(report.build(inp, robustness=maps_section), out)
     metrics_doc["wall_time_s"]["total"] = time.perf_counter() - t_start
     atomic.write_text(out / "metrics.json", json.dumps(metrics.json_safe(metrics_doc), indent=1))
 

@@ -16,8 +16,9 @@ Three maps and one close-up, all with the main config's arm, reference and gains
   for eps < -1 its sgn(d_1), sgn(d_2) are the opposite of the true ones (the controller keeps the true signs).
 
 ``run_maps`` runs them through :func:`avservo.study.execute` (in-process threads) and stores each as a sweep
-(DIR/maps/NAME/results.parquet); ``figures`` draws them; ``add_section`` appends the report's section to an
-``avservo.report.Doc``; ``markdown`` gives the same section as text.
+(DIR/maps/NAME/results.parquet); ``figures`` draws them; ``section`` writes the report's section "Robustness
+maps" from the template ``reproduce/templates/robustness.md.j2`` (the reproduction report places it in its slot
+``robustness``, :func:`avservo.reproduce.report.build`); ``markdown`` is that section's text.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ if TYPE_CHECKING:
     from matplotlib.patheffects import AbstractPathEffect
 
     from avservo.output.document import Figure as ReportFigure
+    from avservo.output.document import Section
 
 HALF_PI = 0.5 * math.pi
 RMS_OK_PX = 1.0       # a cell "tracks" when the rms |e_c| over the last window is below this
@@ -503,34 +505,32 @@ def _span(xs: Sequence[float]) -> str:
     return f"{_fmt(min(xs))} to {_fmt(max(xs))}" if len(xs) > 1 else _fmt(xs[0])
 
 
-def section_blocks(an: Mapping[str, Any], cfg: Any) -> list[tuple[Any, ...]]:
-    """The report section as (kind, ...) blocks: ('h', level, text), ('p', text), ('ul', items), ('fig', stem)."""
+def section(an: Mapping[str, Any], cfg: Any, figs: Mapping[str, "ReportFigure"]) -> "Section":
+    """The report's section "Robustness maps", from the template ``reproduce/templates/robustness.md.j2``.
+
+    Parameters
+    ----------
+    an : mapping
+        The numbers of :func:`analyse`.
+    cfg : avservo.Config
+        The main configuration (its camera's f/Z and φ are quoted).
+    figs : mapping of str to Figure
+        The maps' figures by stem (:func:`reproduce_maps`); a map without its figure is written without it.
+
+    Returns
+    -------
+    avservo.output.document.Section
+        The section, to be placed in the report's ``robustness`` slot (:func:`avservo.reproduce.report.build`).
+    """
+    from avservo.output import templates
     g = _fmt
-    mp = an["plan"]
-    B: list[tuple[Any, ...]] = [("h", 2, "Robustness maps")]
-    n = sum(an[k]["n_runs"] for k in ("phi_scale", "phi_limit", "ahat_gamma", "theta_gamma") if k in an)
-    wall = sum(an[k]["wall_s"] for k in ("phi_scale", "phi_limit", "ahat_gamma", "theta_gamma") if k in an)
-    B.append(("p", f"{n} runs of {g(mp['duration'])} s around the main configuration (same arm, reference, gains and "
-                   f"tolerances; step budget {g(mp['max_steps'])} steps), run as sweeps with `avservo.study` in "
-                   f"{g(wall)} s; each map's table is `maps/NAME/results.parquet`. A cell tracks when its rms |e_c| "
-                   f"over the last {g(mp['window'])} s is below {g(an['rms_ok_px'])} px; x marks a run that stopped "
-                   "early (its reason is in the table)."
-                   + (" **Quick mode: the maps are too small and short to mean anything.**" if mp.get("quick") else "")))
+    keys = ("phi_scale", "phi_limit", "ahat_gamma", "theta_gamma")
+    values: dict[str, Any] = {
+        "mp": an["plan"], "rms_ok_px": an["rms_ok_px"], "figs": figs, "f_over_z": cfg.camera.f / cfg.camera.Z,
+        "n": sum(an[k]["n_runs"] for k in keys if k in an), "wall": sum(an[k]["wall_s"] for k in keys if k in an),
+        "phi_scale": None, "phi_limit": None, "near_limit_reading": "", "ahat_gamma": None, "theta_gamma": None}
     if "phi_scale" in an:
         ps = an["phi_scale"]
-        k = cfg.camera.f / cfg.camera.Z
-        B.append(("h", 3, "Camera rotation φ × camera scale"))
-        B.append(("p", "Why φ is limited to (−π/2, π/2): with K_p = (f/Z) diag(−α_1, α_2) R(φ) of eq. (2), the leading "
-                       f"principal minors are Δ_1 = −(f/Z) α_1 cos φ (f/Z = {g(k)} here, so Δ_1 > 0 for |φ| < π/2) "
-                       "and Δ_2 = det K_p = −(f/Z)² α_1 α_2 < 0 for every φ. The SDU factorization K_p = S D U that "
-                       "the adaptive visual servo is built on needs every leading minor nonzero, so it fails exactly "
-                       "at φ = ±π/2, and across that line sgn(d_1) = sgn Δ_1 and sgn(d_2) = sgn(Δ_2/Δ_1) both flip. "
-                       "The controller must be given sgn(d_i) as prior knowledge, so one sign pattern covers one "
-                       "connected interval of φ: (−π/2, π/2) is the one that holds the paper's φ = 1 rad. Δ_2 never "
-                       "vanishes, so in this plane the SDU line and the sign change coincide and lie on the edges of "
-                       "the allowed range (dashed in the figure; hatched: outside). Approaching the edge the "
-                       "factorization degenerates continuously: the matching parameter u = U_12 = −θ*_{1,3} grows "
-                       "without bound (and cond(S) like u²), so θ(0) starts ever farther from θ*."))
         items = [f"{ps['ok']} of {ps['n_runs']} runs completed and {ps['tracking']} track; "
                  + (f"best cell: φ = {g(ps['best']['camera.phi'])} rad, s = {g(ps['best']['scale'])} "
                     f"({g(ps['best']['rms_e_c_last'])} px)." if ps.get("best") else "none completed.")]
@@ -550,87 +550,39 @@ def section_blocks(an: Mapping[str, Any], cfg: Any) -> list[tuple[Any, ...]]:
                          "for every φ). Runs stopped at the singular arm"
                          + (": " + ", ".join(f"{v['singular']} of {v['n']} at s = {s_}" for s_, v in sing)
                             if sing else ": none") + ".")
-        B.append(("ul", items))
-        B.append(("fig", "map_phi_scale"))
+        values["phi_scale"] = items
     if "phi_limit" in an:
-        pl = an["phi_limit"]
-        rows = pl.get("rows", [])
-        B.append(("h", 3, "Near the limit φ → ±π/2"))
-        B.append(("p", "At the main scale, φ = ±(π/2 − δ): " + "; ".join(
+        rows = an["phi_limit"].get("rows", [])
+        values["phi_limit"] = "; ".join(
             f"δ = {g(x['delta'])} ({'+' if x['phi'] > 0 else '−'}): |u| = {g(abs(x['u'])) if x['u'] else 'n/a'}, "
             + (f"rms {g(x['rms_e_c_last'])} px, peak {g(x['peak_e_c'])} px" if x["status"] == "ok" else
                f"stopped at t = {g(x['t_end'])} s ({x['reason']}; peak {g(x['peak_e_c'])} px until then)")
             + f", {g(x['rhs_per_sim_s'])} RHS per simulated s" for x in rows)
-            + ". " + _near_limit_reading(rows)
-            + "The config accepts every φ strictly inside the interval; the core refuses the SDU only when Δ_1 falls "
-              "below 1e-12 of |K_p|², about 1e-12 rad from the limit."))
-        B.append(("fig", "map_phi_limit"))
-    for name, title, what in (("ahat_gamma", "Initial arm-parameter error × γ",
-                               "a_hat(0) = r a with r = `initial.a_hat_ratio`"),
-                              ("theta_gamma", "Initial visual-servo parameter error × γ",
-                               "θ_i(0) = (1 + ε) θ_i*, θ* the SDU member of the matching family")):
-        if name not in an:
-            continue
-        d = an[name]
-        B.append(("h", 3, title))
-        txt = (f"{what}; γ_1 = γ_2 = γ. {d['ok']} of {d['n_runs']} runs completed, {d['tracking']} track. Per γ, the "
-               "values that track: " + "; ".join(
-                   f"γ = {gk}: {_span(v['x_tracking'])} ({v['tracking']}/{v['n']})" for gk, v in d["by_gamma"].items())
-               + ".")
-        if name == "ahat_gamma":
-            txt += (" K_p does not depend on these parameters, so no SDU or sign boundary crosses this map; Theorem 2 "
-                    "bounds |ã_i| by (2Γ_i V_r(0))^½ for any r and any γ > 0, so the theory predicts no failure here: "
-                    "what the map shows is the finite-time behaviour (transient size and speed).")
-        else:
-            txt += (" The controller always uses the true sgn(d_i); the line ε = −1 is where the estimate θ(0) is zero "
-                    "and the gain estimate K̂_p = K_p/(1 + ε) it encodes has its leading minors Δ_1/(1 + ε), "
-                    "Δ_2/(1 + ε)² pass through infinity; for ε < −1 its sgn(d̂_1), sgn(d̂_2) are the opposite of the "
-                    "true ones, so the adaptation must first carry θ through zero.")
-        B.append(("p", txt))
-        B.append(("fig", f"map_{name}"))
-    return B
+        values["near_limit_reading"] = _near_limit_reading(rows)
+    for name in ("ahat_gamma", "theta_gamma"):
+        if name in an:
+            d = an[name]
+            values[name] = (f"{d['ok']} of {d['n_runs']} runs completed, {d['tracking']} track. Per γ, the values "
+                            "that track: " + "; ".join(f"γ = {gk}: {_span(v['x_tracking'])} ({v['tracking']}/{v['n']})"
+                                                      for gk, v in d["by_gamma"].items()) + ".")
+    shown = [figs[f"map_{k}"] for k in keys if f"map_{k}" in figs and k in an]
+    return templates.section("avservo.reproduce", "robustness.md.j2", shown, **values)
 
 
-def add_section(doc: Any, an: Mapping[str, Any], cfg: Any, figs: Mapping[str, Any]) -> None:
-    """Append the section to an avservo.report.Doc; figs: stem -> avservo.report.Figure."""
-    for b in section_blocks(an, cfg):
-        if b[0] == "h":
-            doc.h(b[1], b[2])
-        elif b[0] == "p":
-            doc.p(b[1])
-        elif b[0] == "ul":
-            doc.ul(b[1])
-        elif b[0] == "fig" and b[1] in figs:
-            doc.fig(figs[b[1]])
+def markdown(an: Mapping[str, Any], cfg: Any, figs: Mapping[str, "ReportFigure"]) -> str:
+    """The section "Robustness maps" as markdown: :func:`section`'s text.
 
+    Parameters
+    ----------
+    an, cfg, figs
+        As for :func:`section`.
 
-def insert_section(doc: Any, an: Mapping[str, Any], cfg: Any, figs: Mapping[str, Any],
-                   before: tuple[str, ...] = ("Parameters and their sources", "Study setup", "Files")) -> None:
-    """Like add_section, but placed before the first level-2 heading named in ``before`` (the reproduction
-    report's reference sections), else at the end."""
-    from avservo.output.document import Doc
-    tmp = Doc()
-    add_section(tmp, an, cfg, figs)
-    for i, b in enumerate(doc.blocks):
-        if b[0] == "h" and b[1] == 2 and b[2] in before:
-            doc.blocks[i:i] = tmp.blocks
-            return
-    doc.blocks.extend(tmp.blocks)
-
-
-def markdown(an: Mapping[str, Any], cfg: Any, fig_paths: Optional[Mapping[str, str]] = None) -> str:
-    """The section as markdown; fig_paths: stem -> relative path of the image."""
-    out = []
-    for b in section_blocks(an, cfg):
-        if b[0] == "h":
-            out.append("#" * b[1] + " " + b[2])
-        elif b[0] == "p":
-            out.append(b[1])
-        elif b[0] == "ul":
-            out.append("\n".join("- " + x for x in b[1]))
-        elif b[0] == "fig" and fig_paths and b[1] in fig_paths:
-            out.append(f"![{FIG_CAPTIONS.get(b[1], b[1])}]({fig_paths[b[1]]})\n\n*{FIG_CAPTIONS.get(b[1], b[1])}*")
-    return "\n\n".join(out) + "\n"
+    Returns
+    -------
+    str
+        The section's markdown, with a final newline.
+    """
+    return section(an, cfg, figs).markdown() + "\n"
 
 
 def reproduce_maps(cfg: Any, out: Path, *, quick: bool = False, workers: Optional[int] = None, fmt: str = "png",
