@@ -450,7 +450,18 @@ AMBIGUITIES = {
 
 def cite_items(note: str) -> str:
     """A note with its "(pitfalls N)" (a project note the reader cannot see) replaced by the item of this report's
-    "Ambiguities in the paper" section that covers the same point."""
+    "Ambiguities in the paper" section that covers the same point.
+
+    Parameters
+    ----------
+    note : str
+        A provenance note of a configuration value.
+
+    Returns
+    -------
+    str
+        The note with each "(pitfalls N)" replaced by "(see “ITEM” above)", or removed if no item covers it.
+    """
     def rep(mo: "re.Match[str]") -> str:
         k = int(mo.group(1))
         return f"(see “{AMBIGUITIES[k]}” above)" if k in AMBIGUITIES else ""
@@ -630,7 +641,18 @@ def _tol_note(inp: ReportInputs, name: str) -> str:
 
 
 def run_label(name: str) -> str:
-    """A study run's name as the report writes it."""
+    """A study run's name as the report writes it.
+
+    Parameters
+    ----------
+    name : str
+        The run's name in the studies, ``KIND/WHAT`` (e.g. ``sweep/gamma=0.5``, ``filters/zero``).
+
+    Returns
+    -------
+    str
+        The name in words (e.g. ``γ = 0.5``, ``filters = "zero"``); an unknown kind as given.
+    """
     kind, _, what = name.partition("/")
     if kind == "sweep":
         return what.replace("gamma=", "γ = ")
@@ -648,7 +670,19 @@ def run_label(name: str) -> str:
 
 
 def main_tolerance_row(inp: ReportInputs) -> Optional[dict[str, Any]]:
-    """The main run's tolerance re-run (studies' tol/tight) in the form of reproduce_checks.tolerance_row."""
+    """The main run's tolerance re-run (studies' tol/tight) in the form of reproduce_checks.tolerance_row.
+
+    Parameters
+    ----------
+    inp : ReportInputs
+        The report's inputs (their studies' ``tolerance`` entry and the main run's metrics).
+
+    Returns
+    -------
+    dict or None
+        The row (name "main", tolerances, largest changes of e_c and τ relative to the run's rms and peak,
+        whether they agree within 1 %), or None when the re-run did not complete or did not run.
+    """
     tol = (inp.studies or {}).get("tolerance") or {}
     if tol.get("max_abs_diff_e_c_px") is None:
         return None
