@@ -10,16 +10,8 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "python" / "avservo"
 
-#: Temporary: the documents engineer's files (branch docs) are rewritten there, with their docstrings.
-#: This allow-list goes when branch docs lands; nothing else may be added to it.
-ALLOWED = {
-    "output/document.py",
-    "reproduce/report.py",
-    "compare/report.py",
-    "reproduce/robustness.py:markdown",
-    "reproduce/robustness.py:insert_section",
-    "reproduce/robustness.py:add_section",
-}
+#: Modules or ``module:name`` entries exempt from the check: none.
+ALLOWED: set[str] = set()
 
 
 def _public(name: str) -> bool:

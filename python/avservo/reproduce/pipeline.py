@@ -312,12 +312,12 @@ class Reproduce(Command):
             wall={"main": self.wall_main, "studies": self.wall_studies if studies else None, "total": wall_total},
             gamma_used=(float(cfg.control.gamma_1), float(cfg.control.gamma_2)),
             filters_used=str(cfg.initial.filters), cascade_used=str(cfg.control.cascade), checks=self.checks_doc)
-        doc = report.build(inp)
+        maps_section = None
         if self.maps_figs:
             from avservo.reproduce import robustness
             assert studies is not None  # the maps are made with the studies
-            robustness.insert_section(doc, studies["robustness"], cfg, self.maps_figs)
-        return doc
+            maps_section = robustness.section(studies["robustness"], cfg, self.maps_figs)
+        return report.build(inp, robustness=maps_section)
 
     def metrics_json(self, wall_total: float) -> dict[str, Any]:
         """Every number of the report (main run, bounds, studies), with the wall times."""
