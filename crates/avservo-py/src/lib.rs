@@ -546,15 +546,7 @@ impl PyController {
         y_c: Option<&Bound<'py, PyAny>>,
         out: Option<Bound<'py, PyArray1<f64>>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        if !(t.is_finite() && t >= 0.0 && t < 1.8e10) {
-            return Err(cfg_err(AvError::range("t", t, "finite, >= 0 and < 1.8e10 s")));
-        }
-        let tn = (t * 1e9).round() as u64;
-        if let Some(tl) = self.t_last {
-            if tn <= tl {
-                return Err(cfg_err(AvError::range("t", t, &format!("> the previous step's t = {} s (to the ns)", tl as f64 / 1e9))));
-            }
-        }
+        let tn = avservo::supervisor::tick_ns(t, self.t_last).map_err(cfg_err)?;
         let (q, qdot) = (pair(q, "q")?, pair(qdot, "qdot")?);
         let y = match y_c {
             Some(o) if !o.is_none() => Some(pair(o, "y_c")?),

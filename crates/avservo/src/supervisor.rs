@@ -11,6 +11,7 @@
 use crate::actuator::Actuator;
 use crate::blocks::{Controller, Measurements};
 use crate::config::Config;
+use crate::error::AvError;
 use nalgebra::Vector2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -220,5 +221,18 @@ impl<C: Controller> Supervised<C> {
             tau = Vector2::zeros();
         }
         tau
+    }
+}
+
+/// A step's time t [s] as integer ns, checked as every binding checks it: finite, in [0, 1.8e10) s,
+/// and after the previous step's `t_last` [ns] (to the ns).
+pub fn tick_ns(t: f64, t_last: Option<u64>) -> Result<u64, AvError> {
+    if !(t.is_finite() && t >= 0.0 && t < 1.8e10) {
+        return Err(AvError::range("t", t, "finite, >= 0 and < 1.8e10 s"));
+    }
+    let tn = (t * 1e9).round() as u64;
+    match t_last {
+        Some(tl) if tn <= tl => Err(AvError::range("t", t, &format!("> the previous step's t = {} s (to the ns)", tl as f64 / 1e9))),
+        _ => Ok(tn),
     }
 }

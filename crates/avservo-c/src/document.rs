@@ -1,0 +1,131 @@
+//! A config document (TOML or JSON text) to a validated [`Config`], as `avservo.load_config` reads
+//! a TOML file: the keys given are merged onto the preset named by a top-level `preset` key
+//! (default "default"), so a document may hold only what differs, or a complete config. The merge
+//! and its messages follow python/avservo/config.py (`_merge`); the types and ranges are then
+//! checked by the core (`Config::from_json`), with the core's messages.
+
+use avservo::{AvError, Config};
+use serde_json::{Map, Value};
+
+/// The syntax of a document.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// JSON if the first non-blank character is `{`, else TOML
+    Auto,
+    Json,
+    Toml,
+}
+
+/// Parses, merges onto the preset and validates `text`.
+pub fn parse(text: &str, format: Format) -> Result<Config, AvError> {
+    let fmt = match format {
+        Format::Auto if text.trim_start().starts_with('{') => Format::Json,
+        Format::Auto => Format::Toml,
+        f => f,
+    };
+    let doc = match fmt {
+        Format::Json => serde_json::from_str::<Value>(text).map_err(|e| AvError::Parse(e.to_string()))?,
+        _ => {
+            let t: toml::Table = toml::from_str(text).map_err(|e| AvError::Parse(format!("invalid TOML: {}", e.message())))?;
+            from_toml(&toml::Value::Table(t), "")?
+        }
+    };
+    let Value::Object(mut doc) = doc else {
+        return Err(AvError::Parse("a config document is a table (TOML) or an object (JSON)".into()));
+    };
+    let name = match doc.remove("preset") {
+        None => "default".to_string(),
+        Some(Value::String(s)) => s,
+        Some(v) => return Err(AvError::Parse(format!("preset = {v}: must be a preset name ({})", avservo::config::PRESETS.join(", ")))),
+    };
+    if !avservo::config::PRESETS.contains(&name.as_str()) {
+        return Err(AvError::Parse(format!("unknown preset '{name}'; valid presets: {}", avservo::config::PRESETS.join(", "))));
+    }
+    let base: Value = serde_json::from_str(&Config::preset(&name)?.to_json()).expect("a preset serializes to an object");
+    let Value::Object(base) = base else { unreachable!("a preset is an object") };
+    let merged = merge(base, doc, "")?;
+    Config::from_json(&Value::Object(merged).to_string())
+}
+
+/// TOML to JSON values; a non-finite float is refused by its path, as `Config.to_json` does.
+fn from_toml(v: &toml::Value, path: &str) -> Result<Value, AvError> {
+    Ok(match v {
+        toml::Value::String(s) => Value::String(s.clone()),
+        toml::Value::Integer(i) => Value::from(*i),
+        toml::Value::Float(x) => match serde_json::Number::from_f64(*x) {
+            Some(n) => Value::Number(n),
+            None => {
+                let shown = if x.is_nan() { "nan".to_string() } else { format!("{x}") };
+                return Err(AvError::range(path, shown, "finite"));
+            }
+        },
+        toml::Value::Boolean(b) => Value::Bool(*b),
+        toml::Value::Datetime(d) => Value::String(d.to_string()),
+        toml::Value::Array(a) => Value::Array(a.iter().enumerate().map(|(i, x)| from_toml(x, &format!("{path}[{i}]"))).collect::<Result<_, _>>()?),
+        toml::Value::Table(t) => Value::Object(
+            t.iter()
+                .map(|(k, x)| from_toml(x, &if path.is_empty() { k.clone() } else { format!("{path}.{k}") }).map(|x| (k.clone(), x)))
+                .collect::<Result<_, _>>()?,
+        ),
+    })
+}
+
+/// `over` merged onto `base` (python/avservo/config.py `_merge`): unknown keys refused with the
+/// keys valid there, `name[i]` sets one entry of a vector, a `reference` of another kind replaces
+/// the preset's, "auto" (the TOML spelling of None) clears an optional vector.
+fn merge(mut out: Map<String, Value>, over: Map<String, Value>, path: &str) -> Result<Map<String, Value>, AvError> {
+    for (k, v) in over {
+        let here = format!("{path}{k}");
+        if let Some((name, i)) = indexed(&k) {
+            if let Some(cur) = out.get_mut(name) {
+                let Value::Array(items) = cur else {
+                    let what = if cur.is_null() { "auto".to_string() } else { json_type(cur).to_string() };
+                    return Err(AvError::Parse(format!("{here}: {path}{name} is {what}, not a vector; set {path}{name} whole")));
+                };
+                if i >= items.len() {
+                    return Err(AvError::Parse(format!("{here}: index out of range; {path}{name} has {} entries", items.len())));
+                }
+                items[i] = v;
+                continue;
+            }
+        }
+        let Some(cur) = out.get_mut(&k) else {
+            let mut keys: Vec<&str> = out.keys().map(String::as_str).collect();
+            keys.sort_unstable();
+            return Err(AvError::Parse(format!("unknown config key '{here}'; valid keys here: {}", keys.join(", "))));
+        };
+        *cur = match (v, std::mem::take(cur)) {
+            (Value::Object(v), Value::Object(base)) => {
+                if k == "reference" && v.contains_key("kind") && v.get("kind") != base.get("kind") {
+                    Value::Object(v)
+                } else {
+                    Value::Object(merge(base, v, &format!("{here}."))?)
+                }
+            }
+            (Value::String(s), Value::Null | Value::Array(_)) if s == "auto" => Value::Null,
+            (v, _) => v,
+        };
+    }
+    Ok(out)
+}
+
+/// "q[1]" -> ("q", 1).
+fn indexed(k: &str) -> Option<(&str, usize)> {
+    let (name, rest) = k.split_once('[')?;
+    let i = rest.strip_suffix(']')?.parse().ok()?;
+    let ok = name.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_') && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    ok.then_some((name, i))
+}
+
+/// The Python type name of a JSON value, as `_merge` names it.
+fn json_type(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "NoneType",
+        Value::Bool(_) => "bool",
+        Value::Number(n) if n.is_f64() => "float",
+        Value::Number(_) => "int",
+        Value::String(_) => "str",
+        Value::Array(_) => "list",
+        Value::Object(_) => "dict",
+    }
+}
