@@ -69,8 +69,7 @@ pub const AVSERVO_STATE_LEN: usize = 22;
 const _: () = assert!(AVSERVO_STATE_LEN == avservo::N_STATE - 4, "the paper state is the loop state after q, qdot");
 /// Events kept without allocating; older ones are discarded first (their indices stay counted).
 pub const AVSERVO_EVENT_CAPACITY: usize = 4096;
-/// Room kept free for the events of one step (a step logs more only after a time gap of more
-/// than about this many camera periods, and that step latches a safe stop).
+/// Room kept free for the events of one step (a step logs at most supervisor.hold_frames + 8).
 const EVENT_MARGIN: usize = 1024;
 /// Capacity of a handle's message, NUL included (longer messages are truncated).
 pub const AVSERVO_MESSAGE_CAPACITY: usize = 512;
@@ -186,7 +185,7 @@ unsafe fn pair(p: *const f64) -> Vector2<f64> {
 impl AvservoController {
     fn new(cfg: &Config) -> Result<Box<Self>, AvError> {
         let mut sup = supervised(cfg)?;
-        sup.events.reserve(AVSERVO_EVENT_CAPACITY.saturating_sub(sup.events.capacity()));
+        sup.events.reserve_exact(AVSERVO_EVENT_CAPACITY);
         Ok(Box::new(AvservoController { sup, t_last: None, dropped: 0, stop_cause: None, poisoned: false, msg: Message::new(), msg_status: AVSERVO_OK }))
     }
 

@@ -176,10 +176,13 @@ impl<C: Controller> Supervised<C> {
         }
         if !new_frame && !self.stopped {
             let m = ((t - t_good) as f64 / 1e9 * self.sup.rate_v + 1e-6).floor() as u64;
-            while self.missed < m {
+            // one event per frame missed, at most hold_frames + 1 (a jump in t stops below, it
+            // does not log one event per camera period of the gap)
+            while self.missed < m.min(self.sup.hold_frames as u64 + 1) {
                 self.missed += 1;
                 self.log(t, EventKind::FrameMissing, self.missed as f64);
             }
+            self.missed = self.missed.max(m);
             if m > self.sup.hold_frames as u64 {
                 self.stop(t, EventKind::HoldExpired, m as f64);
             }
