@@ -2,9 +2,10 @@
 //! a TOML file: the keys given are merged onto the preset named by a top-level `preset` key
 //! (default "default"), so a document may hold only what differs, or a complete config. The merge
 //! and its messages follow python/avservo/config.py (`_merge`); the types and ranges are then
-//! checked by the core (`Config::from_json`), with the core's messages.
+//! checked by the core (`Config::from_json`), with the core's messages. Errors are the message
+//! texts: the merge's as Python words them, the core's as the core does.
 
-use avservo::{AvError, Config};
+use avservo::Config;
 use serde_json::{Map, Value};
 
 /// The syntax of a document.
@@ -17,38 +18,38 @@ pub enum Format {
 }
 
 /// Parses, merges onto the preset and validates `text`.
-pub fn parse(text: &str, format: Format) -> Result<Config, AvError> {
+pub fn parse(text: &str, format: Format) -> Result<Config, String> {
     let fmt = match format {
         Format::Auto if text.trim_start().starts_with('{') => Format::Json,
         Format::Auto => Format::Toml,
         f => f,
     };
     let doc = match fmt {
-        Format::Json => serde_json::from_str::<Value>(text).map_err(|e| AvError::Parse(e.to_string()))?,
+        Format::Json => serde_json::from_str::<Value>(text).map_err(|e| avservo::AvError::Parse(e.to_string()).to_string())?,
         _ => {
-            let t: toml::Table = toml::from_str(text).map_err(|e| AvError::Parse(format!("invalid TOML: {}", e.message())))?;
+            let t: toml::Table = toml::from_str(text).map_err(|e| format!("invalid TOML: {}", e.message().trim_end()))?;
             from_toml(&toml::Value::Table(t), "")?
         }
     };
     let Value::Object(mut doc) = doc else {
-        return Err(AvError::Parse("a config document is a table (TOML) or an object (JSON)".into()));
+        return Err("invalid config: a config document is a table (TOML) or an object (JSON)".into());
     };
     let name = match doc.remove("preset") {
         None => "default".to_string(),
         Some(Value::String(s)) => s,
-        Some(v) => return Err(AvError::Parse(format!("preset = {v}: must be a preset name ({})", avservo::config::PRESETS.join(", ")))),
+        Some(v) => return Err(format!("unknown preset {v}; valid presets: {}", avservo::config::PRESETS.join(", "))),
     };
     if !avservo::config::PRESETS.contains(&name.as_str()) {
-        return Err(AvError::Parse(format!("unknown preset '{name}'; valid presets: {}", avservo::config::PRESETS.join(", "))));
+        return Err(format!("unknown preset '{name}'; valid presets: {}", avservo::config::PRESETS.join(", ")));
     }
-    let base: Value = serde_json::from_str(&Config::preset(&name)?.to_json()).expect("a preset serializes to an object");
+    let base: Value = serde_json::from_str(&Config::preset(&name).map_err(|e| e.to_string())?.to_json()).expect("a preset serializes to an object");
     let Value::Object(base) = base else { unreachable!("a preset is an object") };
     let merged = merge(base, doc, "")?;
-    Config::from_json(&Value::Object(merged).to_string())
+    Config::from_json(&Value::Object(merged).to_string()).map_err(|e| e.to_string())
 }
 
 /// TOML to JSON values; a non-finite float is refused by its path, as `Config.to_json` does.
-fn from_toml(v: &toml::Value, path: &str) -> Result<Value, AvError> {
+fn from_toml(v: &toml::Value, path: &str) -> Result<Value, String> {
     Ok(match v {
         toml::Value::String(s) => Value::String(s.clone()),
         toml::Value::Integer(i) => Value::from(*i),
@@ -56,7 +57,7 @@ fn from_toml(v: &toml::Value, path: &str) -> Result<Value, AvError> {
             Some(n) => Value::Number(n),
             None => {
                 let shown = if x.is_nan() { "nan".to_string() } else { format!("{x}") };
-                return Err(AvError::range(path, shown, "finite"));
+                return Err(format!("{path} = {shown}: must be finite"));
             }
         },
         toml::Value::Boolean(b) => Value::Bool(*b),
@@ -73,17 +74,17 @@ fn from_toml(v: &toml::Value, path: &str) -> Result<Value, AvError> {
 /// `over` merged onto `base` (python/avservo/config.py `_merge`): unknown keys refused with the
 /// keys valid there, `name[i]` sets one entry of a vector, a `reference` of another kind replaces
 /// the preset's, "auto" (the TOML spelling of None) clears an optional vector.
-fn merge(mut out: Map<String, Value>, over: Map<String, Value>, path: &str) -> Result<Map<String, Value>, AvError> {
+fn merge(mut out: Map<String, Value>, over: Map<String, Value>, path: &str) -> Result<Map<String, Value>, String> {
     for (k, v) in over {
         let here = format!("{path}{k}");
         if let Some((name, i)) = indexed(&k) {
             if let Some(cur) = out.get_mut(name) {
                 let Value::Array(items) = cur else {
                     let what = if cur.is_null() { "auto".to_string() } else { json_type(cur).to_string() };
-                    return Err(AvError::Parse(format!("{here}: {path}{name} is {what}, not a vector; set {path}{name} whole")));
+                    return Err(format!("{here}: {path}{name} is {what}, not a vector; set {path}{name} whole"));
                 };
                 if i >= items.len() {
-                    return Err(AvError::Parse(format!("{here}: index out of range; {path}{name} has {} entries", items.len())));
+                    return Err(format!("{here}: index out of range; {path}{name} has {} entries", items.len()));
                 }
                 items[i] = v;
                 continue;
@@ -92,7 +93,7 @@ fn merge(mut out: Map<String, Value>, over: Map<String, Value>, path: &str) -> R
         let Some(cur) = out.get_mut(&k) else {
             let mut keys: Vec<&str> = out.keys().map(String::as_str).collect();
             keys.sort_unstable();
-            return Err(AvError::Parse(format!("unknown config key '{here}'; valid keys here: {}", keys.join(", "))));
+            return Err(format!("unknown config key '{here}'; valid keys here: {}", keys.join(", ")));
         };
         *cur = match (v, std::mem::take(cur)) {
             (Value::Object(v), Value::Object(base)) => {

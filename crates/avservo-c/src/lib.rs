@@ -314,7 +314,7 @@ unsafe fn create(text: &str, format: i32, out: *mut *mut AvservoController, err:
             return AVSERVO_ERR_ARGUMENT;
         }
     };
-    match parse(text, fmt).and_then(|c| AvservoController::new(&c)) {
+    match parse(text, fmt).and_then(|c| AvservoController::new(&c).map_err(|e| e.to_string())) {
         Ok(h) => {
             unsafe {
                 *out = Box::into_raw(h);
@@ -323,7 +323,7 @@ unsafe fn create(text: &str, format: i32, out: *mut *mut AvservoController, err:
             AVSERVO_OK
         }
         Err(e) => {
-            unsafe { copy_out(&e.to_string(), err, err_len) };
+            unsafe { copy_out(&e, err, err_len) };
             AVSERVO_ERR_CONFIG
         }
     }
@@ -396,13 +396,12 @@ pub unsafe extern "C" fn avservo_create_from_file(path: *const c_char, out: *mut
             match std::fs::read_to_string(p) {
                 Ok(text) => {
                     let s = create(&text, AVSERVO_FORMAT_AUTO, out, err, err_len);
-                    if s != AVSERVO_OK {
-                        // the file named, as avservo.load_config does
-                        let mut m = Vec::new();
-                        if !err.is_null() && err_len > 0 {
-                            m.extend_from_slice(CStr::from_ptr(err).to_bytes());
+                    // a syntax error names the file, as avservo.load_config does
+                    if s != AVSERVO_OK && !err.is_null() && err_len > 0 {
+                        let m = CStr::from_ptr(err).to_string_lossy().into_owned();
+                        if m.starts_with("invalid TOML") {
+                            copy_out(&format!("{p}: {m}"), err, err_len);
                         }
-                        copy_out(&format!("{p}: {}", String::from_utf8_lossy(&m)), err, err_len);
                     }
                     s
                 }

@@ -170,11 +170,11 @@ fn bad_calls_give_a_status_and_a_message() {
     let (s, m) = create("[camera]\nphi = 2.0\n").unwrap_err();
     assert_eq!((s, m.as_str()), (AVSERVO_ERR_CONFIG, "camera.phi = 2: must be in (-pi/2, pi/2)"));
     let (s, m) = create("{\"camera\": {\"nope\": 1}}").unwrap_err();
-    assert!(s == AVSERVO_ERR_CONFIG && m.starts_with("invalid config: unknown config key 'camera.nope'; valid keys here: Z, alpha_1"), "{m}");
+    assert!(s == AVSERVO_ERR_CONFIG && m.starts_with("unknown config key 'camera.nope'; valid keys here: Z, alpha_1"), "{m}");
     let (_, m) = create("[initial]\nq = [0.1, nan]\n").unwrap_err();
     assert_eq!(m, "initial.q[1] = nan: must be finite");
     let (_, m) = create("[camera\n").unwrap_err();
-    assert!(m.starts_with("invalid config: invalid TOML"), "{m}");
+    assert!(m.starts_with("invalid TOML"), "{m}");
     let mut h = null_mut();
     assert_eq!(unsafe { avservo_create(null(), 0, &mut h, null_mut(), 0) }, AVSERVO_ERR_NULL);
     let c = CString::new("").unwrap();
