@@ -20,6 +20,7 @@ nav:
   - Examples and tutorial: examples.md
   - Guides:
       - Python API (contract): api.md
+      - Deploying the controller (C API, ros2_control): deploy.md
       - Architecture and the sampling model: architecture.md
       - Baselines and robust modifications: baselines.md
       - avservo compare: compare.md

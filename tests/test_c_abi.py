@@ -187,9 +187,10 @@ def _create(lib, doc: str):
 
 
 def _python_message(path: str, value) -> str:
-    """Python's message for `path = value` on test_config_errors' short base."""
+    """Python's message for `path = value` on test_config_errors' short base (a vector as a list, as TOML gives it)."""
+    v = list(value) if isinstance(value, tuple) else value
     with pytest.raises(ConfigError) as ei:
-        avservo.preset("default", _deep_merge(BASE, _nested(path, value)))
+        avservo.preset("default", _deep_merge(BASE, _nested(path, v)))
     return str(ei.value)
 
 
@@ -215,11 +216,17 @@ def test_c_config_errors_carry_pythons_message(lib, path, value, field, ranges):
 
 
 @pytest.mark.parametrize("path,value,field", [c[:3] for c in SHAPE_CASES], ids=[f"{c[0]}={c[1]}" for c in SHAPE_CASES])
-def test_c_shape_errors_name_the_field(lib, path, value, field):
-    # the wording differs (pydantic in Python, serde in the core: docs/deploy.md); the field is named
+def test_c_vector_length_errors_carry_pythons_message(lib, path, value, field):
     s, _, msg = _create(lib, _toml(path, value))
-    assert s == -4 and path in msg, msg
-    assert path in _python_message(path, value)
+    assert s == -4 and msg == _python_message(path, value), msg
+
+
+@pytest.mark.parametrize("doc,field", [('[camera]\nf = "x"\n', "camera.f"), ("[camera]\nf = true\n", "camera.f"),
+                                       ('[controller]\nkind = "nope"\n', "controller.kind"), ("[initial]\nq = 1.0\n", "initial.q")])
+def test_c_type_errors_name_the_field(lib, doc, field):
+    # worded by the core's parser (serde), not pydantic (docs/deploy.md); the field is named
+    s, _, msg = _create(lib, doc)
+    assert s == -4 and msg.startswith(f"invalid config: {field}: ") and " at line " not in msg, msg
 
 
 @pytest.mark.parametrize("doc,py", [

@@ -45,7 +45,16 @@ pub fn parse(text: &str, format: Format) -> Result<Config, String> {
     let base: Value = serde_json::from_str(&Config::preset(&name).map_err(|e| e.to_string())?.to_json()).expect("a preset serializes to an object");
     let Value::Object(base) = base else { unreachable!("a preset is an object") };
     let merged = merge(base, doc, "")?;
-    Config::from_json(&Value::Object(merged).to_string()).map_err(|e| e.to_string())
+    // the document the core parses is this one, not the user's: its line and column say nothing
+    Config::from_json(&Value::Object(merged).to_string()).map_err(|e| strip_position(&e.to_string()).to_string())
+}
+
+/// `msg` without serde_json's trailing " at line L column C".
+fn strip_position(msg: &str) -> &str {
+    match msg.rfind(" at line ") {
+        Some(i) if msg[i + 9..].split_once(" column ").is_some_and(|(l, c)| l.parse::<u64>().is_ok() && c.parse::<u64>().is_ok()) => &msg[..i],
+        _ => msg,
+    }
 }
 
 /// TOML to JSON values; a non-finite float is refused by its path, as `Config.to_json` does.
@@ -104,10 +113,25 @@ fn merge(mut out: Map<String, Value>, over: Map<String, Value>, path: &str) -> R
                 }
             }
             (Value::String(s), Value::Null | Value::Array(_)) if s == "auto" => Value::Null,
+            (Value::Array(v), Value::Array(base)) if v.len() != base.len() && base.iter().all(Value::is_number) => {
+                // a fixed-length vector (the preset's length), worded as pydantic's check is
+                return Err(format!("{here}: Value error, expected {} items, got {} (got {})", base.len(), v.len(), py_repr(&Value::Array(v))));
+            }
             (v, _) => v,
         };
     }
     Ok(out)
+}
+
+/// A JSON value as Python's repr prints the parsed value (numbers, strings, lists).
+fn py_repr(v: &Value) -> String {
+    match v {
+        Value::Array(a) => format!("[{}]", a.iter().map(py_repr).collect::<Vec<_>>().join(", ")),
+        Value::String(s) => format!("'{s}'"),
+        Value::Bool(b) => if *b { "True" } else { "False" }.into(),
+        Value::Null => "None".into(),
+        other => other.to_string(),
+    }
 }
 
 /// "q[1]" -> ("q", 1).
