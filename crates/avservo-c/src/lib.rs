@@ -226,7 +226,8 @@ impl AvservoController {
             Err(e) => return self.fail(AVSERVO_ERR_ARGUMENT, format_args!("{e}")),
         };
         // reserved for delay compensation (docs/deploy.md): validated, not used by this core
-        if !t_exposure.is_nan() && !(t_exposure.is_finite() && t_exposure >= 0.0 && t_exposure <= t && !y_c.is_null()) {
+        let exposure_ok = t_exposure.is_nan() || (t_exposure.is_finite() && (0.0..=t).contains(&t_exposure) && !y_c.is_null());
+        if !exposure_ok {
             let why = if y_c.is_null() { "NaN when y_c is NULL (no frame)" } else { "NaN (unknown) or finite, >= 0 and <= t" };
             return self.fail(AVSERVO_ERR_ARGUMENT, format_args!("t_exposure = {t_exposure}: must be {why}"));
         }
