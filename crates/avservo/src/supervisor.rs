@@ -11,6 +11,7 @@
 use crate::actuator::Actuator;
 use crate::blocks::{Controller, Measurements};
 use crate::config::Config;
+use crate::error::AvError;
 use nalgebra::Vector2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -175,10 +176,13 @@ impl<C: Controller> Supervised<C> {
         }
         if !new_frame && !self.stopped {
             let m = ((t - t_good) as f64 / 1e9 * self.sup.rate_v + 1e-6).floor() as u64;
-            while self.missed < m {
+            // one event per frame missed, at most hold_frames + 1 (a jump in t stops below, it
+            // does not log one event per camera period of the gap)
+            while self.missed < m.min(self.sup.hold_frames as u64 + 1) {
                 self.missed += 1;
                 self.log(t, EventKind::FrameMissing, self.missed as f64);
             }
+            self.missed = self.missed.max(m);
             if m > self.sup.hold_frames as u64 {
                 self.stop(t, EventKind::HoldExpired, m as f64);
             }
@@ -220,5 +224,18 @@ impl<C: Controller> Supervised<C> {
             tau = Vector2::zeros();
         }
         tau
+    }
+}
+
+/// A step's time t [s] as integer ns, checked as every binding checks it: finite, in [0, 1.8e10) s,
+/// and after the previous step's `t_last` [ns] (to the ns).
+pub fn tick_ns(t: f64, t_last: Option<u64>) -> Result<u64, AvError> {
+    if !(t.is_finite() && t >= 0.0 && t < 1.8e10) {
+        return Err(AvError::range("t", t, "finite, >= 0 and < 1.8e10 s"));
+    }
+    let tn = (t * 1e9).round() as u64;
+    match t_last {
+        Some(tl) if tn <= tl => Err(AvError::range("t", t, &format!("> the previous step's t = {} s (to the ns)", tl as f64 / 1e9))),
+        _ => Ok(tn),
     }
 }
