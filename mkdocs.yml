@@ -22,6 +22,7 @@ nav:
       - Python API (contract): api.md
       - Deploying the controller (C API, ros2_control): deploy.md
       - Architecture and the sampling model: architecture.md
+      - The paper's scheme on a real camera: real-camera.md
       - Baselines and robust modifications: baselines.md
       - avservo compare: compare.md
       - The comparison report: compare-output/report.md

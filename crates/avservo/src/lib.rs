@@ -8,6 +8,7 @@
 //! driven by [`simulate`]. The recorded signals are named once in [`signals`].
 
 pub mod actuator;
+pub mod adaptation;
 pub mod arm;
 pub mod baselines;
 pub mod blocks;
@@ -15,8 +16,10 @@ pub mod cascade;
 pub mod closed_loop;
 pub mod config;
 pub mod controller_kind;
+pub mod delay_comp;
 pub mod error;
 pub mod hybrid_loop;
+pub mod identification;
 pub mod integrate;
 pub mod open_loop;
 pub mod paper_law;
@@ -32,6 +35,7 @@ pub mod sensors;
 pub mod signals;
 pub mod simulate;
 pub mod slotine_li;
+pub mod start;
 pub mod state;
 pub mod supervisor;
 pub mod visual_servo;

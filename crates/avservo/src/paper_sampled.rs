@@ -13,6 +13,9 @@
 //! of (10) and (41); frozen, they do not move. With a projection box (`robust`), each update is
 //! clipped to the box (docs/baselines.md, Sec. 5).
 
+
+/// The real-camera variant's step (docs/real-camera.md), a part of this controller.
+pub mod variant;
 use crate::arm::Trig;
 use crate::blocks::{Controller, CtrlSignals, Measurements};
 use crate::actuator::Actuator;
@@ -29,21 +32,23 @@ pub struct SampledPaper {
     pub law: PaperController,
     pub period: f64,
     pub vs_update: VsUpdate,
-    initial: InitialConfig,
-    a_hat0: Vector5<f64>,
+    pub(crate) initial: InitialConfig,
+    pub(crate) a_hat0: Vector5<f64>,
     /// state at the last step, and its derivative there
-    x: CtrlState,
-    f: CtrlState,
-    t_last: Option<f64>,
-    r_last: Vector2<f64>,
-    frozen: bool,
+    pub(crate) x: CtrlState,
+    pub(crate) f: CtrlState,
+    pub(crate) t_last: Option<f64>,
+    pub(crate) r_last: Vector2<f64>,
+    pub(crate) frozen: bool,
     // on_frame: the visual servo's own step
-    t_vs: f64,
-    f_vs: CtrlState,
-    v_held: Vector2<f64>,
-    frozen_vs: bool,
-    last: CtrlEval,
-    y_c_last: Vector2<f64>,
+    pub(crate) t_vs: f64,
+    pub(crate) f_vs: CtrlState,
+    pub(crate) v_held: Vector2<f64>,
+    pub(crate) frozen_vs: bool,
+    pub(crate) last: CtrlEval,
+    pub(crate) y_c_last: Vector2<f64>,
+    /// the real-camera variant (docs/real-camera.md); None: the paper's sampled scheme
+    pub(crate) rc: Option<Box<variant::RealCam>>,
 }
 
 /// Exact ZOH of the reference model (18) over h with r held.
@@ -89,7 +94,19 @@ impl SampledPaper {
             frozen_vs: false,
             last,
             y_c_last: nan2,
+            rc: None,
         }
+    }
+
+    /// With the real-camera options of `cfg` (none set: unchanged).
+    pub fn with_variant(mut self, cfg: &crate::config::Config) -> Self {
+        self.rc = variant::RealCam::of(cfg, &self.law);
+        self
+    }
+
+    /// The variant's K_p_hat that gave theta(0) (start.theta0 = "guess" or "identify").
+    pub fn k_p_hat0(&self) -> Option<nalgebra::Matrix2<f64>> {
+        self.rc.as_ref().and_then(|r| r.k_p_hat0)
     }
 
     /// The state at the last step (STATE_LAYOUT order after q, qdot); NaN before the first frame.
@@ -102,7 +119,7 @@ impl SampledPaper {
 
     /// The visual-servo states advanced over h with their derivative f.
     #[inline]
-    fn advance_vs(&mut self, f: &CtrlState, h: f64, frozen: bool) {
+    pub(crate) fn advance_vs(&mut self, f: &CtrlState, h: f64, frozen: bool) {
         let vs = &self.law.visual_servo;
         let w0 = filter_step(vs.lambda_0, h);
         let wc = filter_step(vs.lambda_c, h);
@@ -122,7 +139,7 @@ impl SampledPaper {
 
     /// Everything but the visual servo advanced over h.
     #[inline]
-    fn advance_motion(&mut self, h: f64) {
+    pub(crate) fn advance_motion(&mut self, h: f64) {
         let f = self.f;
         if !self.frozen {
             add(&mut self.x, &f, cidx::A_HAT, 5, h);
@@ -143,6 +160,9 @@ impl SampledPaper {
 impl Controller for SampledPaper {
     #[inline]
     fn step(&mut self, t: f64, m: &Measurements) -> Option<Vector2<f64>> {
+        if self.rc.is_some() {
+            return self.step_variant(t, m);
+        }
         let trig = Trig::new(&m.q);
         match self.t_last {
             None => {
@@ -207,8 +227,18 @@ impl Controller for SampledPaper {
     }
 
     fn reset(&mut self) {
+        let mut rc = self.rc.take();
+        if let Some(r) = rc.as_mut() {
+            r.reset();
+            self.law.visual_servo.sgn_d = r.sgn_d_cfg;
+        }
         let fresh = SampledPaper::new(self.law.clone(), self.period, self.vs_update, &self.initial, self.a_hat0);
         *self = fresh;
+        self.rc = rc;
+    }
+
+    fn stiffness(&self) -> (f64, f64) {
+        self.rc.as_ref().map_or((0.0, f64::INFINITY), |r| r.stiffness())
     }
 
     fn period(&self) -> f64 {
@@ -244,6 +274,6 @@ impl Controller for SampledPaper {
 /// (`controller_kind::supervised` gives the controller of `controller.kind`.)
 pub fn supervised_paper(cfg: &Config) -> Result<Supervised<SampledPaper>, AvError> {
     let r = resolve(cfg)?;
-    let ctrl = SampledPaper::new(r.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, r.a_hat0);
+    let ctrl = SampledPaper::new(r.controller.clone(), 1.0 / cfg.sampling.controller_rate, cfg.sampling.vs_update, &cfg.initial, r.a_hat0).with_variant(cfg);
     Ok(Supervised::new(ctrl, Supervisor::new(cfg), Actuator::new(&cfg.actuator)))
 }
