@@ -315,6 +315,11 @@ def test_the_help_example_is_the_default_grid():
     assert base.model_dump() == avservo.preset("default").model_dump()
 
 
+def test_report_html_shows_the_markdown(quick):
+    from test_report_html import assert_html_shows_markdown  # noqa: E402
+    assert_html_shows_markdown(quick[0])  # the same text and tables, every figure embedded
+
+
 # ---------------------------------------------------------------- "paper, designed for the camera" and drops
 
 def _stm(mean=None, lo=None, hi=None, failed=0, peak=None, chatter=None, kinds=None):

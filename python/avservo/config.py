@@ -4,6 +4,7 @@ Structure and types are checked here (pydantic, unknown keys refused); every num
 checked once, in the Rust core (``Config::validate``), and reported with the field's path.
 Preset values live in the core too, so Rust and Python share one source.
 """
+# long: every config section with its fields, units, defaults and checks, the one contract docs/api.md describes
 
 from __future__ import annotations
 
@@ -173,11 +174,15 @@ class PaperReference(_Section):
 
 
 class ConstantReference(_Section):
+    """``reference.kind = "constant"``: r(t) = value [px]."""
+
     kind: Literal["constant"] = "constant"
     value: Annotated[Pair, BeforeValidator(_listify)]
 
 
 class SinusoidTerm(_Section):
+    """One term of a sinusoids reference: amplitude_i sin(omega t + phase_i) [px, rad/s, rad]."""
+
     amplitude: Pair
     omega: float
     phase: Pair
@@ -516,6 +521,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[s
 
 
 def validated(d: dict[str, Any]) -> Config:
+    """``d`` validated as a :class:`Config`; ConfigError naming the first bad field otherwise."""
     try:
         cfg = Config.model_validate(d)
     except ValidationError as e:

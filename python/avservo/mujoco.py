@@ -18,6 +18,7 @@ If ``MUJOCO_GL`` is unset when this module is imported before ``mujoco``, it pic
 Mesa EGL library loads, else ``osmesa`` when libOSMesa loads (:data:`GL_BACKEND` says which). An
 EGL context belongs to the thread that made it: render from the thread that created the plant.
 """
+# long: the one optional extra: the MJCF model, the plant, the camera geometry, the renderer and the detector
 from __future__ import annotations
 
 import ctypes
@@ -166,6 +167,7 @@ def _v(xs: Iterable[float]) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+# long: the MJCF document, element by element, each with its source in the config
 def mjcf(cfg: _ConfigLike, *, width: int = 320, height: int = 240, sensor_px: Sequence[float] = (640.0, 480.0),
          marker_radius: float = 0.012, damping: Sequence[float] = (0.0, 0.0), frictionloss: Sequence[float] = (0.0, 0.0),
          side_view: bool = True) -> str:
@@ -282,6 +284,7 @@ class MujocoArm:
         self.reset()
 
     def reset(self) -> None:
+        """Back to the config's initial state at t = 0."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.cfg.initial.q
         self.data.qvel[:] = self.cfg.initial.qdot
@@ -292,6 +295,7 @@ class MujocoArm:
         self.stopped: Optional[tuple[float, str]] = None
 
     def state(self) -> list[float]:
+        """The arm's state [q1, q2, qdot1, qdot2]."""
         x: list[float] = self.data.qpos.tolist() + self.data.qvel.tolist()
         return x
 
@@ -398,10 +402,12 @@ class Views:
 
     def render(self, data: mujoco.MjData, camera: str = "camera",
                out: Optional[NDArray[np.uint8]] = None) -> NDArray[np.uint8]:
+        """The image of ``camera`` (``"camera"`` or ``"side"``) for ``data``, into ``out`` if given."""
         self.renderer.update_scene(data, camera=camera)
         return self.renderer.render(out=out)
 
     def close(self) -> None:
+        """Free the renderer."""
         self.renderer.close()
 
 
@@ -432,6 +438,7 @@ class RenderedArm(MujocoArm):
         self.frames: list[NDArray[np.uint8]] = []
 
     def image(self, t: float, q: _Vec) -> Optional[list[float]]:
+        """Render the camera view at time ``t`` and detect the marker: its image point [px], or None if it is not seen."""
         import time as _time
 
         t0 = _time.perf_counter()
@@ -453,4 +460,5 @@ class RenderedArm(MujocoArm):
         return y
 
     def close(self) -> None:
+        """Free the renderer."""
         self.views.close()

@@ -2,9 +2,12 @@
 each (controller, cell).
 """
 from __future__ import annotations
+
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Mapping, Optional
+
 import numpy as np
+
 from avservo import sweep
 
 
@@ -42,6 +45,7 @@ BASELINES = ("kelly", "ibvs", "broyden", "adaptive_jacobian")
 
 
 def label(name: str) -> str:
+    """The report's label of controller ``name``."""
     return CONTROLLERS[name][1]
 
 
@@ -78,11 +82,13 @@ class Cell:
 
     @property
     def key(self) -> str:
+        """The cell as one string (every factor's value), part of a case id."""
         k = (f"rate={self.rate:g},lat={self.latency:g},noise={self.noise:g},scale={self.scale_error:g},"
              f"phi={self.phi_error:g},ahat={self.a_hat_ratio:g}")
         return k + (f",drops={self.drop_model}:{self.drop_rate:g}" if self.drop_rate > 0 else "")
 
     def as_dict(self) -> dict[str, float]:
+        """The factors' values by name."""
         return asdict(self)
 
 
@@ -117,6 +123,7 @@ class Grid:
                    drops=(("bernoulli", 0.0), ("gilbert", 0.2)), quick=True)
 
     def as_dict(self) -> dict[str, Any]:
+        """The grid as a plain dict (tuples as lists, the nominal cell as a dict), as compare.toml holds it."""
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["nominal"] = self.nominal.as_dict()
         d["drops"] = [list(x) for x in self.drops]
@@ -134,6 +141,7 @@ class Variants:
     box_factor: float = 5.0           # paper_projection: the box (see projection_box)
 
     def as_dict(self) -> dict[str, Any]:
+        """The variant rules by name."""
         return asdict(self)
 
 
@@ -159,6 +167,7 @@ def layout(grid: Grid) -> tuple[list[Cell], dict[str, list[tuple[Any, Cell]]]]:
 
 
 def factors_of(cell: Cell, fac: Mapping[str, list[tuple[Any, Cell]]]) -> list[str]:
+    """The factors of ``fac`` among whose levels ``cell`` is."""
     return [f for f, levels in fac.items() if any(c == cell for _, c in levels)]
 
 
@@ -252,6 +261,7 @@ def designed_overrides(base: Any, grid: Grid, cell: Cell, var: Variants,
 
 
 def case_id(name: str, cell: Cell) -> str:
+    """The id of controller ``name`` in ``cell``."""
     return f"{name}@{cell.key}"
 
 
@@ -267,6 +277,7 @@ class Cases:
 
 
 def build_cases(base: Any, grid: Grid, var: Variants) -> Cases:
+    """Every (controller, cell) of the grid in plan order, with its controller, cell and config overrides."""
     cells, fac = layout(grid)
     ids, ctrl, cel, over = [], {}, {}, {}
     cache: dict[str, dict[str, dict[str, Any]]] = {}

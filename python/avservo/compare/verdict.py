@@ -1,10 +1,12 @@
 """The verdict of `avservo compare`: pairwise outcomes per cell and the sentences that state them.
 """
 from __future__ import annotations
+
 import math
 from collections import Counter
 from typing import Any, Mapping, Optional, Sequence
-from .cases import BASELINES, DESIGNED, FACTORS, PAPER, PAPER_VARIANTS, label
+
+from avservo.compare.cases import BASELINES, DESIGNED, FACTORS, PAPER, PAPER_VARIANTS, label
 
 
 def pair_outcome(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
@@ -120,6 +122,7 @@ def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str
 
 
 def best_sentence(by: Mapping[str, Mapping[str, Any]], o: Optional[Mapping[str, Any]] = None) -> str:
+    """One sentence naming the controller with the lowest mean rms |e_c| in a cell (and any it ties with)."""
     o = o or best_outcome(by)
     if o["best"] is None:
         return "Every controller failed in every run of this cell."
@@ -146,6 +149,7 @@ LOSE = ("loses", "loses_a_failed")
 
 
 def level_name(factor: str, value: Any) -> str:
+    """A factor's level in words, with its unit (e.g. "60 Hz, latency 1 frame")."""
     if factor == "rate_latency":
         r, lat = value
         return f"{_g(float(r))} Hz, latency {_g(float(lat))} frame{'' if float(lat) == 1 else 's'}"

@@ -1,6 +1,7 @@
 """Errors of the commands: :class:`UsageError` (one line on stderr, exit code 2) and :func:`one_line`.
 """
 from __future__ import annotations
+
 from typing import TYPE_CHECKING
 
 
@@ -9,6 +10,7 @@ class UsageError(Exception):
 
 
 def one_line(e: BaseException) -> str:
+    """The message of ``e`` on one line (a pydantic ValidationError: its first three errors, located)."""
     try:
         from pydantic import ValidationError
     except Exception:  # noqa: BLE001

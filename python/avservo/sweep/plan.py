@@ -2,18 +2,22 @@
 validated by the same checks as ``avservo.simulate`` (pydantic + the core's ranges) before anything runs.
 """
 from __future__ import annotations
+
 import hashlib
 import itertools
 import json
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
+
 import numpy as np
+
+from avservo.sweep.fields import Overrides, SpecError, apply_overrides, parse_path, set_path
+from avservo.sweep.metrics import default_window
+from avservo.sweep.spec import Axis, Spec
+
 if TYPE_CHECKING:
     from avservo.config import Config, ConfigError
-from .fields import Overrides, SpecError, apply_overrides, parse_path, set_path
-from .metrics import default_window
-from .spec import Axis, Spec
 
 
 FORMAT = 1
@@ -21,6 +25,8 @@ FORMAT = 1
 
 @dataclass
 class Plan:
+    """A validated spec expanded: every point's values, config overrides and seeds, and the fingerprint."""
+
     spec: Spec
     points: list[dict[str, Any]]            # axis name -> value, per point
     overrides: list[Overrides]             # nested config overrides, per point
@@ -32,10 +38,12 @@ class Plan:
 
     @property
     def n_points(self) -> int:
+        """The number of points."""
         return len(self.points)
 
     @property
     def n_runs(self) -> int:
+        """The number of runs: points × seeds."""
         return len(self.points) * self.spec.n_seeds
 
     def run(self, run_id: int) -> tuple[int, int, Overrides]:

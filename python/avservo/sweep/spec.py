@@ -2,16 +2,20 @@
 metrics. Errors are :class:`SpecError` (a ``ValueError``) naming the spec key, the field and the point.
 """
 from __future__ import annotations
+
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
+
 import numpy as np
+
+from avservo.sweep.fields import Overrides, PATH, SpecError, coerce, field_value, flatten_set, parse_path, set_path
+from avservo.sweep.metrics import DEFAULT_METRICS, METRICS
+
 if TYPE_CHECKING:
     from avservo.config import ConfigError
-from .fields import Overrides, PATH, SpecError, coerce, field_value, flatten_set, parse_path, set_path
-from .metrics import DEFAULT_METRICS, METRICS
 
 
 DESIGNS = ("grid", "random", "lhs")
@@ -31,6 +35,7 @@ class Axis:
 
     @property
     def numeric(self) -> bool:
+        """True if every value (or the range) of the axis is a number."""
         vals = self.values if self.values is not None else self.range
         assert vals is not None  # an axis has values or a range
         return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
@@ -38,6 +43,8 @@ class Axis:
 
 @dataclass
 class Spec:
+    """A parsed sweep spec: the base config, the axes, the design, the seeds, the metrics."""
+
     base: Any                        # avservo.Config
     base_source: str
     axes: list[Axis]
@@ -54,6 +61,7 @@ class Spec:
 
     @property
     def n_seeds(self) -> int:
+        """The number of seeds per point (1 without seeds)."""
         return len(self.seeds) if self.seeds else 1
 
 

@@ -6,18 +6,22 @@ pyarrow is imported only by this module's functions, so a Dask worker that runs
 :func:`avservo.sweep.chunk.run_chunk` does not import it.
 """
 from __future__ import annotations
+
 import json
 import re
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Optional, Sequence, TextIO
+
 import numpy as np
+
+from avservo._extras import need as _need
+from avservo.sweep.metrics import METRICS
+from avservo.sweep.plan import FORMAT, Plan
+from avservo.sweep.spec import Axis
+
 if TYPE_CHECKING:
     import pyarrow as pa
-from avservo._extras import need as _need
-from .metrics import METRICS
-from .plan import FORMAT, Plan
-from .spec import Axis
 
 
 def _axis_type(axis: Axis, values: Iterable[Any]) -> pa.DataType:
@@ -96,6 +100,7 @@ class Store:
 
     # -- opening
     def lock(self) -> None:
+        """Take the directory's lock (StoreError if another sweep holds it)."""
         import fcntl
         self.out.mkdir(parents=True, exist_ok=True)
         fh = open(self.out / ".lock", "a+")
@@ -107,6 +112,7 @@ class Store:
         self._lock_fh = fh
 
     def unlock(self) -> None:
+        """Release the lock."""
         if self._lock_fh is not None:
             self._lock_fh.close()
             self._lock_fh = None
@@ -122,6 +128,7 @@ class Store:
                    for p in self.out.iterdir())
 
     def existing(self) -> Optional[dict[str, Any]]:
+        """The manifest of the sweep stored here, or None."""
         if not self.manifest.exists():
             return None
         try:
@@ -199,6 +206,7 @@ class Store:
         return done
 
     def write_part(self, plan: Plan, cols: Mapping[str, Any], sig: Optional[Mapping[int, Mapping[str, np.ndarray]]]) -> Path:
+        """Write one chunk's rows (and signals) as a part file, atomically; its path."""
         import pyarrow as pa
         import pyarrow.parquet as pq
         from avservo import atomic
