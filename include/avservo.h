@@ -102,6 +102,11 @@
 #define AVSERVO_EVENT_SATURATION_END 9
 
 /**
+ * the sampled adaptation near its stability limit (docs/real-camera.md, RC8)
+ */
+#define AVSERVO_EVENT_ADAPTATION_STIFF 10
+
+/**
  * Length of the paper controller's state (avservo_state).
  */
 #define AVSERVO_STATE_LEN 22
@@ -180,7 +185,8 @@ int32_t avservo_reset(AvservoController *h);
  * One controller tick at time t [s] (strictly increasing, to the ns) with the joint angles q[2]
  * [rad] and velocities qdot[2] [rad/s] read now, and y_c[2] [px]: the newest frame delivered
  * since the previous tick, or NULL if none came. t_exposure [s]: when that frame was exposed, or
- * NaN (unknown); reserved for delay compensation, validated but not used by this version.
+ * NaN (unknown); the real-camera variant's delay compensation uses it (docs/real-camera.md, RC1),
+ * the paper's scheme ignores it.
  * Writes the torque to hold until the next tick to tau_out[2] [N m] (always finite) and returns
  * AVSERVO_OK, _HELD, _WAITING or _SAFE_STOP; a negative status means nothing was done and
  * tau_out is not written. Does not allocate unless the status is negative.

@@ -263,6 +263,36 @@ def test_a_toml_file_from_c_is_the_config_python_loads(lib, tmp_path):
     lib.avservo_destroy(h)
 
 
+def test_the_exposure_time_reaches_the_real_camera_variant(lib):
+    """preset real_camera from C with frames stamped at exposure: torques equal avservo.Controller's
+    given the same t_exposure, bit for bit, and differ from a run whose frames carry no stamp."""
+    doc = 'preset = "real_camera"\n[vision]\nlatency = 0.0333333\n'
+    cfg = avservo.preset("real_camera", {"vision.latency": 0.0333333})
+    ctrl = avservo.Controller(cfg)
+    s, h, msg = _create(lib, doc)
+    assert s == 0, msg
+    s2, h2, msg2 = _create(lib, doc)
+    assert s2 == 0, msg2
+    differs = False
+    for k in range(1500):
+        t = k * 1e-3
+        q = np.array([-0.15 + 0.05 * math.sin(2.0 * t), 1.4 + 0.03 * math.cos(3.0 * t)])
+        qd = np.array([0.1 * math.cos(2.0 * t), -0.09 * math.sin(3.0 * t)])
+        frame = np.array([400.3 + 5.0 * math.sin(t), 355.7 + 3.0 * math.cos(t)]) if k % 16 == 0 else None
+        t_e = max(t - 0.0333333, 0.0) if frame is not None else math.nan
+        tau_c, tau_n = np.zeros(2), np.zeros(2)
+        fp = None if frame is None else frame.ctypes.data
+        st = lib.avservo_step(h, t, q.ctypes.data, qd.ctypes.data, fp, t_e, tau_c.ctypes.data)
+        assert st >= 0, lib.avservo_message(h)
+        assert lib.avservo_step(h2, t, q.ctypes.data, qd.ctypes.data, fp, math.nan, tau_n.ctypes.data) >= 0
+        tau_py = ctrl.step(t, q, qd, frame, t_exposure=None if frame is None else t_e)
+        assert np.array_equal(tau_c, tau_py), (k, tau_c, tau_py)
+        differs = differs or not np.array_equal(tau_c, tau_n)
+    assert differs, "the exposure time changed no torque of the real-camera variant"
+    lib.avservo_destroy(h)
+    lib.avservo_destroy(h2)
+
+
 def test_bad_calls_from_c_give_a_status_and_a_message(lib):
     assert lib.avservo_abi_version() == 1
     z = np.zeros(2)

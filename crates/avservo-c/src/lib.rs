@@ -14,6 +14,7 @@ pub use document::{parse, Format};
 
 use avservo::controller_kind::{supervised, AnyController};
 use avservo::blocks::Controller as _;
+use avservo::blocks::FrameIn;
 use avservo::supervisor::{EventKind, Supervised};
 use avservo::{AvError, Config};
 use nalgebra::Vector2;
@@ -63,6 +64,8 @@ pub const AVSERVO_EVENT_NONFINITE_TORQUE: i32 = 6;
 pub const AVSERVO_EVENT_SAFE_STOP: i32 = 7;
 pub const AVSERVO_EVENT_SATURATION_START: i32 = 8;
 pub const AVSERVO_EVENT_SATURATION_END: i32 = 9;
+/// the sampled adaptation near its stability limit (docs/real-camera.md, RC8)
+pub const AVSERVO_EVENT_ADAPTATION_STIFF: i32 = 10;
 
 /// Length of the paper controller's state (avservo_state).
 pub const AVSERVO_STATE_LEN: usize = 22;
@@ -144,10 +147,11 @@ fn kind_code(k: EventKind) -> i32 {
         EventKind::SafeStop => AVSERVO_EVENT_SAFE_STOP,
         EventKind::SaturationStart => AVSERVO_EVENT_SATURATION_START,
         EventKind::SaturationEnd => AVSERVO_EVENT_SATURATION_END,
+        EventKind::AdaptationStiff => AVSERVO_EVENT_ADAPTATION_STIFF,
     }
 }
 
-const KIND_NAMES: [&CStr; 9] = [
+const KIND_NAMES: [&CStr; 10] = [
     c"encoder_invalid",
     c"frame_invalid",
     c"frame_missing",
@@ -157,6 +161,7 @@ const KIND_NAMES: [&CStr; 9] = [
     c"safe_stop",
     c"saturation_start",
     c"saturation_end",
+    c"adaptation_stiff",
 ];
 
 fn panic_text(p: &(dyn std::any::Any + Send)) -> &str {
@@ -225,7 +230,7 @@ impl AvservoController {
             Ok(tn) => tn,
             Err(e) => return self.fail(AVSERVO_ERR_ARGUMENT, format_args!("{e}")),
         };
-        // reserved for delay compensation (docs/deploy.md): validated, not used by this core
+        // the frame's exposure time, for the delay compensation (docs/real-camera.md, RC1)
         let exposure_ok = t_exposure.is_nan() || (t_exposure.is_finite() && (0.0..=t).contains(&t_exposure) && !y_c.is_null());
         if !exposure_ok {
             let why = if y_c.is_null() { "NaN when y_c is NULL (no frame)" } else { "NaN (unknown) or finite, >= 0 and <= t" };
@@ -242,7 +247,8 @@ impl AvservoController {
         }
         let n0 = ev.len();
         let was_stopped = self.sup.safe_stopped();
-        let tau = self.sup.step(tn, &q, &qdot, y.as_ref());
+        let fr = y.map(|y_c| FrameIn { y_c, t_exposure, q_exposure: Vector2::repeat(f64::NAN) });
+        let tau = self.sup.step_frame(tn, &q, &qdot, fr.as_ref());
         self.t_last = Some(tn);
         unsafe {
             *tau_out = tau[0];
@@ -441,7 +447,8 @@ pub unsafe extern "C" fn avservo_reset(h: *mut AvservoController) -> i32 {
 /// One controller tick at time t [s] (strictly increasing, to the ns) with the joint angles q[2]
 /// [rad] and velocities qdot[2] [rad/s] read now, and y_c[2] [px]: the newest frame delivered
 /// since the previous tick, or NULL if none came. t_exposure [s]: when that frame was exposed, or
-/// NaN (unknown); reserved for delay compensation, validated but not used by this version.
+/// NaN (unknown); the real-camera variant's delay compensation uses it (docs/real-camera.md, RC1),
+/// the paper's scheme ignores it.
 /// Writes the torque to hold until the next tick to tau_out[2] [N m] (always finite) and returns
 /// AVSERVO_OK, _HELD, _WAITING or _SAFE_STOP; a negative status means nothing was done and
 /// tau_out is not written. Does not allocate unless the status is negative.

@@ -225,7 +225,8 @@ fn bad_calls_give_a_status_and_a_message() {
     assert!(message(b).starts_with("controller.kind = kelly"), "{}", message(b));
     unsafe { avservo_destroy(b) };
     assert_eq!(avservo_abi_version(), AVSERVO_ABI_VERSION);
-    assert!(avservo_event_kind_name(0).is_null() && avservo_event_kind_name(10).is_null());
+    assert!(avservo_event_kind_name(0).is_null() && avservo_event_kind_name(11).is_null());
+    assert_eq!(unsafe { CStr::from_ptr(avservo_event_kind_name(AVSERVO_EVENT_ADAPTATION_STIFF)) }.to_str().unwrap(), "adaptation_stiff");
     assert_eq!(unsafe { CStr::from_ptr(avservo_event_kind_name(AVSERVO_EVENT_SAFE_STOP)) }.to_str().unwrap(), "safe_stop");
 }
 
