@@ -113,8 +113,8 @@ def drive(cfg, duration=10.0, latency_frames=0, noise=0.5, pass_exposure=True, s
     return dict(tau_c=np.array(taus_c), tau_r=np.array(taus_r), t_state=np.array(t_st),
                 st_c={k: np.array(v) for k, v in st_c.items()},
                 st_r={k: np.array(v) for k, v in st_r.items()},
-                ev_c=[(float(e.t), str(e.kind)) for e in core.events],
-                ev_r=[(t, kind) for t, kind, _ in ref.events], ref=ref, q=x[:2])
+                ev_c=[(float(e.t), str(e.kind), e.value) for e in core.events],
+                ev_r=list(ref.events), ref=ref, q=x[:2])
 
 
 def rel(a, b, floor=1e-12):
@@ -142,9 +142,11 @@ def check(out, label):
             msgs.append(f"{name}: {e:.3e}, first at t = {out['t_state'][i]}: core "
                         f"{out['st_c'][name][i]}, ref {out['st_r'][name][i]}")
     print(label, {k: f"{v:.1e}" for k, v in errs.items()})
-    assert [k for _, k in out["ev_c"]] == [k for _, k in out["ev_r"]], (out["ev_c"][:10], out["ev_r"][:10])
-    for (tc, _), (tr, _) in zip(out["ev_c"], out["ev_r"]):
-        assert abs(tc - tr) < 1e-9
+    assert [e[1] for e in out["ev_c"]] == [e[1] for e in out["ev_r"]], (out["ev_c"][:10], out["ev_r"][:10])
+    for (tc, kind, vc), (tr, _, vr) in zip(out["ev_c"], out["ev_r"]):
+        assert abs(tc - tr) < 1e-9, (kind, tc, tr)
+        if kind == "adaptation_stiff":  # the value is rho of (RC8)
+            assert abs(float(vc) - vr) <= REL * abs(vr), (tc, vc, vr)
     assert not msgs, label + "\n" + "\n".join(msgs)
     return errs
 
@@ -176,6 +178,12 @@ CASES = {
         {"compensation": {"exposure_encoders": False, "latency": 1 / 60}}, 1, 60.0, False),
     "no_exposure_encoders_history_L2": (
         {"compensation": {"exposure_encoders": False}}, 2, 60.0, True),
+    "euler_stiff_warning_Gamma20_L1": (
+        {"adaptation": {"discretization": "euler", "warn_ratio": 0.02},
+         "control": {"Gamma": [20.0] * 5}}, 1, 60.0, True),
+    "implicit_large_gains_L1": ({"control": {"Gamma": [20.0] * 5, "gamma_1": 3e-5, "gamma_2": 3e-5}},
+                                1, 60.0, True),
+    "config_theta_no_blend_L0": ({"start": {"theta0": "config", "reference_blend": 0.0}}, 0, 60.0, True),
     "on_frame_guess_L1": (merge(guess_start(0.1, -0.2), {"sampling": {"vs_update": "on_frame"}}),
                           1, 60.0, True),
 }
@@ -187,4 +195,6 @@ def test_core_matches_the_spec_reference(name):
     cfg = config(**merge({"vision": {"rate": rate, "latency": lat / rate}}, over))
     out = drive(cfg, latency_frames=lat, pass_exposure=pass_exp)
     check(out, name)
-    assert out["ref"].ctrl.mode == "running"
+    assert out["ref"].ctrl.mode == "running" and not out["ref"].stopped
+    if "stiff" in name:  # the warning is exercised (events compared in check)
+        assert any(e[1] == "adaptation_stiff" for e in out["ev_r"]), out["ev_r"][:5]
