@@ -2,7 +2,7 @@
 the independent reference tests/reference_realcam_spec.py (written from docs/real-camera.md only).
 
 Both are driven with the SAME inputs by a loop written here: the paper's arm (3) integrated by
-RK4 (0.5 ms steps, split at the exposures), fed the core's torque; a camera (1)-(2) with 0.5 px of
+RK4 (1 ms steps, split at the exposures), fed the core's torque; a camera (1)-(2) with 0.5 px of
 noise exposed at e_j = round(j 1e9 / rate) ns, delivered after a latency of 0-2 frames at the first
 tick at or after e_j + L, with its exposure time and the exact joint angles at exposure. The
 torques at every tick and the named states every 10 ticks must agree to REL relative to their scale
@@ -58,7 +58,7 @@ def drive(cfg, duration=10.0, latency_frames=0, noise=0.5, pass_exposure=True, s
         k4 = f(x + h * k3, tau)
         return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
-    def integrate(x, tau, t0, t1, h_max=5e-4):
+    def integrate(x, tau, t0, t1, h_max=1e-3):
         n = max(1, math.ceil((t1 - t0) / h_max - 1e-9))
         for _ in range(n):
             x = rk4(x, tau, (t1 - t0) / n)
