@@ -166,8 +166,8 @@ CASES = {
     "identify_euler_no_ta_no_pred_L0": (
         {"adaptation": {"discretization": "euler"},
          "compensation": {"time_aligned": False, "predictor": False}}, 0, 60.0, True),
-    "identify_euler_ta_no_pred_L2": (
-        {"adaptation": {"discretization": "euler"},
+    "identify_euler_ta_no_pred_normalized_L2": (
+        {"adaptation": {"discretization": "euler", "normalized": True, "mu_theta": 1e-3, "mu_a": 0.1},
          "compensation": {"time_aligned": True, "predictor": False}}, 2, 60.0, True),
     "implicit_pred_no_ta_normalized_L2": (
         {"compensation": {"time_aligned": False, "predictor": True},
