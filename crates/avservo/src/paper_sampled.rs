@@ -137,6 +137,28 @@ impl SampledPaper {
         }
     }
 
+    /// Every state from the previous tick t_last to t: the motion states, and the visual servo's
+    /// at every tick ("every_tick") or at a tick with a new frame ("on_frame").
+    #[inline]
+    pub(crate) fn advance_from(&mut self, t_last: f64, t: f64, new_frame: bool) {
+        let h = t - t_last;
+        self.advance_motion(h);
+        match self.vs_update {
+            VsUpdate::EveryTick => {
+                let f = self.f;
+                self.advance_vs(&f, h, self.frozen);
+            }
+            VsUpdate::OnFrame => {
+                self.frozen_vs |= self.frozen;
+                if new_frame {
+                    let f = self.f_vs;
+                    self.advance_vs(&f, t - self.t_vs, self.frozen_vs);
+                    self.frozen_vs = false;
+                }
+            }
+        }
+    }
+
     /// Everything but the visual servo advanced over h.
     #[inline]
     pub(crate) fn advance_motion(&mut self, h: f64) {
@@ -173,22 +195,7 @@ impl Controller for SampledPaper {
                 self.t_vs = t;
             }
             Some(t_last) => {
-                let h = t - t_last;
-                self.advance_motion(h);
-                match self.vs_update {
-                    VsUpdate::EveryTick => {
-                        let f = self.f;
-                        self.advance_vs(&f, h, self.frozen);
-                    }
-                    VsUpdate::OnFrame => {
-                        self.frozen_vs |= self.frozen;
-                        if m.new_frame {
-                            let f = self.f_vs;
-                            self.advance_vs(&f, t - self.t_vs, self.frozen_vs);
-                            self.frozen_vs = false;
-                        }
-                    }
-                }
+                self.advance_from(t_last, t, m.new_frame);
             }
         }
         self.frozen = false;

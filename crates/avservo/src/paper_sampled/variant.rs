@@ -144,22 +144,7 @@ impl SampledPaper {
         let trig = Trig::new(&m.q);
         let running = rc.phase == Phase::Run;
         if running {
-            let h = t - self.t_last.expect("running");
-            self.advance_motion(h);
-            match self.vs_update {
-                VsUpdate::EveryTick => {
-                    let f = self.f;
-                    self.advance_vs(&f, h, self.frozen);
-                }
-                VsUpdate::OnFrame => {
-                    self.frozen_vs |= self.frozen;
-                    if m.new_frame {
-                        let f = self.f_vs;
-                        self.advance_vs(&f, t - self.t_vs, self.frozen_vs);
-                        self.frozen_vs = false;
-                    }
-                }
-            }
+            self.advance_from(self.t_last.expect("running"), t, m.new_frame);
         }
         // 3. the history row of the advanced state
         let mut row = [f64::NAN; ROW];
