@@ -14,6 +14,12 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "avservo"
 ALLOWED: set[str] = set()
 
 
+def _is_overload(node: ast.AST) -> bool:
+    """A ``@typing.overload`` signature: its docstring is the implementation's."""
+    return any((isinstance(d, ast.Name) and d.id == "overload") or (isinstance(d, ast.Attribute) and d.attr == "overload")
+               for d in getattr(node, "decorator_list", ()))
+
+
 def _public(name: str) -> bool:
     return not name.startswith("_")
 
@@ -27,7 +33,7 @@ def _missing(path: Path) -> list[str]:
     bad = []
 
     def check(node: ast.AST, qual: str) -> None:
-        if f"{rel}:{qual}" in ALLOWED:
+        if f"{rel}:{qual}" in ALLOWED or _is_overload(node):
             return
         if ast.get_docstring(node) is None:  # type: ignore[arg-type]
             bad.append(f"{rel}:{node.lineno}: {qual}")  # type: ignore[attr-defined]

@@ -59,6 +59,7 @@ class Reason:
     why: str
 
     def line(self) -> str:
+        """``field = value: why``, one line."""
         return f"{self.field} = {_fmt(self.value)}: {self.why}"
 
 
@@ -70,6 +71,7 @@ class Design:
     analysis: dict[str, float] = field(default_factory=dict)
 
     def explain(self) -> str:
+        """The reasons, one line each, in the order the rules set them."""
         return "\n".join(r.line() for r in self.reasons)
 
     def to_toml(self) -> str:
@@ -130,6 +132,7 @@ def _hold_frames(cfg: Config) -> int:
     return max(int(cfg.supervisor.hold_frames), int(math.ceil(H)))
 
 
+# long: the seven rules of the module docstring in order, each with its reason
 def default_design(config: Config) -> Design:
     """The variant for ``config``'s camera by the rules of the module docstring, in seconds."""
     c = config

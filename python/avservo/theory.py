@@ -232,6 +232,7 @@ def _complex_step_jacobian(f: Any, x0: NDArray[np.float64], n_out: int) -> NDArr
     return jac
 
 
+# long: the per-frame transition matrix built block by block (reference model, filters, predictor, delay line, theta)
 def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optional[float] = None,
                  lambda_c: Optional[float] = None, gamma: Optional[tuple[float, float]] = None,
                  theta: Optional[ArrayLike] = None, beta: Optional[float] = None, scale: float = 1.0,

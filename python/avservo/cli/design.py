@@ -48,6 +48,7 @@ def _check_target(out: Path, force: bool) -> None:
 
 
 def cmd_design(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """`avservo design`: design the variant for the config's camera, write it atomically, print the reasons."""
     import avservo
     from avservo import atomic
     if not args.search and (args.trials is not None or args.dask is not None or args.seed is not None):

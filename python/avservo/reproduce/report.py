@@ -121,6 +121,7 @@ def _bounded(inp: ReportInputs) -> tuple[bool, list[str]]:
     return (inp.main_failed is None), grow
 
 
+# long: the conclusion's verdicts, each sentence a branch on the run's numbers (bounded, converged, a_hat, torque)
 def _conclusion(inp: ReportInputs) -> Section:
     """The section "Conclusion" (template ``conclusion.md.j2``): the verdicts, then what holds only under our
     choices."""
@@ -468,6 +469,7 @@ def cite_items(note: str) -> str:
     return re.sub(r"\s*\(pitfalls?(?: item)? (\d+)\)", lambda mo: " " + rep(mo) if rep(mo) else "", note)
 
 
+# long: one item per ambiguity of the paper, each with the study that settles it
 def _ambiguities(inp: ReportInputs) -> Section:
     """The section "Ambiguities in the paper, the reading chosen, and the evidence"."""
     d = Section()
@@ -1006,6 +1008,7 @@ def _sensing_conclusion(se: dict[str, Any]) -> str:
     return txt
 
 
+# long: the sensing study's factors, tables and diagnosis in the order the section reads
 def _sensing_section(inp: ReportInputs) -> Optional[Section]:
     """The section "Sensing study"; None when the sensing study did not run."""
     d = Section()

@@ -20,6 +20,7 @@ Three maps and one close-up, all with the main config's arm, reference and gains
 maps" from the template ``reproduce/templates/robustness.md.j2`` (the reproduction report places it in its slot
 ``robustness``, :func:`avservo.reproduce.report.build`); ``markdown`` is that section's text.
 """
+# long: three maps and a close-up, each with its sweep spec, its theory boundaries, its figure and its section text
 from __future__ import annotations
 
 import math
