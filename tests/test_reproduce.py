@@ -169,9 +169,14 @@ def test_report_covers_parameters_and_ambiguities(run: Path):
     md = (run / "report.md").read_text(encoding="utf-8")
     cfg = avservo.load_config(run / "config.toml")
     flat = cfg.model_dump(mode="json")
+    base = avservo.preset("default").model_dump(mode="json")
+    variant = ("compensation", "adaptation", "start")  # the real-camera variant: listed only when it differs
     for sec, fields in flat.items():
         if isinstance(fields, dict):
             for k in fields:
+                if sec in variant and fields[k] == base[sec][k]:
+                    assert f"`{sec}.{k}`" not in md, f"{sec}.{k} at the preset's value is listed"
+                    continue
                 assert f"`{sec}.{k}`" in md, f"{sec}.{k} missing from the parameter table"
     for src in ("| paper |", "| choice |", "| user |"):  # --duration 2 differs from the preset
         assert src in md
