@@ -57,7 +57,7 @@ def test_designed_variant_holds_where_the_paper_fails(designed: Design) -> None:
 
 
 def test_search_starts_from_the_default_and_is_seeded() -> None:
-    pytest.importorskip("optuna")
+    import optuna  # noqa: F401  - the search needs it (scripts/setup installs it): missing is a setup failure
     cfg = avservo.preset("default", {**CAMERA, "solver.duration": 2.0})
     kw = dict(trials=3, seeds=(0,), duration=2.0, seed=1)
     a = avservo.design(cfg, search=True, explain=True, **kw)

@@ -35,12 +35,7 @@ from .theory import (
     theta_star,
 )
 
-from importlib import metadata as _metadata
-
-try:  # the one place the version is looked up: the installed distribution's metadata
-    __version__ = _metadata.version("avservo")
-except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree without an installed distribution
-    __version__ = "0.1.0"
+from ._version import __version__ as __version__
 
 __all__ = [
     "Config", "ConfigError", "Controller", "Design", "DivergenceError", "Event", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",

@@ -8,9 +8,11 @@ ffmpeg binary that imageio-ffmpeg ships. Every file is written to a temporary na
 (:mod:`avservo.atomic`).
 
 ```python
-import avservo
+import avservo.api
+import avservo.config
+import avservo._version
 from avservo import animate as AN
-res = avservo.simulate(avservo.preset("default", {"solver": {"duration": 5.0}}))
+res = avservo.api.simulate(avservo.config.preset("default", {"solver": {"duration": 5.0}}))
 AN.animate(res, "run.gif", fps=15)          # or a directory written by `avservo simulate`
 anim = AN.animation(res)                    # a FuncAnimation, e.g. for anim.to_jshtml() in a notebook
 ```
@@ -101,7 +103,7 @@ def _title(mode: str, kind: str) -> str:
 
 
 def from_result(res: Any) -> Run:
-    """The :class:`Run` of an :class:`avservo.Result` (or a DivergenceError's ``.partial``)."""
+    """The :class:`Run` of an :class:`avservo.api.Result` (or a DivergenceError's ``.partial``)."""
     cfg = res.config
     sig = dict(res.signals, t=res.t, K_p=res.K_p, y_c0=res.y_c0)
     return _arrays(sig.__getitem__, cfg.arm.l1, cfg.arm.l2,
@@ -113,7 +115,7 @@ def load_run(path: str | Path) -> Run:
     (``signals.npz`` and ``config.toml``), or such a ``signals.npz`` itself (its ``config.toml``
     beside it). Raises :class:`AnimationError` (a ValueError) with a one-line message otherwise.
 
-    Anything else is handed to ``avservo.load_result`` (a file written by ``Result.save``). This is
+    Anything else is handed to ``avservo.api.load_result`` (a file written by ``Result.save``). This is
     the one place that reads saved runs.
     """
     p = Path(path)
@@ -121,7 +123,9 @@ def load_run(path: str | Path) -> Run:
         raise AnimationError(f"'{p}' does not exist")
     npz = p / "signals.npz" if p.is_dir() else p
     if not (npz.is_file() and npz.suffix == ".npz" and (npz.parent / "config.toml").is_file()):
-        import avservo
+        import avservo.api
+        import avservo.config
+        import avservo._version
         loader = getattr(avservo, "load_result", None)
         if loader is not None:
             try:
@@ -143,10 +147,12 @@ def load_run(path: str | Path) -> Run:
             doc = tomllib.load(f)
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise AnimationError(f"'{cfg_path}' is not readable TOML: {' '.join(str(e).split())}") from None
-    import avservo
+    import avservo.api
+    import avservo.config
+    import avservo._version
 
     try:
-        base = avservo.preset(str(doc.get("preset", "default")))
+        base = avservo.config.preset(str(doc.get("preset", "default")))
     except ValueError as e:
         raise AnimationError(f"'{cfg_path}': {e}") from None
     arm, samp, ctrl = doc.get("arm", {}), doc.get("sampling", {}), doc.get("controller", {})
@@ -170,7 +176,7 @@ def _as_run(src: Any) -> Run:
         return load_run(src)
     if hasattr(src, "signals") and hasattr(src, "config"):
         return from_result(src)
-    raise TypeError(f"expected an avservo.Result, an animate.Run or a path, got {type(src).__name__}")
+    raise TypeError(f"expected an avservo.api.Result, an animate.Run or a path, got {type(src).__name__}")
 
 
 def frame_indices(t: np.ndarray, *, fps: float = DEFAULT_FPS, duration: Optional[float] = None,

@@ -11,7 +11,7 @@ from typing import Any, Callable, Literal, Mapping, NamedTuple, Optional, Sequen
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from avservo._native import core as _core
 from .config import Config, ConfigError
 
 SIGNAL_LAYOUT: tuple[tuple[str, int], ...] = tuple(_core.signal_layout())

@@ -19,8 +19,8 @@ from typing import Annotated, Any, Iterable, Literal, Mapping, Optional, Union
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
-from . import _core
-from ._core import ConfigError
+from avservo._native import core as _core
+ConfigError = _core.ConfigError
 
 def _length(n: int) -> BeforeValidator:
     """Fixed-length vector: numpy arrays accepted; a wrong length is named with the expected one."""

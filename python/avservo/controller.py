@@ -14,7 +14,7 @@ from typing import Any, Optional, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _core
+from avservo._native import core as _core
 from .api import STATE_LAYOUT, Event, as_config
 from .config import Config
 

@@ -8,7 +8,7 @@ from typing import Any, NamedTuple, Optional
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from avservo._native import core as _core
 from .config import Arm, Camera, Config, ConfigError, with_overrides
 
 

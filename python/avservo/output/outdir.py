@@ -164,7 +164,7 @@ class OutputSet:
 
     def commit(self, command: str) -> Path:
         """Move the staged files into DIR, the old set's files out of it, and write the manifest last."""
-        from avservo import __version__
+        from avservo._version import __version__
 
         for lock in self.work.rglob(".lock"):  # a sweep's run-time lock is not part of the result
             lock.unlink()

@@ -28,9 +28,11 @@ class ProgressCallback:
 def progress_run(console: Console, label: str, fn: Callable[[Callable[[float], object]], Result], *,
                  title: str = "simulating", description: str = "") -> tuple[Optional[Result], Optional[str], float]:
     """``fn(progress)`` (a run that reports its progress as a fraction) under a progress bar: (result or
-    partial result, reason it stopped or None, time it stopped). A :class:`avservo.DivergenceError` is caught
+    partial result, reason it stopped or None, time it stopped). A :class:`avservo.api.DivergenceError` is caught
     and returned; anything else propagates. The bar reads "TITLE DESCRIPTION" (DESCRIPTION default: label)."""
-    import avservo
+    import avservo.api
+    import avservo.config
+    import avservo._version
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     failed: Optional[str] = None
@@ -41,7 +43,7 @@ def progress_run(console: Console, label: str, fn: Callable[[Callable[[float], o
         res: Optional[Result]
         try:
             res = fn(ProgressCallback(prog, task))
-        except avservo.DivergenceError as e:
+        except avservo.api.DivergenceError as e:
             res = getattr(e, "partial", None)
             failed = str(getattr(e, "reason", e))
             t_fail = float(getattr(e, "t", float("nan")))
@@ -51,8 +53,10 @@ def progress_run(console: Console, label: str, fn: Callable[[Callable[[float], o
 
 
 def run_with_progress(console: Console, cfg: Config, label: str, **simulate_kw: Any) -> tuple[Any, Optional[str], float]:
-    """avservo.simulate under a progress bar: (result or partial result, reason it stopped or None,
+    """avservo.api.simulate under a progress bar: (result or partial result, reason it stopped or None,
     time it stopped). A ConfigError raised at run time propagates."""
-    import avservo
+    import avservo.api
+    import avservo.config
+    import avservo._version
 
-    return progress_run(console, label, lambda cb: avservo.simulate(cfg, progress=cb, **simulate_kw))
+    return progress_run(console, label, lambda cb: avservo.api.simulate(cfg, progress=cb, **simulate_kw))

@@ -49,29 +49,31 @@ def config_from_args(args: argparse.Namespace) -> tuple[Any, str, str]:
     UsageError
         A missing or invalid file, an unknown preset or a bad value, in one line.
     """
-    import avservo
+    import avservo.api
+    import avservo.config
+    import avservo._version
     try:
         if args.config:
             path = Path(args.config)
             if not path.is_file():
                 raise FileNotFoundError(f"config file '{path}' not found")
-            cfg = avservo.load_config(str(path))
+            cfg = avservo.config.load_config(str(path))
             # provenance base: the file's own `preset` key, as load_config reads it
             with open(path, "rb") as fh:
                 base = str(tomllib.load(fh).get("preset", "default"))
             source = f"file `{path}`" + (f" (preset `{base}`)" if base != "default" else "")
         else:
             name = args.preset or "default"
-            cfg = avservo.preset(name)
+            cfg = avservo.config.preset(name)
             source, base = f"preset `{name}`", name
         if args.duration is not None:
-            cfg = avservo.with_overrides(cfg, {"solver": {"duration": args.duration}})
+            cfg = avservo.config.with_overrides(cfg, {"solver": {"duration": args.duration}})
             source += f", `--duration {args.duration:g}`"
     except FileNotFoundError as e:
         raise UsageError(one_line(e)) from None
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"config file '{args.config}' is not valid TOML: {one_line(e)}") from None
-    except ValueError as e:  # avservo.ConfigError, pydantic ValidationError, unknown preset
+    except ValueError as e:  # avservo.config.ConfigError, pydantic ValidationError, unknown preset
         where = f"config file '{args.config}': " if args.config else ""
         raise UsageError(where + one_line(e)) from None
     return cfg, source, base

@@ -1,4 +1,4 @@
-"""ONE chunk of runs (:func:`run_chunk`) through ``avservo.simulate_many(..., workers=1)`` reduced to table
+"""ONE chunk of runs (:func:`run_chunk`) through ``avservo.api.simulate_many(..., workers=1)`` reduced to table
 columns (and, on request, signals). It is the only function that runs simulations; the in-process pool
 and Dask workers both call it, so a sweep gives the same numbers bit for bit whichever way it runs.
 """
@@ -35,13 +35,15 @@ class _ChunkResult(TypedDict):
 
 def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], metrics: Sequence[str],
               signals: Optional[Sequence[str]] = None) -> _ChunkResult:
-    """Run the given (run_id, overrides, window) items through ``avservo.simulate_many(..., workers=1)``.
+    """Run the given (run_id, overrides, window) items through ``avservo.api.simulate_many(..., workers=1)``.
 
     Returns plain columns: run_id, status, reason, t_stop, wall_s, n_rhs, one per metric, ``elapsed_s``
     (the chunk's wall time) and, when ``signals`` names signals, ``signals`` = {run_id: {column: array}}.
     Pure function of its arguments (apart from wall times): the same item gives the same numbers in any
     process."""
-    import avservo
+    import avservo.api
+    import avservo.config
+    import avservo._version
     from avservo.config import Config, ConfigError
 
     t0 = time.perf_counter()
@@ -53,7 +55,7 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], met
         except Exception as e:  # noqa: BLE001 - validated at planning; a worker with other code may differ
             cfgs.append(ConfigError(" ".join(str(e).split())))
     runnable = [c for c in cfgs if not isinstance(c, Exception)]
-    results = iter(avservo.simulate_many(runnable, workers=1) if runnable else [])
+    results = iter(avservo.api.simulate_many(runnable, workers=1) if runnable else [])
     n = len(items)
     cols: dict[str, Any] = {"run_id": np.array([it[0] for it in items], dtype=np.int64),
                             "status": [], "reason": [], "t_stop": np.full(n, np.nan),
@@ -64,7 +66,7 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], met
     for i, ((rid, _over, window), c) in enumerate(zip(items, cfgs)):
         r = c if isinstance(c, Exception) else next(results)
         res = None
-        if isinstance(r, avservo.DivergenceError):
+        if isinstance(r, avservo.api.DivergenceError):
             status, reason, res = "diverged", str(r.reason), r.partial
             cols["t_stop"][i] = float(r.t)
         elif isinstance(r, ConfigError):
@@ -117,8 +119,10 @@ def worker_info() -> dict[str, str]:
     the client's before a cluster is used)."""
     global _INFO
     if _INFO is None:
-        import avservo
-        from avservo import _core
+        import avservo.api
+        import avservo.config
+        import avservo._version
+        from avservo._native import core as _core
         core = hashlib.sha256(Path(_core.__file__).read_bytes()).hexdigest()[:16]
-        _INFO = {"avservo": avservo.__version__, "core": core, "numpy": np.__version__}
+        _INFO = {"avservo": avservo._version.__version__, "core": core, "numpy": np.__version__}
     return dict(_INFO)

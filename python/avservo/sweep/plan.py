@@ -107,7 +107,7 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
     as a config_error row (spec.invalid = "record")."""
     from pydantic import ValidationError
 
-    from avservo import _core
+    from avservo._native import core as _core
     from avservo.config import Config, ConfigError
 
     base = spec.base

@@ -45,7 +45,7 @@ class Axis:
 class Spec:
     """A parsed sweep spec: the base config, the axes, the design, the seeds, the metrics."""
 
-    base: Any                        # avservo.Config
+    base: Any                        # avservo.config.Config
     base_source: str
     axes: list[Axis]
     design: str = "grid"
@@ -192,7 +192,9 @@ def _parse_axis(i: int, ax: Any, base: Mapping[str, Any], design: str) -> Axis:
 def parse_base(b: Any, base_dir: Optional[Path] = None, where: str = "[base]") -> tuple[Any, str]:
     """The base config of a [base] table (preset = NAME or config = FILE, and set = {field = value}) and a
     description of its source. Also the [base] of `avservo compare --config`."""
-    import avservo
+    import avservo.api
+    import avservo.config
+    import avservo._version
     from avservo.config import ConfigError
 
     if not isinstance(b, dict):
@@ -205,11 +207,11 @@ def parse_base(b: Any, base_dir: Optional[Path] = None, where: str = "[base]") -
             p = Path(b["config"])
             if not p.is_absolute() and base_dir is not None:
                 p = base_dir / p
-            base = avservo.load_config(p)
+            base = avservo.config.load_config(p)
             source = f"config file {b['config']!r}"
         else:
             pname = b.get("preset", "default")
-            base = avservo.preset(pname)
+            base = avservo.config.preset(pname)
             source = f"preset {pname!r}"
     except FileNotFoundError as e:
         raise SpecError(f"{where} config: {e}") from None
@@ -225,7 +227,7 @@ def parse_base(b: Any, base_dir: Optional[Path] = None, where: str = "[base]") -
             sec, key, idx = parse_path(path, bd, f"{where} set")
             set_path(over, bd, sec, key, idx, coerce(v, field_value(path, bd, sec, key, idx), f"{where} set {path}"))
         try:
-            base = avservo.with_overrides(base, over)
+            base = avservo.config.with_overrides(base, over)
         except ConfigError as e:
             raise SpecError(f"{where} set: {' '.join(str(e).split())}") from None
         source += ", with " + ", ".join(f"{k} = {v!r}" for k, v in flatten_set(sets).items())

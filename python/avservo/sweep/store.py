@@ -150,14 +150,16 @@ class Store:
 
     def start(self, plan: Plan, *, signals: Optional[Sequence[str]], command: str) -> None:
         """Write the manifest (once, before any run) and the spec/base copies."""
-        import avservo
+        import avservo.api
+        import avservo.config
+        import avservo._version
         from avservo import atomic
 
         self.parts.mkdir(parents=True, exist_ok=True)
         if signals:
             self.sigdir.mkdir(exist_ok=True)
         sp = plan.spec
-        man = {"format": FORMAT, "fingerprint": plan.fingerprint, "avservo": avservo.__version__,
+        man = {"format": FORMAT, "fingerprint": plan.fingerprint, "avservo": avservo._version.__version__,
                "name": sp.name, "n_points": plan.n_points, "n_runs": plan.n_runs, "n_seeds": sp.n_seeds,
                "design": sp.design, "axes": [{"name": a.name, "fields": list(a.fields), "source": a.source,
                                               "scale": a.scale} for a in sp.axes],
@@ -169,11 +171,13 @@ class Store:
 
     def write_copies(self, plan: Plan) -> None:
         """DIR/spec.toml and DIR/base.toml (the spec as given, its resolved base config)."""
-        import avservo
+        import avservo.api
+        import avservo.config
+        import avservo._version
         from avservo import atomic
         if plan.spec.text is not None:
             atomic.write_text(self.out / "spec.toml", plan.spec.text)
-        atomic.write_text(self.out / "base.toml", avservo.dump_config(plan.spec.base))
+        atomic.write_text(self.out / "base.toml", avservo.config.dump_config(plan.spec.base))
 
     def _part_files(self, d: Path) -> list[Path]:
         return sorted(d.glob("part-*.parquet")) if d.is_dir() else []
