@@ -137,6 +137,20 @@ impl SampledPaper {
         }
     }
 
+    /// "on_frame": keep the visual servo's derivative and v of the frame's evaluation for its own step;
+    /// the per-tick advance of the returned evaluation moves only the motion part.
+    #[inline]
+    pub(crate) fn hold_vs(&mut self, t: f64, full: CtrlEval) -> CtrlEval {
+        self.f_vs = full.d;
+        self.t_vs = t;
+        self.v_held = full.v;
+        let mut e = full;
+        for i in cidx::ZETA_Y..cidx::Y_CD {
+            e.d[i] = 0.0;
+        }
+        e
+    }
+
     /// Every state from the previous tick t_last to t: the motion states, and the visual servo's
     /// at every tick ("every_tick") or at a tick with a new frame ("on_frame").
     #[inline]
@@ -205,15 +219,7 @@ impl Controller for SampledPaper {
             VsUpdate::OnFrame => {
                 if m.new_frame {
                     let full = self.law.evaluate_trig(t, &self.x, &trig, &m.qdot, &m.y_c);
-                    self.f_vs = full.d;
-                    self.t_vs = t;
-                    self.v_held = full.v;
-                    let mut e = full;
-                    // the per-tick advance moves only the motion part
-                    for i in cidx::ZETA_Y..cidx::Y_CD {
-                        e.d[i] = 0.0;
-                    }
-                    e
+                    self.hold_vs(t, full)
                 } else {
                     let r = self.law.reference.eval(t);
                     let mut e = self.law.evaluate_motion(&self.x, &trig, &m.qdot, &r, &self.v_held);

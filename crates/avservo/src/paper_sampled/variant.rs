@@ -219,14 +219,7 @@ impl SampledPaper {
             VsUpdate::OnFrame => {
                 if m.new_frame || !running {
                     let full = self.eval_full(rc, &trig, &m.qdot, &y, &r, &a_in);
-                    self.f_vs = full.d;
-                    self.t_vs = t;
-                    self.v_held = full.v;
-                    let mut e = full;
-                    for i in cidx::ZETA_Y..cidx::Y_CD {
-                        e.d[i] = 0.0;
-                    }
-                    e
+                    self.hold_vs(t, full)
                 } else {
                     let mut e = self.law.evaluate_motion(&self.x, &trig, &m.qdot, &r, &self.v_held);
                     rc.rho = rc.rho.max(self.fix_a_hat(rc, &mut e, &trig, &m.qdot));
