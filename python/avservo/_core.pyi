@@ -59,13 +59,15 @@ class _RunDict(TypedDict):
     """One run as returned by :func:`simulate` (and by :func:`simulate_many` per slot).
 
     ``signals`` has one row per output time with the columns of :func:`signal_layout`
-    (35 columns), ``states`` the 26 closed-loop states of :func:`state_layout`.
+    (35 columns), or of the recorded signals only (``recorded``, in layout order) when the run
+    was given ``signals=[...]``; ``states`` the 26 closed-loop states of :func:`state_layout`.
     ``error`` is ``None`` for a complete run, else ``{"reason", "t"}`` and the arrays hold the
     output times reached before the stop (a partial run).
     """
 
     t: _F64  # (N,) output times [s]
-    signals: _F64  # (N, 35)
+    signals: _F64  # (N, 35), or (N, width of the recorded signals)
+    recorded: list[str]  # the recorded signals, in signal_layout order
     states: _F64  # (N, 26)
     stats: _Stats
     K_p: _F64  # (2, 2) camera matrix used, eq. (2) [px/m]
@@ -75,8 +77,10 @@ class _RunDict(TypedDict):
     x0: _F64  # (26,) initial state
     error: Optional[_StopInfo]
 
-def simulate(config_json: str, progress: Optional[Callable[[float], object]] = None) -> _RunDict:
-    """Integrate the closed loop of one config document.
+def simulate(config_json: str, progress: Optional[Callable[[float], object]] = None,
+             signals: Optional[list[str]] = None) -> _RunDict:
+    """Integrate the closed loop of one config document, recording the ``signals`` named (None:
+    all; an unknown name raises :class:`ConfigError` listing the valid ones).
 
     ``progress(fraction)`` (fraction in (0, 1], increasing, last call 1.0 for a complete run) is
     called about 200 times with the GIL held; an exception raised in it stops the run and
@@ -87,9 +91,10 @@ def simulate(config_json: str, progress: Optional[Callable[[float], object]] = N
     budget) is not an exception here: the dict's ``error`` is set and the arrays are partial.
     """
 
-def simulate_many(config_jsons: list[str], workers: Optional[int] = None) -> list[dict[str, Any]]:
+def simulate_many(config_jsons: list[str], workers: Optional[int] = None,
+                  signals: Optional[list[str]] = None) -> list[dict[str, Any]]:
     """Run many config documents in parallel (GIL released) on ``workers`` threads (None: all
-    cores). Returns one dict per document, in input order: a :class:`_RunDict`, or
+    cores), each recording the ``signals`` named (None: all). Returns one dict per document, in input order: a :class:`_RunDict`, or
     ``{"config_error": message}`` for a document that fails to parse or validate.
     ``workers = 0`` raises :class:`ConfigError`.
     """
@@ -168,9 +173,17 @@ class Controller:
     def state_vector(self) -> _F64:
         """The paper controller's 22 states (STATE_LAYOUT after q, qdot) at the last step; NaN before the
         first frame. ConfigError for a baseline (controller.kind != "paper")."""
+    def state_into(self, out: _F64) -> None:
+        """The 22 states of :meth:`state_vector` written into ``out`` (float64, contiguous, shape (22,));
+        nothing allocated. ConfigError for a baseline or another shape."""
     @property
     def events(self) -> list[tuple[float, str, float]]:
         """Supervisor events so far as (t [s], kind, value)."""
+    @property
+    def n_events(self) -> int:
+        """Number of supervisor events so far."""
+    def events_since(self, k: int) -> list[tuple[float, str, float]]:
+        """The events after the first k, as (t [s], kind, value)."""
     @property
     def period(self) -> float:
         """Controller period [s]."""
@@ -181,7 +194,8 @@ class Controller:
     def started(self) -> bool:
         """True once the controller has seen its first frame."""
 
-def simulate_plant(config_json: str, plant: Any, progress: Optional[Callable[[float], object]] = None) -> _RunDict:
+def simulate_plant(config_json: str, plant: Any, progress: Optional[Callable[[float], object]] = None,
+                   signals: Optional[list[str]] = None) -> _RunDict:
     """The sampled loop of the config on a plant written in Python: ``plant.state()`` (4,),
     ``plant.advance(t1, tau, t_out)`` (len(t_out) + 1, 4), optional ``plant.image(t, q)``. Holds
     the GIL; an exception raised by the plant propagates."""

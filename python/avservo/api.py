@@ -47,6 +47,10 @@ class Result:
     t_delivery [s], dropped, noise, outlier, y_c_true, y_c_meas [px]), ``events`` (supervisor
     events as (t [s], kind, value)) and ``ticks`` (controller steps).
 
+    A run given ``signals=[...]`` records only those (``recorded``, in :data:`SIGNAL_NAMES` order):
+    ``res.signals``, ``res[name]``, ``save`` and ``to_pandas`` hold them alone, and the attribute of
+    a signal not recorded is an empty array (0 rows).
+
     ``completed`` is False for a run that stopped early (``error`` says when and why; see
     ``simulate(..., on_divergence=...)``). ``save(path)`` / :func:`load_result` round-trip it,
     ``to_pandas()`` gives a table, ``plot()`` a matplotlib Figure.
@@ -83,32 +87,35 @@ class Result:
     frames: dict[str, np.ndarray] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
     ticks: int = 0
+    recorded: tuple[str, ...] = SIGNAL_NAMES
 
     @property
     def signals(self) -> dict[str, F64]:
-        """Every signal except t by name, in the core's order (the arrays themselves, not copies)."""
-        return {name: getattr(self, name) for name in SIGNAL_NAMES}
+        """Every recorded signal except t by name, in the core's order (the arrays themselves, not copies)."""
+        return {name: getattr(self, name) for name in self.recorded}
 
     def __getitem__(self, name: str) -> F64:
         if name == "t":
             return self.t
-        if name in SIGNAL_NAMES:
+        if name in self.recorded:
             return getattr(self, name)  # type: ignore[no-any-return]
+        if name in SIGNAL_NAMES:
+            raise KeyError(f"signal {name!r} was not recorded (the run was given signals={list(self.recorded)!r})")
         raise KeyError(f"unknown signal {name!r}; signals: t, {', '.join(SIGNAL_NAMES)}")
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The names of the arrays ``res[name]`` holds: ``t`` and every signal (:data:`SIGNAL_NAMES`)."""
-        return ("t",) + SIGNAL_NAMES
+        """The names of the arrays ``res[name]`` holds: ``t`` and every recorded signal (:data:`SIGNAL_NAMES` by default)."""
+        return ("t",) + self.recorded
 
     def __repr__(self) -> str:
         n = len(self.t)
         span = f"t = {self.t[0]:.6g}..{self.t[-1]:.6g} s ({n} samples)" if n else "no samples"
         state = "completed" if self.completed else f"stopped at {self.error}"
-        e = f", |e_c| at the end {np.linalg.norm(self.e_c[-1]):.4g} px" if n else ""
+        e = f", |e_c| at the end {np.linalg.norm(self.e_c[-1]):.4g} px" if n and "e_c" in self.recorded else ""
         sampled = (f", {len(self.frames.get('t_exposure', ()))} frames, {len(self.events)} events"
                    if self.config.sampling.mode == "sampled" else "")
-        return f"<avservo.Result {self.config.sampling.mode}, {span}, {state}{e}{sampled}, {len(SIGNAL_NAMES)} signals>"
+        return f"<avservo.Result {self.config.sampling.mode}, {span}, {state}{e}{sampled}, {len(self.recorded)} signals>"
 
     def to_pandas(self) -> Any:
         """The signals as a pandas DataFrame indexed by t [s], one column per component (``e_c_1``,
@@ -117,7 +124,7 @@ class Result:
 
         pd = need("pandas", "Result.to_pandas()")
         cols: dict[str, F64] = {}
-        for name in SIGNAL_NAMES:
+        for name in self.recorded:
             x = getattr(self, name)
             if x.ndim == 1:
                 cols[name] = x
@@ -139,7 +146,7 @@ class Result:
                       events_kind=np.array([e.kind for e in self.events], dtype=str) if self.events else np.zeros(0, "<U1"),
                       events_value=np.array([e.value for e in self.events], dtype=float))
         meta = {"format": RESULT_FORMAT, "completed": self.completed, "error": self.error, "ticks": self.ticks,
-                "stats": self.stats, "states": list(self.states), "frames": list(self.frames)}
+                "stats": self.stats, "states": list(self.states), "frames": list(self.frames), "recorded": list(self.recorded)}
         arrays["meta_json"] = np.array(json.dumps(meta))
         arrays["config_json"] = np.array(self.config.to_json())
         return atomic.savez(path, **arrays)
@@ -189,8 +196,9 @@ def load_result(path: str | Path) -> Result:
             raise ValueError(f"{path}: format {meta.get('format')!r}, expected {RESULT_FORMAT!r}")
         cfg = as_config(json.loads(str(z["config_json"])))
         events = [Event(float(t), str(k), float(v)) for t, k, v in zip(z["events_t"], z["events_kind"], z["events_value"])]
+        recorded = tuple(meta.get("recorded", SIGNAL_NAMES))
         return Result(
-            t=z["t"], **{n: z[n] for n in SIGNAL_NAMES}, states={k: z[f"state_{k}"] for k in meta["states"]},
+            t=z["t"], **{n: z[n] if n in recorded else _not_recorded(n) for n in SIGNAL_NAMES}, recorded=recorded, states={k: z[f"state_{k}"] for k in meta["states"]},
             config=cfg, stats=meta["stats"], K_p=z["K_p"], y_c0=z["y_c0"], sgn_d=z["sgn_d"], a=z["a"], x0=z["x0"],
             completed=bool(meta["completed"]), error=meta["error"], frames={k: z[f"frames_{k}"] for k in meta["frames"]},
             events=events, ticks=int(meta["ticks"]))
@@ -207,11 +215,24 @@ class DivergenceError(RuntimeError):
         self.partial = partial
 
 
+_WIDTH = dict(SIGNAL_LAYOUT)
+
+
+def _not_recorded(name: str) -> F64:
+    """The attribute of a signal a run did not record: an empty, read-only array of its width."""
+    x = np.zeros((0,) if name == "V_r" else (0, _WIDTH[name]))
+    x.flags.writeable = False
+    return x
+
+
 def _unpack(d: Mapping[str, Any], cfg: Config, wall: float) -> Result:
     sig = d["signals"]
-    signals: dict[str, F64] = {}
+    recorded = tuple(d.get("recorded", SIGNAL_NAMES))
+    signals: dict[str, F64] = {name: _not_recorded(name) for name in SIGNAL_NAMES if name not in recorded}
     k = 0
     for name, w in SIGNAL_LAYOUT:
+        if name not in recorded:
+            continue
         col = sig[:, k : k + w]
         signals[name] = col[:, 0] if name == "V_r" else col
         k += w
@@ -223,6 +244,7 @@ def _unpack(d: Mapping[str, Any], cfg: Config, wall: float) -> Result:
         sgn_d=d["sgn_d"], a=d["a"], x0=d["x0"], completed=err is None,
         error=None if err is None else f"t = {err['t']:.6g} s: {err['reason']}",
         frames=d.get("frames", {}), events=[Event(*e) for e in d.get("events", [])], ticks=d.get("ticks", 0),
+        recorded=recorded,
     )
 
 
@@ -251,8 +273,17 @@ def as_config(cfg: Config | dict[str, Any]) -> Config:
     raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
 
 
+def _signal_names(signals: Optional[Sequence[str]]) -> Optional[list[str]]:
+    """The names a run records (None: all); ``t`` is always recorded. ConfigError for a bare string."""
+    if signals is None:
+        return None
+    if isinstance(signals, (str, bytes)) or not all(isinstance(n, str) for n in signals):
+        raise ConfigError(f"signals = {signals!r}: must be a list of signal names out of {', '.join(SIGNAL_NAMES)}")
+    return [n for n in signals if n != "t"]
+
+
 def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float], object]] = None, plant: Any = None,
-             on_divergence: Literal["raise", "return"] = "raise") -> Result:
+             on_divergence: Literal["raise", "return"] = "raise", signals: Optional[Sequence[str]] = None) -> Result:
     """Integrate the closed loop of ``config``.
 
     progress(fraction) is called as the run advances. Raises ConfigError (a ValueError) for a
@@ -267,29 +298,37 @@ def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float
     return the states at the times t_out (all inside the segment) and at t1. An optional
     ``image(t, q) -> [u, v] or None`` replaces the analytic camera (None: the feature was lost).
     The core calls it once per event (controller tick, camera exposure or delivery).
+
+    ``signals``: the names of the signals to record (default: all). The core computes and stores
+    only those (``t`` and the states are always recorded); an unknown name is a ConfigError naming
+    the valid ones.
     """
     if on_divergence not in ("raise", "return"):
         raise ConfigError(f"on_divergence = {on_divergence!r}: must be 'raise' or 'return'")
     cfg = as_config(config)
+    names = _signal_names(signals)
     t0 = time.perf_counter()
     if plant is not None:
         for m in ("state", "advance"):
             if not callable(getattr(plant, m, None)):
                 raise ConfigError(f"plant: {type(plant).__name__} has no method {m}(); see avservo.simulate's docstring")
-        d = _core.simulate_plant(cfg.to_json(), plant, progress)
+        d = _core.simulate_plant(cfg.to_json(), plant, progress, names)
         return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
-    d = _core.simulate(cfg.to_json(), progress)
+    d = _core.simulate(cfg.to_json(), progress, names)
     return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
 
 
-def simulate_many(configs: Sequence[Config | dict[str, Any]], workers: Optional[int] = None) -> list[Result | Exception]:
+def simulate_many(configs: Sequence[Config | dict[str, Any]], workers: Optional[int] = None,
+                  signals: Optional[Sequence[str]] = None) -> list[Result | Exception]:
     """Run many configs in parallel in the core (GIL released). Returns one entry per config, in
-    input order: a Result, or the exception (ConfigError / DivergenceError) of that run."""
+    input order: a Result, or the exception (ConfigError / DivergenceError) of that run.
+    ``signals``: the names every run records (default: all; see :func:`simulate`)."""
     if isinstance(configs, (Config, dict, str, bytes)):
         raise TypeError(f"simulate_many takes a sequence of configs, got one {type(configs).__name__}; "
                         "use simulate(cfg), or simulate_many([cfg])")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or not 1 <= workers <= 256):
         raise ConfigError(f"workers = {workers!r}: must be an integer >= 1 and <= 256, or None")
+    names = _signal_names(signals)
     cfgs: list[Config | ConfigError] = []
     for given in configs:
         try:
@@ -298,7 +337,7 @@ def simulate_many(configs: Sequence[Config | dict[str, Any]], workers: Optional[
             cfgs.append(e)
     good = [c for c in cfgs if isinstance(c, Config)]
     t0 = time.perf_counter()
-    raw = iter(_core.simulate_many([c.to_json() for c in good], workers))
+    raw = iter(_core.simulate_many([c.to_json() for c in good], workers, names))
     wall = time.perf_counter() - t0
     out: list[Result | Exception] = []
     for c in cfgs:

@@ -225,10 +225,12 @@ class Initial(_Section):
 
 
 class Solver(_Section):
-    """dopri5, tsit5 or dop853 (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or
+    """dopri5, tsit5, dop853 or bdf (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or
     at t_eval [s]."""
 
-    method: Literal["dopri5", "tsit5", "dop853", "rk4"]
+    method: Literal["dopri5", "tsit5", "dop853", "rk4", "bdf"] = Field(
+        description="integrator: the explicit pairs dopri5, tsit5, dop853 (adaptive, rtol/atol), rk4 (fixed dt), or bdf "
+                    "(variable-order implicit BDF/NDF 1-5 of ode15s, adaptive; continuous mode only) [-]")
     duration: float
     rtol: float
     atol: float

@@ -5,6 +5,7 @@ use avservo::blocks::Controller as _;
 use avservo::blocks::FrameIn;
 use avservo::controller_kind::{supervised, AnyController};
 use avservo::sensors::Frame;
+use avservo::signals::Selection;
 use avservo::simulate::{SimError, Trajectory};
 use avservo::supervisor::Supervised;
 use avservo::{arm, projection, regressor as reg, sdu as sdu_mod, AvError, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};
@@ -46,6 +47,11 @@ fn parse(config_json: &str) -> PyResult<Config> {
     Config::from_json(config_json).map_err(cfg_err)
 }
 
+/// The signals a run records: the names given, or every signal (None).
+fn selection(signals: Option<Vec<String>>) -> PyResult<Selection> {
+    signals.map_or(Ok(Selection::ALL), |names| Selection::from_names(&names).map_err(cfg_err))
+}
+
 fn mat2<'py>(py: Python<'py>, m: &Matrix2<f64>) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((2, 2), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
@@ -75,8 +81,9 @@ fn read2(a: &PyReadonlyArray1<'_, f64>, field: &str) -> PyResult<Vector2<f64>> {
 fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = tr.t.len();
-    let sig = tr.signals.into_flattened();
-    d.set_item("signals", Array2::from_shape_vec((n, N_SIGNALS), sig).expect("shape").into_pyarray(py))?;
+    let (sig, width) = if tr.selection.is_all() { (tr.signals.into_flattened(), N_SIGNALS) } else { (tr.picked, tr.selection.width()) };
+    d.set_item("signals", Array2::from_shape_vec((n, width), sig).expect("shape").into_pyarray(py))?;
+    d.set_item("recorded", tr.selection.layout().map(|(name, _)| name).collect::<Vec<_>>())?;
     let st = tr.states.into_flattened();
     d.set_item("states", Array2::from_shape_vec((n, N_STATE), st).expect("shape").into_pyarray(py))?;
     d.set_item("t", PyArray1::from_vec(py, tr.t))?;
@@ -180,15 +187,17 @@ impl Progress {
     }
 }
 
-/// simulate(config_json, progress=None) -> dict. progress(fraction) is called about 200 times.
+/// simulate(config_json, progress=None, signals=None) -> dict. progress(fraction) is called about
+/// 200 times; signals: the names to record (None: all).
 #[pyfunction]
-#[pyo3(signature = (config_json, progress=None))]
-fn simulate<'py>(py: Python<'py>, config_json: &str, progress: Option<Py<PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (config_json, progress=None, signals=None))]
+fn simulate<'py>(py: Python<'py>, config_json: &str, progress: Option<Py<PyAny>>, signals: Option<Vec<String>>) -> PyResult<Bound<'py, PyDict>> {
     guard(|| {
         let cfg = parse(config_json)?;
+        let sel = selection(signals)?;
         numpy_ready(py)?;
         let mut prog = Progress::new(progress);
-        let res = py.detach(|| avservo::simulate(&cfg, &mut |frac| !prog.due(frac) || Python::attach(|py| prog.call(py, frac))));
+        let res = py.detach(|| avservo::simulate::simulate_recording(&cfg, sel, &mut |frac| !prog.due(frac) || Python::attach(|py| prog.call(py, frac))));
         if let Some(e) = prog.err {
             return Err(e);
         }
@@ -288,13 +297,14 @@ impl avservo::blocks::SteppedPlant for PyPlant<'_> {
 /// simulate_plant(config_json, plant, progress=None) -> dict: the sampled loop of the config on a
 /// plant written in Python (see PyPlant). The GIL is held: the plant is called at every event.
 #[pyfunction]
-#[pyo3(signature = (config_json, plant, progress=None))]
-fn simulate_plant<'py>(py: Python<'py>, config_json: &str, plant: Bound<'py, PyAny>, progress: Option<Py<PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (config_json, plant, progress=None, signals=None))]
+fn simulate_plant<'py>(py: Python<'py>, config_json: &str, plant: Bound<'py, PyAny>, progress: Option<Py<PyAny>>, signals: Option<Vec<String>>) -> PyResult<Bound<'py, PyDict>> {
     guard(|| {
         let cfg = parse(config_json)?;
+        let sel = selection(signals)?;
         let mut pp = PyPlant::new(plant)?;
         let mut prog = Progress::new(progress);
-        let res = avservo::simulate::simulate_with_plant(&cfg, &mut pp, &mut |frac| !prog.due(frac) || prog.call(py, frac));
+        let res = avservo::simulate::simulate_with_plant_recording(&cfg, &mut pp, sel, &mut |frac| !prog.due(frac) || prog.call(py, frac));
         if let Some(e) = prog.err.or(pp.err.take()) {
             return Err(e);
         }
@@ -332,12 +342,13 @@ fn arm_open_loop<'py>(
     })
 }
 
-/// simulate_many(config_jsons, workers=None) -> list of dicts (input order); a bad config gives
-/// {"config_error": message} in its slot.
+/// simulate_many(config_jsons, workers=None, signals=None) -> list of dicts (input order); a bad
+/// config gives {"config_error": message} in its slot; signals: the names every run records.
 #[pyfunction]
-#[pyo3(signature = (config_jsons, workers=None))]
-fn simulate_many<'py>(py: Python<'py>, config_jsons: Vec<String>, workers: Option<usize>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+#[pyo3(signature = (config_jsons, workers=None, signals=None))]
+fn simulate_many<'py>(py: Python<'py>, config_jsons: Vec<String>, workers: Option<usize>, signals: Option<Vec<String>>) -> PyResult<Vec<Bound<'py, PyDict>>> {
     guard(|| {
+        let sel = selection(signals)?;
         let parsed: Vec<Result<Config, AvError>> = config_jsons.iter().map(|s| Config::from_json(s)).collect();
         let good: Vec<Config> = parsed.iter().filter_map(|r| r.as_ref().ok().cloned()).collect();
         numpy_ready(py)?;
@@ -345,7 +356,7 @@ fn simulate_many<'py>(py: Python<'py>, config_jsons: Vec<String>, workers: Optio
         let stop = std::sync::atomic::AtomicBool::new(false);
         let (results, interrupt) = py.detach(|| {
             std::thread::scope(|s| {
-                let batch = s.spawn(|| avservo::simulate::simulate_many_with(&good, workers, &stop));
+                let batch = s.spawn(|| avservo::simulate::simulate_many_recording(&good, workers, sel, &stop));
                 let mut interrupt = None;
                 while !batch.is_finished() {
                     std::thread::sleep(std::time::Duration::from_millis(20));
@@ -598,10 +609,34 @@ impl PyController {
         }
     }
 
+    /// state_into(out): the 22 states of state_vector() written into `out` (float64, contiguous,
+    /// shape (22,)), nothing allocated; returns None.
+    fn state_into(&self, out: &Bound<'_, PyArray1<f64>>) -> PyResult<()> {
+        let x = self.inner.ctrl.paper_state().ok_or_else(|| cfg_err(AvError::range("controller.kind", self.inner.ctrl.kind().as_str(), "\"paper\" for state_into() (a baseline has no paper state)")))?;
+        let mut w = out.readwrite();
+        let s = w.as_slice_mut().map_err(|_| cfg_err(AvError::Shape { field: "out".into(), expected: "a contiguous float64 array of shape (22,)".into(), got: "non-contiguous".into() }))?;
+        if s.len() != x.len() {
+            return Err(cfg_err(AvError::Shape { field: "out".into(), expected: format!("shape ({},)", x.len()), got: format!("({},)", s.len()) }));
+        }
+        s.copy_from_slice(x.as_slice());
+        Ok(())
+    }
+
     /// Supervisor events so far: (t [s], kind, value).
     #[getter]
     fn events(&self) -> Vec<(f64, &'static str, f64)> {
         self.inner.events.iter().map(|e| (e.t, e.kind.as_str(), e.value)).collect()
+    }
+
+    /// Number of supervisor events so far (polling it allocates nothing).
+    #[getter]
+    fn n_events(&self) -> usize {
+        self.inner.events.len()
+    }
+
+    /// The events from index k on (those after the first k), as (t [s], kind, value).
+    fn events_since(&self, k: usize) -> Vec<(f64, &'static str, f64)> {
+        self.inner.events.iter().skip(k).map(|e| (e.t, e.kind.as_str(), e.value)).collect()
     }
 
     /// Controller period [s] of the config.

@@ -8,7 +8,7 @@ use crate::integrate::OdeSystem;
 use crate::paper_law::PaperController;
 use crate::projection::Camera;
 use crate::resolve::{resolve, Resolved};
-use crate::signals::{val, val2, Signals};
+use crate::signals::{val, val2, Selection, Signals};
 use crate::state::{put, v2, CtrlState};
 use nalgebra::{Vector2, Vector5};
 
@@ -81,10 +81,40 @@ impl ClosedLoop {
 
     /// One output row in SIGNAL_LAYOUT order.
     pub fn signals(&self, t: f64, x: &State, row: &mut [f64; N_SIGNALS]) {
-        let e = self.eval(t, x);
+        self.row(t, x, Selection::ALL).pack(row);
+    }
+
+    /// The signals of `sel` at (t, x), appended to `out` in SIGNAL_LAYOUT order. The loop is
+    /// evaluated only when a signal needs it, V_r (11) only when it is selected.
+    pub fn signals_selected(&self, t: f64, x: &State, sel: Selection, out: &mut Vec<f64>) {
+        self.row(t, x, sel).pack_selected(sel, out);
+    }
+
+    /// The output row at (t, x); signals outside `sel` that would need work are NaN. The
+    /// controller is evaluated only for its signals; the camera signals alone need only (1)-(2),
+    /// computed as `eval` does (the same values bit for bit).
+    #[inline]
+    fn row(&self, t: f64, x: &State, sel: Selection) -> Signals {
+        const CONTROLLER: [&str; 5] = ["r", "tau", "v", "sigma", "V_r"];
+        const CAMERA: [&str; 4] = ["y", "y_c", "e_c", "y_c_meas"];
+        let nan = Vector2::repeat(f64::NAN);
+        let e = if sel.is_all() || CONTROLLER.iter().any(|n| sel.has_name(n)) {
+            self.eval(t, x)
+        } else if CAMERA.iter().any(|n| sel.has_name(n)) {
+            let y = self.arm.forward_kinematics_trig(&Trig::new(&v2(x, idx::Q)));
+            let y_c = self.camera.project(&y);
+            let e_c = y_c - v2(x, idx::Y_CD);
+            Eval { dx: State::zeros(), y, y_c, e_c, r: nan, tau: nan, v: nan, sigma: nan }
+        } else {
+            Eval { dx: State::zeros(), y: nan, y_c: nan, e_c: nan, r: nan, tau: nan, v: nan, sigma: nan }
+        };
         let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
-        let m = self.arm.inertia(&v2(x, idx::Q));
-        let v_r = self.controller.slotine_li.lyapunov(&e.sigma, &m, &a_hat, &self.arm.a);
+        let v_r = if sel.has_name("V_r") {
+            let m = self.arm.inertia(&v2(x, idx::Q));
+            self.controller.slotine_li.lyapunov(&e.sigma, &m, &a_hat, &self.arm.a)
+        } else {
+            f64::NAN
+        };
         let xs = x.as_slice();
         Signals {
             q: val2(xs, idx::Q),
@@ -105,7 +135,6 @@ impl ClosedLoop {
             omega_f: val2(xs, idx::OMEGA_F),
             y_c_meas: val(&e.y_c), // exact sensing
         }
-        .pack(row);
     }
 }
 

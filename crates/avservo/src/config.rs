@@ -132,6 +132,8 @@ pub enum Method {
     Dop853,
     /// classical RK4, fixed step dt
     Rk4,
+    /// variable-order (1-5) BDF/NDF of ode15s, adaptive (`integrate::bdf`)
+    Bdf,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -928,6 +930,9 @@ impl Config {
         all("supervisor.stop_damping", &sv.stop_damping, nonneg)?;
         if s.mode == LoopMode::Sampled && self.solver.method == Method::Rk4 {
             return Err(AvError::range("solver.method", "rk4", "dopri5, tsit5 or dop853 in sampling.mode = \"sampled\" (the plant needs dense output)"));
+        }
+        if s.mode == LoopMode::Sampled && self.solver.method == Method::Bdf {
+            return Err(AvError::range("solver.method", "bdf", "dopri5, tsit5 or dop853 in sampling.mode = \"sampled\" (the torque jumps at every tick and a multistep method would restart at order 1 each time)"));
         }
         Ok(())
     }

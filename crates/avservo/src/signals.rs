@@ -1,6 +1,8 @@
 //! The recorded output signals, named once: one table gives `SIGNAL_LAYOUT` (the Python contract:
-//! names, order, widths), `N_SIGNALS`, and [`Signals`], the row both loops fill and pack.
+//! names, order, widths), `N_SIGNALS`, and [`Signals`], the row both loops fill and pack. A run
+//! records every signal or the subset of a [`Selection`].
 
+use crate::error::AvError;
 use nalgebra::SVector;
 
 macro_rules! signal_table {
@@ -25,6 +27,19 @@ macro_rules! signal_table {
                     k += $w;
                 )*
                 debug_assert_eq!(k, N_SIGNALS);
+            }
+
+            /// The selected signals of the row, in SIGNAL_LAYOUT order, appended to `out`.
+            #[inline]
+            pub fn pack_selected(&self, sel: Selection, out: &mut Vec<f64>) {
+                let mut i = 0;
+                $(
+                    if sel.has(i) {
+                        out.extend_from_slice(&self.$name);
+                    }
+                    i += 1;
+                )*
+                debug_assert_eq!(i, SIGNAL_LAYOUT.len());
             }
         }
     };
@@ -83,4 +98,75 @@ pub fn val<const D: usize>(v: &SVector<f64, D>) -> [f64; D] {
 #[inline]
 pub fn val2(x: &[f64], at: usize) -> [f64; 2] {
     [x[at], x[at + 1]]
+}
+
+/// The signals a run records: a set of SIGNAL_LAYOUT indices (every signal by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Selection(u32);
+
+const _: () = assert!(SIGNAL_LAYOUT.len() <= 32);
+
+impl Default for Selection {
+    fn default() -> Self {
+        Selection::ALL
+    }
+}
+
+impl Selection {
+    /// Every signal.
+    pub const ALL: Selection = Selection(if SIGNAL_LAYOUT.len() == 32 { u32::MAX } else { (1u32 << SIGNAL_LAYOUT.len()) - 1 });
+
+    /// The signals named, in any order (recorded in SIGNAL_LAYOUT order); an unknown name is an
+    /// error naming the valid ones.
+    pub fn from_names<S: AsRef<str>>(names: &[S]) -> Result<Selection, AvError> {
+        let mut bits = 0u32;
+        for n in names {
+            let n = n.as_ref();
+            match SIGNAL_LAYOUT.iter().position(|(name, _)| *name == n) {
+                Some(i) => bits |= 1 << i,
+                None => {
+                    let valid: Vec<&str> = SIGNAL_LAYOUT.iter().map(|(name, _)| *name).collect();
+                    return Err(AvError::range("signals", format!("{n:?}"), &format!("signal names out of {}", valid.join(", "))));
+                }
+            }
+        }
+        Ok(Selection(bits))
+    }
+
+    /// True if signal `i` (its SIGNAL_LAYOUT index) is recorded.
+    #[inline(always)]
+    pub fn has(self, i: usize) -> bool {
+        self.0 >> i & 1 == 1
+    }
+
+    /// True if the signal named `name` is recorded.
+    pub fn has_name(self, name: &str) -> bool {
+        SIGNAL_LAYOUT.iter().position(|(n, _)| *n == name).is_some_and(|i| self.has(i))
+    }
+
+    pub fn is_all(self) -> bool {
+        self == Selection::ALL
+    }
+
+    /// The recorded signals as (name, width), in SIGNAL_LAYOUT order.
+    pub fn layout(self) -> impl Iterator<Item = (&'static str, usize)> {
+        SIGNAL_LAYOUT.into_iter().enumerate().filter(move |(i, _)| self.has(*i)).map(|(_, nw)| nw)
+    }
+
+    /// Values per recorded row.
+    pub fn width(self) -> usize {
+        self.layout().map(|(_, w)| w).sum()
+    }
+
+    /// The name of the recorded signal that holds value `j` of a recorded row.
+    pub fn name_of(self, j: usize) -> Option<&'static str> {
+        let mut at = 0;
+        for (name, w) in self.layout() {
+            if j < at + w {
+                return Some(name);
+            }
+            at += w;
+        }
+        None
+    }
 }

@@ -6,21 +6,25 @@ use crate::config::{Config, ControllerKind, LoopMode, Method};
 use crate::controller_kind::{supervised_of, AnyController};
 use crate::error::{AvError, Divergence, RunError};
 use crate::hybrid_loop::{HybridLoop, Row};
-use crate::integrate::{DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsitouras54};
+use crate::integrate::{Bdf, DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsitouras54};
 use crate::plant::{ArmPlant, Integrated};
 use crate::resolve::{resolve, Resolved};
 use crate::sensors::{CameraSensor, Encoders, Frame};
-use crate::signals::{signal_name, val, Signals, N_SIGNALS};
+use crate::signals::{signal_name, val, Selection, Signals, N_SIGNALS};
 use crate::state::{join, N_STATE};
 use crate::supervisor::Event;
 
 pub use crate::resolve::Setup;
 
-/// Recorded run: `signals` holds one row of N_SIGNALS values (SIGNAL_LAYOUT) per output time.
+/// Recorded run: when every signal is recorded (the default), `signals` holds one row of
+/// N_SIGNALS values (SIGNAL_LAYOUT) per output time; a run that records the subset `selection`
+/// leaves it empty and holds `selection.width()` values per output time in `picked` (row-major).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Trajectory {
     pub t: Vec<f64>,
     pub signals: Vec<[f64; N_SIGNALS]>,
+    pub selection: Selection,
+    pub picked: Vec<f64>,
     /// integrated state at each output time (STATE_LAYOUT)
     pub states: Vec<[f64; N_STATE]>,
     pub stats: Stats,
@@ -55,43 +59,50 @@ pub fn output_grid(cfg: &Config) -> Vec<f64> {
 /// Bytes a run reserves before it starts: per output row its time, signals and states; in sampled
 /// mode the frame log.
 pub fn memory_needed(cfg: &Config, n_rows: usize) -> usize {
-    let row = std::mem::size_of::<f64>() * 2 + std::mem::size_of::<[f64; N_SIGNALS]>() + std::mem::size_of::<[f64; N_STATE]>();
+    memory_needed_for(cfg, n_rows, Selection::ALL)
+}
+
+/// [`memory_needed`] of a run that records the signals of `sel`.
+pub fn memory_needed_for(cfg: &Config, n_rows: usize, sel: Selection) -> usize {
+    let row = std::mem::size_of::<f64>() * (2 + sel.width()) + std::mem::size_of::<[f64; N_STATE]>();
     let frames = if cfg.sampling.mode == LoopMode::Sampled { (cfg.solver.duration * cfg.vision.rate) as usize + 2 } else { 0 };
     n_rows.saturating_mul(row).saturating_add(frames.saturating_mul(std::mem::size_of::<Frame>()))
 }
 
 /// A trajectory with room for `n` rows (and the frame log) and the setup `sys` resolved from
 /// `cfg`; a config error naming the output grid when the memory cannot be had (instead of an abort).
-fn empty_trajectory(sys: &Resolved, cfg: &Config, n: usize) -> Result<Trajectory, AvError> {
-    let mut traj = Trajectory { setup: sys.setup(), ..Default::default() };
+fn empty_trajectory(sys: &Resolved, cfg: &Config, n: usize, sel: Selection) -> Result<Trajectory, AvError> {
+    let mut traj = Trajectory { setup: sys.setup(), selection: sel, ..Default::default() };
     let n_frames = if cfg.sampling.mode == LoopMode::Sampled { (cfg.solver.duration * cfg.vision.rate) as usize + 2 } else { 0 };
+    let (n_full, n_picked) = if sel.is_all() { (n, 0) } else { (0, n.saturating_mul(sel.width())) };
     let ok = traj.t.try_reserve_exact(n).is_ok()
-        && traj.signals.try_reserve_exact(n).is_ok()
+        && traj.signals.try_reserve_exact(n_full).is_ok()
+        && traj.picked.try_reserve_exact(n_picked).is_ok()
         && traj.states.try_reserve_exact(n).is_ok()
         && traj.frames.try_reserve_exact(n_frames).is_ok();
     if !ok {
-        return Err(out_of_memory(cfg, n));
+        return Err(out_of_memory(cfg, n, sel));
     }
     Ok(traj)
 }
 
-fn out_of_memory(cfg: &Config, n: usize) -> AvError {
+fn out_of_memory(cfg: &Config, n: usize, sel: Selection) -> AvError {
     let (field, value) = match &cfg.solver.t_eval {
         Some(te) => ("solver.t_eval", format!("{} times", te.len())),
         None => ("solver.output_dt", cfg.solver.output_dt.to_string()),
     };
-    AvError::range(field, value, &format!("small enough for memory: {n} output rows need {:.3e} bytes, which could not be allocated", memory_needed(cfg, n) as f64))
+    AvError::range(field, value, &format!("small enough for memory: {n} output rows need {:.3e} bytes, which could not be allocated", memory_needed_for(cfg, n, sel) as f64))
 }
 
 /// The output grid of `cfg`, or a config error when it cannot be allocated.
-fn try_output_grid(cfg: &Config) -> Result<Vec<f64>, AvError> {
+fn try_output_grid(cfg: &Config, sel: Selection) -> Result<Vec<f64>, AvError> {
     let n = match &cfg.solver.t_eval {
         Some(te) => te.len(),
         None => (cfg.solver.duration / cfg.solver.output_dt + 1e-9).floor() as usize + 2,
     };
     let mut probe: Vec<f64> = Vec::new();
     if probe.try_reserve_exact(n).is_err() {
-        return Err(out_of_memory(cfg, n));
+        return Err(out_of_memory(cfg, n, sel));
     }
     drop(probe);
     Ok(output_grid(cfg))
@@ -100,10 +111,15 @@ fn try_output_grid(cfg: &Config) -> Result<Vec<f64>, AvError> {
 /// Runs the closed loop of `cfg`. `progress(fraction)` is called as the run advances; returning
 /// false interrupts it (the partial result is kept).
 pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
+    simulate_recording(cfg, Selection::ALL, progress)
+}
+
+/// [`simulate`] recording only the signals of `sel` (the loop computes only what they need).
+pub fn simulate_recording(cfg: &Config, sel: Selection, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let start = std::time::Instant::now();
     let sys = resolve(cfg)?;
-    let grid = try_output_grid(cfg)?;
-    let mut traj = empty_trajectory(&sys, cfg, grid.len())?;
+    let grid = try_output_grid(cfg, sel)?;
+    let mut traj = empty_trajectory(&sys, cfg, grid.len(), sel)?;
     if cfg.sampling.mode == LoopMode::Sampled {
         // the arm integrated by the configured pair (rk4 is refused in sampled mode by validate)
         return match cfg.solver.method {
@@ -115,16 +131,20 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
                 let lp = hybrid_loop_with(cfg, &sys, arm_plant::<DormandPrince853, 13, 10>(cfg, &sys));
                 simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
             }
-            Method::Dopri5 | Method::Rk4 => simulate_sampled(cfg, &sys, &grid, traj, start, hybrid_loop(cfg, &sys), progress),
+            Method::Dopri5 | Method::Rk4 | Method::Bdf => simulate_sampled(cfg, &sys, &grid, traj, start, hybrid_loop(cfg, &sys), progress),
         };
     }
     let (x0, sys) = (sys.x0, ClosedLoop::of(&sys));
     let duration = cfg.solver.duration;
     let mut observe = |_k: usize, t: f64, x: &nalgebra::SVector<f64, N_STATE>| {
-        let mut row = [0.0; N_SIGNALS];
-        sys.signals(t, x, &mut row);
+        if sel.is_all() {
+            let mut row = [0.0; N_SIGNALS];
+            sys.signals(t, x, &mut row);
+            traj.signals.push(row);
+        } else {
+            sys.signals_selected(t, x, sel, &mut traj.picked);
+        }
         traj.t.push(t);
-        traj.signals.push(row);
         traj.states.push(x.data.0[0]);
     };
     let mut prog = |t: f64| progress(t / duration);
@@ -132,6 +152,7 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
         Method::Dopri5 => erk::<DormandPrince54>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Tsit5 => erk::<Tsitouras54>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Dop853 => erk::<DormandPrince853>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Bdf => Bdf::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Rk4 => Rk4 { dt: cfg.solver.dt, max_steps: cfg.solver.max_steps }.integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
     };
     match out {
@@ -152,9 +173,18 @@ pub fn simulate(cfg: &Config, progress: &mut dyn FnMut(f64) -> bool) -> Result<T
 /// sampled loop has NaN by design: controller signals before the first frame, a baseline's absent
 /// signals). Its time and the signal's name.
 fn first_non_finite(traj: &Trajectory, nan_allowed: bool) -> Option<(f64, &'static str)> {
+    let bad = |v: &f64| v.is_infinite() || (!nan_allowed && v.is_nan());
     for (t, row) in traj.t.iter().zip(&traj.signals) {
-        if let Some(j) = row.iter().position(|v| v.is_infinite() || (!nan_allowed && v.is_nan())) {
+        if let Some(j) = row.iter().position(bad) {
             return signal_name(j).map(|name| (*t, name));
+        }
+    }
+    let w = traj.selection.width();
+    if w > 0 {
+        for (t, row) in traj.t.iter().zip(traj.picked.chunks_exact(w)) {
+            if let Some(j) = row.iter().position(bad) {
+                return traj.selection.name_of(j).map(|name| (*t, name));
+            }
         }
     }
     None
@@ -202,10 +232,15 @@ pub fn hybrid_loop_with<P: SteppedPlant>(cfg: &Config, sys: &Resolved, plant: P)
 /// The sampled loop of `cfg` on `plant` instead of the analytic arm (`sampling.mode` is ignored:
 /// a stepped plant needs the hybrid loop).
 pub fn simulate_with_plant<P: SteppedPlant>(cfg: &Config, plant: P, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
+    simulate_with_plant_recording(cfg, plant, Selection::ALL, progress)
+}
+
+/// [`simulate_with_plant`] recording only the signals of `sel`.
+pub fn simulate_with_plant_recording<P: SteppedPlant>(cfg: &Config, plant: P, sel: Selection, progress: &mut dyn FnMut(f64) -> bool) -> Result<Trajectory, SimError> {
     let start = std::time::Instant::now();
     let sys = resolve(cfg)?;
-    let grid = try_output_grid(cfg)?;
-    let traj = empty_trajectory(&sys, cfg, grid.len())?;
+    let grid = try_output_grid(cfg, sel)?;
+    let traj = empty_trajectory(&sys, cfg, grid.len(), sel)?;
     let lp = hybrid_loop_with(cfg, &sys, plant);
     simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
 }
@@ -223,6 +258,8 @@ fn simulate_sampled<P: SteppedPlant>(
     lp.frames = std::mem::take(&mut traj.frames);
     let (arm, sl) = (sys.arm, sys.controller.slotine_li);
     let paper = cfg.controller.kind == ControllerKind::Paper;
+    let sel = traj.selection;
+    let with_v_r = paper && sel.has_name("V_r");
     let mut record = |r: &Row<AnyController>| {
         let mut c = CtrlSignals::default();
         r.ctrl.ctrl.record(&mut c);
@@ -231,9 +268,8 @@ fn simulate_sampled<P: SteppedPlant>(
         let y_cd = r.ctrl.ctrl.y_cd_at(r.t);
         let e_c = y_c - y_cd;
         // V_r (11) is the paper's Lyapunov function; a baseline has its own
-        let v_r = if paper { sl.lyapunov(&c.sigma, &arm.inertia(&r.q), &c.a_hat, &arm.a) } else { f64::NAN };
-        let mut row = [0.0; N_SIGNALS];
-        Signals {
+        let v_r = if with_v_r { sl.lyapunov(&c.sigma, &arm.inertia(&r.q), &c.a_hat, &arm.a) } else { f64::NAN };
+        let row = Signals {
             q: val(&r.q),
             qdot: val(&r.qdot),
             y: val(&y),
@@ -251,11 +287,16 @@ fn simulate_sampled<P: SteppedPlant>(
             x_r: val(&c.x_r),
             omega_f: val(&c.omega_f),
             y_c_meas: val(&c.y_c_meas),
+        };
+        if sel.is_all() {
+            let mut packed = [0.0; N_SIGNALS];
+            row.pack(&mut packed);
+            traj.signals.push(packed);
+        } else {
+            row.pack_selected(sel, &mut traj.picked);
         }
-        .pack(&mut row);
         let st = join(&val(&r.q), &val(&r.qdot), &c.state);
         traj.t.push(r.t);
-        traj.signals.push(row);
         traj.states.push(st);
     };
     let duration = cfg.solver.duration;
@@ -285,6 +326,11 @@ pub fn simulate_many(cfgs: &[Config], workers: Option<usize>) -> Result<Vec<Resu
 /// [`simulate_many`] that stops when `stop` is set: running runs end `Interrupted` at their next
 /// step, runs not started end `Interrupted` at t = 0 with an empty partial result.
 pub fn simulate_many_with(cfgs: &[Config], workers: Option<usize>, stop: &std::sync::atomic::AtomicBool) -> Result<Vec<Result<Trajectory, SimError>>, AvError> {
+    simulate_many_recording(cfgs, workers, Selection::ALL, stop)
+}
+
+/// [`simulate_many_with`] where every run records only the signals of `sel`.
+pub fn simulate_many_recording(cfgs: &[Config], workers: Option<usize>, sel: Selection, stop: &std::sync::atomic::AtomicBool) -> Result<Vec<Result<Trajectory, SimError>>, AvError> {
     use std::sync::atomic::Ordering::Relaxed;
     use rayon::prelude::*;
     use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -298,9 +344,10 @@ pub fn simulate_many_with(cfgs: &[Config], workers: Option<usize>, stop: &std::s
     let pool = b.build().map_err(|e| AvError::Parse(e.to_string()))?;
     let one = |c: &Config| {
         if stop.load(Relaxed) {
-            return Err(SimError::Diverged { reason: Divergence::Interrupted, t: 0.0, partial: Box::default() });
+            let partial = Box::new(Trajectory { selection: sel, ..Default::default() });
+            return Err(SimError::Diverged { reason: Divergence::Interrupted, t: 0.0, partial });
         }
-        catch_unwind(AssertUnwindSafe(|| simulate(c, &mut |_| !stop.load(Relaxed)))).unwrap_or_else(|p| {
+        catch_unwind(AssertUnwindSafe(|| simulate_recording(c, sel, &mut |_| !stop.load(Relaxed)))).unwrap_or_else(|p| {
             let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned());
             Err(SimError::Internal(msg.unwrap_or_default()))
         })

@@ -34,11 +34,12 @@ class _ChunkResult(TypedDict):
 
 
 def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], metrics: Sequence[str],
-              signals: Optional[Sequence[str]] = None) -> _ChunkResult:
+              signals: Optional[Sequence[str]] = None, record: Optional[Sequence[str]] = None) -> _ChunkResult:
     """Run the given (run_id, overrides, window) items through ``avservo.api.simulate_many(..., workers=1)``.
 
     Returns plain columns: run_id, status, reason, t_stop, wall_s, n_rhs, one per metric, ``elapsed_s``
     (the chunk's wall time) and, when ``signals`` names signals, ``signals`` = {run_id: {column: array}}.
+    ``record``: the signals the core records per run (None: all; with ``signals`` added).
     Pure function of its arguments (apart from wall times): the same item gives the same numbers in any
     process."""
     import avservo.api
@@ -55,7 +56,8 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], met
         except Exception as e:  # noqa: BLE001 - validated at planning; a worker with other code may differ
             cfgs.append(ConfigError(" ".join(str(e).split())))
     runnable = [c for c in cfgs if not isinstance(c, Exception)]
-    results = iter(avservo.api.simulate_many(runnable, workers=1) if runnable else [])
+    rec = None if record is None else sorted(set(record) | set(signals or ()))
+    results = iter(avservo.api.simulate_many(runnable, workers=1, signals=rec) if runnable else [])
     n = len(items)
     cols: dict[str, Any] = {"run_id": np.array([it[0] for it in items], dtype=np.int64),
                             "status": [], "reason": [], "t_stop": np.full(n, np.nan),

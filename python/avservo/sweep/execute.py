@@ -102,7 +102,7 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
             for rid in ids:
                 p, _s, ov = plan.run(rid)
                 items.append((rid, ov, plan.window[p]))
-            fut = runner.submit(run_chunk, plan.base_json, items, metrics, sig)
+            fut = runner.submit(run_chunk, plan.base_json, items, metrics, sig, plan.spec.record)
             inflight[fut] = len(ids)
             fut.add_done_callback(done_q.put)
             st.chunks += 1

@@ -25,6 +25,7 @@ class Metric:
     fn: Callable[["Run"], float]
     partial: bool = False   # also computed on the partial result of a run that stopped early
     log: bool = False       # figures: log scale when the values span decades
+    needs: tuple[str, ...] = ("e_c",)  # the signals it reads (a run recording fewer cannot give it)
 
 
 class Run:
@@ -132,28 +133,28 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
            partial=True, log=True),
     Metric("final_e_c", "px", "|e_c| at the last sample", lambda r: float(r.e[-1]), log=True),
     Metric("peak_tau", "N m", "max over both joints of max |tau_i| (up to the stop)",
-           lambda r: max(_nanmax(np.abs(r.tau(0))), _nanmax(np.abs(r.tau(1)))), partial=True, log=True),
-    Metric("peak_tau_1", "N m", "max |tau_1| (up to the stop)", lambda r: _nanmax(np.abs(r.tau(0))), partial=True),
-    Metric("peak_tau_2", "N m", "max |tau_2| (up to the stop)", lambda r: _nanmax(np.abs(r.tau(1))), partial=True),
-    Metric("rms_tau_last", "N m", "rms |tau| over the last window", lambda r: _rms(_tau_norm(r)[r.last])),
+           lambda r: max(_nanmax(np.abs(r.tau(0))), _nanmax(np.abs(r.tau(1)))), partial=True, log=True, needs=("tau",)),
+    Metric("peak_tau_1", "N m", "max |tau_1| (up to the stop)", lambda r: _nanmax(np.abs(r.tau(0))), partial=True, needs=("tau",)),
+    Metric("peak_tau_2", "N m", "max |tau_2| (up to the stop)", lambda r: _nanmax(np.abs(r.tau(1))), partial=True, needs=("tau",)),
+    Metric("rms_tau_last", "N m", "rms |tau| over the last window", lambda r: _rms(_tau_norm(r)[r.last]), needs=("tau",)),
     Metric("settle_1px", "s", "time after which |e_c| stays below 1 px (null: never)", lambda r: _settle(r, 1.0)),
     Metric("settle_0p1px", "s", "time after which |e_c| stays below 0.1 px (null: never)",
            lambda r: _settle(r, 0.1)),
     Metric("min_abs_sin_q2", "-", "min |sin q2| (distance from the arm's singularity; up to the stop)",
            lambda r: -_nanmax(-np.abs(np.sin(np.asarray(r.res.signals["q"][:, 1], dtype=float)))),
-           partial=True),
+           partial=True, needs=("q",)),
     Metric("rel_err_theta_2", "-", "|theta_2(T) - theta_2*| / |theta_2*| at the end (theta_2* = row 2 of K_p^-1)",
-           _rel_err_theta_2, log=True),
-    Metric("t_end", "s", "last output time reached", lambda r: float(r.t[-1]), partial=True),
-    Metric("rms_tau", "N m", "rms |tau| over the run (control effort)", lambda r: _rms(_tau_norm(r)), log=True),
+           _rel_err_theta_2, log=True, needs=("theta_2",)),
+    Metric("t_end", "s", "last output time reached", lambda r: float(r.t[-1]), partial=True, needs=()),
+    Metric("rms_tau", "N m", "rms |tau| over the run (control effort)", lambda r: _rms(_tau_norm(r)), log=True, needs=("tau",)),
     Metric("chatter", "N m/s", "rms |d tau/dt| between output rows over the run (with output_dt = the controller "
-           "period: of the held torque, tick by tick)", lambda r: _rms(_tau_rate(r)[0]), log=True),
+           "period: of the held torque, tick by tick)", lambda r: _rms(_tau_rate(r)[0]), log=True, needs=("tau",)),
     Metric("chatter_last", "N m/s", "rms |d tau/dt| between output rows over the last window (see chatter)",
-           lambda r: _rms(_tau_rate_last(r)), log=True),
+           lambda r: _rms(_tau_rate_last(r)), log=True, needs=("tau",)),
     Metric("safe_stop_t", "s", "time of the supervisor's first safe stop (null: none; sampled mode)",
-           _first_safe_stop, partial=True),
+           _first_safe_stop, partial=True, needs=()),
     Metric("n_nonfinite", "-", "output rows with a non-finite q, qdot, e_c, or tau after its first finite row",
-           _n_nonfinite, partial=True),
+           _n_nonfinite, partial=True, needs=("e_c", "q", "qdot", "tau")),
 )}
 
 

@@ -171,9 +171,12 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
         more = f" (and {n_bad - 1} more invalid point{'s' if n_bad > 2 else ''})" if n_bad > 1 else ""
         raise SpecError(first_err + more + "; nothing was run")
     h = hashlib.sha256()
-    h.update(json.dumps({"format": FORMAT, "base": base_json, "axes": [a.name for a in spec.axes],
-                         "metrics": list(spec.metrics), "window": spec.window, "seeds": spec.seeds,
-                         "signals": sorted(signals) if signals else None}, sort_keys=True).encode())
+    key: dict[str, Any] = {"format": FORMAT, "base": base_json, "axes": [a.name for a in spec.axes],
+                           "metrics": list(spec.metrics), "window": spec.window, "seeds": spec.seeds,
+                           "signals": sorted(signals) if signals else None}
+    if spec.record is not None:  # only when set: the hash of a sweep that records every signal is unchanged
+        key["record"] = list(spec.record)
+    h.update(json.dumps(key, sort_keys=True).encode())
     for i, over in enumerate(overrides):
         h.update(json.dumps([over, seeds[i]], sort_keys=True).encode())
     return Plan(spec, pts, overrides, seeds, invalid, base_json, h.hexdigest()[:32], windows)

@@ -55,6 +55,7 @@ class Spec:
     metrics: tuple[str, ...] = DEFAULT_METRICS
     window: Optional[float] = None
     invalid: str = "error"
+    record: Optional[tuple[str, ...]] = None  # the signals each run records (None: all)
     name: str = "sweep"
     path: Optional[Path] = None
     text: Optional[str] = None
@@ -74,7 +75,7 @@ _BASE_KEYS = ("preset", "config", "set")
 _AXIS_KEYS = ("field", "name", "values", "linspace", "logspace", "range", "scale")
 
 
-_SWEEP_KEYS = ("name", "design", "samples", "seed", "seeds", "metrics", "window", "invalid")
+_SWEEP_KEYS = ("name", "design", "samples", "seed", "seeds", "metrics", "window", "invalid", "record")
 
 
 def _unknown(d: Mapping[str, Any], valid: Sequence[str], where: str) -> None:
@@ -281,6 +282,7 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
     if invalid not in ("error", "record"):
         raise SpecError(f"[sweep] invalid: expected 'error' (stop before running) or 'record' (keep the point as a "
                         f"config_error row), got {invalid!r}")
+    record = _parse_record(sw["record"], metrics) if "record" in sw else None
     sname = sw.get("name", name)
     if not isinstance(sname, str):
         raise SpecError(f"[sweep] name: expected a string, got {sname!r}")
@@ -311,7 +313,23 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
     if seeds is not None and "sampling.seed" in flds:
         raise SpecError("[sweep] seeds and an axis on sampling.seed: use one or the other")
     return Spec(base=base, base_source=source, axes=axes, design=design, samples=samples, design_seed=dseed,
-                seeds=seeds, metrics=tuple(metrics), window=window, invalid=invalid, name=sname)
+                seeds=seeds, metrics=tuple(metrics), window=window, invalid=invalid, record=record, name=sname)
+
+
+def _parse_record(rec: Any, metrics: Sequence[str]) -> tuple[str, ...]:
+    """[sweep] record: the signal names each run records, a superset of what the metrics read."""
+    from avservo.api import SIGNAL_NAMES
+
+    if not isinstance(rec, list) or not all(isinstance(n, str) for n in rec):
+        raise SpecError(f"[sweep] record: expected a list of signal names, got {rec!r}")
+    for n in rec:
+        if n not in SIGNAL_NAMES:
+            raise SpecError(f"[sweep] record: unknown signal {n!r}; valid: {', '.join(SIGNAL_NAMES)}")
+    missing = sorted({n for m in metrics for n in METRICS[m].needs} - set(rec))
+    if missing:
+        raise SpecError(f"[sweep] record: the metrics read {', '.join(missing)}, which the list leaves out; "
+                        f"add {', '.join(repr(n) for n in missing)}")
+    return tuple(n for n in SIGNAL_NAMES if n in rec)
 
 
 def load_spec(path: str | Path) -> Spec:

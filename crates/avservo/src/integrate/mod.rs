@@ -1,11 +1,13 @@
-//! ODE integrators on fixed-size states: fixed-step RK4 and adaptive explicit pairs with dense
-//! output (Dormand-Prince 5(4), Tsitouras 5(4), Dormand-Prince 8(5,3)) on one engine (`erk`).
-//! Stage buffers live on the stack; a step does no heap allocation.
+//! ODE integrators on fixed-size states: fixed-step RK4, adaptive explicit pairs with dense
+//! output (Dormand-Prince 5(4), Tsitouras 5(4), Dormand-Prince 8(5,3)) on one engine (`erk`), and
+//! the variable-order implicit BDF/NDF of ode15s (`bdf`). Stage buffers, differences, Jacobian
+//! and LU live on the stack; a step does no heap allocation.
 //!
 //! Why not a crate: ode_solvers (DOPRI5, DOP853) allocates its output Vec per step and has no hook
 //! to stop on a singular Jacobian with the partial result; diffsol targets large/implicit problems.
 //! The engine is ~300 lines, each tableau a file; all are tested against analytic solutions.
 
+pub mod bdf;
 mod dop853;
 mod dopri5;
 pub mod erk;
@@ -13,6 +15,7 @@ mod rk4;
 pub mod step_size;
 mod tsit5;
 
+pub use bdf::{Bdf, BdfRun};
 pub use dop853::{Dop853, Dop853Run, DormandPrince853};
 pub use dopri5::{Dopri5, Dopri5Run, DormandPrince54};
 pub use erk::{Erk, ErkRun, Tableau};
@@ -37,6 +40,10 @@ pub struct Stats {
     pub n_accepted: usize,
     pub n_rejected: usize,
     pub n_rhs: usize,
+    /// implicit methods (`bdf`): Jacobian evaluations (their RHS evaluations are in n_rhs) and
+    /// LU factorizations of the iteration matrix; 0 for the explicit pairs
+    pub n_jac: usize,
+    pub n_lu: usize,
     pub h_min: f64,
     pub h_max: f64,
 }

@@ -1,0 +1,63 @@
+//! BDF against the explicit pairs on bench/work_precision.py's loop (preset `paper`, gamma_1 =
+//! gamma_2 = 1e-5, steady-state filters, 100 s, output every 0.01 s): per tolerance the RHS
+//! evaluations, Jacobians, LU factorizations, max |e_c - e_c_ref| [px] against dopri5 at 1e-12
+//! (the work-precision reference) and the median thread CPU time of `simulate` over rounds that
+//! rotate the methods.
+//!
+//!   nice -n 10 cargo run --release -p avservo-bench --example bdf_scan [rounds]
+
+use avservo::config::{FilterInit, Method};
+use avservo::{simulate, Config, Trajectory};
+
+fn cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+fn e_c(tr: &Trajectory) -> Vec<[f64; 2]> {
+    tr.signals.iter().map(|r| [r[10], r[11]]).collect()
+}
+
+fn main() {
+    let rounds: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(3);
+    let mut base = Config::preset("paper").unwrap();
+    base.control.gamma_1 = 1e-5;
+    base.control.gamma_2 = 1e-5;
+    base.initial.filters = FilterInit::SteadyState;
+    base.solver.duration = 100.0;
+    base.solver.output_dt = 0.01;
+    let mut rc = base.clone();
+    rc.solver.method = Method::Dopri5;
+    rc.solver.rtol = 1e-12;
+    rc.solver.atol = 1e-12;
+    rc.solver.max_steps = 100_000_000;
+    let reference = e_c(&simulate(&rc, &mut |_| true).expect("reference"));
+    let tols = [1e-3, 10f64.powf(-3.5), 1e-4, 10f64.powf(-4.5), 1e-5, 10f64.powf(-5.5), 1e-6, 1e-7, 1e-8, 1e-9];
+    let methods = [("dopri5", Method::Dopri5), ("tsit5", Method::Tsit5), ("bdf", Method::Bdf)];
+    println!("method tol n_rhs n_steps n_rejected n_jac n_lu max_err_e_c_px cpu_ms_median");
+    for tol in tols {
+        let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); methods.len()];
+        let mut last: Vec<Option<Trajectory>> = vec![None, None, None];
+        for r in 0..rounds {
+            for k in 0..methods.len() {
+                let i = (k + r) % methods.len();
+                let mut c = base.clone();
+                c.solver.method = methods[i].1;
+                c.solver.rtol = tol;
+                c.solver.atol = tol;
+                let t0 = cpu_s();
+                let tr = simulate(&c, &mut |_| true).expect("run");
+                cpu[i].push((cpu_s() - t0) * 1e3);
+                last[i] = Some(tr);
+            }
+        }
+        for (i, (name, _)) in methods.iter().enumerate() {
+            let tr = last[i].as_ref().unwrap();
+            let err = e_c(tr).iter().zip(&reference).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
+            cpu[i].sort_by(f64::total_cmp);
+            let s = tr.stats;
+            println!("{name} {tol:.3e} {} {} {} {} {} {err:.3e} {:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu, cpu[i][cpu[i].len() / 2]);
+        }
+    }
+}
