@@ -1,4 +1,4 @@
-"""Recording only the signals asked for (``signals=[...]`` in simulate and simulate_many, ``record`` in a
+"""The BDF method's place in the config, and recording only the signals asked for (``signals=[...]`` in simulate and simulate_many, ``record`` in a
 sweep spec): the values are the full recording's bit for bit, the core hands over only those columns,
 unknown names are errors naming the valid ones, and the allocation-free reads of ``Controller``."""
 from __future__ import annotations
@@ -176,3 +176,13 @@ def test_baseline_has_no_state_to_read():
         ctrl.read_state()
     with pytest.raises(avservo.ConfigError, match="controller.kind"):
         ctrl.state_into(np.empty(22))
+
+
+def test_bdf_runs_the_continuous_loop_and_is_refused_in_the_sampled_one():
+    # the sampled loop's torque jumps at every tick: a multistep method would restart at order 1
+    r = avservo.simulate(_cfg(**{"solver.method": "bdf", "solver.rtol": 1e-8, "solver.atol": 1e-8}))
+    ref = avservo.simulate(_cfg(**{"solver.rtol": 1e-11, "solver.atol": 1e-11}))
+    assert r.stats["method"] == "bdf" and r.stats["n_rhs"] > 0
+    assert np.abs(r.e_c - ref.e_c).max() < 1e-4
+    with pytest.raises(avservo.ConfigError, match="solver.method = bdf.*sampled"):
+        avservo.simulate(_cfg("sampled", **{"solver.method": "bdf"}))

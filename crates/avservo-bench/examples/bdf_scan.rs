@@ -7,7 +7,8 @@
 //!   nice -n 10 cargo run --release -p avservo-bench --example bdf_scan [rounds]
 
 use avservo::config::{FilterInit, Method};
-use avservo::{simulate, Config, Trajectory};
+use avservo::integrate::{Bdf, Integrator, Stats};
+use avservo::{simulate, ClosedLoop, Config, Trajectory};
 
 fn cpu_s() -> f64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
@@ -17,6 +18,25 @@ fn cpu_s() -> f64 {
 
 fn e_c(tr: &Trajectory) -> Vec<[f64; 2]> {
     tr.signals.iter().map(|r| [r[10], r[11]]).collect()
+}
+
+/// The loop integrated by scipy's BDF algorithm (a new LU at every step-size or order change):
+/// its e_c on the grid, statistics and thread CPU time [ms].
+fn scipy_rule(cfg: &Config) -> (Vec<[f64; 2]>, Stats, f64) {
+    let sys = ClosedLoop::new(cfg).unwrap();
+    let x0 = sys.initial_state(cfg);
+    let grid = avservo::simulate::output_grid(cfg);
+    let mut ec = Vec::with_capacity(grid.len());
+    let mut bdf = Bdf { reuse_lu: false, ..Bdf::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps) };
+    let t0 = cpu_s();
+    let st = bdf
+        .integrate(&sys, 0.0, &x0, &grid, &mut |_, t, x| {
+            let mut row = [0.0; avservo::N_SIGNALS];
+            sys.signals(t, x, &mut row);
+            ec.push([row[10], row[11]]);
+        }, &mut |_| true)
+        .unwrap();
+    (ec, st, (cpu_s() - t0) * 1e3)
 }
 
 fn main() {
@@ -59,5 +79,11 @@ fn main() {
             let s = tr.stats;
             println!("{name} {tol:.3e} {} {} {} {} {} {err:.3e} {:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu, cpu[i][cpu[i].len() / 2]);
         }
+        let mut c = base.clone();
+        c.solver.rtol = tol;
+        c.solver.atol = tol;
+        let (ec, s, ms) = scipy_rule(&c);
+        let err = ec.iter().zip(&reference).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
+        println!("bdf-scipy-lu-rule {tol:.3e} {} {} {} {} {} {err:.3e} {ms:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu);
     }
 }

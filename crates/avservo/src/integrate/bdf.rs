@@ -82,67 +82,69 @@ fn change_d<const N: usize>(d: &mut [SVector<f64, N>; ND], order: usize, factor:
     d[..=order].copy_from_slice(&new[..=order]);
 }
 
-/// LU factors with partial pivoting of an N x N matrix, in place (nalgebra's LU needs typenum
-/// bounds a generic const N does not meet): L below the diagonal (unit diagonal), U on and above.
+/// LU factors with partial pivoting of an N x N matrix (nalgebra's LU needs typenum bounds a
+/// generic const N does not meet), rows stored contiguously so the inner loops vectorize: L below
+/// the diagonal (unit diagonal), U on and above.
 #[derive(Debug, Clone, Copy)]
 pub struct Lu<const N: usize> {
-    lu: SMatrix<f64, N, N>,
+    rows: [[f64; N]; N],
     piv: [usize; N],
 }
 
 impl<const N: usize> Lu<N> {
-    /// The factors of `a`; None when a pivot is zero (singular).
-    pub fn new(mut a: SMatrix<f64, N, N>) -> Option<Self> {
+    /// The factors of `a`; None when a pivot is zero or not finite (singular).
+    pub fn new(a: SMatrix<f64, N, N>) -> Option<Self> {
+        let mut rows = [[0.0; N]; N];
+        for (i, row) in rows.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = a[(i, j)];
+            }
+        }
         let mut piv = [0usize; N];
         for k in 0..N {
             let mut p = k;
             for i in k + 1..N {
-                if a[(i, k)].abs() > a[(p, k)].abs() {
+                if rows[i][k].abs() > rows[p][k].abs() {
                     p = i;
                 }
             }
             piv[k] = p;
-            if a[(p, k)] == 0.0 || !a[(p, k)].is_finite() {
+            if rows[p][k] == 0.0 || !rows[p][k].is_finite() {
                 return None;
             }
-            if p != k {
-                a.swap_rows(p, k);
-            }
-            let inv = 1.0 / a[(k, k)];
-            for i in k + 1..N {
-                let l = a[(i, k)] * inv;
-                a[(i, k)] = l;
+            rows.swap(p, k);
+            let (top, rest) = rows.split_at_mut(k + 1);
+            let pivot_row = &top[k];
+            let inv = 1.0 / pivot_row[k];
+            for row in rest.iter_mut() {
+                let l = row[k] * inv;
+                row[k] = l;
                 if l != 0.0 {
-                    for j in k + 1..N {
-                        a[(i, j)] -= l * a[(k, j)];
+                    for (r, p) in row[k + 1..].iter_mut().zip(&pivot_row[k + 1..]) {
+                        *r -= l * p;
                     }
                 }
             }
         }
-        Some(Lu { lu: a, piv })
+        Some(Lu { rows, piv })
     }
 
     /// x with A x = b.
     pub fn solve(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
-        let mut x = *b;
+        let mut x = [0.0; N];
+        x.copy_from_slice(b.as_slice());
         for k in 0..N {
-            x.swap_rows(k, self.piv[k]);
+            x.swap(k, self.piv[k]);
         }
         for i in 0..N {
-            let mut s = x[i];
-            for j in 0..i {
-                s -= self.lu[(i, j)] * x[j];
-            }
-            x[i] = s;
+            let s: f64 = self.rows[i][..i].iter().zip(&x[..i]).map(|(l, v)| l * v).sum();
+            x[i] -= s;
         }
         for i in (0..N).rev() {
-            let mut s = x[i];
-            for j in i + 1..N {
-                s -= self.lu[(i, j)] * x[j];
-            }
-            x[i] = s / self.lu[(i, i)];
+            let s: f64 = self.rows[i][i + 1..].iter().zip(&x[i + 1..]).map(|(u, v)| u * v).sum();
+            x[i] = (x[i] - s) / self.rows[i][i];
         }
-        x
+        SVector::<f64, N>::from_column_slice(&x)
     }
 }
 
@@ -363,6 +365,11 @@ impl<const N: usize> BdfRun<N> {
                     };
                     if nw.converged || current_jac {
                         break nw;
+                    }
+                    // a kept LU of an older c failed: refactor with the Jacobian first
+                    if cfg.reuse_lu && self.c_lu != c {
+                        self.lu = None;
+                        continue;
                     }
                     let mut f = SVector::<f64, N>::zeros();
                     sys.rhs(t_new, &x_predict, &mut f);
