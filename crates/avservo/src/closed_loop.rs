@@ -95,12 +95,13 @@ impl ClosedLoop {
     /// computed as `eval` does (the same values bit for bit).
     #[inline]
     fn row(&self, t: f64, x: &State, sel: Selection) -> Signals {
-        const CONTROLLER: [&str; 5] = ["r", "tau", "v", "sigma", "V_r"];
-        const CAMERA: [&str; 4] = ["y", "y_c", "e_c", "y_c_meas"];
+        const CONTROLLER: Selection = Selection::of(&["r", "tau", "v", "sigma", "V_r"]);
+        const CAMERA: Selection = Selection::of(&["y", "y_c", "e_c", "y_c_meas"]);
+        const V_R: Selection = Selection::of(&["V_r"]);
         let nan = Vector2::repeat(f64::NAN);
-        let e = if sel.is_all() || CONTROLLER.iter().any(|n| sel.has_name(n)) {
+        let e = if sel.intersects(CONTROLLER) {
             self.eval(t, x)
-        } else if CAMERA.iter().any(|n| sel.has_name(n)) {
+        } else if sel.intersects(CAMERA) {
             let y = self.arm.forward_kinematics_trig(&Trig::new(&v2(x, idx::Q)));
             let y_c = self.camera.project(&y);
             let e_c = y_c - v2(x, idx::Y_CD);
@@ -109,7 +110,7 @@ impl ClosedLoop {
             Eval { dx: State::zeros(), y: nan, y_c: nan, e_c: nan, r: nan, tau: nan, v: nan, sigma: nan }
         };
         let a_hat = Vector5::from_column_slice(&x.as_slice()[idx::A_HAT..idx::A_HAT + 5]);
-        let v_r = if sel.has_name("V_r") {
+        let v_r = if sel.intersects(V_R) {
             let m = self.arm.inertia(&v2(x, idx::Q));
             self.controller.slotine_li.lyapunov(&e.sigma, &m, &a_hat, &self.arm.a)
         } else {

@@ -100,6 +100,25 @@ pub fn val2(x: &[f64], at: usize) -> [f64; 2] {
     [x[at], x[at + 1]]
 }
 
+/// The SIGNAL_LAYOUT index of `name` (a panic, at compile time in a const, if there is none).
+pub const fn index(name: &str) -> usize {
+    let mut i = 0;
+    while i < SIGNAL_LAYOUT.len() {
+        let (a, b) = (SIGNAL_LAYOUT[i].0.as_bytes(), name.as_bytes());
+        if a.len() == b.len() {
+            let mut j = 0;
+            while j < a.len() && a[j] == b[j] {
+                j += 1;
+            }
+            if j == a.len() {
+                return i;
+            }
+        }
+        i += 1;
+    }
+    panic!("no such signal")
+}
+
 /// The signals a run records: a set of SIGNAL_LAYOUT indices (every signal by default).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Selection(u32);
@@ -131,6 +150,23 @@ impl Selection {
             }
         }
         Ok(Selection(bits))
+    }
+
+    /// The signals named, at compile time (an unknown name fails to compile).
+    pub const fn of(names: &[&str]) -> Selection {
+        let mut bits = 0u32;
+        let mut k = 0;
+        while k < names.len() {
+            bits |= 1 << index(names[k]);
+            k += 1;
+        }
+        Selection(bits)
+    }
+
+    /// True if any signal of `other` is recorded.
+    #[inline(always)]
+    pub fn intersects(self, other: Selection) -> bool {
+        self.0 & other.0 != 0
     }
 
     /// True if signal `i` (its SIGNAL_LAYOUT index) is recorded.
