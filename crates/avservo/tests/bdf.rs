@@ -7,20 +7,8 @@ use avservo::integrate::{Bdf, Dopri5, Integrator, OdeSystem, Stats};
 use avservo::Divergence;
 use nalgebra::{SMatrix, SVector};
 
-/// x'' = -w^2 x plus a decaying mode z' = -z: x = cos(w t), z = exp(-t).
-struct Osc {
-    w: f64,
-}
-impl OdeSystem<3> for Osc {
-    fn rhs(&self, _t: f64, x: &SVector<f64, 3>, dx: &mut SVector<f64, 3>) {
-        dx[0] = x[1];
-        dx[1] = -self.w * self.w * x[0];
-        dx[2] = -x[2];
-    }
-}
-fn exact(w: f64, t: f64) -> SVector<f64, 3> {
-    SVector::<f64, 3>::new((w * t).cos(), -w * (w * t).sin(), (-t).exp())
-}
+mod common;
+use common::{exact, BlowUp, Osc, Stiff};
 
 /// scipy's algorithm (a new LU at every change of step size or order).
 fn scipy_bdf(tol: f64) -> Bdf {
@@ -114,16 +102,6 @@ fn dense_output_is_accurate_between_steps() {
     assert!(err < 1.01 * SCIPY_OSC_GRID_005[2].1, "dense output error {err:e}");
 }
 
-/// x' = -lambda (x - cos t) - sin t, x(0) = 1: x = cos t for any lambda.
-struct Stiff {
-    lambda: f64,
-}
-impl OdeSystem<1> for Stiff {
-    fn rhs(&self, t: f64, x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
-        dx[0] = -self.lambda * (x[0] - t.cos()) - t.sin();
-    }
-}
-
 #[test]
 fn stiff_mode_does_not_bound_the_step() {
     let grid: Vec<f64> = (0..=100).map(|k| k as f64 * 0.1).collect();
@@ -158,14 +136,6 @@ fn finite_difference_jacobian_and_lu_solve() {
     assert!((a * xs - b).abs().max() < 1e-14);
     // a zero pivot column is singular
     assert!(Lu::new(SMatrix::<f64, 2, 2>::new(1.0, 0.0, 2.0, 0.0)).is_none());
-}
-
-/// x' = x^2, x(0) = 1 blows up at t = 1.
-struct BlowUp;
-impl OdeSystem<1> for BlowUp {
-    fn rhs(&self, _t: f64, x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
-        dx[0] = x[0] * x[0];
-    }
 }
 
 #[test]

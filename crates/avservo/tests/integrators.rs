@@ -1,23 +1,11 @@
 //! Integrators against analytic solutions.
 
 use avservo::integrate::erk::fixed_step;
-use avservo::integrate::{Dop853, Dopri5, DormandPrince54, DormandPrince853, Integrator, OdeSystem, Rk4, Tsit5, Tsitouras54};
+use avservo::integrate::{Dop853, Dopri5, DormandPrince54, DormandPrince853, Integrator, Rk4, Tsit5, Tsitouras54};
 use nalgebra::SVector;
 
-/// Harmonic oscillator x'' = -w^2 x plus a decaying mode z' = -z: x = cos(w t), z = exp(-t).
-struct Osc {
-    w: f64,
-}
-impl OdeSystem<3> for Osc {
-    fn rhs(&self, _t: f64, x: &SVector<f64, 3>, dx: &mut SVector<f64, 3>) {
-        dx[0] = x[1];
-        dx[1] = -self.w * self.w * x[0];
-        dx[2] = -x[2];
-    }
-}
-fn exact(w: f64, t: f64) -> SVector<f64, 3> {
-    SVector::<f64, 3>::new((w * t).cos(), -w * (w * t).sin(), (-t).exp())
-}
+mod common;
+use common::{exact, BlowUp, Osc, Stiff};
 
 fn max_error(integ: &mut impl Integrator<3>, t_out: &[f64]) -> (f64, avservo::integrate::Stats) {
     let sys = Osc { w: 2.0 };
@@ -52,15 +40,8 @@ fn step_budget_stops_with_statistics() {
     assert!(e.t > 0.0 && e.t < 10.0);
 }
 
-/// x' = x^2, x(0) = 1 blows up at t = 1: the adaptive scheme stops with a step-size collapse near
-/// t = 1, the fixed-step one with a non-finite state; both report where.
-struct BlowUp;
-impl OdeSystem<1> for BlowUp {
-    fn rhs(&self, _t: f64, x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
-        dx[0] = x[0] * x[0];
-    }
-}
-
+// x' = x^2, x(0) = 1 blows up at t = 1: the adaptive scheme stops with a step-size collapse near
+// t = 1, the fixed-step one with a non-finite state; both report where.
 #[test]
 fn finite_time_blow_up_stops_with_step_size_collapse() {
     let x0 = SVector::<f64, 1>::new(1.0);
@@ -240,17 +221,6 @@ fn adaptive_pairs_dense_output_is_accurate_between_steps() {
             "{name}: steps should span several output points"
         );
         assert!(err < 1e-6, "{name}: dense output error {err:e}");
-    }
-}
-
-/// x' = -lambda (x - cos t) - sin t, x(0) = 1: x = cos t for any lambda; with lambda = 200 (the
-/// closed loop's fastest real mode) explicit steps are bounded by stability, not accuracy.
-struct Stiff {
-    lambda: f64,
-}
-impl OdeSystem<1> for Stiff {
-    fn rhs(&self, t: f64, x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
-        dx[0] = -self.lambda * (x[0] - t.cos()) - t.sin();
     }
 }
 

@@ -8,7 +8,7 @@
 //! explicit pairs' (`erk`). Everything lives on the stack: a step does no heap allocation.
 
 use super::step_size::{rms_scaled, StepSizeController};
-use super::{finite, Integrator, OdeSystem, Stats, Stopped};
+use super::{finite, stop_after_step, Integrator, OdeSystem, Stats, Stopped};
 use crate::error::Divergence;
 use nalgebra::{SMatrix, SVector};
 
@@ -453,16 +453,7 @@ impl<const N: usize> BdfRun<N> {
                 observe(*next_out, to, &xs);
                 *next_out += 1;
             }
-            let stop = if !finite(&x_new) {
-                Some(Divergence::NonFinite)
-            } else if let Some(reason) = sys.check(t_new, &x_new) {
-                Some(reason)
-            } else if !progress(t_new) {
-                Some(Divergence::Interrupted)
-            } else {
-                None
-            };
-            if let Some(reason) = stop {
+            if let Some(reason) = stop_after_step(sys, t_new, &x_new, progress) {
                 return Err(self.stopped(reason));
             }
         }

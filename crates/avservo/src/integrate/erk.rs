@@ -4,7 +4,7 @@
 //! Stage buffers live on the stack; a step does no heap allocation.
 
 use super::step_size::{rms_scaled, StepSizeController};
-use super::{finite, OdeSystem, Stats, Stopped};
+use super::{stop_after_step, OdeSystem, Stats, Stopped};
 use crate::error::Divergence;
 use nalgebra::SVector;
 use std::marker::PhantomData;
@@ -292,16 +292,7 @@ impl<T: Tableau<S, W>, const N: usize, const S: usize, const W: usize> ErkRun<T,
             t = t_new;
             x = x_new;
             k[0] = k[S - 1];
-            let stop = if !finite(&x) {
-                Some(Divergence::NonFinite)
-            } else if let Some(reason) = sys.check(t, &x) {
-                Some(reason)
-            } else if !progress(t) {
-                Some(Divergence::Interrupted)
-            } else {
-                None
-            };
-            if let Some(reason) = stop {
+            if let Some(reason) = stop_after_step(sys, t, &x, progress) {
                 self.t = t;
                 self.x = x;
                 self.h = h;

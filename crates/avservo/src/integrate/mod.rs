@@ -87,3 +87,18 @@ pub trait Integrator<const N: usize> {
 fn finite<const N: usize>(x: &SVector<f64, N>) -> bool {
     x.iter().all(|v| v.is_finite())
 }
+
+/// Why an adaptive run stops after an accepted step to (t, x), if it does: a non-finite state, the
+/// system's own check, or an interrupt (`progress(t)` false).
+#[inline]
+fn stop_after_step<const N: usize, Y: OdeSystem<N>>(sys: &Y, t: f64, x: &SVector<f64, N>, progress: &mut dyn FnMut(f64) -> bool) -> Option<Divergence> {
+    if !finite(x) {
+        Some(Divergence::NonFinite)
+    } else if let Some(reason) = sys.check(t, x) {
+        Some(reason)
+    } else if !progress(t) {
+        Some(Divergence::Interrupted)
+    } else {
+        None
+    }
+}
