@@ -8,7 +8,7 @@
 //! explicit pairs' (`erk`). Everything lives on the stack: a step does no heap allocation.
 
 use super::step_size::{rms_scaled, StepSizeController};
-use super::{finite, stop_after_step, Integrator, OdeSystem, Stats, Stopped};
+use super::{finite, observe_start, stop_after_step, Integrator, OdeSystem, Stats, Stopped};
 use crate::error::Divergence;
 use nalgebra::{SMatrix, SVector};
 
@@ -529,11 +529,7 @@ impl<const N: usize> Integrator<N> for Bdf {
             Some(&t) => t,
             None => return Ok(Stats::default()),
         };
-        let mut next_out = 0usize;
-        while next_out < t_out.len() && t_out[next_out] <= t0 {
-            observe(next_out, t_out[next_out], x0);
-            next_out += 1;
-        }
+        let mut next_out = observe_start(t0, x0, t_out, observe);
         if next_out == t_out.len() {
             return Ok(Stats::default());
         }

@@ -4,7 +4,7 @@
 //! Stage buffers live on the stack; a step does no heap allocation.
 
 use super::step_size::{rms_scaled, StepSizeController};
-use super::{stop_after_step, OdeSystem, Stats, Stopped};
+use super::{observe_start, stop_after_step, OdeSystem, Stats, Stopped};
 use crate::error::Divergence;
 use nalgebra::SVector;
 use std::marker::PhantomData;
@@ -331,11 +331,7 @@ pub(super) fn integrate<
         None => return Ok(Stats::default()),
     };
     let mut run = ErkRun::<T, N, S, W>::start(cfg, sys, t0, x0);
-    let mut next_out = 0usize;
-    while next_out < t_out.len() && t_out[next_out] <= t0 {
-        observe(next_out, t_out[next_out], x0);
-        next_out += 1;
-    }
+    let mut next_out = observe_start(t0, x0, t_out, observe);
     run.advance(
         cfg,
         sys,

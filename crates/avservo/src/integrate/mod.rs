@@ -88,6 +88,16 @@ fn finite<const N: usize>(x: &SVector<f64, N>) -> bool {
     x.iter().all(|v| v.is_finite())
 }
 
+/// Serves the output times t_out[..] <= t0 with x0; the index of the first later one.
+fn observe_start<const N: usize>(t0: f64, x0: &SVector<f64, N>, t_out: &[f64], observe: &mut dyn FnMut(usize, f64, &SVector<f64, N>)) -> usize {
+    let mut next_out = 0usize;
+    while next_out < t_out.len() && t_out[next_out] <= t0 {
+        observe(next_out, t_out[next_out], x0);
+        next_out += 1;
+    }
+    next_out
+}
+
 /// Why an adaptive run stops after an accepted step to (t, x), if it does: a non-finite state, the
 /// system's own check, or an interrupt (`progress(t)` false).
 #[inline]
