@@ -31,6 +31,7 @@ nav:
       - Notation: notation.md
       - avservo reproduce: reproduction.md
       - The reproduction report: reproduction-output/report.md
+      - How the reports reason: how-reports-reason.md
   - API reference:
       - reference/index.md
       - Running a loop: reference/api.md

@@ -66,15 +66,21 @@ def main(argv=None) -> dict:
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(7.5, 3.8), layout="constrained")
+    # one panel per controller (the others in grey behind it), so that every trace is readable
+    done = [(k, r) for k, r in zip(KINDS, results) if hasattr(r, "e_c")]
+    fig = Figure(figsize=(7.5, 1.55 * max(len(done), 1) + 0.9), layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.subplots()
-    for kind, r in zip(KINDS, results):
-        if hasattr(r, "e_c"):
-            ax.semilogy(r.t[1:], np.maximum(np.linalg.norm(r.e_c[1:], axis=1), 1e-6), lw=1.1, label=kind)
-    ax.set(xlabel="t [s]", ylabel="|e_c| [px]", title="Image error, camera believed 20 % and 0.15 rad off")
-    ax.grid(True, alpha=0.3)
-    ax.legend(ncol=3, fontsize=8)
+    axs = fig.subplots(max(len(done), 1), 1, sharex=True, sharey=True, squeeze=False)[:, 0]
+    for ax, (kind, r) in zip(axs, done):
+        for other, q in done:
+            if other != kind:
+                ax.semilogy(q.t[1:], np.maximum(np.linalg.norm(q.e_c[1:], axis=1), 1e-6), lw=0.7, color="0.8")
+        ax.semilogy(r.t[1:], np.maximum(np.linalg.norm(r.e_c[1:], axis=1), 1e-6), lw=1.1, color="C0")
+        ax.set_ylabel("|e_c| [px]")
+        ax.set_title(f"{kind}: " + next(s for k, s, *_ in rows if k == kind), fontsize=9, loc="left")
+        ax.grid(True, alpha=0.3)
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle("Image error, camera believed 20 % and 0.15 rad off (grey: the other controllers)", fontsize=10)
     atomic.savefig(fig, out / "baselines.png", dpi=110)
     print(f"wrote {out}/baselines.md, baselines.csv, baselines.png")
     return {k: r for k, *r in rows}

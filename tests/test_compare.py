@@ -398,3 +398,75 @@ def test_designed_targets_met_missed_and_alone():
     assert "**Nominal cell at most 0.7 px: met** — 0.5 px [0.45, 0.55]." in s
     assert "**Torque chatter (last window) no higher than Kelly's: missed** — in 1 of the 2 cells" in s
     assert compare.designed_targets({**an, "controllers": ["paper", "kelly"]}) is None
+
+
+# ------------------------------------------- verdict rules on constructed runs tables (issue 23, items 2 and 3)
+
+def _runs(rms, failed=None, seeds=None, **metrics):
+    """A runs table of one controller in one cell: rms per seed (NaN where failed), the other metrics constant."""
+    n = len(rms)
+    failed = np.zeros(n, dtype=bool) if failed is None else np.asarray(failed, dtype=bool)
+    cols = {"seed": np.arange(n) if seeds is None else np.asarray(seeds), "failed": failed,
+            "fail_kind": np.array(["safe_stop" if f else None for f in failed], dtype=object),
+            "wall_s": np.full(n, 0.01)}
+    for m in compare.METRIC_NAMES:
+        cols[m] = np.asarray(metrics.get(m, np.full(n, math.nan if m == "safe_stop_t" else 1.0)), dtype=float)
+    cols["rms_e_c_last"] = np.where(failed, math.nan, np.asarray(rms, dtype=float))
+    cols["safe_stop_t"] = np.where(failed, 0.2, math.nan)
+    return cols
+
+
+def test_a_cell_of_identical_runs_is_one_deterministic_run_compared_by_value():
+    a = compare.cell_stats(_runs([1.0] * 20))
+    b = compare.cell_stats(_runs([1.1] * 20))
+    assert a["deterministic"] and b["deterministic"]
+    assert not compare.cell_stats(_runs([1.0] * 19 + [1.0000001]))["deterministic"]
+    o = compare.pair_outcome(a, b)
+    assert o["outcome"] == "wins" and o["basis"] == "deterministic"
+    s = compare.pair_sentence("paper", "kelly", a, b, o)
+    assert "one deterministic run each" in s and "values compared" in s and "interval" not in s
+    assert compare.pair_outcome(a, compare.cell_stats(_runs([1.0] * 20)))["outcome"] == "indistinguishable"
+
+
+def test_too_few_completed_runs_compare_failure_rates_with_wilson_intervals():
+    # issue 23 item 2: 0 of 20 against 1 of 20 completed; Wilson [0.839, 1] and [0.764, 0.991] overlap
+    a = compare.cell_stats(_runs([1.0] * 20, failed=[True] * 20, seeds=range(20)))
+    b = compare.cell_stats(_runs([2.0] + [1.0] * 19, failed=[False] + [True] * 19))
+    o = compare.pair_outcome(a, b)
+    assert o["outcome"] == "indistinguishable" and o["basis"] == "failures"
+    s = compare.pair_sentence("paper", "broyden", a, b, o)
+    assert f"fewer than {compare.MIN_COMPLETED} completed runs" in s and "[0.839, 1]" in s and "[0.764, 0.991]" in s
+    assert "loses" not in s
+    # 3 of 20 completed against 20 of 20: the failure rates separate, so paper loses on them, not on its errors
+    a = compare.cell_stats(_runs([0.5] * 20, failed=[False] * 3 + [True] * 17, seeds=range(20)))
+    b = compare.cell_stats(_runs(np.linspace(1, 2, 20)))
+    o = compare.pair_outcome(a, b)
+    assert o["outcome"] == "loses_failures" and o["ratio"] < 1
+    assert "**paper loses** against Kelly" in compare.pair_sentence("paper", "kelly", a, b, o)
+
+
+def _an(cells):
+    """An analysis dict over named cells ({cell: {controller: runs}}), the first the nominal one."""
+    keys = list(cells)
+    ctrls = list(cells[keys[0]])
+    return {"nominal": keys[0], "controllers": ctrls,
+            "factors": {"scale_error": {"levels": [{"value": float(i), "cell": k} for i, k in enumerate(keys)]}},
+            "cells": {k: {"by_controller": {c: compare.cell_stats(r) for c, r in v.items()}} for k, v in cells.items()}}
+
+
+def test_cells_that_repeat_a_schemes_runs_are_counted_once_and_said_so():
+    rng = np.random.default_rng(0)
+    paper = _runs(1.0 + 0.01 * rng.standard_normal(20))
+    cells = {"n": {"paper": paper, "kelly": _runs(2.0 + 0.01 * rng.standard_normal(20))}}
+    for i in (1, 2, 3):   # the paper's runs unchanged (its law ignores the factor), Kelly's worse each time
+        cells[f"c{i}"] = {"paper": {k: v.copy() for k, v in paper.items()},
+                          "kelly": _runs(2.0 + i + 0.01 * rng.standard_normal(20))}
+    an = _an(cells)
+    dup = compare.duplicate_cells(an, "paper", "kelly")
+    assert set(dup) == {"c1", "c2", "c3"} and all(d == {"who": ["paper"], "same_as": "n"} for d in dup.values())
+    v = compare.verdict(an)
+    s = next(x for x in v["summary"] if x["b"] == "kelly")
+    assert s["counts"] == {"wins": 1}
+    assert "**wins in 1 of 1 cells counted**" in s["sentence"]
+    assert "Not counted: 3 cells" in s["sentence"] and "paper's runs are identical to those of the nominal cell" \
+        in s["sentence"]

@@ -56,7 +56,7 @@ def _recompute(sig: dict, meta) -> dict:
 
 
 def test_writes_every_file(run: Path):
-    for name in ("config.toml", "signals.npz", "signals.csv", "metrics.json", "report.md", "report.html"):
+    for name in ("config.toml", "signals.npz", "signals.csv.gz", "metrics.json", "report.md", "report.html"):
         assert (run / name).is_file() and (run / name).stat().st_size > 0, name
     for stem in FIG_STEMS:
         f = run / "figures" / f"{stem}.png"
@@ -80,7 +80,7 @@ def test_metrics_json_matches_npz(run: Path):
 def test_metrics_json_matches_csv(run: Path):
     saved = json.loads((run / "metrics.json").read_text())
     z = np.load(run / "signals.npz")
-    sig = M.load_csv(run / "signals.csv")
+    sig = M.load_csv(run / "signals.csv.gz")
     for k in sig:  # %.17g round-trips float64 exactly
         assert np.array_equal(sig[k], z[k]), k
     _close(_recompute(sig, z), saved["main"])
@@ -115,7 +115,8 @@ def test_metrics_plain_numpy_npz(run: Path):
 def test_metrics_plain_numpy_csv(run: Path):
     import csv
     saved = json.loads((run / "metrics.json").read_text())["main"]
-    with open(run / "signals.csv", newline="") as fh:
+    import gzip
+    with gzip.open(run / "signals.csv.gz", "rt", newline="") as fh:
         rows = list(csv.reader(fh))
     head, data = rows[0], np.array(rows[1:], dtype=float)
     col = {n: data[:, i] for i, n in enumerate(head)}
@@ -138,7 +139,9 @@ def test_plain_numpy_check_catches_a_bad_metric():
 
 
 def test_csv_has_all_signals(run: Path):
-    header = (run / "signals.csv").read_text().splitlines()[0].split(",")
+    import gzip
+    with gzip.open(run / "signals.csv.gz", "rt") as fh:
+        header = fh.readline().strip().split(",")
     for k in ("t", "e_c_1", "e_c_2", "tau_1", "tau_2", "y_c_1", "y_cd_2", "theta_1_3", "theta_2_2", "a_hat_5", "V_r"):
         assert k in header, k
 

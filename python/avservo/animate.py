@@ -267,15 +267,17 @@ class _Scene:
         cam_lim = _limits(np.concatenate([run.y_cd[i_lo:i_hi + 1], run.y_c[i_lo:i_hi + 1]]))
         reach = 1.08 * (run.l1 + run.l2)
 
-        with matplotlib.rc_context({"font.size": 8.0, "axes.titlesize": 8.5, "legend.fontsize": 7.0, "axes.grid": True,
+        # fonts sized for the default 640 x 320 frame (about 14 px text), scaled with the frame below
+        with matplotlib.rc_context({"font.size": 11.0, "axes.titlesize": 12.0, "legend.fontsize": 10.0,
+                                    "xtick.labelsize": 10.0, "ytick.labelsize": 10.0, "axes.grid": True,
                                     "grid.alpha": 0.3}):
             # text and margins scale with the frame (the default frame is 8 x 4 inches at 80 dpi)
             dpi = _DPI * min(max(min(w / DEFAULT_SIZE[0], h / DEFAULT_SIZE[1]), 0.8), 4.0)
             fig = self.fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
             self.canvas: Any = FigureCanvasAgg(fig)   # (matplotlib's Agg methods are untyped)
             px = dpi / _DPI
-            fig.subplots_adjust(left=48 * px / w, right=1 - 8 * px / w, bottom=62 * px / h, top=1 - 44 * px / h,
-                                wspace=0.22)
+            fig.subplots_adjust(left=58 * px / w, right=1 - 8 * px / w, bottom=80 * px / h, top=1 - 52 * px / h,
+                                wspace=0.3)
             a_arm, a_cam = fig.subplots(1, 2)
             a_arm.set(xlim=(-reach, reach), ylim=(-reach, reach), xlabel="x [m]", ylabel="y [m]",
                       title="arm in its plane")
@@ -293,8 +295,8 @@ class _Scene:
             self.yd_pt, = a_cam.plot([], [], "x", color=_GREEN, ms=8, mew=2.0, zorder=6)
             self.ym_pt, = a_cam.plot([], [], "o", color=_BLUE, ms=6, mfc="none", mew=1.6, zorder=6)
             fig.legend(handles=[self.ee_tr, self.eed_tr, self.yd_tr, self.ym_tr], loc="lower center", ncol=4,
-                       frameon=False, handlelength=2.0, columnspacing=1.2)
-            self.head = fig.text(0.5, 1 - 12 * px / h, "", ha="center", va="center", fontsize=9.0)
+                       frameon=False, handlelength=1.6, columnspacing=0.9, handletextpad=0.4, borderaxespad=0.2)
+            self.head = fig.text(0.5, 1 - 14 * px / h, "", ha="center", va="center", fontsize=12.0)
         self.label = f"avservo: {run.title}   " if run.title else "avservo   "
         self.artists = (self.ee_tr, self.eed_tr, self.link, self.eed_pt, self.yd_tr, self.ym_tr, self.yd_pt,
                         self.ym_pt, self.head)

@@ -60,11 +60,12 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     return write_with(path, lambda p: p.write_bytes(data))
 
 
-def savez(path: str | Path, **arrays: Any) -> Path:
-    """``numpy.savez`` of ``arrays`` to ``path``, atomically; the path."""
+def savez(path: str | Path, *, compressed: bool = False, **arrays: Any) -> Path:
+    """``numpy.savez`` (``numpy.savez_compressed`` with ``compressed``) of ``arrays`` to ``path``, atomically; the
+    path."""
     def w(p: Path) -> None:
         with open(p, "wb") as f:
-            np.savez(f, **arrays)
+            (np.savez_compressed if compressed else np.savez)(f, **arrays)
     return write_with(path, w)
 
 
@@ -77,8 +78,17 @@ def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
 
 
 def write_csv(path: str | Path, names: list[str], data: np.ndarray) -> Path:
-    """A table as CSV: one header line of names, full float precision."""
-    return savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    """A table as CSV: one header line of names, full float precision; gzip-compressed when ``path`` ends in
+    ``.gz`` (with a zero timestamp, so that the same table gives the same bytes)."""
+    kw: dict[str, Any] = dict(delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    if not str(path).endswith(".gz"):
+        return savetxt(path, data, **kw)
+
+    def w(p: Path) -> None:
+        import gzip
+        with open(p, "wb") as f, gzip.GzipFile(fileobj=f, mode="wb", mtime=0) as z:
+            np.savetxt(z, data, **kw)
+    return write_with(path, w)
 
 
 def savefig(fig: Any, path: str | Path, **kw: Any) -> Path:

@@ -228,8 +228,11 @@ def columns_to_signals(names: Sequence[str], data: np.ndarray) -> dict[str, np.n
 
 
 def load_csv(path: str | PathLike[str]) -> dict[str, np.ndarray]:
-    """The signals of a signals.csv written by a command, by name (the inverse of :func:`flatten_columns`)."""
-    with open(path, encoding="utf-8") as fh:
+    """The signals of a signals.csv (or a gzip-compressed signals.csv.gz) written by a command, by name (the
+    inverse of :func:`flatten_columns`)."""
+    import gzip
+    with (gzip.open(path, "rt", encoding="utf-8") if str(path).endswith(".gz") else
+          open(path, encoding="utf-8")) as fh:
         names = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return columns_to_signals(names, data)

@@ -242,8 +242,8 @@ def _write_outputs(out: Path, args: argparse.Namespace, argv: Sequence[str], bas
               "a_hat_ratio), seed, status, failed, fail_kind, metrics, the core's wall time"),
              ("runs.csv", "the same table as CSV"), ("summary.json", "every number of the report"),
              ("config.toml", "the base config of the runs (before the grid's per-cell settings)"),
-             ("compare.toml", "the grid and the variant rules; `--config compare.toml` repeats this comparison"),
-             ("store/", "the runs as the sweep machinery stored them (resume)")]
+             ("compare.toml", "the grid and the variant rules; `--config compare.toml` repeats this comparison")]
+    # DIR/store (the runs as the sweep machinery stored them, for resuming) is not part of the output set: not listed
     files += [(f.path, f.caption) for f in figs.values()]
     import avservo
     ver = avservo.__version__

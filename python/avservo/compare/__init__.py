@@ -42,6 +42,7 @@ from avservo.compare.runs import (  # noqa: F401
     FAIL_INTERVAL,
     wilson,
     cell_stats,
+    run_identity,
     analyse,
 )
 from avservo.compare.spec import (  # noqa: F401
@@ -49,6 +50,8 @@ from avservo.compare.spec import (  # noqa: F401
     dump_doc,
 )
 from avservo.compare.verdict import (  # noqa: F401
+    MIN_COMPLETED,
+    duplicate_cells,
     pair_outcome,
     best_outcome,
     interval_text,
@@ -98,7 +101,10 @@ __all__ = [
     "FAIL_INTERVAL",
     "wilson",
     "cell_stats",
+    "run_identity",
     "analyse",
+    "MIN_COMPLETED",
+    "duplicate_cells",
     "pair_outcome",
     "best_outcome",
     "interval_text",

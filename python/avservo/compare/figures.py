@@ -98,7 +98,7 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     from matplotlib.colors import LogNorm
 
     from avservo.compare.cases import label
-    from avservo.sweep.figures import heatmap
+    from avservo.sweep.figures import FAIL, heatmap
     levels = an["factors"]["rate_latency"]["levels"]
     rates = list(dict.fromkeys(float(lv["value"][0]) for lv in levels))
     lats = list(dict.fromkeys(float(lv["value"][1]) for lv in levels))
@@ -122,12 +122,18 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     mesh = None
     flat = list(axs.ravel())
     for ax, name in zip(flat, ctrls):
-        mesh = heatmap(ax, rates, lats, cells_of[name], xlog=True, zlog=True, vlim=vlim)
+        mesh = heatmap(ax, rates, lats, cells_of[name], xlog=True, zlog=True, vlim=vlim, mark_some=False)
         with matplotlib.rc_context(RC):
             for (r, lat), z in cells_of[name].items():
+                some = 0 < z["failed"] < z["n"]
                 if math.isfinite(z["median"]):
-                    ax.text(r, lat, f"{z['median']:.2g}", ha="center", va="center", fontsize=7, color="w",
-                            path_effects=_outline())
+                    # the mean below the centre when the cell also carries a failed-some mark above it
+                    ax.annotate(f"{z['median']:.2g}", (r, lat), xytext=(0, -6 if some else 0), textcoords="offset points",
+                                ha="center", va="center", fontsize=7.5, color="w", path_effects=_outline())
+                if some:
+                    ax.annotate(f"▲ {z['failed']}/{z['n']} failed", (r, lat), xytext=(0, 7), textcoords="offset points",
+                                ha="center", va="center", fontsize=7, color=FAIL, fontweight="bold",
+                                path_effects=[_white()])
             ax.set_xticks(rates)
             ax.set_xticklabels([f"{r:g}" for r in rates])
             ax.minorticks_off()
@@ -141,9 +147,15 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
             cb = fig.colorbar(mesh, ax=flat[:len(ctrls)], shrink=0.9)
             use_log = isinstance(mesh.norm, LogNorm)
             cb.set_label(f"mean rms $|e_c|$, last {an['grid']['window']:g} s [px]" + (" (log)" if use_log else ""))
-    fig.suptitle(f"Frame rate × latency ({_duration(an)}; noise {an['grid']['nominal']['noise']:g} px). "
-                 "Grey with x: every run failed; triangle: some failed (excluded from the mean)", fontsize=9.5)
+    fig.suptitle(f"Frame rate × latency ({_duration(an)}; noise {an['grid']['nominal']['noise']:g} px). Number: the "
+                 "mean over the completed runs; grey with x: every run failed; ▲ k/n failed: some failed (excluded "
+                 "from the mean)", fontsize=9.5)
     return fig
+
+
+def _white() -> AbstractPathEffect:
+    from matplotlib import patheffects
+    return patheffects.withStroke(linewidth=2.2, foreground="w")
 
 
 def _outline() -> list[AbstractPathEffect]:

@@ -91,7 +91,9 @@ def _verdict(an: Mapping[str, Any]) -> Section:
     per_cell = ""
     if base:
         others = [s["b"] for s in base]
-        rows = [[compare.cell_name(an, key)] + [_outcome_word(vc["pairs"][b]) for b in others]
+        dups = {s["b"]: {k: {**d, "same_as_name": compare.cell_name(an, d["same_as"])}
+                         for k, d in (s.get("duplicates") or {}).items()} for s in base}
+        rows = [[compare.cell_name(an, key)] + [_outcome_word(vc["pairs"][b], dups[b].get(key)) for b in others]
                 for key, vc in v["cells"].items()]
         per_cell = table(["cell"] + [f"paper against {compare.label(b)}" for b in others], rows)
     bc = v["best_counts"]
@@ -101,7 +103,7 @@ def _verdict(an: Mapping[str, Any]) -> Section:
     failures = "; ".join(f"{compare.label(k)} {o['n_failed']} of {o['n_runs']} ({g(100 * o['failure_rate'])} %)"
                          for k, o in ov.items())
     return templates.section(
-        PKG, "verdict.md.j2", n_cells=an["n_cells"], against_baselines=[s["sentence"] for s in base],
+        PKG, "verdict.md.j2", n_cells=an["n_cells"], min_completed=compare.MIN_COMPLETED, against_baselines=[s["sentence"] for s in base],
         per_cell=per_cell, variants=[s["sentence"] for s in var],
         effort=[s["sentence"] for s in v.get("other_summary") or []], lowest=lowest, failures=failures,
         nominal=_nominal_text(an), nominal_sentences=an["verdict"]["cells"][an["nominal"]]["sentences"])
@@ -109,12 +111,20 @@ def _verdict(an: Mapping[str, Any]) -> Section:
 
 _WORDS = {"wins": "wins", "loses": "**loses**", "indistinguishable": "not distinguishable",
           "wins_b_failed": "wins (the baseline failed in every run)",
-          "loses_a_failed": "**loses** (the paper's scheme failed in every run)", "both_failed": "both failed"}
+          "loses_a_failed": "**loses** (the paper's scheme failed in every run)", "both_failed": "both failed",
+          "wins_failures": "wins (fewer failures)", "loses_failures": "**loses** (more failures)"}
 
 
-def _outcome_word(o: Mapping[str, Any]) -> str:
+def _outcome_word(o: Mapping[str, Any], dup: Mapping[str, Any] | None = None) -> str:
     w = _WORDS[o["outcome"]]
-    return w + (f", {g(o['ratio'])}" if o.get("ratio") is not None else "")
+    if o.get("basis") == "failures" and o["outcome"] == "indistinguishable":
+        w += " (failure rates)"
+    w += f", {g(o['ratio'])}" if o.get("ratio") is not None and o.get("basis") != "failures" else ""
+    if o.get("basis") == "deterministic":
+        w += " (one deterministic run each)"
+    if dup:
+        w += f" (not counted: {', '.join(compare.label(n) for n in dup['who'])} as at {dup['same_as_name']})"
+    return w
 
 
 def _nominal_text(an: Mapping[str, Any]) -> str:
@@ -146,7 +156,7 @@ def _summary_table(an: Mapping[str, Any]) -> Section:
                      _mci(st["chatter_last"]), wl))
     d.table(["controller", "nominal: rms |e_c| [px], mean [95 % interval]", "nominal: failed",
              "failed, whole grid", "nominal: rms |τ| [N m]", "nominal: chatter [N m/s]",
-             "cells: paper wins / loses / not distinguishable"], rows)
+             "cells: paper wins / loses / not distinguishable (repeated runs counted once)"], rows)
     return d
 
 
@@ -301,7 +311,8 @@ def _designed_targets(an: Mapping[str, Any]) -> Section:
     if pair:
         d.ul([pair[0]["sentence"]])
     d.p("**Targets** (issue 17; a cell's lowest counts only where the designed variant's interval separates from "
-        "every other controller's, or where no other controller completed a run):")
+        "every other controller's, or where no other controller completed a run; a controller with fewer than "
+        f"{compare.MIN_COMPLETED} completed runs is compared by failure rates):")
     d.ul(t["sentences"])
     rows = []
     for key, c in t["cells"].items():

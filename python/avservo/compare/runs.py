@@ -105,10 +105,33 @@ def _mean_ci(x: np.ndarray) -> dict[str, Optional[float]]:
     return {"mean": m, "lo": lo, "hi": hi}
 
 
+def _run_key(rows: Mapping[str, np.ndarray], i: int) -> tuple[Any, ...]:
+    """Run i's outcome and every metric of the runs table, to the last bit (NaN equal to NaN)."""
+    vals = tuple(float(np.asarray(rows[m], dtype=float)[i]).hex() for m in METRIC_NAMES if m in rows)
+    return (bool(np.asarray(rows["failed"])[i]), str(np.asarray(rows["fail_kind"], dtype=object)[i])) + vals
+
+
+def run_identity(rows: Mapping[str, np.ndarray]) -> tuple[bool, Optional[str]]:
+    """(deterministic, signature) of one controller's runs in one cell. deterministic: at least two runs and every
+    run identical to the first in its outcome and in every metric of the runs table, to the last bit (no random
+    source changed anything: one deterministic run, repeated). signature: a digest of the runs in seed order, equal
+    for two cells exactly when their runs are identical in the same sense (None without runs)."""
+    import hashlib
+    n = int(np.asarray(rows["failed"]).size)
+    if not n:
+        return False, None
+    keys = [_run_key(rows, i) for i in range(n)]
+    seeds = [int(s) for s in np.asarray(rows["seed"])]
+    h = hashlib.sha256(repr(sorted(zip(seeds, keys))).encode()).hexdigest()[:16]
+    return n >= 2 and all(k == keys[0] for k in keys), h
+
+
 def cell_stats(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
     """Statistics of the runs of one controller in one cell (rows: columns of runs_table restricted to them).
     Failed runs are counted and excluded from every mean. Keys as avservo.sensing.cell_stats where they mean the
-    same (n_runs, n_broken = failed runs, mean_rms_px, ci95_lo_px, ci95_hi_px)."""
+    same (n_runs, n_broken = failed runs, mean_rms_px, ci95_lo_px, ci95_hi_px); ``deterministic`` and
+    ``signature`` as :func:`run_identity`."""
+    det, sig = run_identity(rows)
     failed = np.asarray(rows["failed"], dtype=bool)
     ok = ~failed
     n, k = int(failed.size), int(failed.sum())
@@ -120,7 +143,7 @@ def cell_stats(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
         np.asarray(rows["safe_stop_t"], dtype=float)[failed], np.asarray(rows["t_end"], dtype=float)[failed])]
     vals = np.asarray(rows["rms_e_c_last"], dtype=float)
     return {
-        "n_runs": n, "n_broken": k, "n_completed": n - k,
+        "n_runs": n, "n_broken": k, "n_completed": n - k, "deterministic": det, "signature": sig,
         "failure_rate": k / n if n else None, "failure_lo": flo, "failure_hi": fhi,
         "fail_kinds": dict(Counter(fk)),
         "mean_rms_px": rms["mean"], "ci95_lo_px": rms["lo"], "ci95_hi_px": rms["hi"],

@@ -9,40 +9,85 @@ from typing import Any, Mapping, Optional, Sequence
 from avservo.compare.cases import BASELINES, DESIGNED, FACTORS, PAPER, PAPER_VARIANTS, label
 
 
-def pair_outcome(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
-    """Scheme a against scheme b in one cell, from their cell statistics.
+#: The fewest completed runs from which a scheme's mean rms |e_c| gets an interval the verdict compares; below it
+#: (in either scheme) two schemes are compared by their failure rates (Wilson intervals) instead.
+MIN_COMPLETED = 5
 
-    outcome: "wins" / "loses" (a's rms |e_c| interval lies wholly below / above b's), "indistinguishable" (the
-    intervals overlap, or one has fewer than two completed runs), "wins_b_failed" / "loses_a_failed" (only one
-    of them completed any run), "both_failed". ratio = mean(a) / mean(b) where both have completed runs.
-    fail: "less" / "more" when a's failure proportion's Wilson interval lies wholly below / above b's."""
+
+WIN = ("wins", "wins_b_failed", "wins_failures")
+
+
+LOSE = ("loses", "loses_a_failed", "loses_failures")
+
+
+def _det(st: Mapping[str, Any]) -> bool:
+    return bool(st.get("deterministic"))
+
+
+def pair_outcome(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
+    """Scheme a against scheme b in one cell, from their cell statistics (docs/how-reports-reason.md).
+
+    basis: which rule decided.
+    - "deterministic": both schemes' runs are one deterministic run repeated (cell_stats' ``deterministic``):
+      their values are compared, not intervals; "wins" / "loses" where a's value is below / above b's,
+      "indistinguishable" where they are equal; "wins_b_failed" / "loses_a_failed" / "both_failed" where the
+      run failed.
+    - "failures": either scheme completed fewer than MIN_COMPLETED runs: the failure proportions are compared
+      with their 95 % Wilson intervals; "wins_b_failed" / "loses_a_failed" where they separate and the worse one
+      completed no run, "wins_failures" / "loses_failures" where they separate otherwise, "both_failed" when
+      neither completed a run, else "indistinguishable".
+    - "intervals": "wins" / "loses" where a's rms |e_c| interval lies wholly below / above b's, else
+      "indistinguishable".
+    ratio = mean(a) / mean(b) where both have completed runs. fail: "less" / "more" when a's failure proportion's
+    Wilson interval lies wholly below / above b's."""
     na, nb = a["n_completed"], b["n_completed"]
     out: dict[str, Any] = {"ratio": None, "fail": None}
-    if na == 0 and nb == 0:
-        out["outcome"] = "both_failed"
-    elif na == 0:
-        out["outcome"] = "loses_a_failed"
-    elif nb == 0:
-        out["outcome"] = "wins_b_failed"
-    else:
-        ma, mb = a["mean_rms_px"], b["mean_rms_px"]
-        out["ratio"] = ma / mb if mb > 0 else (1.0 if ma == mb else math.inf)
-        la, ha, lb, hb = a["ci95_lo_px"], a["ci95_hi_px"], b["ci95_lo_px"], b["ci95_hi_px"]
-        if None in (la, ha, lb, hb):
-            out["outcome"] = "indistinguishable"
-            out["why"] = "fewer than two completed runs"
-        elif ha < lb:
-            out["outcome"] = "wins"
-        elif la > hb:
-            out["outcome"] = "loses"
-        else:
-            out["outcome"] = "indistinguishable"
-            out["why"] = "the intervals overlap"
     if a["n_runs"] and b["n_runs"]:
         if a["failure_hi"] < b["failure_lo"]:
             out["fail"] = "less"
         elif a["failure_lo"] > b["failure_hi"]:
             out["fail"] = "more"
+    if na and nb:
+        ma, mb = a["mean_rms_px"], b["mean_rms_px"]
+        out["ratio"] = ma / mb if mb > 0 else (1.0 if ma == mb else math.inf)
+    if _det(a) and _det(b):
+        out["basis"] = "deterministic"
+        if na == 0 and nb == 0:
+            out["outcome"] = "both_failed"
+        elif na == 0:
+            out["outcome"] = "loses_a_failed"
+        elif nb == 0:
+            out["outcome"] = "wins_b_failed"
+        elif a["mean_rms_px"] < b["mean_rms_px"]:
+            out["outcome"] = "wins"
+        elif a["mean_rms_px"] > b["mean_rms_px"]:
+            out["outcome"] = "loses"
+        else:
+            out["outcome"] = "indistinguishable"
+            out["why"] = "equal values"
+        return out
+    if na < MIN_COMPLETED or nb < MIN_COMPLETED:
+        out["basis"] = "failures"
+        if na == 0 and nb == 0:
+            out["outcome"] = "both_failed"
+        elif out["fail"] == "more":
+            out["outcome"] = "loses_a_failed" if na == 0 else "loses_failures"
+        elif out["fail"] == "less":
+            out["outcome"] = "wins_b_failed" if nb == 0 else "wins_failures"
+        else:
+            out["outcome"] = "indistinguishable"
+            out["why"] = (f"fewer than {MIN_COMPLETED} completed runs, and the failure rates' Wilson intervals "
+                          "overlap")
+        return out
+    out["basis"] = "intervals"
+    la, ha, lb, hb = a["ci95_lo_px"], a["ci95_hi_px"], b["ci95_lo_px"], b["ci95_hi_px"]
+    if ha < lb:
+        out["outcome"] = "wins"
+    elif la > hb:
+        out["outcome"] = "loses"
+    else:
+        out["outcome"] = "indistinguishable"
+        out["why"] = "the intervals overlap"
     return out
 
 
@@ -81,6 +126,8 @@ def interval_text(mean: Optional[float], lo: Optional[float], hi: Optional[float
 
 
 def _ci(c: Mapping[str, Any]) -> str:
+    if _det(c) and c["n_completed"]:
+        return f"{_g(c['mean_rms_px'])} px (one deterministic run)"
     return interval_text(c["mean_rms_px"], c["ci95_lo_px"], c["ci95_hi_px"], "px")
 
 
@@ -88,36 +135,63 @@ def _fails(name: str, c: Mapping[str, Any]) -> str:
     return f"{label(name)} failed in {c['n_broken']} of {c['n_runs']} runs"
 
 
+def _wilson(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
+    return (f"{a['n_broken']} of {a['n_runs']} against {b['n_broken']} of {b['n_runs']} (95 % Wilson intervals "
+            f"[{_g(a['failure_lo'])}, {_g(a['failure_hi'])}] and [{_g(b['failure_lo'])}, {_g(b['failure_hi'])}]")
+
+
+# long: one sentence per rule of pair_outcome (deterministic values, failure rates, intervals), each with its numbers
 def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str, Any],
                   o: Optional[Mapping[str, Any]] = None) -> str:
-    """One sentence for a against b in a cell; every claim carries its numbers."""
+    """One sentence for a against b in a cell; every claim carries its numbers and the rule that decided it."""
     o = o or pair_outcome(a, b)
     A, B = label(a_name), label(b_name)
     k = o["outcome"]
-    if k == "both_failed":
-        s = f"{A} and {B} both failed in every run ({a['n_runs']} and {b['n_runs']})."
-    elif k == "loses_a_failed":
-        s = (f"**{A} loses** against {B}: {A} failed in all {a['n_runs']} runs, {B} completed {b['n_completed']} "
-             f"of {b['n_runs']} (rms |e_c| {_ci(b)}).")
-    elif k == "wins_b_failed":
-        s = (f"**{A} wins** against {B}: {B} failed in all {b['n_runs']} runs, {A} completed {a['n_completed']} "
-             f"of {a['n_runs']} (rms |e_c| {_ci(a)}).")
-    else:
-        nums = f"rms |e_c| {_ci(a)} against {_ci(b)}, ratio {A} / {B} = {_g(o['ratio'])}"
-        if k == "wins":
-            s = f"**{A} wins** against {B}: {nums} (the intervals separate)."
-        elif k == "loses":
-            s = f"**{A} loses** against {B}: {nums} (the intervals separate)."
+    basis = o.get("basis", "intervals")
+    if basis == "deterministic":
+        def run(n: str, c: Mapping[str, Any]) -> str:
+            return (f"{label(n)}'s run failed" if not c["n_completed"] else
+                    f"{label(n)} {_g(c['mean_rms_px'])} px")
+        head = (f"one deterministic run each (all {a['n_runs']} and {b['n_runs']} seeds identical), values compared: "
+                f"rms |e_c| {run(a_name, a)}, {run(b_name, b)}")
+        if o.get("ratio") is not None:
+            head += f", ratio {A} / {B} = {_g(o['ratio'])}"
+        if k == "both_failed":
+            return f"{A} and {B} both failed: {head}."
+        if k in ("wins", "wins_b_failed"):
+            return f"**{A} wins** against {B}: {head}."
+        if k in ("loses", "loses_a_failed"):
+            return f"**{A} loses** against {B}: {head}."
+        return f"{A} and {B} are not distinguishable: {head} (equal values)."
+    if basis == "failures":
+        few = (f"fewer than {MIN_COMPLETED} completed runs ({A} {a['n_completed']} of {a['n_runs']}, {B} "
+               f"{b['n_completed']} of {b['n_runs']}), so failure rates are compared, not errors: ")
+        if k == "both_failed":
+            return f"{A} and {B} both failed in every run ({a['n_runs']} and {b['n_runs']})."
+        if k in ("wins_b_failed", "wins_failures"):
+            s = f"**{A} wins** against {B}: {few}{A} fails less often, {_wilson(a, b)} separate)."
+        elif k in ("loses_a_failed", "loses_failures"):
+            s = f"**{A} loses** against {B}: {few}{A} fails more often, {_wilson(a, b)} separate)."
         else:
-            s = f"{A} and {B} are not distinguishable: {nums} ({o.get('why', 'the intervals overlap')})."
-        parts = [_fails(n, c) for n, c in ((a_name, a), (b_name, b)) if c["n_broken"]]
-        if parts:
-            s = s[:-1] + "; " + " and ".join(parts) + " (excluded from the means)."
+            s = f"{A} and {B} are not distinguishable: {few}failed {_wilson(a, b)} overlap)."
+        done = [f"{label(n)} rms |e_c| {_ci(c)} over {c['n_completed']} completed"
+                for n, c in ((a_name, a), (b_name, b)) if c["n_completed"]]
+        if done:
+            s = s[:-1] + "; " + ", ".join(done) + " (not compared)."
+        return s
+    nums = f"rms |e_c| {_ci(a)} against {_ci(b)}, ratio {A} / {B} = {_g(o['ratio'])}"
+    if k == "wins":
+        s = f"**{A} wins** against {B}: {nums} (the intervals separate)."
+    elif k == "loses":
+        s = f"**{A} loses** against {B}: {nums} (the intervals separate)."
+    else:
+        s = f"{A} and {B} are not distinguishable: {nums} ({o.get('why', 'the intervals overlap')})."
+    parts = [_fails(n, c) for n, c in ((a_name, a), (b_name, b)) if c["n_broken"]]
+    if parts:
+        s = s[:-1] + "; " + " and ".join(parts) + " (excluded from the means)."
     if o.get("fail") in ("less", "more"):
         word = "less" if o["fail"] == "less" else "more"
-        s += (f" {A} fails {word} often: {a['n_broken']} of {a['n_runs']} against {b['n_broken']} of {b['n_runs']} "
-              f"(95 % Wilson intervals [{_g(a['failure_lo'])}, {_g(a['failure_hi'])}] and "
-              f"[{_g(b['failure_lo'])}, {_g(b['failure_hi'])}] separate).")
+        s += f" {A} fails {word} often: {_wilson(a, b)} separate)."
     return s
 
 
@@ -140,12 +214,6 @@ def best_sentence(by: Mapping[str, Mapping[str, Any]], o: Optional[Mapping[str, 
         s += " No completed run: " + ", ".join(f"{label(k)} ({by[k]['n_broken']} of {by[k]['n_runs']} failed)"
                                                for k in o["all_failed"]) + "."
     return s
-
-
-WIN = ("wins", "wins_b_failed")
-
-
-LOSE = ("loses", "loses_a_failed")
 
 
 def level_name(factor: str, value: Any) -> str:
@@ -187,27 +255,93 @@ def _span(items: Sequence[tuple[Optional[float], str]]) -> str:
     return f"ratio {_g(lo[0])} at {lo[1]} to {_g(hi[0])} at {hi[1]}"
 
 
-def _group(word: str, items: Sequence[tuple[Optional[float], str]], n_failed: int, who: str, of: str = "") -> str:
-    extra = [x for x in (_span(items), f"in {n_failed} of them {who} failed in every run" if n_failed else "") if x]
+def _group(word: str, items: Sequence[tuple[Optional[float], str]], n_failed: int, who: str, of: str = "",
+           n_rates: int = 0) -> str:
+    extra = [x for x in (_span(items), f"in {n_failed} of them {who} failed in every run" if n_failed else "",
+                         f"in {n_rates} of them on failure rates alone (fewer than {MIN_COMPLETED} completed runs)"
+                         if n_rates else "") if x]
     return f"**{word} in {len(items)}{of}**" + (f" ({'; '.join(extra)})" if extra else "")
 
 
+def _item_name(an: Mapping[str, Any], key: str, o: Mapping[str, Any]) -> str:
+    n = cell_name(an, key)
+    return n + " (one deterministic run each)" if o.get("basis") == "deterministic" else n
+
+
+def duplicate_cells(an: Mapping[str, Any], a_name: str, b_name: str) -> dict[str, dict[str, Any]]:
+    """The cells whose runs of a or of b are identical (cell_stats' ``signature``) to those of an earlier cell
+    (the nominal cell first): cell -> {"who": the scheme(s) whose runs repeat, "same_as": that earlier cell}.
+    A comparison there reuses the same runs of that scheme, so the summaries count it once (in the earlier cell)."""
+    first: dict[tuple[str, str], str] = {}
+    out: dict[str, dict[str, Any]] = {}
+    for key, cd in an["cells"].items():
+        by = cd["by_controller"]
+        rep: list[str] = []
+        same: Optional[str] = None
+        for n in (a_name, b_name):
+            sig = by[n].get("signature")
+            if sig is None:
+                continue
+            j = first.setdefault((n, sig), key)
+            if j != key:
+                rep.append(n)
+                same = same or j
+        if rep:
+            out[key] = {"who": rep, "same_as": same}
+    return out
+
+
+def _dup_clause(a_name: str, b_name: str, res: Sequence[tuple[str, Mapping[str, Any]]], an: Mapping[str, Any],
+                dup: Mapping[str, Mapping[str, Any]], words: tuple[str, str], win: Sequence[str] = WIN,
+                lose: Sequence[str] = LOSE) -> str:
+    """The cells left out of the counts because a scheme's runs there repeat another cell's, said once."""
+    if not dup:
+        return ""
+    groups: dict[tuple[tuple[str, ...], str], list[tuple[str, Mapping[str, Any]]]] = {}
+    for k, o in res:
+        if k in dup:
+            groups.setdefault((tuple(dup[k]["who"]), dup[k]["same_as"]), []).append((k, o))
+    parts = []
+    for (who, same), items in groups.items():
+        names = ", ".join(cell_name(an, k) for k, _ in items)
+        if len(who) == 2:
+            parts.append(f"{len(items)} cell{'s' if len(items) > 1 else ''} ({names}) where both schemes' runs are "
+                         f"identical to those of {cell_name(an, same)}: the same comparison, counted there once")
+        else:
+            w, other = who[0], (b_name if who[0] == a_name else a_name)
+            nw = sum(1 for _, o in items if o["outcome"] in win)
+            nl = sum(1 for _, o in items if o["outcome"] in lose)
+            parts.append(f"{len(items)} cell{'s' if len(items) > 1 else ''} ({names}) where {label(w)}'s runs are "
+                         f"identical to those of {cell_name(an, same)} (the factor does not reach it): there only "
+                         f"{label(other)}'s runs change, against {label(w)}'s same {an['cells'][same]['by_controller'][w]['n_runs']} "
+                         f"runs counted once ({words[0]} {nw}, {words[1]} {nl} of them)")
+    return " Not counted: " + "; ".join(parts) + "."
+
+
 def summary_sentence(a_name: str, b_name: str, res: Sequence[tuple[str, Mapping[str, Any]]],
-                     an: Mapping[str, Any], words: tuple[str, str] = ("wins", "loses"), what: str = "") -> str:
+                     an: Mapping[str, Any], words: tuple[str, str] = ("wins", "loses"), what: str = "",
+                     dup: Optional[Mapping[str, Mapping[str, Any]]] = None) -> str:
     """Over the cells: where a wins against b, where it loses, by how much (ratios of the means, a / b).
     words/what: for another metric than rms |e_c| ("lower", "higher"; what names it); there a cell where one of
-    the two completed no run is not compared."""
+    the two completed no run is not compared. dup: cells left out of the counts (duplicate_cells), said apart.
+    A cell decided on one deterministic run each is named so."""
     A, B = label(a_name), label(b_name)
+    dup = dup or {}
+    allres = list(res)
+    res = [(k, o) for k, o in allres if k not in dup]
     n = len(res)
     rms = words == ("wins", "loses")
     win, lose = (WIN, LOSE) if rms else (("wins",), ("loses",))
-    w = [(o.get("ratio"), cell_name(an, k)) for k, o in res if o["outcome"] in win]
-    lo = [(o.get("ratio"), cell_name(an, k)) for k, o in res if o["outcome"] in lose]
+    w = [(o.get("ratio"), _item_name(an, k, o)) for k, o in res if o["outcome"] in win]
+    lo = [(o.get("ratio"), _item_name(an, k, o)) for k, o in res if o["outcome"] in lose]
     ind = sum(1 for _, o in res if o["outcome"] == "indistinguishable")
     wf = sum(1 for _, o in res if o["outcome"] == "wins_b_failed") if rms else 0
     lf = sum(1 for _, o in res if o["outcome"] == "loses_a_failed") if rms else 0
-    parts = [_group(words[0], w, wf, B, f" of {n} cells") if w else f"{words[0]} in none of the {n} cells",
-             _group(words[1], lo, lf, A) if lo else f"{words[1]} in none"]
+    wr = sum(1 for _, o in res if o["outcome"] == "wins_failures") if rms else 0
+    lr = sum(1 for _, o in res if o["outcome"] == "loses_failures") if rms else 0
+    of = f" of {n} cells" + (" counted" if dup else "")
+    parts = [_group(words[0], w, wf, B, of, wr) if w else f"{words[0]} in none of the {n} cells"
+             + (" counted" if dup else ""), _group(words[1], lo, lf, A, n_rates=lr) if lo else f"{words[1]} in none"]
     if ind:
         parts.append(f"{'is ' if rms else ''}not distinguishable in {ind}")
     if rms:
@@ -215,10 +349,12 @@ def summary_sentence(a_name: str, b_name: str, res: Sequence[tuple[str, Mapping[
         if both:
             parts.append(f"both failed in every run in {both}")
     else:
-        nc = sum(1 for _, o in res if o["outcome"] in ("wins_b_failed", "loses_a_failed", "both_failed"))
+        nc = sum(1 for _, o in res if o["outcome"] in ("wins_b_failed", "loses_a_failed", "both_failed",
+                                                        "wins_failures", "loses_failures"))
         if nc:
             parts.append(f"not compared in {nc} (no completed run of one of them)")
-    return f"{what}{A} against {B}: " + ", ".join(parts) + "."
+    return (f"{what}{A} against {B}: " + ", ".join(parts) + "."
+            + _dup_clause(a_name, b_name, allres, an, dup, words, win, lose))
 
 
 # the other metrics the verdict compares (the paper's scheme against the baselines): key of cell_stats, title
@@ -260,8 +396,10 @@ def verdict(an: Mapping[str, Any]) -> dict[str, Any]:
                 continue
             res = [(k, v["pairs"][other]) for k, v in per_cell.items()]
             a_, b_ = (other, PAPER) if other in PAPER_VARIANTS else (PAPER, other)
-            summary.append({"a": a_, "b": b_, "sentence": summary_sentence(a_, b_, res, an),
-                            "counts": dict(Counter(o["outcome"] for _, o in res))})
+            dup = duplicate_cells(an, a_, b_)
+            summary.append({"a": a_, "b": b_, "sentence": summary_sentence(a_, b_, res, an, dup=dup),
+                            "counts": dict(Counter(o["outcome"] for k, o in res if k not in dup)),
+                            "duplicates": dup})
     other_summary = []
     if PAPER in ctrls:
         for m, what in OTHER_METRICS.items():
@@ -269,7 +407,7 @@ def verdict(an: Mapping[str, Any]) -> dict[str, Any]:
                 if b in BASELINES:
                     res = [(k, v["other_metrics"][m][b]) for k, v in per_cell.items()]
                     other_summary.append({"metric": m, "a": PAPER, "b": b, "sentence": summary_sentence(
-                        PAPER, b, res, an, ("lower", "higher"), what)})
+                        PAPER, b, res, an, ("lower", "higher"), what, dup=duplicate_cells(an, PAPER, b))})
     best_counts = Counter(v["best"]["best"] for v in per_cell.values() if v["best"]["best"] is not None)
     return {"cells": per_cell, "summary": summary, "other_summary": other_summary, "best_counts": dict(best_counts),
             "designed": designed_targets(an)}
@@ -310,8 +448,12 @@ def designed_cell(by: Mapping[str, Mapping[str, Any]], nominal_mean: Optional[fl
         best_other = min(done, key=lambda k: done[k]["mean_rms_px"])
         out["best_other"] = best_other
         b = done[best_other]
-        beat = [k for k, v in done.items() if v["mean_rms_px"] <= d["mean_rms_px"]]
-        overlap = [k for k, v in done.items() if k not in beat and not (
+        # too few completed runs for an interval: compared by failure rates (Wilson), as pair_outcome does
+        few = {k for k, v in done.items() if (v["n_completed"] < MIN_COMPLETED or d["n_completed"] < MIN_COMPLETED)
+               and not (_det(v) and _det(d)) and d["failure_hi"] < v["failure_lo"]}
+        out["fewer_failures"] = sorted(few)
+        beat = [k for k, v in done.items() if k not in few and v["mean_rms_px"] <= d["mean_rms_px"]]
+        overlap = [k for k, v in done.items() if k not in beat and k not in few and not (_det(v) and _det(d)) and not (
             d["ci95_hi_px"] is not None and v["ci95_lo_px"] is not None and d["ci95_hi_px"] < v["ci95_lo_px"])]
         out["lowest"] = not beat and not overlap
         if beat:

@@ -114,7 +114,15 @@ def figure(f: Figure) -> str:
     str
         ``"![caption](path)\\n\\n*caption*"``.
     """
-    return f"![{f.caption}]({f.path})\n\n*{f.caption}*"
+    cap = md_escape_emphasis(f.caption)
+    return f"![{cap}]({f.path})\n\n*{cap}*"
+
+
+def md_escape_emphasis(text: str) -> str:
+    """``text`` with every ``*`` outside code spans escaped, so that a caption set in italics (``*...*``) keeps its
+    own asterisks (θ*) literal in every markdown viewer instead of ending the italics."""
+    parts = text.split("`")
+    return "`".join(p if i % 2 else p.replace("*", "\\*") for i, p in enumerate(parts))
 
 
 def code(text: str) -> str:

@@ -11,6 +11,7 @@ from avservo._extras import need as _need
 _need("matplotlib", "avservo.figures")
 import matplotlib  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib import patheffects  # noqa: E402
 import numpy as np  # noqa: E402
 from avservo import metrics as M  # noqa: E402
 if TYPE_CHECKING:
@@ -566,6 +567,9 @@ EVENT_ROWS = ("frame_missing", "frame_invalid", "encoder_invalid", "saturation",
               "nonfinite_torque", "safe_stop")
 
 
+MAX_DOTS = 400   # fig_frames_events: most frames drawn as dots per panel
+
+
 def saturation_intervals(events: Sequence[Any], t_end: float) -> list[tuple[float, float]]:
     """(start, end) of each interval between a saturation_start and the next saturation_end (or t_end)."""
     out, t0 = [], None
@@ -603,15 +607,21 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
     n = 4 if show_err else 3
     fig, axs = new_figure(n, 1, size=(8.2, 2.3 * n + 1.2), sharex=True, gridspec_kw={"height_ratios": [3, 3] + [2] * (n - 2)})
     axs = axs[:, 0]
-    ms = 3.5 if te.size <= 300 else (2.0 if te.size <= 3000 else 1.2)
+    # at most MAX_DOTS delivered frames drawn as dots (every k-th), so that the true y_c stays visible
+    shown = np.flatnonzero(good & ~late)
+    step = max(1, math.ceil(shown.size / MAX_DOTS))
+    shown = shown[::step]
+    ms = 3.5 if shown.size <= 300 else 2.4
     stops = [float(e[0]) for e in events if e[1] == "safe_stop"]
     with matplotlib.rc_context(RC):
         for i in (1, 2):
             ax = axs[i - 1]
-            ax.plot(t, yc[:, i - 1], color=c(i), lw=1.3, label=f"true $y_{{c{i}}}$", zorder=2)
+            # the truth on top of the dots, outlined in white
+            ax.plot(t, yc[:, i - 1], color=c(i), lw=1.6, label=f"true $y_{{c{i}}}$", zorder=5,
+                    path_effects=[patheffects.withStroke(linewidth=3.2, foreground="w")])
             if te.size:
-                ax.plot(te[good & ~late], meas[good & ~late, i - 1], ".", color="k", ms=ms, label="frame (measured)",
-                        zorder=3)
+                ax.plot(te[shown], meas[shown, i - 1], ".", color="k", ms=ms, alpha=0.75, zorder=3,
+                        label="frame (measured)" if step == 1 else f"frames, one in {step} shown (measured)")
                 if np.any(good & late):
                     ax.plot(te[good & late], meas[good & late, i - 1], "o", mfc="none", color=GREY, ms=ms + 1, mew=0.8,
                             label="not delivered by the end", zorder=3)

@@ -181,7 +181,8 @@ class Reproduce(Command):
         self.checks_doc = checks
 
     def data(self) -> None:
-        """config.toml, signals.npz and signals.csv of the main run."""
+        """config.toml, signals.npz and signals.csv.gz of the main run (both compressed: the committed reproduction
+        output holds them, so that its numbers recompute from them)."""
         import numpy as np
 
         import avservo
@@ -190,12 +191,13 @@ class Reproduce(Command):
         out, res, sig, files = self.out, self.res, self.sig, self.files
         atomic.write_text(out / "config.toml", avservo.dump_config(self.cfg))
         files.append(("config.toml", "the configuration used; `avservo reproduce --config config.toml` repeats the run"))
-        atomic.savez(out / "signals.npz", **sig, K_p=self.K_p, y_c0=self.y_c0, sgn_d=np.asarray(res.sgn_d),
+        atomic.savez(out / "signals.npz", compressed=True, **sig, K_p=self.K_p, y_c0=self.y_c0, sgn_d=np.asarray(res.sgn_d),
                      a=np.asarray(res.a), sdu_U=np.asarray(self.sd.U))
         files.append(("signals.npz", "all signals of the main run (numpy), plus K_p, y_c0, sgn_d, a, sdu_U"))
         names, data = metrics.flatten_columns(sig)
-        atomic.write_csv(out / "signals.csv", names, data)
-        files.append(("signals.csv", "the same signals as CSV, one column per component"))
+        atomic.write_csv(out / "signals.csv.gz", names, data)
+        files.append(("signals.csv.gz", "the same signals as gzip-compressed CSV, one column per component "
+                                        "(`avservo.metrics.load_csv`, `pandas.read_csv` and `numpy.loadtxt` read it as is)"))
 
     def figures(self) -> None:
         """Every figure (the main run's, the studies'), the animation, and the files the report lists."""
@@ -414,5 +416,5 @@ def _print_summary(console: Console, met: Mapping[str, Any], studies: Optional[M
     console.print(tb)
     if main_failed:
         console.print(f"[bold red]main run stopped early:[/] {main_failed}")
-    console.print(f"wrote {out}/ (report.html, report.md, figures/, animation.gif, signals.npz, signals.csv, metrics.json, "
+    console.print(f"wrote {out}/ (report.html, report.md, figures/, animation.gif, signals.npz, signals.csv.gz, metrics.json, "
                   "config.toml, manifest.json)")

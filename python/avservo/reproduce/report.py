@@ -160,8 +160,7 @@ def _conclusion(inp: ReportInputs) -> Section:
     late = ""
     if grow:
         late = (f"Signals whose largest value falls in the last {g(W)} s: {', '.join('`'+k+'`' for k in grow)}"
-                + (" (â: the drift above, inside the bound of Theorem 2)." if "a_hat" in grow and ab["holds"]
-                   and decreasing else "."))
+                + (" (â: the drift above)." if "a_hat" in grow and ab["holds"] and decreasing else "."))
     items.append(
         ("**All signals bounded: consistent with the run** " if ok else "**Boundedness: the run did not complete** ")
         + f"(a finite run cannot prove boundedness). {_peak_tau_phrase(inp)}; over the last {g(W)} s "
@@ -209,10 +208,7 @@ def _conclusion(inp: ReportInputs) -> Section:
             + ("" if f["zero"]["completed"] else
                f"the run stopped at t = {g(f['zero']['t_reached_s'])} s ({f['zero']['reason']}; |sin q2| down to "
                f"{g(f['zero'].get('min_abs_sin_q2'))}); ")
-            + f"the first {g(f['zero'].get('horizon_s'))} s peak at |e_c| = {g(f['zero'].get('e_c_px'))} px, |τ| = "
-            f"{g(f['zero'].get('tau_Nm'))} N m, |v| = {g(f['zero'].get('v_m_s2'))} m/s², against "
-            f"{g(f['steady_state'].get('e_c_px'))} px, {g(f['steady_state'].get('tau_Nm'))} N m, "
-            f"{g(f['steady_state'].get('v_m_s2'))} m/s² from the steady-state start.")
+            + _filters_peaks(f))
         sg = s["sign"]
         only.append(
             f"**sgn(d_i).** Derived from K_p: {g(inp.sdu['sgn_d'])}. "
@@ -226,6 +222,21 @@ def _conclusion(inp: ReportInputs) -> Section:
         + ("reachable." if inp.workspace["reachable"] else "**NOT reachable**."))
     return templates.section(PKG, "conclusion.md.j2", convergence=items[0], boundedness=items[1], th=th,
                              sensing=extra_sensing, only=only)
+
+
+def _filters_peaks(f: Mapping[str, Any]) -> str:
+    """The two filter starts' peaks over the same window (the shorter run's), or each over its own when a run
+    produced no output to compare over."""
+    z, st = f["zero"], f["steady_state"]
+    if "common" in z and "common" in st:
+        zc, sc = z["common"], st["common"]
+        return (f"over the same first {g(zc['horizon_s'])} s, the peaks are |e_c| = {g(zc['e_c_px'])} px, |τ| = "
+                f"{g(zc['tau_Nm'])} N m, |v| = {g(zc['v_m_s2'])} m/s² from the paper's nulls against "
+                f"{g(sc['e_c_px'])} px, {g(sc['tau_Nm'])} N m, {g(sc['v_m_s2'])} m/s² from the steady-state start.")
+    return (f"the first {g(z.get('horizon_s'))} s peak at |e_c| = {g(z.get('e_c_px'))} px, |τ| = "
+            f"{g(z.get('tau_Nm'))} N m, |v| = {g(z.get('v_m_s2'))} m/s²; from the steady-state start the first "
+            f"{g(st.get('horizon_s'))} s peak at {g(st.get('e_c_px'))} px, {g(st.get('tau_Nm'))} N m, "
+            f"{g(st.get('v_m_s2'))} m/s².")
 
 
 SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
@@ -255,36 +266,37 @@ def _a_hat_sentences(inp: ReportInputs, decreasing: bool) -> str:
     dr = (inp.checks or {}).get("a_hat")
     lead = ("Hence " if decreasing else "A non-increasing V_r would give ")
     if not dr:
-        return (lead + f"|â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {bnd}; the largest |â_i - a_i| reached was "
-                f"{g(max(ab['max_abs_a_tilde']))} (" + ("within the bound" if ab["holds"] else "**outside the bound**")
-                + ").")
+        return (lead + f"|â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {bnd} (a consistency check, circular: V_r of eq. (11) "
+                "contains ½ã_i²/Γ_i, so the bound holds by definition once V_r never rises); the largest "
+                f"|â_i - a_i| reached was {g(max(ab['max_abs_a_tilde']))} ("
+                + ("within the bound" if ab["holds"] else "**outside the bound**") + ").")
     cs = dr["components"]
     big = max(cs, key=lambda c: c["max_abs_err"])
     i = big["i"]
-    txt = (lead + f"|â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {bnd}; the largest |â_i - a_i| reached was {g(big['max_abs_err'], 4)} "
-           f"(|ã{_sub(i)}| at t = {g(big['t_max_s'])} s, " + ("within the bound" if ab["holds"] else "**outside the bound**")
-           + ").")
+    # V_r (11) contains ½ã_i²/Γ_i, so the bound holds by definition once V_r never rises: not further evidence
+    txt = (lead + f"|â_i - a_i| ≤ (2Γ_i V_r(0))^½ = {bnd}. **This is a consistency check, and circular, not further "
+           "evidence:** V_r of eq. (11) contains ½ã_i²/Γ_i, so |ã_i(t)| ≤ (2Γ_i V_r(t))^½ holds by definition at "
+           "every t, and the bound follows from V_r never rising, which is the evidence above. The largest "
+           f"|â_i - a_i| reached was {g(big['max_abs_err'], 4)} (|ã{_sub(i)}| at t = {g(big['t_max_s'])} s, "
+           + ("within the bound, as it must be" if ab["holds"] else
+              "**outside the bound: V_r or the estimates are wrong**") + ").")
     top = max(cs, key=lambda c: c["share_of_V0"] or 0.0)
     k = top["i"]
-    if (top["share_of_V0"] or 0.0) >= 0.9:
-        txt += (f" **This check is nearly circular:** {pct(top['share_of_V0'])} of V_r(0) = {g(dr['V_r0'])} is the "
-                f"initial error of â{_sub(k)} alone (½ã{_sub(k)}(0)²/Γ{_sub(k)} = {g(top['share_of_V0'] * dr['V_r0'])}; "
-                f"the σ part of V_r(0) is {g(dr['sigma_part'])}), so the bound is barely above |ã{_sub(k)}(0)| = {g(top['abs_err_0'], 4)} and holds "
-                f"at t = 0 by construction; the run adds only that |ã{_sub(k)}| stayed within it after t = 0 (largest "
-                f"{g(top['max_abs_err_after_0'], 4)} at t = {g(top['t_max_after_0_s'])} s, "
-                f"{pct(frac(top['max_abs_err_after_0'], top['bound']))} of the bound).")
+    if (top["share_of_V0"] or 0.0) >= 0.5:
+        txt += (f" Of V_r(0) = {g(dr['V_r0'])}, {pct(top['share_of_V0'])} is the initial error of â{_sub(k)} alone "
+                f"(½ã{_sub(k)}(0)²/Γ{_sub(k)} = {g(top['share_of_V0'] * dr['V_r0'])}; the σ part is "
+                f"{g(dr['sigma_part'])}).")
     drift = sorted((c for c in cs if c["drift"] > 0.5), key=lambda c: -c["drift"])
     lo = dr.get("long")
     if drift:
-        txt += (" For the other estimates the bound is loose: "
+        txt += (" How far the estimates moved: "
                 + ", ".join(f"â{_sub(c['i'])} went from {g(c['ratio_0'])} a{_sub(c['i'])} to {g(c['ratio_end'])} "
-                            f"a{_sub(c['i'])} (|ã{_sub(c['i'])}| up to {g(c['max_abs_err'])}, "
-                            f"{pct(frac(c['max_abs_err'], c['bound']))} of the bound)" for c in drift)
+                            f"a{_sub(c['i'])}" for c in drift)
                 + (f"; over the {g(lo['t_end_s'])} s run " + ", ".join(
                     f"â{_sub(c['i'])}/a{_sub(c['i'])} ranges over [{g(lo['ratio_min'][c['i'] - 1])}, "
                     f"{g(lo['ratio_max'][c['i'] - 1])}] and ends at {g(lo['ratio_end'][c['i'] - 1])}" for c in drift)
                    if lo and lo.get("ratio_min") else "")
-                + ". â drifts but stays bounded, as the theory says; it need not converge to a.")
+                + ". â drifts and need not converge to a (the theory claims neither).")
     else:
         txt += " No â_i moved by more than half of a_i over the run; â need not converge to a."
     return txt
@@ -346,7 +358,7 @@ def _metrics_section(inp: ReportInputs) -> Section:
     th, V = m["theta"], m["V_r"]
     d.h(2, "Key metrics (main run)")
     d.p("|e_c| is the Euclidean norm of e_c = y_c - y_cd in pixels, sampled on the output grid "
-        f"(every {g(inp.cfg.solver.output_dt)} s). Recomputable from `signals.npz` / `signals.csv` with "
+        f"(every {g(inp.cfg.solver.output_dt)} s). Recomputable from `signals.npz` / `signals.csv.gz` with "
         "`avservo.metrics.summarize`; the same numbers are in `metrics.json`.")
     rows = [
         (f"rms |e_c|, last {g(W)} s", f"{g(m['rms_e_c_last_px'])} px"),
@@ -399,7 +411,8 @@ def _metrics_section(inp: ReportInputs) -> Section:
         lo = dr.get("long")
         d.p("Robot parameter estimates against the truth, and Theorem 2's bound |â_i - a_i| ≤ (2Γ_i V_r(0))^½ "
             f"with V_r(0) = {g(dr['V_r0'])} (the share of V_r(0) is ½ã_i(0)²/Γ_i / V_r(0); the σ part of V_r(0) is "
-            f"{g(dr['sigma_part'])}):")
+            f"{g(dr['sigma_part'])}). The bound is a consistency check, circular: V_r contains ½ã_i²/Γ_i, so it holds by "
+            "definition whenever V_r never rises; the evidence is V_r's largest rise above.")
         hdr = ["i", "a_i", "â_i(0)/a_i", "â_i(end)/a_i", "range of â_i/a_i", "max |â_i - a_i| (at t)", "bound",
                "share of V_r(0)"] + ([f"â_i/a_i at {g(lo['t_end_s'])} s (long run)"] if lo else [])
         d.table(hdr, [[str(c["i"]), g(c["a"]), g(c["ratio_0"]), g(c["ratio_end"]),
@@ -540,6 +553,9 @@ def _ambiguities(inp: ReportInputs) -> Section:
                   g(f[k]["completed"]) + ("" if f[k]["completed"] else
                                           f" (stopped at t = {g(f[k]['t_reached_s'])} s: {f[k]['reason']}; peaks up to the stop)"))
                  for k in ("zero", "steady_state")])
+        if "common" in f["zero"] and f["zero"]["common"]["horizon_s"] < s["plan"]["filters_horizon"]:
+            d.p("The rows above cover different windows (a run that stopped covers only its time up to the stop). "
+                "Compared over the same window: " + _filters_peaks(f))
         if "filters" in inp.figures:
             d.fig(inp.figures["filters"])
     if used == "steady_state":
@@ -867,7 +883,8 @@ def _factor_verdict(f: str, fac: dict[str, Any], base_rate: float, cont: Optiona
         parts.append("some runs stop at " + ", ".join(f"{_fval(f, c['value'], base_rate)} ({c['n_broken']} of "
                                                       f"{c['n_runs']})" for c in part))
     if dead:
-        parts.append("**every run stops** at " + ", ".join(_fval(f, c["value"], base_rate) for c in dead))
+        parts.append(("**the run stops** (one run per cell: no randomness) at " if all(c["n_runs"] == 1 for c in dead)
+                      else "**every run stops** at ") + ", ".join(_fval(f, c["value"], base_rate) for c in dead))
     txt = "; ".join(parts) + "."
     fin = [c for c in cells if c.get("mean_rms_px") is not None]
     if cont and fin:
@@ -921,8 +938,12 @@ def _diagnostic_text(se: dict[str, Any]) -> str:
                 + ", ".join(f"{_fval('latency', c['value'], base_rate)}: {_cell_phrase(c)}" for _, c in new_break)
                 + ", where the default gains complete. ")
     if not fixed:
-        txt += (f"So adaptation {g(1 / gf)} times slower does not make the loop tolerate latency: the fast adaptation "
-                "changes how fast the runs break, not whether they do.")
+        # one gain factor, and (without randomness) one run per cell: no general statement about the adaptation
+        one = all(c["n_runs"] == 1 for c in dg["cells"])
+        txt += (f"So {'in the one run of each cell, ' if one else ''}adaptation {g(1 / gf)} times slower did not make "
+                f"the loop tolerate latency; with a single gain factor tried"
+                + (" and one run per cell" if one else "")
+                + ", this does not show whether some other gain would.")
     return txt
 
 
@@ -989,11 +1010,13 @@ def _sensing_conclusion(se: dict[str, Any]) -> str:
     base = se["factors"]["rate"]["cells"]
     b60 = next((c for c in base if c["value"] == base_rate), None)
     dead = []
+    dead1 = []
     part = []
     for f in ("noise", "rate", "latency", "drops"):
         for c in se["factors"][f]["cells"]:
             if c["n_broken"] == c["n_runs"]:
-                dead.append(_fval(f, c["value"], base_rate))
+                (dead1 if c["n_runs"] == 1 else dead).append(_fval(f, c["value"], base_rate)
+                                                             + ("" if c["n_runs"] == 1 else f" ({c['n_runs']} of {c['n_runs']})"))
             elif c["n_broken"]:
                 part.append(f"{_fval(f, c['value'], base_rate)} ({c['n_broken']} of {c['n_runs']})")
     txt = (f"**Sampled-data loop (beyond the paper, see \"Sensing study\"):** with a "
@@ -1001,6 +1024,8 @@ def _sensing_conclusion(se: dict[str, Any]) -> str:
            "drops the loop " + ("completes" if b60 and not b60["n_broken"] else "**stops**")
            + (f" with rms |e_c| {g(b60['mean_rms_px'])} px over the last {g(se['window_s'])} s of {g(se['duration_s'])} s "
               f"(continuous loop: {g(cont)} px)" if b60 and b60.get("mean_rms_px") is not None else "") + ". ")
+    if dead1:
+        txt += ("The one run (a cell without randomness is run once) stops at: " + ", ".join(dead1) + ". ")
     if dead:
         txt += "Every run stops at: " + ", ".join(dead) + ". "
     if part:
@@ -1227,24 +1252,37 @@ def _sensing_designed(d: Section, se: Mapping[str, Any]) -> None:
         "rules (docs/design.md), the same seeds and metric. Mean rms |e_c| [px] over the completed runs with the 95 % "
         "interval; stopped runs (excluded) counted.")
     rows: list[tuple[str, ...]] = []
-    n_p = n_d = n_cells = n_better = 0
+    n_p = n_d = n_cells = n_better = n_one = n_one_lower = 0
+    base = {"noise": 0.0, "rate": base_rate, "latency": 0.0, "drops": 0.0}
+    seen_base = False
     for f in ("noise", "rate", "latency", "drops"):
         for cp, cd in zip(se["factors"][f]["cells"], ds[f]["cells"]):
-            n_cells += 1
-            n_p += cp["n_broken"]
-            n_d += cd["n_broken"]
-            better = (cd["n_completed"] and (not cp["n_completed"] or (
-                cd.get("ci95_hi_px") is not None and cp.get("ci95_lo_px") is not None
-                and cd["ci95_hi_px"] < cp["ci95_lo_px"])))
-            n_better += bool(better)
+            is_base = float(cp["value"]) == base[f]
+            if not (is_base and seen_base):   # the base cell is one cell, counted once
+                seen_base = seen_base or is_base
+                n_cells += 1
+                n_p += cp["n_broken"]
+                n_d += cd["n_broken"]
+                one = cp["n_runs"] == 1 and cd["n_runs"] == 1
+                if one and cp["n_completed"] and cd["n_completed"]:
+                    # one deterministic run each: values compared, not intervals
+                    n_one += 1
+                    n_one_lower += cd["mean_rms_px"] < cp["mean_rms_px"]
+                else:
+                    n_better += bool(cd["n_completed"] and (not cp["n_completed"] or (
+                        cd.get("ci95_hi_px") is not None and cp.get("ci95_lo_px") is not None
+                        and cd["ci95_hi_px"] < cp["ci95_lo_px"])))
             rows.append((se["factors"][f]["label"], _fval(f, cp["value"], base_rate),
                          _mean_interval(cp), f"{cp['n_broken']}/{cp['n_runs']}",
                          _mean_interval(cd), f"{cd['n_broken']}/{cd['n_runs']}"))
     d.table(["factor", "cell", "paper: rms |e_c| [px]", "paper: stopped", "designed: rms |e_c| [px]",
              "designed: stopped"], rows)
-    d.p(f"Over these {n_cells} rows (the base cell appears once per factor) the paper's scheme stopped in {n_p} runs "
-        f"and the designed variant in {n_d}; the designed variant's interval lies wholly below the paper's (or only it "
-        f"completed runs) in {n_better} of the {n_cells} rows.")
+    n_int = n_cells - n_one
+    d.p(f"Over these {n_cells} distinct cells (the base cell appears once per factor above and is counted once) the "
+        f"paper's scheme stopped in {n_p} runs and the designed variant in {n_d}. In {n_one} of them both completed "
+        f"the one deterministic run of the cell (no randomness): there values are compared, not intervals, and the "
+        f"designed variant's is the lower in {n_one_lower} of the {n_one}. In the other {n_int}, the designed "
+        f"variant's interval lies wholly below the paper's (or only it completed runs) in {n_better}.")
 
 
 def _mean_interval(c: Mapping[str, Any]) -> str:

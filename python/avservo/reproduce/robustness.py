@@ -274,7 +274,7 @@ def fig_phi_scale(r: MapResult, cfg: Any, reach: Optional[dict[str, Any]] = None
     s_out = sgn_d(*minors(cfg, np.array([math.pi])))
     for ax, m in zip(axs[0], metrics):
         heatmap(ax, xv, yv, _cells(r, "camera.phi", "scale", m), ylog=True, zlog=True,
-                label=f"{m} [{sweep.METRICS[m].unit}]", fig=fig)
+                label=_metric_label(m, r), fig=fig)
         with matplotlib.rc_context(RC):
             ylo, yhi = ax.get_ylim()
             for side in (-1, 1):
@@ -294,7 +294,7 @@ def fig_phi_scale(r: MapResult, cfg: Any, reach: Optional[dict[str, Any]] = None
             ax.set_xticks([-HALF_PI, -1.0, -0.5, 0.0, 0.5, 1.0, HALF_PI])
             ax.set_xticklabels(["$-\\pi/2$", "-1", "-0.5", "0", "0.5", "1", "$\\pi/2$"])
         finish(ax, xlabel="camera rotation $\\varphi$ [rad] (hatched: outside the allowed range)",
-                ylabel="camera scale s ($\\alpha_i = s\\,\\alpha_{i,main}$)", title=m, legend=False)
+                ylabel="camera scale s ($\\alpha_i = s\\,\\alpha_{i,main}$)", title=_metric_label(m, r), legend=False)
         ax.grid(False)
     legend_below(axs[0, 0], ncol=1)
     fig.suptitle(f"Camera rotation x scale ({r.plan.spec.base.solver.duration:g} s runs; rms over the last "
@@ -367,12 +367,12 @@ def fig_gamma_map(r: MapResult, xname: str, xlabel: str, lines: Mapping[float, s
     styles = ["--", ":", "-."]
     for ax, m in zip(axs[0], metrics):
         heatmap(ax, xv, yv, _cells(r, xname, "gamma", m), ylog=True, zlog=True,
-                label=f"{m} [{sweep.METRICS[m].unit}]", fig=fig)
+                label=_metric_label(m, r), fig=fig)
         with matplotlib.rc_context(RC):
             for k, (x, lab) in enumerate(lines.items()):
                 ax.axvline(x, color="k" if k == 0 else "w", lw=1.5, ls=styles[k % 3], label=lab, zorder=3,
                            path_effects=None if k == 0 else _outline())
-        finish(ax, xlabel=xlabel, ylabel="$\\gamma_1 = \\gamma_2$", title=m, legend=False)
+        finish(ax, xlabel=xlabel, ylabel="$\\gamma_1 = \\gamma_2$", title=_metric_label(m, r), legend=False)
         ax.grid(False)
     legend_below(axs[0, 0], ncol=1)
     fig.suptitle(f"{r.name} ({r.plan.spec.base.solver.duration:g} s runs; rms over the last "
@@ -385,7 +385,7 @@ FIG_CAPTIONS = {
                      "the reachability limit",
     "map_phi_limit": "near the limit φ → ±π/2: metrics against π/2 - |φ| and the matching parameter |u| (dotted)",
     "map_ahat_gamma": "robustness map: initial arm-parameter error (a_hat(0) = r a) × γ",
-    "map_theta_gamma": "robustness map: initial visual-servo parameter error (θ(0) = (1 + ε) θ*) × γ",
+    "map_theta_gamma": "robustness map: initial visual-servo parameter error (θ(0) = (1 + ε) θ∗) × γ",
 }
 
 
@@ -410,6 +410,16 @@ def figures(maps: Mapping[str, MapResult], cfg: Any, reach: Optional[dict[str, A
 
 
 # ---------------------------------------------------------------- numbers and text
+
+def _metric_label(m: str, r: Any) -> str:
+    """A map metric in words with its unit, for a colorbar or a panel title (not the metric's variable name)."""
+    W = float(r.plan.spec.window)
+    words = {"rms_e_c_last": f"rms $|e_c|$ over the last {W:g} s", "peak_e_c": "peak $|e_c|$ over the run",
+             "peak_tau": "peak $|\\tau|$ over the run", "settle_1px": "time after which $|e_c|$ stays below 1 px"}
+    from avservo.sweep.figures import metric_words
+    unit = sweep.METRICS[m].unit
+    return words.get(m, metric_words(m, sweep.METRICS)) + (f" [{unit}]" if unit not in ("", "-") else "")
+
 
 def _fmt(x: Any) -> str:
     from avservo.output.numbers import g
@@ -492,21 +502,38 @@ def _num(v: Any) -> Optional[float]:
     return f if math.isfinite(f) else None
 
 
+def _budget_stopped(x: Mapping[str, Any]) -> bool:
+    return x["status"] != "ok" and "step budget" in str(x.get("reason") or "")
+
+
 def _near_limit_reading(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The reading of the near-limit runs, stated only as far as the rows bear it out: the cost per simulated
-    second grows towards the limit (10 times or more from the largest to the smallest distance) and runs there
-    stop on the step budget."""
+    """The reading of the near-limit runs, stated only as far as the rows bear it out. The cost per simulated
+    second is compared only over the runs the step budget did not stop: a budget-stopped run used the whole budget,
+    so its evaluations per simulated second are the budget divided by its stop time, fixed by the budget and not a
+    measure of stiffness (said so, with the evaluation counts)."""
     if not rows:
         return ""
-    far = [x["rhs_per_sim_s"] for x in rows if x["delta"] == rows[0]["delta"] and x.get("rhs_per_sim_s")]
-    near = [x["rhs_per_sim_s"] for x in rows if x["delta"] == rows[-1]["delta"] and x.get("rhs_per_sim_s")]
-    budget = [x for x in rows if x["status"] != "ok" and "step budget" in str(x.get("reason") or "")]
-    if not (far and near and min(near) >= 10.0 * max(far) and budget):
-        return ""
-    return ("What happens there: the gain the visual servo has to learn grows like |u| while γ and θ(0) stay "
-            "fixed, so the transient grows and the closed loop gets stiff: the evaluations per simulated second grow "
-            f"from {_fmt(max(far))} at δ = {_fmt(rows[0]['delta'])} to {_fmt(min(near))} at δ = "
-            f"{_fmt(rows[-1]['delta'])}, and {len(budget)} of the {len(rows)} runs stop on the step budget. ")
+    free = [x for x in rows if not _budget_stopped(x) and x.get("rhs_per_sim_s")]
+    budget = [x for x in rows if _budget_stopped(x)]
+    txt = ""
+    deltas = list(dict.fromkeys(x["delta"] for x in free))
+    if len(deltas) >= 2:
+        def at(d: float) -> str:
+            v = [x["rhs_per_sim_s"] for x in free if x["delta"] == d]
+            return f"{_span(v)} at δ = {_fmt(d)}"
+        txt += ("Among the runs the step budget did not stop, the evaluations per simulated second are "
+                + ", ".join(at(d) for d in deltas) + ". ")
+    if budget:
+        n_rhs = sorted({int(x["n_rhs"]) for x in budget if x.get("n_rhs") is not None})
+        t_stop = [x["t_end"] for x in budget if x.get("t_end") is not None]
+        used = (f"exactly {_fmt(n_rhs[0])} evaluations each" if len(n_rhs) == 1 else
+                f"{_fmt(n_rhs[0])} to {_fmt(n_rhs[-1])} evaluations" if n_rhs else "the whole budget")
+        txt += (f"{len(budget)} of the {len(rows)} runs (δ ≤ {_fmt(max(x['delta'] for x in budget))}) stop on the "
+                f"step budget, after {used}, at t = {_span(t_stop)} s: their evaluations per simulated second are "
+                "that count divided by the stop time, fixed by the budget, so these runs do not show how the cost "
+                "grows closer to the limit; they show only that the budget ran out within the first "
+                f"{_fmt(max(t_stop)) if t_stop else '?'} s. ")
+    return txt
 
 
 def _span(xs: Sequence[float]) -> str:
@@ -567,7 +594,8 @@ def section(an: Mapping[str, Any], cfg: Any, figs: Mapping[str, "ReportFigure"])
             f"δ = {g(x['delta'])} ({'+' if x['phi'] > 0 else '−'}): |u| = {g(abs(x['u'])) if x['u'] else 'n/a'}, "
             + (f"rms {g(x['rms_e_c_last'])} px, peak {g(x['peak_e_c'])} px" if x["status"] == "ok" else
                f"stopped at t = {g(x['t_end'])} s ({x['reason']}; peak {g(x['peak_e_c'])} px until then)")
-            + f", {g(x['rhs_per_sim_s'])} RHS per simulated s" for x in rows)
+            + (f", {g(x['n_rhs'])} RHS evaluations (the step budget)" if _budget_stopped(x) else
+               f", {g(x['rhs_per_sim_s'])} RHS per simulated s") for x in rows)
         values["near_limit_reading"] = _near_limit_reading(rows)
     for name in ("ahat_gamma", "theta_gamma"):
         if name in an:

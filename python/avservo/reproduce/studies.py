@@ -231,6 +231,14 @@ def filter_rows(outs: dict[str, Outcome], plan: StudyPlan) -> dict[str, dict[str
             row["min_abs_sin_q2"] = float(np.abs(np.sin(np.asarray(o.result.q)[:, 1])).min())
             row["n_rhs"] = o.stats.get("n_rhs")
         rows[f] = row
+    # the same window on both sides: peaks over the shorter of the two horizons (a run that stopped early)
+    hs = [r["horizon_s"] for r in rows.values() if "horizon_s" in r]
+    if len(hs) == 2:
+        h = min(hs)
+        for f in ("zero", "steady_state"):
+            res = outs[f"filters/{f}"].result
+            assert res is not None
+            rows[f]["common"] = M.early_peaks(signals_of(res), h)
     return rows
 
 

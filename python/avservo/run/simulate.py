@@ -46,7 +46,7 @@ FIG_CAPTIONS = {
     "tracking_error": "image tracking error e_c = y_c - y_cd (whole run, after the first transient, |e_c| on a log scale)",
     "image_trajectory": "camera-plane trajectory y_c against the desired y_cd",
     "torques": "joint torques tau_1, tau_2 (the first seconds and the rest of the run)",
-    "theta": "visual-servo parameters theta_1, theta_2 against the matching family theta*",
+    "theta": "visual-servo parameters theta_1, theta_2 against the matching family theta∗",
     "a_hat": "robot parameter estimates a_hat / a",
     "lyapunov": "V_r of eq. (11)",
     FRAMES_STEM: "camera frames y_c_meas (dots) against the true y_c, measurement error, supervisor events",

@@ -44,9 +44,19 @@ def _log_ok(x: np.ndarray, want: bool) -> bool:
     return bool(want and x.size and np.all(x > 0) and x.max() / x.min() > 30)
 
 
-def _label(metric: str, metrics: Mapping[str, Any]) -> str:
+def metric_words(metric: str, metrics: Mapping[str, Any]) -> str:
+    """A metric in words for a figure: its description up to the first parenthesis ("rms |e_c| over the last
+    window"), its name where the registry has none."""
     m = metrics.get(metric)
-    return f"{metric} [{m.unit}]" if m is not None and m.unit not in ("", "-") else metric
+    doc = str(getattr(m, "doc", "") or "").split(" (")[0].strip()
+    return doc or metric
+
+
+def _label(metric: str, metrics: Mapping[str, Any]) -> str:
+    """An axis or colorbar label: the metric in words with its unit ("rms |e_c| over the last window [px]")."""
+    m = metrics.get(metric)
+    w = metric_words(metric, metrics)
+    return f"{w} [{m.unit}]" if m is not None and m.unit not in ("", "-") else w
 
 
 def _edges(v: np.ndarray, log: bool) -> NDArray[np.float64]:
@@ -89,8 +99,11 @@ def cell_stats(xs: np.ndarray, keys: Sequence[np.ndarray], y: np.ndarray,
 
 def heatmap(ax: Axes, xv: Sequence[Any], yv: Sequence[Any], cells: Mapping[tuple[Any, ...], Mapping[str, float]], *,
             xlog: bool = False, ylog: bool = False, zlog: bool = False, label: str = "", cmap: str = "viridis",
-            fig: Optional[Figure] = None, vlim: Optional[tuple[float, float]] = None) -> QuadMesh:
-    """A heatmap of cells[(x, y)]["median"] on the grid xv x yv; failures marked (see the module doc)."""
+            fig: Optional[Figure] = None, vlim: Optional[tuple[float, float]] = None,
+            mark_some: bool = True) -> QuadMesh:
+    """A heatmap of cells[(x, y)]["median"] on the grid xv x yv; failures marked (see the module doc).
+    mark_some: draw the hollow triangle of a cell where some runs failed at its centre (a caller that writes a
+    number there draws its own mark beside the number)."""
     from matplotlib.colors import LogNorm, Normalize
 
     xnum, ynum = _is_num(xv), _is_num(yv)
@@ -128,7 +141,7 @@ def heatmap(ax: Axes, xv: Sequence[Any], yv: Sequence[Any], cells: Mapping[tuple
         if np.any(allfail):
             ax.plot(X[allfail], Y[allfail], "x", color=FAIL, ms=6, mew=1.6, ls="none",
                     label="every run of the cell failed")
-        if np.any(somefail):
+        if mark_some and np.any(somefail):
             ax.plot(X[somefail], Y[somefail], "^", mfc="none", color=FAIL, ms=5, mew=1.1, ls="none",
                     label="some runs of the cell failed")
         if xlog and xnum:
@@ -217,7 +230,8 @@ def heatmaps(tab_cols: Mapping[str, np.ndarray], ax_x: Any, ax_y: Any, metrics: 
         cells = cell_stats(xv_all, [xv_all, yv_all], np.asarray(tab_cols[m], dtype=float), ok)
         heatmap(ax, xv, yv, cells, xlog=ax_x.scale == "log", ylog=ax_y.scale == "log",
                 zlog=getattr(registry.get(m), "log", False), label=_label(m, registry), fig=fig)
-        finish(ax, xlabel=ax_x.name, ylabel=ax_y.name, title=m, loc="upper right", legend=False)
+        finish(ax, xlabel=ax_x.name, ylabel=ax_y.name, title=f"{metric_words(m, registry)} ({m})", loc="upper right",
+               legend=False)
         ax.grid(False)
         legend_below(ax)
     for ax in flat[n:]:
