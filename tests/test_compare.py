@@ -227,7 +227,7 @@ def _st(mean=None, lo=None, hi=None, n=20, failed=0):
     (_st(1.0, 0.9, 1.1), _st(2.0, 1.8, 2.2), "wins", "**paper wins** against Kelly"),
     (_st(2.0, 1.8, 2.2), _st(1.0, 0.9, 1.1), "loses", "**paper loses** against Kelly"),
     (_st(1.0, 0.8, 1.3), _st(1.2, 1.1, 1.4), "indistinguishable", "not distinguishable"),
-    (_st(1.0, n=20, failed=19), _st(2.0, 1.9, 2.1), "indistinguishable", "fewer than two completed runs"),
+    (_st(1.0, n=20, failed=19), _st(2.0, 1.9, 2.1), "loses_failures", "fewer than 5 completed runs"),
     (_st(1.0, 0.9, 1.1), _st(failed=20), "wins_b_failed", "Kelly failed in all 20 runs"),
     (_st(failed=20), _st(1.0, 0.9, 1.1), "loses_a_failed", "paper failed in all 20 runs"),
     (_st(failed=20), _st(failed=20), "both_failed", "both failed in every run"),
@@ -241,9 +241,9 @@ def test_pair_outcome_every_branch(a, b, outcome, word):
     if outcome in ("wins", "loses", "indistinguishable") and a["n_completed"] and b["n_completed"]:
         assert o["ratio"] == pytest.approx(a["mean_rms_px"] / b["mean_rms_px"])
         assert f"ratio paper / Kelly = {g(o['ratio'])}" in s
-    if outcome not in ("wins", "wins_b_failed"):
+    if outcome not in compare.WIN:
         assert "wins" not in s
-    if outcome not in ("loses", "loses_a_failed"):
+    if outcome not in compare.LOSE:
         assert "loses" not in s
 
 

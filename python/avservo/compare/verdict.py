@@ -168,13 +168,21 @@ def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str
                f"{b['n_completed']} of {b['n_runs']}), so failure rates are compared, not errors: ")
         if k == "both_failed":
             return f"{A} and {B} both failed in every run ({a['n_runs']} and {b['n_runs']})."
-        if k in ("wins_b_failed", "wins_failures"):
+        if k == "wins_b_failed":
+            return (f"**{A} wins** against {B}: {B} failed in all {b['n_runs']} runs, {A} completed {a['n_completed']} "
+                    f"of {a['n_runs']} (rms |e_c| {_ci(a)}; failed {_wilson(a, b)} separate).")
+        if k == "loses_a_failed":
+            return (f"**{A} loses** against {B}: {A} failed in all {a['n_runs']} runs, {B} completed {b['n_completed']} "
+                    f"of {b['n_runs']} (rms |e_c| {_ci(b)}; failed {_wilson(a, b)} separate).")
+        if k == "wins_failures":
             s = f"**{A} wins** against {B}: {few}{A} fails less often, {_wilson(a, b)} separate)."
-        elif k in ("loses_a_failed", "loses_failures"):
+        elif k == "loses_failures":
             s = f"**{A} loses** against {B}: {few}{A} fails more often, {_wilson(a, b)} separate)."
         else:
             s = f"{A} and {B} are not distinguishable: {few}failed {_wilson(a, b)} overlap)."
-        done = [f"{label(n)} rms |e_c| {_ci(c)} over {c['n_completed']} completed"
+        done = [f"{label(n)} rms |e_c| "
+                + interval_text(c["mean_rms_px"], c["ci95_lo_px"], c["ci95_hi_px"], "px", one="")
+                + f" over {c['n_completed']} completed run{'s' if c['n_completed'] > 1 else ''}"
                 for n, c in ((a_name, a), (b_name, b)) if c["n_completed"]]
         if done:
             s = s[:-1] + "; " + ", ".join(done) + " (not compared)."

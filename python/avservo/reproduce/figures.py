@@ -11,7 +11,6 @@ from avservo._extras import need as _need
 _need("matplotlib", "avservo.figures")
 import matplotlib  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib import patheffects  # noqa: E402
 import numpy as np  # noqa: E402
 from avservo import metrics as M  # noqa: E402
 if TYPE_CHECKING:
@@ -611,16 +610,15 @@ def fig_frames_events(sig: Mapping[str, np.ndarray], frames: Mapping[str, np.nda
     shown = np.flatnonzero(good & ~late)
     step = max(1, math.ceil(shown.size / MAX_DOTS))
     shown = shown[::step]
-    ms = 3.5 if shown.size <= 300 else 2.4
+    ms = 4.0 if shown.size <= 300 else 3.2
     stops = [float(e[0]) for e in events if e[1] == "safe_stop"]
     with matplotlib.rc_context(RC):
         for i in (1, 2):
             ax = axs[i - 1]
-            # the truth on top of the dots, outlined in white
-            ax.plot(t, yc[:, i - 1], color=c(i), lw=1.6, label=f"true $y_{{c{i}}}$", zorder=5,
-                    path_effects=[patheffects.withStroke(linewidth=3.2, foreground="w")])
+            # the truth on top of the dots as a thin line: the dots show on both sides of it
+            ax.plot(t, yc[:, i - 1], color=c(i), lw=0.9, label=f"true $y_{{c{i}}}$", zorder=5)
             if te.size:
-                ax.plot(te[shown], meas[shown, i - 1], ".", color="k", ms=ms, alpha=0.75, zorder=3,
+                ax.plot(te[shown], meas[shown, i - 1], "o", color="0.25", ms=ms, alpha=0.55, mew=0, zorder=3,
                         label="frame (measured)" if step == 1 else f"frames, one in {step} shown (measured)")
                 if np.any(good & late):
                     ax.plot(te[good & late], meas[good & late, i - 1], "o", mfc="none", color=GREY, ms=ms + 1, mew=0.8,

@@ -847,7 +847,8 @@ def _interval(c: dict[str, Any]) -> str:
     if c.get("mean_rms_px") is None:
         return "n/a"
     if c.get("ci95_lo_px") is None:
-        return "one run"
+        # a cell run once, or one completed run of several (no interval either way)
+        return "one run" if c.get("n_runs", 1) == 1 else "one completed run"
     return f"[{g(c['ci95_lo_px'])}, {g(c['ci95_hi_px'])}]"
 
 
@@ -862,7 +863,7 @@ def _cell_phrase(c: dict[str, Any]) -> str:
         when = (f"at t = {g(c['t_stop_min_s'])} s" if c["t_stop_min_s"] == c["t_stop_max_s"] else
                 f"between t = {g(c['t_stop_min_s'])} and {g(c['t_stop_max_s'])} s")
         return f"**{k} of {n} {_runs_word(n)} stopped** {when} ({_reasons(c)})"
-    txt = f"{g(c['mean_rms_px'])} px " + ("(one run)" if c.get("ci95_lo_px") is None else _interval(c))
+    txt = f"{g(c['mean_rms_px'])} px " + (f"({_interval(c)})" if c.get("ci95_lo_px") is None else _interval(c))
     if k:
         txt += (f" over the {n - k} completed; **{k} of {n} {_runs_word(n)} stopped** between t = "
                 f"{g(c['t_stop_min_s'])} and {g(c['t_stop_max_s'])} s ({_reasons(c)})" if k > 1 else
