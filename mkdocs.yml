@@ -47,6 +47,7 @@ nav:
 
 exclude_docs: |
   reproduction-output/maps/
+  reproduction-output/signals.*
   reproduction-output/report.html
   compare-output/report.html
 

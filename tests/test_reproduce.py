@@ -388,14 +388,15 @@ def test_peak_windows_pick_the_grid_maxima():
     assert peak_windows(t, np.zeros(11)) == []
 
 
-def test_a_hat_bound_is_said_to_be_nearly_circular(run: Path):
+def test_a_hat_bound_share_of_V_r0_is_reported(run: Path):
     saved = json.loads((run / "metrics.json").read_text())
     dr = saved["checks"]["a_hat"]
     top = max(dr["components"], key=lambda c: c["share_of_V0"])
     assert top["i"] == 4 and top["share_of_V0"] > 0.9  # V_r(0) is almost all of a_4's initial error
     assert sum(c["share_of_V0"] for c in dr["components"]) * dr["V_r0"] + dr["sigma_part"] == pytest.approx(dr["V_r0"])
     md = _md(run)
-    assert "This check is nearly circular" in md and "of V_r(0) = " in md
+    from avservo.output.numbers import g
+    assert f"Of V_r(0) = {g(dr['V_r0'])}, " in md and "is the initial error of â₄ alone" in md
     for c in dr["components"]:  # the drift of every estimate is in the table
         assert f"| {c['i']} | " in md.replace("\\|", "|")
 
@@ -504,3 +505,29 @@ def test_animation_of_the_main_run(run: Path):
 def test_report_html_shows_the_markdown(run: Path):
     from test_report_html import assert_html_shows_markdown  # noqa: E402
     assert_html_shows_markdown(run)  # the same text and tables, every figure embedded
+
+
+def test_the_theorem_2_bound_on_a_hat_is_labelled_a_circular_consistency_check(run: Path):
+    # issue 23 item 1: V_r (11) contains ½ã_i²/Γ_i, so the bound holds by definition once V_r never rises
+    md = (run / "report.md").read_text(encoding="utf-8")
+    conclusion = md.split("## Conclusion", 1)[1].split("\n## ", 1)[0]
+    assert "**This is a consistency check, and circular, not further evidence:**" in conclusion
+    assert "holds by definition" in conclusion
+    for claim in ("the run adds only that", "the bound is loose", "nearly circular", "inside the bound of Theorem 2"):
+        assert claim not in md, claim
+
+
+def test_claims_are_sized_to_one_run_per_cell_and_to_the_same_window(run: Path):
+    md = (run / "report.md").read_text(encoding="utf-8")
+    s = json.loads((run / "metrics.json").read_text())["studies"]
+    # the quick sensing study runs a cell without randomness once: no "every run stops" about such cells
+    assert "The one run (a cell without randomness is run once) stops at:" in md
+    assert "changes how fast the runs break, not whether they do" not in md
+    # issue 23 item 6: the filter starts' peaks over the same window (the stopped run's span)
+    f = s["filters"]
+    zc, sc = f["zero"]["common"], f["steady_state"]["common"]
+    assert zc["horizon_s"] == sc["horizon_s"] == f["zero"]["horizon_s"] < f["steady_state"]["horizon_s"]
+    assert sc["e_c_px"] <= f["steady_state"]["e_c_px"]
+    from avservo.output.numbers import g
+    assert (f"over the same first {g(zc['horizon_s'])} s, the peaks are |e_c| = {g(zc['e_c_px'])} px" in md
+            and f"against {g(sc['e_c_px'])} px, {g(sc['tau_Nm'])} N m" in md)

@@ -61,3 +61,21 @@ def test_quick_maps_tables_figures_section(tmp_path):
     assert len(d.figures) == 4 and d.markdown() + "\n" == md
     html = d.to_html("t")
     assert '<h2 id="robustness-maps">Robustness maps</h2>' in html and html.count("data:image/png;base64,") == 4
+
+
+def test_near_limit_cost_is_no_trend_where_the_step_budget_fixes_it():
+    # issue 23 item 4: a budget-stopped run used the whole budget, so its evaluations per simulated second are
+    # the budget's count over its stop time; only the runs the budget did not stop are compared
+    from avservo.reproduce.robustness import _near_limit_reading
+
+    def row(delta, status, t_end, n_rhs, reason=None):
+        return {"delta": delta, "phi": 1.0, "status": status, "reason": reason, "t_end": t_end, "n_rhs": n_rhs,
+                "rhs_per_sim_s": n_rhs / t_end}
+    budget = "step budget of 30000 steps exhausted"
+    rows = [row(0.3, "ok", 20.0, 22380), row(0.1, "ok", 20.0, 112720),
+            row(0.01, "diverged", 0.24, 180002, budget), row(1e-06, "diverged", 0.27, 180002, budget)]
+    txt = _near_limit_reading(rows)
+    assert "grow from" not in txt and "750008" not in txt
+    assert "Among the runs the step budget did not stop" in txt and "1119 at δ = 0.3" in txt
+    assert "2 of the 4 runs (δ ≤ 0.01) stop on the step budget, after exactly 180002 evaluations each" in txt
+    assert "fixed by the budget" in txt

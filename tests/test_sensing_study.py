@@ -174,7 +174,8 @@ def test_report_tables_match_metrics_json(repro: Path):
     for f in sensing.FACTORS:
         for c in se["factors"][f]["cells"]:
             if c["n_runs"] and c["n_broken"] == c["n_runs"]:
-                assert f"**{c['n_broken']} of {c['n_runs']} run" in md or "**every run stops**" in md
+                assert (f"**{c['n_broken']} of {c['n_runs']} run" in md or "**every run stops**" in md
+                        or (c["n_runs"] == 1 and "**the run stops** (one run per cell: no randomness)" in md))
 
 
 def test_no_studies_skips_the_sensing_study(tmp_path: Path):

@@ -60,12 +60,19 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     return write_with(path, lambda p: p.write_bytes(data))
 
 
-def savez(path: str | Path, *, compressed: bool = False, **arrays: Any) -> Path:
-    """``numpy.savez`` (``numpy.savez_compressed`` with ``compressed``) of ``arrays`` to ``path``, atomically; the
-    path."""
+def savez(path: str | Path, **arrays: Any) -> Path:
+    """``numpy.savez`` of ``arrays`` to ``path``, atomically; the path."""
     def w(p: Path) -> None:
         with open(p, "wb") as f:
-            (np.savez_compressed if compressed else np.savez)(f, **arrays)
+            np.savez(f, **arrays)
+    return write_with(path, w)
+
+
+def savez_compressed(path: str | Path, **arrays: Any) -> Path:
+    """``numpy.savez_compressed`` of ``arrays`` to ``path``, atomically; the path."""
+    def w(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savez_compressed(f, **arrays)
     return write_with(path, w)
 
 

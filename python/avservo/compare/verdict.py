@@ -140,6 +140,15 @@ def _wilson(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
             f"[{_g(a['failure_lo'])}, {_g(a['failure_hi'])}] and [{_g(b['failure_lo'])}, {_g(b['failure_hi'])}]")
 
 
+def _head(A: str, B: str, k: str) -> str:
+    """The start of a pair's sentence: who wins, who loses, or that they are not distinguishable."""
+    if k in WIN:
+        return f"**{A} wins** against {B}: "
+    if k in LOSE:
+        return f"**{A} loses** against {B}: "
+    return f"{A} and {B} are not distinguishable: "
+
+
 # long: one sentence per rule of pair_outcome (deterministic values, failure rates, intervals), each with its numbers
 def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str, Any],
                   o: Optional[Mapping[str, Any]] = None) -> str:
@@ -158,11 +167,7 @@ def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str
             head += f", ratio {A} / {B} = {_g(o['ratio'])}"
         if k == "both_failed":
             return f"{A} and {B} both failed: {head}."
-        if k in ("wins", "wins_b_failed"):
-            return f"**{A} wins** against {B}: {head}."
-        if k in ("loses", "loses_a_failed"):
-            return f"**{A} loses** against {B}: {head}."
-        return f"{A} and {B} are not distinguishable: {head} (equal values)."
+        return _head(A, B, k) + head + ("." if k in WIN + LOSE else " (equal values).")
     if basis == "failures":
         few = (f"fewer than {MIN_COMPLETED} completed runs ({A} {a['n_completed']} of {a['n_runs']}, {B} "
                f"{b['n_completed']} of {b['n_runs']}), so failure rates are compared, not errors: ")
@@ -174,12 +179,9 @@ def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str
         if k == "loses_a_failed":
             return (f"**{A} loses** against {B}: {A} failed in all {a['n_runs']} runs, {B} completed {b['n_completed']} "
                     f"of {b['n_runs']} (rms |e_c| {_ci(b)}; failed {_wilson(a, b)} separate).")
-        if k == "wins_failures":
-            s = f"**{A} wins** against {B}: {few}{A} fails less often, {_wilson(a, b)} separate)."
-        elif k == "loses_failures":
-            s = f"**{A} loses** against {B}: {few}{A} fails more often, {_wilson(a, b)} separate)."
-        else:
-            s = f"{A} and {B} are not distinguishable: {few}failed {_wilson(a, b)} overlap)."
+        s = _head(A, B, k) + few + (f"{A} fails less often, {_wilson(a, b)} separate)." if k == "wins_failures" else
+                                    f"{A} fails more often, {_wilson(a, b)} separate)." if k == "loses_failures" else
+                                    f"failed {_wilson(a, b)} overlap).")
         done = [f"{label(n)} rms |e_c| "
                 + interval_text(c["mean_rms_px"], c["ci95_lo_px"], c["ci95_hi_px"], "px", one="")
                 + f" over {c['n_completed']} completed run{'s' if c['n_completed'] > 1 else ''}"
@@ -188,12 +190,8 @@ def pair_sentence(a_name: str, b_name: str, a: Mapping[str, Any], b: Mapping[str
             s = s[:-1] + "; " + ", ".join(done) + " (not compared)."
         return s
     nums = f"rms |e_c| {_ci(a)} against {_ci(b)}, ratio {A} / {B} = {_g(o['ratio'])}"
-    if k == "wins":
-        s = f"**{A} wins** against {B}: {nums} (the intervals separate)."
-    elif k == "loses":
-        s = f"**{A} loses** against {B}: {nums} (the intervals separate)."
-    else:
-        s = f"{A} and {B} are not distinguishable: {nums} ({o.get('why', 'the intervals overlap')})."
+    s = _head(A, B, k) + nums + (" (the intervals separate)." if k in ("wins", "loses") else
+                                 f" ({o.get('why', 'the intervals overlap')}).")
     parts = [_fails(n, c) for n, c in ((a_name, a), (b_name, b)) if c["n_broken"]]
     if parts:
         s = s[:-1] + "; " + " and ".join(parts) + " (excluded from the means)."

@@ -191,7 +191,7 @@ class Reproduce(Command):
         out, res, sig, files = self.out, self.res, self.sig, self.files
         atomic.write_text(out / "config.toml", avservo.dump_config(self.cfg))
         files.append(("config.toml", "the configuration used; `avservo reproduce --config config.toml` repeats the run"))
-        atomic.savez(out / "signals.npz", compressed=True, **sig, K_p=self.K_p, y_c0=self.y_c0, sgn_d=np.asarray(res.sgn_d),
+        atomic.savez_compressed(out / "signals.npz", **sig, K_p=self.K_p, y_c0=self.y_c0, sgn_d=np.asarray(res.sgn_d),
                      a=np.asarray(res.a), sdu_U=np.asarray(self.sd.U))
         files.append(("signals.npz", "all signals of the main run (numpy), plus K_p, y_c0, sgn_d, a, sdu_U"))
         names, data = metrics.flatten_columns(sig)

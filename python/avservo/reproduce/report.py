@@ -1010,8 +1010,8 @@ def _sensing_conclusion(se: dict[str, Any]) -> str:
     cont = se["continuous"]["rms_e_c_last_px"]
     base = se["factors"]["rate"]["cells"]
     b60 = next((c for c in base if c["value"] == base_rate), None)
-    dead = []
-    dead1 = []
+    dead: list[str] = []
+    dead1: list[str] = []
     part = []
     for f in ("noise", "rate", "latency", "drops"):
         for c in se["factors"][f]["cells"]:
