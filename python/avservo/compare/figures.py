@@ -94,7 +94,8 @@ def fig_factor(an: Mapping[str, Any], factor: str) -> Figure:
 
 def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     """Mean rms |e_c| over frame rate x latency, one heatmap per controller on one (log) colour scale; a cell
-    where every run failed is grey with a red x, one where some failed has a red triangle; numbers: the mean."""
+    where every run failed is grey with a red x, one where some failed a red "▲ k/n" above its number (k of n
+    failed); numbers: the mean."""
     from matplotlib.colors import LogNorm
 
     from avservo.compare.cases import label
@@ -131,7 +132,7 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
                     ax.annotate(f"{z['median']:.2g}", (r, lat), xytext=(0, -6 if some else 0), textcoords="offset points",
                                 ha="center", va="center", fontsize=7.5, color="w", path_effects=_outline())
                 if some:
-                    ax.annotate(f"▲ {z['failed']}/{z['n']} failed", (r, lat), xytext=(0, 7), textcoords="offset points",
+                    ax.annotate(f"▲ {z['failed']}/{z['n']}", (r, lat), xytext=(0, 7), textcoords="offset points",
                                 ha="center", va="center", fontsize=7, color=FAIL, fontweight="bold",
                                 path_effects=[_white()])
             ax.set_xticks(rates)
@@ -148,7 +149,7 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
             use_log = isinstance(mesh.norm, LogNorm)
             cb.set_label(f"mean rms $|e_c|$, last {an['grid']['window']:g} s [px]" + (" (log)" if use_log else ""))
     fig.suptitle(f"Frame rate × latency ({_duration(an)}; noise {an['grid']['nominal']['noise']:g} px). Number: the "
-                 "mean over the completed runs; grey with x: every run failed; ▲ k/n failed: some failed (excluded "
+                 "mean over the completed runs; grey with x: every run failed; ▲ k/n: k of the n runs failed (excluded "
                  "from the mean)", fontsize=9.5)
     return fig
 

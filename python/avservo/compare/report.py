@@ -22,10 +22,14 @@ PKG = "avservo.compare"
 
 
 def _ci(st: Mapping[str, Any]) -> str:
+    if st.get("deterministic") and st["n_completed"]:
+        return f"{g(st['mean_rms_px'])} (one deterministic run)"   # every seed identical: no interval
     return compare.interval_text(st["mean_rms_px"], st["ci95_lo_px"], st["ci95_hi_px"], none="—", one="")
 
 
-def _mci(m: Mapping[str, Any]) -> str:
+def _mci(m: Mapping[str, Any], det: bool = False) -> str:
+    if det and m["mean"] is not None:
+        return f"{g(m['mean'])} (one deterministic run)"
     return compare.interval_text(m["mean"], m["lo"], m["hi"], none="—", one="")
 
 
@@ -123,7 +127,8 @@ def _outcome_word(o: Mapping[str, Any], dup: Mapping[str, Any] | None = None) ->
     if o.get("basis") == "deterministic":
         w += " (one deterministic run each)"
     if dup:
-        w += f" (not counted: {', '.join(compare.label(n) for n in dup['who'])} as at {dup['same_as_name']})"
+        who = " and ".join(f"{compare.label(n)}'s" for n in dup["who"])
+        w += f" (not counted: {who} runs are those of {dup['same_as_name']})"
     return w
 
 
@@ -227,8 +232,9 @@ def _effort(an: Mapping[str, Any], figs: Mapping[str, Any]) -> Section:
         by = an["cells"][lv["cell"]]["by_controller"]
         for k in ctrls:
             st = by[k]
-            rows.append((_level("noise", lv["value"]), compare.label(k), _mci(st["rms_tau"]), _mci(st["chatter_last"]),
-                         _mci(st["chatter"]), _fails(st)))
+            det = bool(st.get("deterministic"))
+            rows.append((_level("noise", lv["value"]), compare.label(k), _mci(st["rms_tau"], det),
+                         _mci(st["chatter_last"], det), _mci(st["chatter"], det), _fails(st)))
     d.table(["level", "controller", "rms |τ| [N m]", "chatter, last window [N m/s]", "chatter, whole run [N m/s]",
              "failed"], rows)
     if "compare_effort" in figs:
