@@ -4,12 +4,12 @@ The binding converts arguments only; the control logic lives in the Rust crate `
 Configs cross the boundary as JSON documents (``avservo.Config.to_json()``); the core parses
 them (unknown keys refused) and runs every range check (``Config::validate``).
 
-Errors: a bad config or argument raises :class:`ConfigError` (a ``ValueError``) whose message
+Errors: a bad config or argument raises [`ConfigError`][avservo.config.ConfigError] (a ``ValueError``) whose message
 names the field and its valid range, e.g. ``"camera.phi = 2: must be in (-pi/2, pi/2)"``.
 A Rust panic is caught and raised as ``RuntimeError("internal error in avservo core: ...")``.
 Array arguments must be ``numpy.ndarray`` of dtype float64 with the stated number of
 dimensions (a wrong dtype or ndim raises ``TypeError`` from the conversion); the Python
-wrappers in :mod:`avservo.theory` convert for you.
+wrappers in [`avservo.theory`][avservo.theory] convert for you.
 """
 
 from typing import Any, Callable, Optional, TypedDict
@@ -56,10 +56,10 @@ class _StopInfo(TypedDict):
     t: float
 
 class _RunDict(TypedDict):
-    """One run as returned by :func:`simulate` (and by :func:`simulate_many` per slot).
+    """One run as returned by [`simulate()`][avservo.api.simulate] (and by [`simulate_many()`][avservo.api.simulate_many] per slot).
 
-    ``signals`` has one row per output time with the columns of :func:`signal_layout`
-    (35 columns), ``states`` the 26 closed-loop states of :func:`state_layout`.
+    ``signals`` has one row per output time with the columns of `signal_layout()`
+    (35 columns), ``states`` the 26 closed-loop states of `state_layout()`.
     ``error`` is ``None`` for a complete run, else ``{"reason", "t"}`` and the arrays hold the
     output times reached before the stop (a partial run).
     """
@@ -80,7 +80,7 @@ def simulate(config_json: str, progress: Optional[Callable[[float], object]] = N
 
     ``progress(fraction)`` (fraction in (0, 1], increasing, last call 1.0 for a complete run) is
     called about 200 times with the GIL held; an exception raised in it stops the run and
-    propagates (as does a pending KeyboardInterrupt). Raises :class:`ConfigError` for an invalid
+    propagates (as does a pending KeyboardInterrupt). Raises [`ConfigError`][avservo.config.ConfigError] for an invalid
     document, including checks that need the resolved model (K_p singular, no SDU
     factorization when ``sgn_d`` is auto, ``initial.q`` at a Jacobian singularity).
     A run that stops early (non-finite state, step-size collapse, singular Jacobian, step
@@ -89,14 +89,14 @@ def simulate(config_json: str, progress: Optional[Callable[[float], object]] = N
 
 def simulate_many(config_jsons: list[str], workers: Optional[int] = None) -> list[dict[str, Any]]:
     """Run many config documents in parallel (GIL released) on ``workers`` threads (None: all
-    cores). Returns one dict per document, in input order: a :class:`_RunDict`, or
+    cores). Returns one dict per document, in input order: a `_RunDict`, or
     ``{"config_error": message}`` for a document that fails to parse or validate.
-    ``workers = 0`` raises :class:`ConfigError`.
+    ``workers = 0`` raises [`ConfigError`][avservo.config.ConfigError].
     """
 
 def preset_json(name: str) -> str:
-    """The JSON document of a built-in preset (see :func:`presets`); unknown name ->
-    :class:`ConfigError` listing the valid names."""
+    """The JSON document of a built-in preset (see `presets()`); unknown name ->
+    [`ConfigError`][avservo.config.ConfigError] listing the valid names."""
 
 def presets() -> list[str]:
     """Names of the built-in presets: ``["paper", "default"]``."""
@@ -104,7 +104,7 @@ def presets() -> list[str]:
 def validate(config_json: str) -> None:
     """Parse, range-check and resolve a config document without running it (the closed loop is
     built: K_p singular, no SDU factorization, ``initial.q`` at a Jacobian singularity are refused
-    too); raises :class:`ConfigError`."""
+    too); raises [`ConfigError`][avservo.config.ConfigError]."""
 
 def signal_layout() -> list[tuple[str, int]]:
     """(name, width) of the columns of ``signals``, in order: q, qdot, y, y_c, y_cd, e_c, r,
@@ -124,36 +124,36 @@ def arm_parameters(m1: float, m2: float, l1: float, l2: float, lc1: float, lc2: 
 def arm_matrices(a: _F64, l1: float, l2: float, q: _F64, qdot: _F64) -> tuple[_F64, _F64, _F64, _F64, _F64]:
     """(M, C, g, J, Jdot) of the Sec. 6 arm at (q, qdot) for parameters ``a`` (5,) and link
     lengths l1, l2: M, C, J, Jdot of shape (2, 2), g of shape (2,). ``a`` must have 5 entries,
-    ``q`` and ``qdot`` 2 (else :class:`ConfigError` naming the argument)."""
+    ``q`` and ``qdot`` 2 (else [`ConfigError`][avservo.config.ConfigError] naming the argument)."""
 
 def regressor(q: _F64, qdot: _F64, qdot_r: _F64, qddot_r: _F64) -> _F64:
     """Y (2, 5) of the Sec. 6 arm with Y a = M(q) qddot_r + C(q, qdot) qdot_r + g(q).
-    Each argument must have shape (2,) (else :class:`ConfigError` naming it)."""
+    Each argument must have shape (2,) (else [`ConfigError`][avservo.config.ConfigError] naming it)."""
 
 def sdu(k: _F64, rel_tol: float = 1e-12) -> tuple[_F64, _F64, _F64, _F64, _F64]:
     """SDU factorization K = S diag(D) U of a (2, 2) matrix: returns (S (2, 2) symmetric
     positive definite, D (2,) = sgn_d, U (2, 2) unit upper triangular, minors (2,) = leading
     principal minors (Delta_1, Delta_2), sgn_d (2,) = sgn(Delta_1), sgn(Delta_2/Delta_1)).
-    Raises :class:`ConfigError` for a non-finite entry, a shape other than (2, 2), or a leading
+    Raises [`ConfigError`][avservo.config.ConfigError] for a non-finite entry, a shape other than (2, 2), or a leading
     minor with |Delta_k| <= rel_tol ||K||_F^k."""
 
 def spr_certificate(s: _F64, lambda_c: float) -> tuple[_F64, _F64, float, float, float]:
     """Eq. (36) for the minimal realization {A = -lambda_c I, B = lambda_c^2 I, C = I} of
     W(s) S = lambda_c^2/(s + lambda_c) S: returns (P = S^-1/lambda_c^2, Q = lambda_c P,
     residual = max|A'P + PA + 2Q| + max|S B'P - C|, hf_margin = lambda_c^3 lambda_min(S),
-    s_min_eig = lambda_min(S)). Raises :class:`ConfigError` when ``S`` is not (2, 2),
+    s_min_eig = lambda_min(S)). Raises [`ConfigError`][avservo.config.ConfigError] when ``S`` is not (2, 2),
     not symmetric or not positive definite, or ``lambda_c`` is not finite and > 0."""
 
 def theta_star(k_p: _F64, u: float) -> tuple[_F64, _F64]:
     """Matching parameters for K_p (2, 2): theta_2* = row 2 of K_p^-1 (2,),
     theta_1* = [K_p^-1[0] + u K_p^-1[1], -u] (3,); u = U[0, 1] of the SDU gives eq. (38).
-    Raises :class:`ConfigError` when K_p is singular or not (2, 2)."""
+    Raises [`ConfigError`][avservo.config.ConfigError] when K_p is singular or not (2, 2)."""
 
 @disjoint_base
 class Controller:
     """The controller of ``controller.kind`` sampled at ``sampling.controller_rate`` behind the supervisor and
     the actuator limits (docs/architecture.md); the object the hybrid loop steps. Built from a
-    config JSON document; :class:`avservo.Controller` wraps it with a Config."""
+    config JSON document; [`avservo.Controller`][avservo.controller.Controller] wraps it with a Config."""
 
     def __new__(cls, config_json: str) -> "Controller": ...
     def step(self, t: float, q: Any, qdot: Any, y_c: Any = None, out: Optional[_F64] = None,

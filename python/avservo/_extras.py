@@ -1,8 +1,8 @@
 """Optional dependencies: which extra of ``pip install 'avservo[...]'`` brings which module.
 
 The core API (simulate, simulate_many, the configs, Controller, the theory helpers) needs numpy
-and pydantic alone. Every other module is imported where it is used, through :func:`need`, so a
-missing one raises :class:`MissingExtraError` naming the extra to install.
+and pydantic alone. Every other module is imported where it is used, through `need()`, so a
+missing one raises `MissingExtraError` naming the extra to install.
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
 """Animations of a run: the arm in its plane beside the camera image, with the desired and the
 measured image points and their trails (GIF or MP4).
 
-Drawn with matplotlib's animation machinery (:class:`matplotlib.animation.FuncAnimation`) on a
+Drawn with matplotlib's animation machinery (`matplotlib.animation.FuncAnimation`) on a
 figure with its own Agg canvas: importing this module, or rendering, never touches pyplot or the
 global backend. GIFs are written with Pillow (a matplotlib dependency), MP4s (H.264) with the
 ffmpeg binary that imageio-ffmpeg ships. Every file is written to a temporary name and renamed
-(:mod:`avservo.atomic`).
+([`avservo.atomic`][avservo.atomic]).
 
 ```python
 import avservo.api
@@ -103,7 +103,7 @@ def _title(mode: str, kind: str) -> str:
 
 
 def from_result(res: Any) -> Run:
-    """The :class:`Run` of an :class:`avservo.api.Result` (or a DivergenceError's ``.partial``)."""
+    """The [`Run`][avservo.animate.Run] of an [`avservo.api.Result`][avservo.api.Result] (or a DivergenceError's ``.partial``)."""
     cfg = res.config
     sig = dict(res.signals, t=res.t, K_p=res.K_p, y_c0=res.y_c0)
     return _arrays(sig.__getitem__, cfg.arm.l1, cfg.arm.l2,
@@ -113,7 +113,7 @@ def from_result(res: Any) -> Run:
 def load_run(path: str | Path) -> Run:
     """The run saved at ``path``: a directory written by ``avservo simulate`` or ``avservo reproduce``
     (``signals.npz`` and ``config.toml``), or such a ``signals.npz`` itself (its ``config.toml``
-    beside it). Raises :class:`AnimationError` (a ValueError) with a one-line message otherwise.
+    beside it). Raises [`AnimationError`][avservo.animate.AnimationError] (a ValueError) with a one-line message otherwise.
 
     Anything else is handed to ``avservo.api.load_result`` (a file written by ``Result.save``). This is
     the one place that reads saved runs.
@@ -238,7 +238,7 @@ def _limits(pts: np.ndarray, margin: float = 0.08) -> tuple[tuple[float, float],
 
 
 class _Scene:
-    """The figure of an animation and its per-frame update (shared by :func:`animation` and :func:`animate`)."""
+    """The figure of an animation and its per-frame update (shared by [`animation()`][avservo.animate.animation] and [`animate()`][avservo.animate.animate])."""
 
     def __init__(self, run: Run, idx: np.ndarray, trail: Optional[float], size: Sequence[int]):
         import matplotlib
@@ -339,13 +339,13 @@ class _Scene:
 def animation(src: Any, *, fps: float = DEFAULT_FPS, duration: Optional[float] = None, stride: Optional[int] = None,
               start: Optional[float] = None, end: Optional[float] = None, trail: Optional[float] = None,
               size: Sequence[int] = DEFAULT_SIZE) -> FuncAnimation:
-    """A :class:`matplotlib.animation.FuncAnimation` of a run (a Result, a :class:`Run` or a saved
+    """A `matplotlib.animation.FuncAnimation` of a run (a Result, a [`Run`][avservo.animate.Run] or a saved
     run's path), on a figure with its own Agg canvas (no pyplot). Left: the arm in its plane [m] with
     the end effector's trail and the desired point mapped through the true camera
     (K_p^-1 (y_cd - y_c0)); right: the camera image [px] with the desired point y_cd and the measured
     one (the frame the controller used: y_c_meas, = y_c in continuous mode) and their trails.
     ``trail``: trail length in simulated seconds (default: a quarter of the time shown, at most 5 s).
-    Frames: :func:`frame_indices`. Show it with ``anim.to_jshtml()``; :func:`animate` writes a file."""
+    Frames: [`frame_indices()`][avservo.animate.frame_indices]. Show it with ``anim.to_jshtml()``; [`animate()`][avservo.animate.animate] writes a file."""
     from matplotlib.animation import FuncAnimation
 
     run = _as_run(src)
@@ -408,9 +408,9 @@ def animate(src: Any, out: str | Path, *, fps: float = DEFAULT_FPS, duration: Op
             stride: Optional[int] = None, start: Optional[float] = None, end: Optional[float] = None,
             trail: Optional[float] = None, size: Sequence[int] = DEFAULT_SIZE,
             progress: Optional[Callable[[int, int], object]] = None) -> dict[str, Any]:
-    """Write the animation of ``src`` (a Result, a :class:`Run` or a saved run's path, see
-    :func:`load_run`) to ``out`` (``.gif`` or ``.mp4``), atomically; see :func:`animation` for the
-    picture and :func:`frame_indices` for the frames. ``progress(done, total)`` is called after each
+    """Write the animation of ``src`` (a Result, a [`Run`][avservo.animate.Run] or a saved run's path, see
+    [`load_run()`][avservo.animate.load_run]) to ``out`` (``.gif`` or ``.mp4``), atomically; see [`animation()`][avservo.animate.animation] for the
+    picture and [`frame_indices()`][avservo.animate.frame_indices] for the frames. ``progress(done, total)`` is called after each
     frame. Returns a summary: file, frames, fps, video_s, t0, t1 (simulated window [s]), speed
     (simulated seconds per video second), size, trail_s, bytes, wall_s."""
     from avservo import atomic

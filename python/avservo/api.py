@@ -48,7 +48,7 @@ class Result:
     events as (t [s], kind, value)) and ``ticks`` (controller steps).
 
     ``completed`` is False for a run that stopped early (``error`` says when and why; see
-    ``simulate(..., on_divergence=...)``). ``save(path)`` / :func:`load_result` round-trip it,
+    ``simulate(..., on_divergence=...)``). ``save(path)`` / [`load_result()`][avservo.api.load_result] round-trip it,
     ``to_pandas()`` gives a table, ``plot()`` a matplotlib Figure.
     """
 
@@ -98,7 +98,7 @@ class Result:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The names of the arrays ``res[name]`` holds: ``t`` and every signal (:data:`SIGNAL_NAMES`)."""
+        """The names of the arrays ``res[name]`` holds: ``t`` and every signal ([`SIGNAL_NAMES`][avservo.api.SIGNAL_NAMES])."""
         return ("t",) + SIGNAL_NAMES
 
     def __repr__(self) -> str:
@@ -128,7 +128,7 @@ class Result:
     def save(self, path: str | Path) -> Path:
         """Write the run to one ``.npz`` file (written atomically): t, every signal, the states,
         K_p, y_c0, sgn_d, a, x0, frames and events, stats, and the config as JSON. It loads without
-        pickle; :func:`load_result` gives back an equal Result."""
+        pickle; [`load_result()`][avservo.api.load_result] gives back an equal Result."""
         from avservo import atomic
 
         arrays: dict[str, np.ndarray] = {"t": self.t, **self.signals}
@@ -241,7 +241,7 @@ def _outcome(d: Mapping[str, Any], cfg: Config, wall: float, on_divergence: str 
 
 
 def as_config(cfg: Config | dict[str, Any]) -> Config:
-    """``cfg`` as a validated :class:`~avservo.config.Config` (a dict is validated; ConfigError if it is not one)."""
+    """``cfg`` as a validated [`Config`][avservo.config.Config] (a dict is validated; ConfigError if it is not one)."""
     if isinstance(cfg, Config):
         return cfg
     if isinstance(cfg, dict):

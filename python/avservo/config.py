@@ -97,7 +97,7 @@ def _has_bool(v: Any) -> bool:
 class _Section(BaseModel):
     """A config section: unknown keys refused, types checked on construction and on assignment (a
     section instance given as a value is validated again, never shared), booleans refused in number
-    fields. The numeric ranges are the core's: :meth:`Config.validate`."""
+    fields. The numeric ranges are the core's: [`Config.validate()`][avservo.config.Config.validate]."""
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True, revalidate_instances="always")
 
@@ -114,7 +114,7 @@ class _Section(BaseModel):
         return data
 
     def model_copy(self, *, update: Optional[Mapping[str, Any]] = None, deep: bool = False) -> Any:
-        """A copy with ``update`` applied and validated (types; a whole :class:`Config` also gets the
+        """A copy with ``update`` applied and validated (types; a whole [`Config`][avservo.config.Config] also gets the
         core's range checks). Unlike pydantic's default it never skips validation; always deep."""
         d = self.model_dump()
         d.update(update or {})
@@ -403,7 +403,7 @@ class Start(_Section):
 
 
 class Config(_Section):
-    """A complete closed-loop simulation config. Build it with :func:`preset`."""
+    """A complete closed-loop simulation config. Build it with [`preset()`][avservo.config.preset]."""
 
     camera: Camera
     arm: Arm
@@ -521,7 +521,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[s
 
 
 def validated(d: dict[str, Any]) -> Config:
-    """``d`` validated as a :class:`Config`; ConfigError naming the first bad field otherwise."""
+    """``d`` validated as a [`Config`][avservo.config.Config]; ConfigError naming the first bad field otherwise."""
     try:
         cfg = Config.model_validate(d)
     except ValidationError as e:
@@ -545,7 +545,7 @@ def preset(name: str = "default", overrides: Optional[Mapping[str, Any]] = None)
 
 
 def with_overrides(cfg: Config, overrides: Mapping[str, Any]) -> Config:
-    """A copy of ``cfg`` with overrides (nested, dotted or both, as :func:`preset`) applied and
+    """A copy of ``cfg`` with overrides (nested, dotted or both, as [`preset()`][avservo.config.preset]) applied and
     validated; ``cfg`` is not changed."""
     return validated(_merge(cfg.model_dump(), _nest(overrides)))
 

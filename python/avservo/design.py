@@ -1,8 +1,8 @@
 """Gains and options of the real-camera variant for a given camera (issue 17): ``avservo.design``.
 
-From the config's ``vision`` section (rate, latency, noise, drops) :func:`design` returns the variant
+From the config's ``vision`` section (rate, latency, noise, drops) [`design()`][avservo.design.design] returns the variant
 (``compensation``, ``adaptation``, ``start`` of docs/real-camera.md, the schema of issue 17) with its gains,
-each chosen by a rule of the sampled-loop analysis in :mod:`avservo.theory`, and the reasons. The rules, in
+each chosen by a rule of the sampled-loop analysis in [`avservo.theory`][avservo.theory], and the reasons. The rules, in
 the order they are applied (numbers: the default preset's camera at 60 Hz):
 
 1. Delay compensation on: frames with exposure-latched encoders, the image predictor
@@ -27,7 +27,7 @@ the order they are applied (numbers: the default preset's camera at 60 Hz):
    expected number of runs of more than H lost frames in ``solver.duration`` is at most ``HOLD_RISK``.
 
 ``search=True`` refines gamma, mu_theta and the blend by a seeded Optuna search over simulated runs through
-``avservo.simulate_many`` (see :func:`search`)."""
+``avservo.simulate_many`` (see [`search_design()`][avservo.design.search_design])."""
 from __future__ import annotations
 
 import math
@@ -239,8 +239,8 @@ def design(config: Config, *, search: bool = ..., explain: Literal[True], **kw: 
 
 def design(config: Config, *, search: bool = False, explain: bool = False, **kw: Any) -> Config | Design:
     """The real-camera variant designed for ``config``'s camera (``vision``): a Config (``explain=True``: a
-    :class:`Design` with ``.config``, ``.reasons``, ``.analysis``, ``.to_toml()``). ``search=True`` refines the
-    default design by :func:`search` (``kw``: its options)."""
+    [`Design`][avservo.design.Design] with ``.config``, ``.reasons``, ``.analysis``, ``.to_toml()``). ``search=True`` refines the
+    default design by [`search_design()`][avservo.design.search_design] (``kw``: its options)."""
     d = default_design(config)
     if search:
         d = search_design(d, **kw)
@@ -320,7 +320,7 @@ def _score(r: Any, duration: float) -> float:
 
 
 def run_score(cfg: dict[str, Any]) -> float:
-    """One search run on a worker (Dask): the score of :func:`_score`."""
+    """One search run on a worker (Dask): the score of `_score()`."""
     from .api import simulate
     c = Config.model_validate(cfg).validate()
     return _score(simulate(c, on_divergence="return"), float(c.solver.duration))

@@ -228,7 +228,7 @@ def columns_to_signals(names: Sequence[str], data: np.ndarray) -> dict[str, np.n
 
 
 def load_csv(path: str | PathLike[str]) -> dict[str, np.ndarray]:
-    """The signals of a signals.csv written by a command, by name (the inverse of :func:`flatten_columns`)."""
+    """The signals of a signals.csv written by a command, by name (the inverse of [`flatten_columns()`][avservo.metrics.flatten_columns])."""
     with open(path, encoding="utf-8") as fh:
         names = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
@@ -256,7 +256,7 @@ def json_safe(x: Any) -> Any:
 # ---------------------------------------------------------------- statistics over seeds
 def t_interval(x: Sequence[float], level: float = 0.95) -> tuple[Optional[float], Optional[float], Optional[float]]:
     """Mean and the two-sided t-interval of the mean; (mean, None, None) for a single value. The quantile
-    is :func:`t_quantile_two_sided` (no scipy at run time)."""
+    is [`t_quantile_two_sided()`][avservo.metrics.t_quantile_two_sided] (no scipy at run time)."""
     a = np.asarray([v for v in x if v is not None], dtype=float)
     if a.size == 0:
         return None, None, None

@@ -1,21 +1,21 @@
 """The arm of Sec. 6 in MuJoCo, and the camera (1)-(2) as rendered pixels (optional extra
 ``avservo[mujoco]``).
 
-- :func:`mjcf` generates an MJCF model from a config: the two links with the config's masses,
+- [`mjcf()`][avservo.mujoco.mjcf] generates an MJCF model from a config: the two links with the config's masses,
   centres of mass, inertias about the centre of mass and lengths, gravity as avservo simulates it,
   two torque motors, no joint damping, friction or armature unless asked for, a flat coloured
   marker on the end effector and a fixed pinhole camera posed so that its projection of the marker
   equals ``K_p k(q) + y_c0`` (derivation in docs/api.md, "MuJoCo").
-- :class:`MujocoArm` is a plant for ``avservo.simulate(cfg, plant=...)``: MuJoCo integrates the arm
+- [`MujocoArm`][avservo.mujoco.MujocoArm] is a plant for ``avservo.simulate(cfg, plant=...)``: MuJoCo integrates the arm
   between the core's events with the torque held (it computes M, C and g itself).
-  :class:`RenderedArm` adds ``image(t, q)``: the camera frame is rendered offscreen and the marker
-  detector (:func:`detect_marker`) turns it into y_c.
-- :class:`Views` renders the camera view and a side view, for figures and videos.
+  [`RenderedArm`][avservo.mujoco.RenderedArm] adds ``image(t, q)``: the camera frame is rendered offscreen and the marker
+  detector ([`detect_marker()`][avservo.mujoco.detect_marker]) turns it into y_c.
+- [`Views`][avservo.mujoco.Views] renders the camera view and a side view, for figures and videos.
 
 Offscreen rendering runs on the CPU: ``MUJOCO_GL=egl`` through Mesa's software renderer
 (llvmpipe), or ``MUJOCO_GL=osmesa`` with Debian's ``libosmesa6``; ``scripts/setup`` installs both.
 If ``MUJOCO_GL`` is unset when this module is imported before ``mujoco``, it picks ``egl`` when a
-Mesa EGL library loads, else ``osmesa`` when libOSMesa loads (:data:`GL_BACKEND` says which). An
+Mesa EGL library loads, else ``osmesa`` when libOSMesa loads ([`GL_BACKEND`][avservo.mujoco.GL_BACKEND] says which). An
 EGL context belongs to the thread that made it: render from the thread that created the plant.
 """
 # long: the one optional extra: the MJCF model, the plant, the camera geometry, the renderer and the detector
@@ -182,7 +182,7 @@ def mjcf(cfg: _ConfigLike, *, width: int = 320, height: int = 240, sensor_px: Se
     this model). No damping, friction or armature unless given; contacts are disabled. Geometry
     (link capsules, the marker, a backdrop) is visual only: the bodies' inertials are explicit.
 
-    Camera ``camera``: see :func:`camera_geometry`; ``side`` (if ``side_view``): an oblique view
+    Camera ``camera``: see [`camera_geometry()`][avservo.mujoco.camera_geometry]; ``side`` (if ``side_view``): an oblique view
     of the arm for videos."""
     cfg = as_config(cfg)
     a = cfg.arm
@@ -412,7 +412,7 @@ class Views:
 
 
 class FrameLog(TypedDict):
-    """:attr:`RenderedArm.log`: one entry per exposure."""
+    """[`RenderedArm.log`][avservo.mujoco.RenderedArm.log]: one entry per exposure."""
 
     t: list[float]
     q: list[list[float]]
@@ -422,7 +422,7 @@ class FrameLog(TypedDict):
 
 
 class RenderedArm(MujocoArm):
-    """:class:`MujocoArm` with a rendered camera: ``image(t, q)`` renders the frame at the plant's
+    """[`MujocoArm`][avservo.mujoco.MujocoArm] with a rendered camera: ``image(t, q)`` renders the frame at the plant's
     state, detects the marker and returns y_c [px] (None: not seen; the supervisor holds the last
     good frame). Every exposure is logged in ``self.log`` (t, q, detected y_c, render and detect
     times), so detection errors can be measured against the analytic projection afterwards."""

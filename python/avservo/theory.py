@@ -117,7 +117,7 @@ def resolved_y_c0(config: Config) -> NDArray[np.float64]:
 
 def resolved_sgn_d(config: Config) -> np.ndarray:
     """sgn(d_1), sgn(d_2) a run uses: ``control.sgn_d`` when given, else (auto) the signs of K_p's
-    leading principal minors, (sgn Delta_1, sgn Delta_2 / Delta_1) of :func:`sdu`."""
+    leading principal minors, (sgn Delta_1, sgn Delta_2 / Delta_1) of [`sdu()`][avservo.theory.sdu]."""
     if config.control.sgn_d is not None:
         return np.asarray(config.control.sgn_d, dtype=float)
     return np.asarray(sdu(camera_matrix(config.camera)).sgn_d, dtype=float)
@@ -366,7 +366,7 @@ def sampled_loop(config: Config, *, rate: Optional[float] = None, latency: Optio
 
 def tolerated_rotation(config: Config, *, scale: float = 1.0, tol: float = 1e-4, **kw: Any) -> float:
     """The largest |beta| [rad] of a held Theta = scale R(beta) K_p^{-1} with rho < 1 (bisection; rho grows
-    with |beta|); 0 if the calibrated loop (beta = 0) is already unstable. ``kw`` as for :func:`sampled_loop`
+    with |beta|); 0 if the calibrated loop (beta = 0) is already unstable. ``kw`` as for [`sampled_loop()`][avservo.theory.sampled_loop]
     (rate, latency, lambda_c, predictor, ...). The probe's numbers (lambda_c = 10, 0/1/2 frames): 0.90/0.72/0.55
     rad at 60 Hz, 0.87/0.50/0.12 rad at 30 Hz."""
     kw.pop("psi", None)
@@ -388,7 +388,7 @@ def tolerated_rotation(config: Config, *, scale: float = 1.0, tol: float = 1e-4,
 def lambda_c_max(config: Config, *, tie_lambda_0: bool = False, tol: float = 1e-3, lo: float = 0.1,
                  hi: float = 1000.0, **kw: Any) -> float:
     """The largest lambda_c [1/s] with rho < 1 for the calibrated, held Theta (bisection in log lambda_c);
-    lambda_0 as configured, or = lambda_c (``tie_lambda_0``); ``kw`` as for :func:`sampled_loop`.
+    lambda_0 as configured, or = lambda_c (``tie_lambda_0``); ``kw`` as for [`sampled_loop()`][avservo.theory.sampled_loop].
 
     With lambda_0 = lambda_c: lambda_c,max T (1 + d) = 1.10, 1.24, 1.13, 1.08 for d = 0, 1, 2, 3 frames at 30,
     60 and 120 Hz (the probe's rule lambda_c <~ 1.1 rate / (1 + d), confirmed). With the paper's lambda_0 = 10 held,
@@ -412,7 +412,7 @@ def lambda_c_max(config: Config, *, tie_lambda_0: bool = False, tol: float = 1e-
 
 
 class InnerLoop(NamedTuple):
-    """The sampled Slotine-Li loop linearized at a frozen operating point (see :func:`inner_loop`)."""
+    """The sampled Slotine-Li loop linearized at a frozen operating point (see [`inner_loop()`][avservo.theory.inner_loop])."""
 
     Phi: NDArray[np.float64]
     rho: float
@@ -465,7 +465,7 @@ def psi_along_reference(config: Config, *, blend: Optional[float] = None, durati
     """(t, omega_f) along the converged trajectory y_c = y_cd: the reference model (18) driven by r (blended in
     from y_cd(0) over ``blend`` s by (RC11)'s quintic, default ``start.reference_blend``), zeta_y = Lambda^{-1} y_c
     (21) and omega_f = L^{-1} omega (24), (31), each filter by its exact zero-order-hold step of ``dt``.
-    Psi_2 = omega_f is the regressor (39) at which the adaptive loop is frozen (:func:`sampled_loop`, ``psi``)."""
+    Psi_2 = omega_f is the regressor (39) at which the adaptive loop is frozen ([`sampled_loop()`][avservo.theory.sampled_loop], ``psi``)."""
     c = config
     tb = float(getattr(getattr(c, "start", None), "reference_blend", 0.0) if blend is None else blend)
     dur = float(c.solver.duration if duration is None else duration)

@@ -1,6 +1,6 @@
 """`avservo animate RESULT_OR_DIR --out FILE.gif|mp4`: the arm in its plane beside the camera image,
 with the desired and the measured image points and their trails (argparse glue around
-:mod:`avservo.animate`).
+[`avservo.animate`][avservo.animate]).
 
 Exit status: 0 written; 1 the rendering or encoding failed (nothing left at FILE); 2 a bad option, a
 path that holds no saved run, an unknown extension or an output that cannot be written (checked before

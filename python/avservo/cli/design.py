@@ -1,5 +1,5 @@
 """`avservo design CONFIG.toml --out DESIGNED.toml`: the real-camera variant designed for the config's camera
-(:func:`avservo.design`), written as a TOML config that carries its reasons as ``# design:`` comments.
+([`avservo.design()`][avservo.design.design]), written as a TOML config that carries its reasons as ``# design:`` comments.
 
 Exit status: 0 done; 2 a bad option, config file or output path (nothing written, one line, no traceback).
 """

@@ -1,4 +1,4 @@
-"""The ``avservo`` command line: the parser with every command, and :func:`main`.
+"""The ``avservo`` command line: the parser with every command, and `main()`.
 """
 from __future__ import annotations
 

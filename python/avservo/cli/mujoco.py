@@ -1,5 +1,5 @@
 """`avservo mujoco [--render] [--duration S] --out DIR`: the command line of the runs on MuJoCo; the
-work is :mod:`avservo.run.mujoco` (which imports MuJoCo only when the command runs).
+work is `avservo.run.mujoco` (which imports MuJoCo only when the command runs).
 """
 from __future__ import annotations
 
@@ -76,5 +76,5 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
 
 
 def cmd_mujoco(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    """`avservo mujoco`: run :class:`avservo.run.mujoco.Mujoco`; its exit status."""
+    """`avservo mujoco`: run `avservo.run.mujoco.Mujoco`; its exit status."""
     return Mujoco(args, argv).main()

@@ -3,7 +3,7 @@ command takes (``--out``, ``--force``, ``--format``, ``--preset``, ``--config``,
 ``--workers``), each defined once here by a function that adds it to a parser.
 
 Loading the config and the output set are steps of the command skeleton
-(:mod:`avservo.output.skeleton`); :func:`config_from_args`, :func:`output_set` and :func:`write_out`
+(`avservo.output.skeleton`); `config_from_args()`, `output_set()` and `write_out()`
 are its, re-exported here.
 """
 from __future__ import annotations
@@ -50,7 +50,7 @@ MAX_WORKERS = 256  # as avservo.simulate_many
 
 
 def workers(s: str) -> int:
-    """argparse type: a count of parallel workers, 1 to :data:`MAX_WORKERS`."""
+    """argparse type: a count of parallel workers, 1 to `MAX_WORKERS`."""
     try:
         v = int(s)
     except ValueError:
@@ -92,7 +92,7 @@ _Adder = Any  # an ArgumentParser or an argument group of one
 
 def add_out(p: _Adder, default: Optional[str] = None, help: Optional[str] = None, *, metavar: str = "DIR",
             required: bool = False) -> None:
-    """Add ``--out``: the output directory (or file); help default :data:`OUT_HELP` with ``default``."""
+    """Add ``--out``: the output directory (or file); help default `OUT_HELP` with ``default``."""
     p.add_argument("--out", metavar=metavar, default=default, required=required,
                    help=OUT_HELP.format(default=default) if help is None else help)
 
@@ -103,7 +103,7 @@ def add_force(p: _Adder, help: str = FORCE_HELP) -> None:
 
 
 def add_format(p: _Adder, help: Optional[str] = None) -> None:
-    """Add ``--format``: the figure file format, one of :data:`FORMATS` (default png)."""
+    """Add ``--format``: the figure file format, one of `FORMATS` (default png)."""
     p.add_argument("--format", metavar="FMT", choices=FORMATS, default="png",
                    help=f"figure file format, one of: {', '.join(FORMATS)} (default: png)" if help is None else help)
 
@@ -128,5 +128,5 @@ def add_duration(p: _Adder, help: str) -> None:
 
 
 def add_workers(p: _Adder, help: str) -> None:
-    """Add ``--workers N``: parallel workers, 1 to :data:`MAX_WORKERS` (default None: one per CPU core)."""
+    """Add ``--workers N``: parallel workers, 1 to `MAX_WORKERS` (default None: one per CPU core)."""
     p.add_argument("--workers", metavar="N", type=workers, default=None, help=help)

@@ -1,4 +1,4 @@
-"""`avservo reproduce`: the command line; the work is :mod:`avservo.reproduce.pipeline`.
+"""`avservo reproduce`: the command line; the work is `avservo.reproduce.pipeline`.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from avservo.reproduce.pipeline import Reproduce
 
 
 def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    """`avservo reproduce`: run :class:`avservo.reproduce.pipeline.Reproduce`; its exit status."""
+    """`avservo reproduce`: run `avservo.reproduce.pipeline.Reproduce`; its exit status."""
     return Reproduce(args, argv).main()
 
 

@@ -1,5 +1,5 @@
 """`avservo simulate CONFIG.toml --out DIR`: the command line of one run; the work is
-:mod:`avservo.run.simulate`.
+`avservo.run.simulate`.
 """
 from __future__ import annotations
 
@@ -64,5 +64,5 @@ def _preset_modes(names: Sequence[str]) -> str:
 
 
 def cmd_simulate(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    """`avservo simulate`: run :class:`avservo.run.simulate.Simulate`; its exit status."""
+    """`avservo simulate`: run `avservo.run.simulate.Simulate`; its exit status."""
     return Simulate(args, argv).main()

@@ -1,9 +1,9 @@
 """`avservo compare`: the paper's controller against the baselines on a grid of sensing and model errors.
 
-Modules: :mod:`~avservo.compare.cases` (controllers, factors, cells, the config of each case),
-:mod:`~avservo.compare.runs` (the runs table and its statistics), :mod:`~avservo.compare.verdict`
-(pairwise outcomes and their sentences), :mod:`~avservo.compare.spec` (the --config file),
-:mod:`~avservo.compare.figures` and :mod:`~avservo.compare.report`. The public names of the first four
+Modules: `cases` (controllers, factors, cells, the config of each case),
+`runs` (the runs table and its statistics), `verdict`
+(pairwise outcomes and their sentences), `spec` (the --config file),
+`figures` and `report`. The public names of the first four
 are importable from ``avservo.compare`` itself.
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Figures of `avservo compare` (matplotlib Figure objects on the Agg canvas, as avservo.figures; no pyplot,
-the global backend is left alone). Every figure reads the analysis dict of :func:`avservo.compare.analyse`.
+the global backend is left alone). Every figure reads the analysis dict of `avservo.compare.analyse()`.
 
 - ``compare_<factor>``: mean rms |e_c| over the last window against one factor's levels, one series per
   controller, with the 95 % t-interval over the completed seeds; x at the top: every run of the cell failed;

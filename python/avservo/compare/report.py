@@ -1,11 +1,11 @@
 """report.md and a self-contained report.html of `avservo compare`, from one
-:class:`avservo.output.document.Doc`.
+`avservo.output.document.Doc`.
 
 The report is written once, as markdown: its skeleton is the template ``compare/templates/report.md.j2``,
-whose named slots :func:`build` fills with one :class:`~avservo.output.document.Section` each; the verdict's
+whose named slots `build()` fills with one `Section` each; the verdict's
 and the setup's fixed prose are the templates ``verdict.md.j2`` and ``setup.md.j2``. Every number comes from
-the analysis dict of :func:`avservo.compare.analyse` (itself computed from the runs table); the verdict's
-sentences are those of :func:`avservo.compare.verdict`.
+the analysis dict of `avservo.compare.analyse()` (itself computed from the runs table); the verdict's
+sentences are those of `avservo.compare.verdict()`.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def build(an: Mapping[str, Any], meta: Mapping[str, Any], figs: Mapping[str, Any
     Parameters
     ----------
     an : mapping
-        The analysis of :func:`avservo.compare.analyse`.
+        The analysis of `avservo.compare.analyse()`.
     meta : mapping
         command, version, base_source, wall_s, ran (runs run by this command; the others were already in
         DIR/store), run_wall_s, runs_per_s, engine, files [(name, what)], variants (dict), base
@@ -61,7 +61,7 @@ def build(an: Mapping[str, Any], meta: Mapping[str, Any], figs: Mapping[str, Any
     Returns
     -------
     Doc
-        The report (report.md and report.html through :func:`avservo.output.document.write`).
+        The report (report.md and report.html through `avservo.output.document.write()`).
     """
     factors = Section()
     for f in ("noise", "rate_latency", "scale_error", "phi_error", "a_hat_ratio", "drops"):
@@ -271,7 +271,7 @@ def markdown_summary(an: Mapping[str, Any]) -> str:
     Parameters
     ----------
     an : mapping
-        The analysis of :func:`avservo.compare.analyse`.
+        The analysis of `avservo.compare.analyse()`.
 
     Returns
     -------

@@ -1,13 +1,13 @@
 """The document model of every report, and the one place its markdown is written.
 
-A report is a :class:`Doc`: a list of markdown blocks and the :class:`Figure` objects they show. Its
-pieces are :class:`Section` objects (a ``Doc`` is one), composed explicitly: a report's skeleton template
+A report is a `Doc`: a list of markdown blocks and the `Figure` objects they show. Its
+pieces are `Section` objects (a ``Doc`` is one), composed explicitly: a report's skeleton template
 names its slots and the builder fills each with a section
-(:func:`avservo.output.templates.compose`); nothing is placed by searching for heading text. Fixed prose
-lives in the templates; the block methods below (:meth:`Section.h`, :meth:`Section.p`, ...) and the
+(`avservo.output.templates.compose()`); nothing is placed by searching for heading text. Fixed prose
+lives in the templates; the block methods below (`Section.h()`, `Section.p()`, ...) and the
 module's block functions, which the templates use as filters, write the computed tables, lists and
-figures. report.md is :meth:`Doc.to_markdown`; report.html is rendered from that same markdown by
-:func:`avservo.output.html.render`.
+figures. report.md is `Doc.to_markdown()`; report.html is rendered from that same markdown by
+`avservo.output.html.render()`.
 """
 from __future__ import annotations
 
@@ -155,8 +155,8 @@ def file_items(files: Iterable[FileEntry]) -> list[str]:
 class Section:
     """A piece of a report: markdown blocks (separated by one blank line) and the figures they show.
 
-    Build one with the block methods, or from a template (:func:`avservo.output.templates.section`); add
-    another section's blocks with :meth:`add`.
+    Build one with the block methods, or from a template (`avservo.output.templates.section()`); add
+    another section's blocks with `add()`.
 
     Parameters
     ----------
@@ -170,7 +170,7 @@ class Section:
     figures: list[Figure] = field(default_factory=list)
 
     def h(self, level: int, text: str) -> None:
-        """Append a heading (see :func:`heading`)."""
+        """Append a heading (see `heading()`)."""
         self.blocks.append(heading(level, text))
 
     def p(self, text: str) -> None:
@@ -178,20 +178,20 @@ class Section:
         self.blocks.append(text)
 
     def ul(self, items: Sequence[str]) -> None:
-        """Append a bullet list (see :func:`bullets`)."""
+        """Append a bullet list (see `bullets()`)."""
         self.blocks.append(bullets(items))
 
     def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
-        """Append a table (see :func:`table`)."""
+        """Append a table (see `table()`)."""
         self.blocks.append(table(header, rows))
 
     def fig(self, f: Figure) -> None:
-        """Append a figure (see :func:`figure`) and keep it for report.html."""
+        """Append a figure (see `figure()`) and keep it for report.html."""
         self.blocks.append(figure(f))
         self.figures.append(f)
 
     def code(self, text: str) -> None:
-        """Append a fenced code block (see :func:`code`)."""
+        """Append a fenced code block (see `code()`)."""
         self.blocks.append(code(text))
 
     def md(self, text: str, figures: Iterable[Figure] = ()) -> None:
@@ -234,7 +234,7 @@ class Section:
 
 @dataclass
 class Doc(Section):
-    """A whole report: a :class:`Section` written as report.md and rendered as report.html."""
+    """A whole report: a `Section` written as report.md and rendered as report.html."""
 
     def to_markdown(self) -> str:
         """report.md: the markdown with a final newline.
@@ -247,7 +247,7 @@ class Doc(Section):
         return self.markdown() + "\n"
 
     def to_html(self, title: str) -> str:
-        """report.html: the same markdown rendered by :func:`avservo.output.html.render`, figures embedded.
+        """report.html: the same markdown rendered by `avservo.output.html.render()`, figures embedded.
 
         Parameters
         ----------

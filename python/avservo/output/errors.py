@@ -1,4 +1,4 @@
-"""Errors of the commands: :class:`UsageError` (one line on stderr, exit code 2) and :func:`one_line`.
+"""Errors of the commands: `UsageError` (one line on stderr, exit code 2) and `one_line()`.
 """
 from __future__ import annotations
 

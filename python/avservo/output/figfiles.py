@@ -1,4 +1,4 @@
-"""Saving a figure into an output directory as the :class:`~avservo.output.document.Figure` a report embeds."""
+"""Saving a figure into an output directory as the `Figure` a report embeds."""
 from __future__ import annotations
 
 from pathlib import Path

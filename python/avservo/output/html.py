@@ -1,6 +1,6 @@
 """report.html from report.md: the one HTML renderer of every report.
 
-The markdown a report writes (:meth:`avservo.output.document.Section.markdown`) is parsed by markdown-it-py
+The markdown a report writes (`avservo.output.document.Section.markdown()`) is parsed by markdown-it-py
 (CommonMark with its table rule, raw HTML off, so a ``<`` in the text stays text) and rendered with three
 small overrides: an image's ``src`` (a path relative to the output directory) is replaced by the figure's
 bytes as a base64 data URI, so report.html is self-contained; tables are wrapped in a horizontally
@@ -23,7 +23,7 @@ CSS = ("body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-
 
 
 class Embeddable(Protocol):
-    """What the renderer needs of a figure (:class:`avservo.output.document.Figure` is one)."""
+    """What the renderer needs of a figure (`avservo.output.document.Figure` is one)."""
 
     path: str
     data: bytes

@@ -1,10 +1,10 @@
 """The output directory of a command (``reproduce``, ``simulate``, ``mujoco``), written as a whole.
 
-- Before anything is computed, :class:`OutputSet` checks ``--out`` (not a regular file, not under
+- Before anything is computed, `OutputSet` checks ``--out`` (not a regular file, not under
   one, not holding files unless ``--force``) and creates a staging directory beside it
   (``.NAME.avservo-staging-PID-XXXX``), which proves the place writable.
-- The command writes every file into the staging directory, each through :mod:`avservo.atomic`.
-- :meth:`OutputSet.commit` moves the files into DIR and writes ``manifest.json`` last: every file of
+- The command writes every file into the staging directory, each through [`avservo.atomic`][avservo.atomic].
+- `OutputSet.commit()` moves the files into DIR and writes ``manifest.json`` last: every file of
   the set with its size and SHA-256, the command and the avservo version. A DIR without a manifest is
   incomplete. Before the move, the files of the previous set that its manifest lists are removed, so
   ``--force`` replaces the whole output set: no file of an earlier run stays beside the new ones.
@@ -99,7 +99,7 @@ def check_writable(path: Path) -> None:
 class OutputSet:
     """``OutputSet(DIR, force)``: check DIR and stage the files of one command's run.
 
-    ``work`` is the directory to write into; :meth:`run` calls the command's body with it and
+    ``work`` is the directory to write into; `run()` calls the command's body with it and
     commits what it wrote (or discards it on an exception)."""
 
     def __init__(self, path: str | Path, force: bool):

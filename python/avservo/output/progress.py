@@ -28,7 +28,7 @@ class ProgressCallback:
 def progress_run(console: Console, label: str, fn: Callable[[Callable[[float], object]], Result], *,
                  title: str = "simulating", description: str = "") -> tuple[Optional[Result], Optional[str], float]:
     """``fn(progress)`` (a run that reports its progress as a fraction) under a progress bar: (result or
-    partial result, reason it stopped or None, time it stopped). A :class:`avservo.api.DivergenceError` is caught
+    partial result, reason it stopped or None, time it stopped). A [`avservo.api.DivergenceError`][avservo.api.DivergenceError] is caught
     and returned; anything else propagates. The bar reads "TITLE DESCRIPTION" (DESCRIPTION default: label)."""
     import avservo.api
     import avservo.config

@@ -1,4 +1,4 @@
-"""The one command skeleton: `avservo reproduce`, `simulate` and `mujoco` are each a :class:`Command`
+"""The one command skeleton: `avservo reproduce`, `simulate` and `mujoco` are each a `Command`
 whose steps the skeleton runs in one order.
 
 ::
@@ -10,9 +10,9 @@ whose steps the skeleton runs in one order.
               metrics.json (with the total wall time)
     summary   the table on the console and the exit status
 
-Every file goes into the output set's staging directory (:class:`avservo.output.outdir.OutputSet`),
-which replaces --out as a whole at the end. A tool subclasses :class:`Command` and fills in the
-steps; the command line builds it from the parsed arguments and calls :meth:`Command.main`.
+Every file goes into the output set's staging directory (`avservo.output.outdir.OutputSet`),
+which replaces --out as a whole at the end. A tool subclasses `Command` and fills in the
+steps; the command line builds it from the parsed arguments and calls `Command.main()`.
 """
 from __future__ import annotations
 
@@ -80,9 +80,9 @@ def config_from_args(args: argparse.Namespace) -> tuple[Any, str, str]:
 
 
 def output_set(path: Path, force: bool) -> OutputSet:
-    """The output set of a command (:class:`avservo.output.outdir.OutputSet`), checked before anything is
+    """The output set of a command (`avservo.output.outdir.OutputSet`), checked before anything is
     computed (a regular file, a path under one, an unwritable place, a non-empty directory without
-    ``force``: UsageError); write into it with :func:`write_out`."""
+    ``force``: UsageError); write into it with `write_out()`."""
     from avservo.output.outdir import OutputError, OutputSet
     try:
         return OutputSet(path, force)
@@ -119,10 +119,10 @@ def save_figures(command: str, out: Path, fmt: str, builders: dict[str, Callable
 
 
 class Command:
-    """One command of the skeleton: override the steps; :meth:`main` runs them in order.
+    """One command of the skeleton: override the steps; `main()` runs them in order.
 
     Attributes set by the skeleton, for the steps: ``args`` and ``argv`` (the command line), ``t_start``
-    (``time.perf_counter()`` at the start), ``cfg``, ``source`` and ``base`` (from :meth:`load`), ``out`` (the
+    (``time.perf_counter()`` at the start), ``cfg``, ``source`` and ``base`` (from `load()`), ``out`` (the
     staging directory every file goes into), ``shown`` (--out, for messages), ``console``, and ``files`` (the
     output files with their descriptions, in the order the report lists them).
     """
@@ -131,7 +131,7 @@ class Command:
     name: ClassVar[str] = ""
     #: the title of report.html
     report_title: ClassVar[str] = "avservo report"
-    #: the steps between :meth:`run` and :meth:`report`, as method names, in order
+    #: the steps between `run()` and `report()`, as method names, in order
     steps: ClassVar[tuple[str, ...]] = ("data", "metrics", "figures")
 
     cfg: Config
@@ -153,7 +153,7 @@ class Command:
         return "avservo " + shlex.join(self.argv)
 
     def main(self) -> int:
-        """Run the command: :meth:`load`, check --out, then every step into the output set; the exit status.
+        """Run the command: `load()`, check --out, then every step into the output set; the exit status.
         A UsageError is one line on stderr and exit status 2 (caught here too, so that ``python -m
         avservo.cli`` is covered as ``avservo`` is)."""
         try:
@@ -188,7 +188,7 @@ class Command:
     # ---- the steps: a tool overrides them
 
     def load(self) -> tuple[Config, str, str]:
-        """The config to run, a description of its source and its base preset (:func:`config_from_args`)."""
+        """The config to run, a description of its source and its base preset (`config_from_args()`)."""
         return config_from_args(self.args)
 
     def run(self) -> Optional[int]:

@@ -4,8 +4,8 @@ Each tool keeps its templates as package data beside its code (``avservo/reprodu
 ``avservo/compare/templates/``). A template
 holds a document's skeleton or a section's fixed prose, one paragraph a line as in the markdown it writes,
 and is filled with values computed in Python; the filters ``g``, ``pct``, ``bullets``, ``table``,
-``figure`` and ``code`` write numbers and blocks the way :mod:`avservo.output.numbers` and
-:mod:`avservo.output.document` do. Undefined names are errors (``StrictUndefined``).
+``figure`` and ``code`` write numbers and blocks the way `avservo.output.numbers` and
+`avservo.output.document` do. Undefined names are errors (``StrictUndefined``).
 """
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def render(package: str, name: str, /, **values: Any) -> str:
     Parameters
     ----------
     package : str
-        The tool package that holds the template (see :func:`environment`).
+        The tool package that holds the template (see `environment()`).
     name : str
         The template's file name, e.g. ``"report.md.j2"``.
     **values
@@ -66,7 +66,7 @@ def section(package: str, name: str, shows: Iterable[Figure] = (), /, **values: 
     Parameters
     ----------
     package, name : str
-        The template (see :func:`render`).
+        The template (see `render()`).
     shows : iterable of Figure
         The figures the template shows (report.html embeds them); positional, so that no value's name is
         taken.
@@ -93,7 +93,7 @@ def compose(package: str, name: str, slots: Mapping[str, Optional[Section]], /, 
     Parameters
     ----------
     package, name : str
-        The skeleton template (see :func:`render`).
+        The skeleton template (see `render()`).
     slots : mapping of str to Section or None
         The sections, by slot name.
     **values

@@ -1,5 +1,5 @@
 """Figures of the reproduction (matplotlib Figure objects with the Agg canvas; no pyplot, and
-the global backend is left alone). Style and saving: :mod:`avservo.output.figstyle`.
+the global backend is left alone). Style and saving: `avservo.output.figstyle`.
 """
 # long: every figure of the reproduction report, one function each, sharing the log-scale helpers
 from __future__ import annotations

@@ -1,6 +1,6 @@
-"""The body of `avservo reproduce` as the steps of the command skeleton (:mod:`avservo.output.skeleton`):
+"""The body of `avservo reproduce` as the steps of the command skeleton (`avservo.output.skeleton`):
 load, the main run, its metrics, the studies, the checks, the data, the figures, the report and the
-summary, each a method of :class:`Reproduce`.
+summary, each a method of `Reproduce`.
 """
 # long: one class, a method per step of `avservo reproduce`, plus the studies' figures and captions
 from __future__ import annotations
@@ -292,7 +292,7 @@ class Reproduce(Command):
             _sensing_figures(se, made, captions)
 
     def report(self) -> Doc:
-        """The reproduction report (:func:`avservo.reproduce.report.build`), with the robustness maps' section."""
+        """The reproduction report (`avservo.reproduce.report.build()`), with the robustness maps' section."""
         import avservo
         from avservo.reproduce import report
         from avservo.reproduce.params import parameter_rows

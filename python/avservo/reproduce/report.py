@@ -1,13 +1,13 @@
 """The reproduction report (`avservo reproduce`): its sections, computed from the run's metrics and
-studies dicts, composed into one :class:`avservo.output.document.Doc`; no number is hard-coded.
+studies dicts, composed into one `avservo.output.document.Doc`; no number is hard-coded.
 
 The report is written once, as markdown: its skeleton (title, opening, the sections' order) is the template
-``reproduce/templates/report.md.j2``, whose named slots :func:`build` fills with one
-:class:`~avservo.output.document.Section` each; the fixed prose of the conclusion, the figures, the sensing
+``reproduce/templates/report.md.j2``, whose named slots `build()` fills with one
+`Section` each; the fixed prose of the conclusion, the figures, the sensing
 study's setup, the smaller points and the parameters are templates too (``conclusion.md.j2``,
 ``figures.md.j2``, ``sensing_intro.md.j2``, ``smaller_points.md.j2``, ``parameters.md.j2``). Every sentence
 that depends on the data is computed here. The section "Robustness maps" comes from
-:func:`avservo.reproduce.robustness.section` and is passed to :func:`build` for its slot. This module stays
+`avservo.reproduce.robustness.section()` and is passed to `build()` for its slot. This module stays
 long because the report's sentences are computed from many results; each section is one function.
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ PKG = "avservo.reproduce"
 
 @dataclass
 class ReportInputs:
-    """Everything the reproduction report quotes, gathered by :mod:`avservo.reproduce.pipeline`.
+    """Everything the reproduction report quotes, gathered by `avservo.reproduce.pipeline`.
 
     The fields are the main run's results (``metrics``, ``bounds``, ``stats``, ...), the configuration and
     how it was given, the figures and files written, the studies' and checks' results (None when they did
@@ -73,13 +73,13 @@ def build(inp: ReportInputs, robustness: Optional[Section] = None) -> Doc:
     inp : ReportInputs
         The numbers, figures and files the report quotes.
     robustness : Section, optional
-        The section "Robustness maps" (:func:`avservo.reproduce.robustness.section`), placed in the slot
+        The section "Robustness maps" (`avservo.reproduce.robustness.section()`), placed in the slot
         ``robustness`` (before "Parameters and their sources"); None when the maps did not run.
 
     Returns
     -------
     Doc
-        The report (report.md and report.html through :func:`avservo.output.document.write`).
+        The report (report.md and report.html through `avservo.output.document.write()`).
     """
     slots: dict[str, Optional[Section]] = {
         "conclusion": _conclusion(inp), "metrics": _metrics_section(inp), "long": _long_section(inp),

@@ -15,10 +15,10 @@ Three maps and one close-up, all with the main config's arm, reference and gains
   K_p,hat = K_p / (1 + eps) it encodes has leading minors Delta_1 / (1 + eps) and Delta_2 / (1 + eps)^2, so
   for eps < -1 its sgn(d_1), sgn(d_2) are the opposite of the true ones (the controller keeps the true signs).
 
-``run_maps`` runs them through :func:`avservo.study.execute` (in-process threads) and stores each as a sweep
+``run_maps`` runs them through `avservo.study.execute()` (in-process threads) and stores each as a sweep
 (DIR/maps/NAME/results.parquet); ``figures`` draws them; ``section`` writes the report's section "Robustness
 maps" from the template ``reproduce/templates/robustness.md.j2`` (the reproduction report places it in its slot
-``robustness``, :func:`avservo.reproduce.report.build`); ``markdown`` is that section's text.
+``robustness``, `avservo.reproduce.report.build()`); ``markdown`` is that section's text.
 """
 # long: three maps and a close-up, each with its sweep spec, its theory boundaries, its figure and its section text
 from __future__ import annotations
@@ -521,16 +521,16 @@ def section(an: Mapping[str, Any], cfg: Any, figs: Mapping[str, "ReportFigure"])
     Parameters
     ----------
     an : mapping
-        The numbers of :func:`analyse`.
+        The numbers of `analyse()`.
     cfg : avservo.Config
         The main configuration (its camera's f/Z and φ are quoted).
     figs : mapping of str to Figure
-        The maps' figures by stem (:func:`reproduce_maps`); a map without its figure is written without it.
+        The maps' figures by stem (`reproduce_maps()`); a map without its figure is written without it.
 
     Returns
     -------
     avservo.output.document.Section
-        The section, to be placed in the report's ``robustness`` slot (:func:`avservo.reproduce.report.build`).
+        The section, to be placed in the report's ``robustness`` slot (`avservo.reproduce.report.build()`).
     """
     from avservo.output import templates
     g = _fmt
@@ -580,12 +580,12 @@ def section(an: Mapping[str, Any], cfg: Any, figs: Mapping[str, "ReportFigure"])
 
 
 def markdown(an: Mapping[str, Any], cfg: Any, figs: Mapping[str, "ReportFigure"]) -> str:
-    """The section "Robustness maps" as markdown: :func:`section`'s text.
+    """The section "Robustness maps" as markdown: `section()`'s text.
 
     Parameters
     ----------
     an, cfg, figs
-        As for :func:`section`.
+        As for `section()`.
 
     Returns
     -------

@@ -1,8 +1,8 @@
-"""The tools that run one config and write one output set, each a :class:`~avservo.output.skeleton.Command`
-of the command skeleton: :mod:`~avservo.run.simulate` (`avservo simulate`) and :mod:`~avservo.run.mujoco`
+"""The tools that run one config and write one output set, each a `Command`
+of the command skeleton: `simulate` (`avservo simulate`) and `mujoco`
 (`avservo mujoco`, which needs the extra avservo[mujoco] only when it runs). `avservo reproduce` is the
-third command on the skeleton (:mod:`avservo.reproduce.pipeline`).
+third command on the skeleton (`avservo.reproduce.pipeline`).
 
 The package is named ``run``, not ``simulate``, which would shadow the public function
-:func:`avservo.simulate`.
+[`avservo.simulate()`][avservo.api.simulate].
 """

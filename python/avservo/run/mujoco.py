@@ -2,9 +2,9 @@
 controller on avservo's own plant; with ``--render`` also on rendered camera frames (marker
 detection), with a video of the camera view and a side view.
 
-:class:`Mujoco` fills in the steps of the command skeleton (:mod:`avservo.output.skeleton`); the
-command line (:mod:`avservo.cli.mujoco`) builds it. This module imports without MuJoCo installed:
-:mod:`avservo.mujoco` is imported when the command loads. Every sentence of the report is computed
+`Mujoco` fills in the steps of the command skeleton (`avservo.output.skeleton`); the
+command line (`avservo.cli.mujoco`) builds it. This module imports without MuJoCo installed:
+[`avservo.mujoco`][avservo.mujoco] is imported when the command loads. Every sentence of the report is computed
 from the runs.
 """
 # long: the steps of three runs, their figures, the camera video and the report of one command
@@ -47,7 +47,7 @@ if TYPE_CHECKING:
 
 
 class _Run(TypedDict):
-    """One run of the command, as :func:`_progress_run` returns it."""
+    """One run of the command, as `_progress_run()` returns it."""
 
     res: Optional[Result]  # the result, or the partial one of a stopped run
     failed: Optional[str]  # why it stopped early; None: completed
@@ -59,7 +59,7 @@ _Frames = dict[str, "NDArray[np.float64]"]
 
 
 def _res(r: _Run) -> Result:
-    """The run's result, which :func:`_run` has checked every run to have."""
+    """The run's result, which `_run()` has checked every run to have."""
     res = r["res"]
     assert res is not None
     return res
@@ -83,7 +83,7 @@ class Mujoco(Command):
     fig_failed: dict[str, str]
 
     def load(self) -> tuple[Config, str, str]:
-        """avservo.mujoco (a UsageError naming the extra if it is missing), then the config (:func:`_config`)."""
+        """avservo.mujoco (a UsageError naming the extra if it is missing), then the config (`_config()`)."""
         try:
             from avservo import mujoco as AM
         except ImportError as e:
@@ -193,7 +193,7 @@ class Mujoco(Command):
                           "marker not seen), render and detection times [s]"))
 
     def metrics(self) -> None:
-        """The runs' statistics, MuJoCo against avservo's plant, and the rendered loop's verdict (:func:`_metrics`)."""
+        """The runs' statistics, MuJoCo against avservo's plant, and the rendered loop's verdict (`_metrics()`)."""
         self.met = _metrics(self.cfg, self.runs, self.T, self.plant_info, self.frames)
 
     def figures(self) -> None:
@@ -220,7 +220,7 @@ class Mujoco(Command):
                   ("manifest.json", "every file of this output with its size and SHA-256, written last")]
 
     def report(self) -> Doc:
-        """The report of the runs (:func:`_report`)."""
+        """The report of the runs (`_report()`)."""
         return _report(self.cfg, self.command_line, self.source, self.met, self.figs, self.fig_failed, self.files,
                        self.args)
 

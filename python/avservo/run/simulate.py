@@ -1,9 +1,9 @@
 """The `avservo simulate` tool: one run, continuous or sampled, written out with its signals, config,
 metrics, figures and a report whose every sentence is computed from the run.
 
-The loop comes from the config (`[sampling] mode = "continuous" | "sampled"`). :class:`Simulate` fills
-in the steps of the command skeleton (:mod:`avservo.output.skeleton`); the command line
-(:mod:`avservo.cli.simulate`) builds it from the parsed arguments.
+The loop comes from the config (`[sampling] mode = "continuous" | "sampled"`). `Simulate` fills
+in the steps of the command skeleton (`avservo.output.skeleton`); the command line
+(`avservo.cli.simulate`) builds it from the parsed arguments.
 """
 # long: the tool's steps and its report, whose every sentence is computed from the run (sampled and continuous)
 from __future__ import annotations
@@ -218,7 +218,7 @@ class Simulate(Command):
         return save_figures(self.name, self.out, self.args.format, builders, FIG_CAPTIONS, self.files, self.fig_failed)
 
     def report(self) -> Doc:
-        """The report of the run (:func:`_report`)."""
+        """The report of the run (`_report()`)."""
         import avservo
 
         return _report(cfg=self.cfg, command=self.command_line, version=avservo.__version__, source=self.source,

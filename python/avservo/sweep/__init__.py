@@ -1,13 +1,13 @@
 """Parameter studies (`avservo sweep`): a TOML spec, its plan of runs, their execution in-process or on a
 Dask cluster, a Parquet table of results, and resume after a crash or a kill.
 
-Modules, in the order a sweep uses them: :mod:`~avservo.sweep.spec` (the spec; its field paths in
-:mod:`~avservo.sweep.fields`), :mod:`~avservo.sweep.plan` (every run, validated before anything runs),
-:mod:`~avservo.sweep.chunk` (the one function that runs simulations, in-process or on a Dask worker),
-:mod:`~avservo.sweep.store` (Parquet parts, resume), :mod:`~avservo.sweep.runners` (threads, Dask),
-:mod:`~avservo.sweep.execute` (the scheduler loop and :func:`sweep`), :mod:`~avservo.sweep.reading`
-(the table back as numpy columns and a summary); the figures in :mod:`~avservo.sweep.figures` and the
-progress bar in :mod:`~avservo.sweep.progress`. Every public name of the first nine is importable from
+Modules, in the order a sweep uses them: [`spec`][avservo.sweep.spec] (the spec; its field paths in
+[`fields`][avservo.sweep.fields]), [`plan`][avservo.sweep.plan] (every run, validated before anything runs),
+[`chunk`][avservo.sweep.chunk] (the one function that runs simulations, in-process or on a Dask worker),
+[`store`][avservo.sweep.store] (Parquet parts, resume), [`runners`][avservo.sweep.runners] (threads, Dask),
+[`execute`][avservo.sweep.execute] (the scheduler loop and [`sweep()`][avservo.sweep.execute.sweep]), [`reading`][avservo.sweep.reading]
+(the table back as numpy columns and a summary); the figures in `figures` and the
+progress bar in `progress`. Every public name of the first nine is importable from
 ``avservo.sweep`` itself (``from avservo import sweep as S; S.load_spec(...)``).
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""ONE chunk of runs (:func:`run_chunk`) through ``avservo.api.simulate_many(..., workers=1)`` reduced to table
+"""ONE chunk of runs ([`run_chunk()`][avservo.sweep.chunk.run_chunk]) through ``avservo.api.simulate_many(..., workers=1)`` reduced to table
 columns (and, on request, signals). It is the only function that runs simulations; the in-process pool
 and Dask workers both call it, so a sweep gives the same numbers bit for bit whichever way it runs.
 """
@@ -26,7 +26,7 @@ STATUSES = ("ok", "diverged", "config_error", "error")
 
 
 class _ChunkResult(TypedDict):
-    """What :func:`run_chunk` returns."""
+    """What [`run_chunk()`][avservo.sweep.chunk.run_chunk] returns."""
 
     columns: dict[str, Any]
     elapsed_s: float

@@ -1,6 +1,6 @@
-"""The scheduler loop shared by both back ends (:func:`execute`): chunks sized to about ``CHUNK_TARGET_S``
+"""The scheduler loop shared by both back ends ([`execute()`][avservo.sweep.execute.execute]): chunks sized to about ``CHUNK_TARGET_S``
 of work each from the measured cost per run, at most two chunks in flight per worker, a part written as
-each chunk finishes, a clean stop on request; and :func:`sweep`, a whole sweep from Python.
+each chunk finishes, a clean stop on request; and [`sweep()`][avservo.sweep.execute.sweep], a whole sweep from Python.
 """
 from __future__ import annotations
 

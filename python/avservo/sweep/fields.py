@@ -1,5 +1,5 @@
 """Dotted field paths of a config (``SECTION.FIELD`` or ``SECTION.FIELD[i]``): parse, coerce, apply; and
-:class:`SpecError`, the error of a bad spec or field path.
+[`SpecError`][avservo.sweep.fields.SpecError], the error of a bad spec or field path.
 """
 from __future__ import annotations
 

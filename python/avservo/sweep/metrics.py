@@ -1,4 +1,4 @@
-"""The metrics a sweep stores per run (:data:`METRICS`), all over |e_c| as :mod:`avservo.metrics`.
+"""The metrics a sweep stores per run ([`METRICS`][avservo.sweep.metrics.METRICS]), all over |e_c| as [`avservo.metrics`][avservo.metrics].
 """
 from __future__ import annotations
 

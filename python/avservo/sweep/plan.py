@@ -1,4 +1,4 @@
-"""The plan of a sweep (:func:`make_plan`): every run (``run_id = point * n_seeds + k``), each point
+"""The plan of a sweep ([`make_plan()`][avservo.sweep.plan.make_plan]): every run (``run_id = point * n_seeds + k``), each point
 validated by the same checks as ``avservo.simulate`` (pydantic + the core's ranges) before anything runs.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Back ends of a sweep: :class:`ThreadRunner` (in-process threads) and :class:`DaskRunner` (a Dask
+"""Back ends of a sweep: [`ThreadRunner`][avservo.sweep.runners.ThreadRunner] (in-process threads) and [`DaskRunner`][avservo.sweep.runners.DaskRunner] (a Dask
 cluster; dask is imported only here).
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The sweep spec (`avservo sweep SPEC.toml`): base config, axes by dotted field path, design, seeds,
-metrics. Errors are :class:`SpecError` (a ``ValueError``) naming the spec key, the field and the point.
+metrics. Errors are [`SpecError`][avservo.sweep.fields.SpecError] (a ``ValueError``) naming the spec key, the field and the point.
 """
 from __future__ import annotations
 

@@ -3,7 +3,7 @@ DIR/parts/ (written to a temporary name, then renamed), the merged DIR/results.p
 files is the sweep's state: a re-run reads the run ids they hold and runs the rest.
 
 pyarrow is imported only by this module's functions, so a Dask worker that runs
-:func:`avservo.sweep.chunk.run_chunk` does not import it.
+[`avservo.sweep.chunk.run_chunk()`][avservo.sweep.chunk.run_chunk] does not import it.
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def schema(plan: Plan) -> pa.Schema:
 
 
 def chunk_table(plan: Plan, cols: Mapping[str, Any], sch: Optional[pa.Schema] = None) -> pa.Table:
-    """A pyarrow table (schema of :func:`schema`) from the columns run_chunk returned."""
+    """A pyarrow table (schema of [`schema()`][avservo.sweep.store.schema]) from the columns run_chunk returned."""
     import pyarrow as pa
     sch = sch if sch is not None else schema(plan)
     rid = np.asarray(cols["run_id"], dtype=np.int64)
