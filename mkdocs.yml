@@ -56,9 +56,20 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
+  # equations: $...$ and $$...$$ (\tag{n}: the paper's number), typeset by MathJax shipped with the site
+  - pymdownx.arithmatex:
+      generic: true
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
+
+# the config and signal tables, and MathJax copied from its package into the site (scripts/mkdocs_hooks.py)
+hooks:
+  - scripts/mkdocs_hooks.py
+
+extra_javascript:
+  - javascripts/mathjax-config.js
+  - assets/mathjax/tex-svg.js
 
 plugins:
   - search

@@ -30,6 +30,42 @@ class Event(NamedTuple):
 
 F64 = NDArray[np.float64]
 
+#: unit and meaning of every signal of a Result (one source: the attribute docs, plot labels, to_xarray)
+SIGNAL_DOCS: dict[str, tuple[str, str]] = {
+    "q": ("rad", "joint angles q"),
+    "qdot": ("rad/s", "joint velocities qdot"),
+    "y": ("m", "end-effector position in the robot frame, y = k(q), eq. (1), (46)-(47)"),
+    "y_c": ("px", "end-effector position in the image, eq. (1)"),
+    "y_cd": ("px", "desired image trajectory, y_cd = G_m(s) r, eq. (18)"),
+    "e_c": ("px", "image tracking error y_c - y_cd"),
+    "r": ("px", "external reference of the reference model, eq. (48)-(49)"),
+    "tau": ("N m", "joint torques, eq. (9)"),
+    "v": ("m/s^2", "Cartesian control signal of the visual loop, eq. (28), (42)"),
+    "sigma": ("rad/s", "virtual error qdot - qdot_r (joint-space form of eq. (8))"),
+    "theta_1": ("m/px (entry 3: 1)", "adaptive visual-servo parameters theta_1, eq. (40)-(42)"),
+    "theta_2": ("m/px", "adaptive visual-servo parameters theta_2, eq. (40)-(42)"),
+    "a_hat": ("a1-a3 kg m^2, a4-a5 N m", "estimate of the arm parameters a, adapted by eq. (10)"),
+    "V_r": ("J", "Slotine-Li storage function, eq. (11) (joint-space form)"),
+    "x_r": ("m/s", "cascade state x_r = J(q) qdot_r (ydot_r of eq. (14))"),
+    "omega_f": ("px/s", "filtered regressor L^-1(s) omega, eq. (31)"),
+    "y_c_meas": ("px", "the frame the controller used (NaN before the first; = y_c in continuous mode)"),
+}
+
+
+class Signal(NamedTuple):
+    """A signal of a Result: its shape (N output rows), unit and meaning."""
+
+    shape: str
+    unit: str
+    doc: str
+
+
+#: every signal of a Result by name, in the core's order: shape, unit, meaning
+SIGNALS: dict[str, Signal] = {
+    name: Signal("(N,)" if width == 1 else f"(N, {width})", *SIGNAL_DOCS[name])
+    for name, width in SIGNAL_LAYOUT
+}
+
 #: Format tag of the files Result.save writes.
 RESULT_FORMAT = "avservo.Result/1"
 
@@ -53,36 +89,70 @@ class Result:
     """
 
     t: F64
+    """Output times [s], shape (N,)."""
     q: F64
+    """Joint angles q [rad], shape (N, 2)."""
     qdot: F64
+    """Joint velocities qdot [rad/s], shape (N, 2)."""
     y: F64
+    """End-effector position in the robot frame, y = k(q), eq. (1), (46)-(47) [m], shape (N, 2)."""
     y_c: F64
+    """End-effector position in the image, eq. (1) [px], shape (N, 2)."""
     y_cd: F64
+    """Desired image trajectory, y_cd = G_m(s) r, eq. (18) [px], shape (N, 2)."""
     e_c: F64
+    """Image tracking error y_c - y_cd [px], shape (N, 2)."""
     r: F64
+    """External reference of the reference model, eq. (48)-(49) [px], shape (N, 2)."""
     tau: F64
+    """Joint torques, eq. (9) [N m], shape (N, 2)."""
     v: F64
+    """Cartesian control signal of the visual loop, eq. (28), (42) [m/s^2], shape (N, 2)."""
     sigma: F64
+    """Virtual error qdot - qdot_r (joint-space form of eq. (8)) [rad/s], shape (N, 2)."""
     theta_1: F64
+    """Adaptive visual-servo parameters theta_1, eq. (40)-(42) [m/px (entry 3: 1)], shape (N, 3)."""
     theta_2: F64
+    """Adaptive visual-servo parameters theta_2, eq. (40)-(42) [m/px], shape (N, 2)."""
     a_hat: F64
+    """Estimate of the arm parameters a, adapted by eq. (10) [a1-a3 kg m^2, a4-a5 N m], shape (N, 5)."""
     V_r: F64
+    """Slotine-Li storage function, eq. (11) (joint-space form) [J], shape (N,)."""
     x_r: F64
+    """Cascade state x_r = J(q) qdot_r (ydot_r of eq. (14)) [m/s], shape (N, 2)."""
     omega_f: F64
+    """Filtered regressor L^-1(s) omega, eq. (31) [px/s], shape (N, 2)."""
     y_c_meas: F64
+    """The frame the controller used (NaN before the first; = y_c in continuous mode) [px], shape (N, 2)."""
     states: dict[str, F64]
+    """The 26 integrated states by name (q, qdot, a_hat, x_r, zeta_y, zeta_v, omega_f, theta_1, theta_2, y_cd,
+    ydot_cd), one row per output time."""
     config: Config
+    """The config of the run."""
     stats: dict[str, Any]
+    """Integrator statistics: method, n_accepted, n_rejected, n_rhs, h_min, h_max [s], wall_time_s [s] (the
+    simulation alone, timed in the core)."""
     K_p: F64
+    """Camera matrix K_p of eq. (1)-(2) [px/m], shape (2, 2)."""
     y_c0: F64
+    """Image offset y_c0 the run used [px], shape (2,)."""
     sgn_d: F64
+    """Signs of d_1, d_2 the run used in eq. (41), shape (2,)."""
     a: F64
+    """True arm parameters a (a1-a3 [kg m^2], a4-a5 [N m]), shape (5,)."""
     x0: F64
+    """Initial state vector of the run, shape (26,)."""
     completed: bool = True
+    """False for a run that stopped early (``error`` says when and why)."""
     error: Optional[str] = None
+    """None, or ``"t = ... s: reason"`` for a run that stopped early."""
     frames: dict[str, np.ndarray] = field(default_factory=dict)
+    """Sampled mode: one row per camera exposure (t_exposure, t_delivery [s], dropped, noise, outlier,
+    y_c_true, y_c_meas [px]); empty in continuous mode."""
     events: list[Event] = field(default_factory=list)
+    """Sampled mode: the supervisor's events (t [s], kind, value)."""
     ticks: int = 0
+    """Sampled mode: the number of controller steps."""
 
     @property
     def signals(self) -> dict[str, F64]:
@@ -161,7 +231,8 @@ class Result:
             cols = x[:, None] if x.ndim == 1 else x
             for j in range(cols.shape[1]):
                 ax.plot(self.t, cols[:, j], lw=1.2, label=name if cols.shape[1] == 1 else f"{name}_{j + 1}")
-            ax.set_ylabel(f"{name} [{_UNITS.get(name, '')}]" if _UNITS.get(name) else name)
+            unit = SIGNALS[name].unit if name in SIGNALS else "s"
+            ax.set_ylabel(f"{name} [{unit}]")
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize=8)
         axs[-1].set_xlabel("t [s]")
@@ -170,8 +241,6 @@ class Result:
         return fig
 
 
-_UNITS = {"q": "rad", "qdot": "rad/s", "y": "m", "y_c": "px", "y_cd": "px", "e_c": "px", "r": "px", "tau": "N m",
-          "v": "m/s^2", "sigma": "rad/s", "x_r": "m/s", "omega_f": "px/s", "y_c_meas": "px"}
 
 _SIGNAL_FIELDS = tuple(f.name for f in fields(Result))[1 : 1 + len(SIGNAL_NAMES)]
 if _SIGNAL_FIELDS != SIGNAL_NAMES:  # the core's layout and the typed fields must agree

@@ -121,87 +121,115 @@ class _Section(BaseModel):
         return type(self).model_validate(d)
 
 
+def _field(default: Any = ..., *, doc: str, unit: str, limits: Optional[str] = None, **kw: Any) -> Any:
+    """A config field with what the reference shows (docs/reference/config.md): its description, unit
+    (``"1"`` dimensionless, ``"-"`` a choice or a flag) and the range the core checks (``limits``, text)."""
+    extra: dict[str, Any] = {"unit": unit}
+    if limits is not None:
+        extra["limits"] = limits
+    return Field(default, description=doc, json_schema_extra=extra, **kw)
+
+
 class Camera(_Section):
     """Eq. (1)-(2). f [m], Z [m], alpha [px/m], phi [rad], y_c0 [px] (None: start on y_cd(0))."""
 
-    f: float
-    Z: float
-    alpha_1: float
-    alpha_2: float
-    phi: float
-    y_c0: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+    f: float = _field(doc="focal length, eq. (2)", unit="m", limits="> 0")
+    Z: float = _field(doc="depth of the image plane, eq. (2) (negative in every preset)", unit="m",
+                      limits="finite, nonzero")
+    alpha_1: float = _field(doc="scale factor of the first image axis, eq. (2)", unit="px/m", limits="> 0")
+    alpha_2: float = _field(doc="scale factor of the second image axis, eq. (2)", unit="px/m", limits="> 0")
+    phi: float = _field(doc="rotation of the camera about its optical axis, R(phi) in eq. (2)", unit="rad",
+                        limits="in (-pi/2, pi/2)")
+    y_c0: Annotated[Optional[Pair], BeforeValidator(_auto)] = _field(
+        None, doc="image offset of eq. (1); None (auto): y_cd(0) - K_p k(q(0)), the arm starts on the desired "
+        "image point", unit="px", limits="finite")
 
 
 class Arm(_Section):
     """Planar two-link arm of Sec. 6: masses [kg], lengths [m], inertias [kg m^2], g [m/s^2]."""
 
-    m1: float
-    m2: float
-    l1: float
-    l2: float
-    lc1: float
-    lc2: float
-    I1: float
-    I2: float
-    g: float
+    m1: float = _field(doc="mass of link 1 (Sec. 6)", unit="kg", limits="> 0")
+    m2: float = _field(doc="mass of link 2 (Sec. 6)", unit="kg", limits="> 0")
+    l1: float = _field(doc="length of link 1, eq. (46)-(47)", unit="m", limits="> 0")
+    l2: float = _field(doc="length of link 2, eq. (46)-(47)", unit="m", limits="> 0")
+    lc1: float = _field(doc="distance from joint 1 to the centre of mass of link 1", unit="m", limits=">= 0")
+    lc2: float = _field(doc="distance from joint 2 to the centre of mass of link 2", unit="m", limits=">= 0")
+    I1: float = _field(doc="inertia of link 1 about its centre of mass", unit="kg m^2", limits=">= 0")
+    I2: float = _field(doc="inertia of link 2 about its centre of mass", unit="kg m^2",
+                       limits=">= 0, and I2 + m2 lc2^2 > 0")
+    g: float = _field(doc="gravity acceleration (0: the horizontal-plane reading of Sec. 6)", unit="m/s^2",
+                      limits=">= 0")
 
 
 class Control(_Section):
     """Gains: K_D diag, lambda_ (cascade and Slotine-Li), Gamma diag, lambda_c, lambda_0, gamma_i."""
 
-    K_D: Pair
-    lambda_: float
-    Gamma: Five
-    lambda_c: float
-    lambda_0: float
-    gamma_1: float
-    gamma_2: float
-    sgn_d: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
-    cascade: Literal["consistent", "literal"] = "consistent"
-    motion: Literal["joint", "cartesian"] = "joint"
+    K_D: Pair = _field(doc="Slotine-Li damping gain (diagonal), eq. (9) (N s/m with motion = 'cartesian')",
+                       unit="N m s/rad", limits="> 0")
+    lambda_: float = _field(doc="cascade and Slotine-Li gain lambda, G(s) = s + lambda, eq. (8), (14), (16)",
+                            unit="1/s", limits="> 0")
+    Gamma: Five = _field(doc="parameter adaptation gain (diagonal), eq. (10)", unit="[a_k]^2/J", limits="> 0")
+    lambda_c: float = _field(doc="reference-model and filter pole, G_m = lambda_c^2/(s + lambda_c)^2, eq. (18), (31)",
+                             unit="1/s", limits="> 0")
+    lambda_0: float = _field(doc="observer pole, Lambda(s) = s + lambda_0, eq. (20)-(24)", unit="1/s", limits="> 0")
+    gamma_1: float = _field(doc="adaptation gain of theta_1, eq. (41) (paper: 10; see docs/choices.md)",
+                            unit="m/px^3", limits=">= 0")
+    gamma_2: float = _field(doc="adaptation gain of theta_2, eq. (41) (paper: 10; see docs/choices.md)",
+                            unit="m/px^3", limits=">= 0")
+    sgn_d: Annotated[Optional[Pair], BeforeValidator(_auto)] = _field(
+        None, doc="signs of d_1, d_2 in eq. (41); None (auto): from K_p's leading principal minors", unit="1",
+        limits="each +1 or -1")
+    cascade: Literal["consistent", "literal"] = _field(
+        "consistent", doc="'consistent': x_r = J qdot_r, dx_r/dt = v + lambda J sigma; 'literal': dx_r/dt = v + "
+        "lambda sigma as printed in Sec. 6", unit="-")
+    motion: Literal["joint", "cartesian"] = _field(
+        "joint", doc="'joint': Slotine-Li in joint space (Sec. 6); 'cartesian': eq. (8)-(10) as written", unit="-")
 
 
 class PaperReference(_Section):
-    """Eq. (48)-(49)."""
+    """Eq. (48)-(49): r_1 = c1 sin(w_r t) + c2 + c4 sin(1.5 w_r t), r_2 = c1 sin(w_r t + c5) + c3 +
+    c4 sin(1.5 w_r t + c5)."""
 
-    kind: Literal["paper"] = "paper"
-    w_r: float
-    c1: float
-    c2: float
-    c3: float
-    c4: float
-    c5: float
+    kind: Literal["paper"] = _field("paper", doc="the paper's reference, eq. (48)-(49)", unit="-")
+    w_r: float = _field(doc="angular frequency w_r, eq. (48)-(49)", unit="rad/s", limits=">= 0")
+    c1: float = _field(doc="amplitude of the w_r terms, eq. (48)-(49)", unit="px", limits="finite")
+    c2: float = _field(doc="offset of r_1, eq. (48)", unit="px", limits="finite")
+    c3: float = _field(doc="offset of r_2, eq. (49)", unit="px", limits="finite")
+    c4: float = _field(doc="amplitude of the 1.5 w_r terms, eq. (48)-(49)", unit="px", limits="finite")
+    c5: float = _field(doc="phase of r_2, eq. (49)", unit="rad", limits="finite")
 
 
 class ConstantReference(_Section):
     """``reference.kind = "constant"``: r(t) = value [px]."""
 
-    kind: Literal["constant"] = "constant"
-    value: Annotated[Pair, BeforeValidator(_listify)]
+    kind: Literal["constant"] = _field("constant", doc="a constant reference", unit="-")
+    value: Annotated[Pair, BeforeValidator(_listify)] = _field(doc="r(t) = value", unit="px", limits="finite")
 
 
 class SinusoidTerm(_Section):
     """One term of a sinusoids reference: amplitude_i sin(omega t + phase_i) [px, rad/s, rad]."""
 
-    amplitude: Pair
-    omega: float
-    phase: Pair
+    amplitude: Pair = _field(doc="amplitude per image axis", unit="px", limits="finite")
+    omega: float = _field(doc="angular frequency", unit="rad/s", limits="finite")
+    phase: Pair = _field(doc="phase per image axis", unit="rad", limits="finite")
 
 
 class SinusoidsReference(_Section):
     """r_i = offset_i + sum_k amplitude_ki sin(omega_k t + phase_ki)."""
 
-    kind: Literal["sinusoids"] = "sinusoids"
-    offset: Pair
-    terms: list[SinusoidTerm]
+    kind: Literal["sinusoids"] = _field("sinusoids", doc="a sum of sinusoids", unit="-")
+    offset: Pair = _field(doc="constant part of r", unit="px", limits="finite")
+    terms: list[SinusoidTerm] = _field(doc="the sinusoidal terms (amplitude, omega, phase)", unit="-")
 
 
 class SampledReference(_Section):
     """Linear interpolation of (t, values), held constant outside [t_0, t_end]."""
 
-    kind: Literal["sampled"] = "sampled"
-    t: Annotated[list[float], BeforeValidator(_listify)]
-    values: Annotated[list[Pair], BeforeValidator(_listify)]
+    kind: Literal["sampled"] = _field("sampled", doc="a sampled reference, linearly interpolated", unit="-")
+    t: Annotated[list[float], BeforeValidator(_listify)] = _field(doc="sample times", unit="s",
+                                                                  limits="at least 1, strictly increasing")
+    values: Annotated[list[Pair], BeforeValidator(_listify)] = _field(doc="r at the sample times, one row per t",
+                                                                      unit="px", limits="finite")
 
 
 Reference = Annotated[
@@ -213,30 +241,44 @@ Reference = Annotated[
 class Initial(_Section):
     """Initial states; filters 'zero' (paper's nulls) or 'steady_state' (docs/choices.md)."""
 
-    q: Pair
-    qdot: Pair
-    y_cd: Pair
-    ydot_cd: Pair
-    theta_1: Triple
-    theta_2: Pair
-    a_hat: Annotated[Optional[Five], BeforeValidator(_auto)] = None
-    a_hat_ratio: float
-    filters: Literal["zero", "steady_state"]
+    q: Pair = _field(doc="joint angles q(0)", unit="rad", limits="finite")
+    qdot: Pair = _field(doc="joint velocities qdot(0)", unit="rad/s", limits="finite")
+    y_cd: Pair = _field(doc="desired image point y_cd(0) of the reference model, eq. (18)", unit="px", limits="finite")
+    ydot_cd: Pair = _field(doc="desired image velocity ydot_cd(0)", unit="px/s", limits="finite")
+    theta_1: Triple = _field(doc="theta_1(0) of the visual servo, eq. (40)-(42)", unit="m/px (entry 3: 1)",
+                             limits="finite")
+    theta_2: Pair = _field(doc="theta_2(0) of the visual servo, eq. (40)-(42)", unit="m/px", limits="finite")
+    a_hat: Annotated[Optional[Five], BeforeValidator(_auto)] = _field(
+        None, doc="a_hat(0), the estimate of the arm parameters a; None (auto): a_hat_ratio times a",
+        unit="a1-a3 kg m^2, a4-a5 N m", limits="finite")
+    a_hat_ratio: float = _field(doc="a_hat(0) = a_hat_ratio a when a_hat is None (Sec. 6: 0.9)", unit="1",
+                                limits="finite")
+    filters: Literal["zero", "steady_state"] = _field(
+        doc="initial filter states: 'zero' (the paper's nulls) or 'steady_state' (no huge first command; "
+        "docs/choices.md)", unit="-")
 
 
 class Solver(_Section):
     """dopri5, tsit5 or dop853 (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or
     at t_eval [s]."""
 
-    method: Literal["dopri5", "tsit5", "dop853", "rk4"]
-    duration: float
-    rtol: float
-    atol: float
-    dt: float
-    output_dt: float
-    t_eval: Annotated[Optional[list[float]], BeforeValidator(_auto)] = None
-    max_steps: int = Field(ge=1, le=10**15)
-    singular_tol: float
+    method: Literal["dopri5", "tsit5", "dop853", "rk4"] = _field(
+        doc="integrator: adaptive 'tsit5', 'dopri5', 'dop853', or fixed-step 'rk4' (continuous loop only; "
+        "docs/choices.md, Integrator)", unit="-")
+    duration: float = _field(doc="simulated time", unit="s", limits="> 0")
+    rtol: float = _field(doc="relative tolerance of the adaptive methods", unit="1", limits="> 0")
+    atol: float = _field(doc="absolute tolerance of the adaptive methods (on every state, in its unit)", unit="1",
+                         limits="> 0")
+    dt: float = _field(doc="step of rk4", unit="s", limits="> 0 (rk4: <= duration)")
+    output_dt: float = _field(doc="spacing of the output grid 0, output_dt, ..., duration", unit="s",
+                              limits="> 0, at most 5e6 output samples")
+    t_eval: Annotated[Optional[list[float]], BeforeValidator(_auto)] = _field(
+        None, doc="explicit output times (overrides output_dt); None: the output_dt grid", unit="s",
+        limits="1 to 5e6 times in [0, duration], strictly increasing")
+    max_steps: int = _field(doc="step budget of a run (a run that needs more stops early)", unit="steps",
+                            limits=">= 1", ge=1, le=10**15)
+    singular_tol: float = _field(doc="stop when |sin q2| < singular_tol, assumption (A2)", unit="1",
+                                 limits="in (0, 1)")
 
 
 class Sampling(_Section):
@@ -244,10 +286,15 @@ class Sampling(_Section):
     docs/architecture.md). controller_rate [Hz]; vs_update 'on_frame' (visual servo at frames) or
     'every_tick' (at every tick on the held frame); seed of the run."""
 
-    mode: Literal["continuous", "sampled"] = "continuous"
-    controller_rate: float = 1000.0
-    vs_update: Literal["every_tick", "on_frame"] = "on_frame"
-    seed: int = Field(default=0, ge=0, le=2**64 - 1)
+    mode: Literal["continuous", "sampled"] = _field(
+        "continuous", doc="'continuous': one ODE (Sec. 6); 'sampled': the hybrid loop of docs/architecture.md", unit="-")
+    controller_rate: float = _field(1000.0, doc="rate of the controller's ticks (sampled mode, avservo.Controller)",
+                                    unit="Hz", limits="in [1e-3, 1e6]")
+    vs_update: Literal["every_tick", "on_frame"] = _field(
+        "on_frame", doc="'on_frame': the visual servo runs at the frames, v held between them; 'every_tick': at "
+        "every tick on the held frame", unit="-")
+    seed: int = _field(0, doc="seed of the run's random streams (the camera's: noise, drops, outliers)", unit="1",
+                       limits="integer in [0, 2^64 - 1]", ge=0, le=2**64 - 1)
 
 
 class Vision(_Section):
@@ -255,41 +302,52 @@ class Vision(_Section):
     quantization [px] (0: none), drop_rate, drop_model 'bernoulli' | 'gilbert', burst_length [frames],
     outlier_rate, outlier_std [px]."""
 
-    rate: float = 60.0
-    latency: float = 0.0
-    noise_std: float = 0.0
-    quantization: float = 0.0
-    drop_rate: float = 0.0
-    drop_model: Literal["bernoulli", "gilbert"] = "bernoulli"
-    burst_length: float = 5.0
-    outlier_rate: float = 0.0
-    outlier_std: float = 50.0
+    rate: float = _field(60.0, doc="frame rate 1/T_v", unit="Hz", limits="in [1e-3, 1e6]")
+    latency: float = _field(0.0, doc="exposure-to-delivery latency", unit="s", limits=">= 0, at most 62 camera periods")
+    noise_std: float = _field(0.0, doc="standard deviation of the Gaussian pixel noise per axis", unit="px",
+                              limits=">= 0")
+    quantization: float = _field(0.0, doc="pixel quantization step (0: none)", unit="px", limits=">= 0")
+    drop_rate: float = _field(0.0, doc="stationary fraction of dropped frames", unit="1", limits="in [0, 0.99]")
+    drop_model: Literal["bernoulli", "gilbert"] = _field(
+        "bernoulli", doc="'bernoulli': independent drops; 'gilbert': drops in bursts", unit="-")
+    burst_length: float = _field(5.0, doc="mean length of a burst of drops (gilbert)", unit="frames",
+                                 limits="in [1, 1e6], >= drop_rate/(1 - drop_rate) (gilbert)")
+    outlier_rate: float = _field(0.0, doc="probability that a frame carries an outlier", unit="1", limits="in [0, 1]")
+    outlier_std: float = _field(50.0, doc="standard deviation of an outlier per axis", unit="px", limits=">= 0")
 
 
 class Encoder(_Section):
     """Joint encoders (sampled mode): counts_per_rev (0: exact), velocity 'exact' | 'difference',
     velocity_cutoff [Hz] of the first-order filter on the difference (0: none)."""
 
-    counts_per_rev: int = Field(default=0, ge=0)
-    velocity: Literal["exact", "difference"] = "exact"
-    velocity_cutoff: float = 0.0
+    counts_per_rev: int = _field(0, doc="encoder counts per revolution (0: exact q)", unit="counts/rev",
+                                 limits="integer in [0, 2^40]", ge=0)
+    velocity: Literal["exact", "difference"] = _field(
+        "exact", doc="'exact' qdot, or 'difference': the backward difference of the counts", unit="-")
+    velocity_cutoff: float = _field(0.0, doc="cutoff of the first-order filter on the difference (0: none)",
+                                    unit="Hz", limits=">= 0")
 
 
 class Actuator(_Section):
     """Per-joint torque saturation tau_max [N m] and rate limit tau_rate_max [N m/s]; None: none."""
 
-    tau_max: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
-    tau_rate_max: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
+    tau_max: Annotated[Optional[Pair], BeforeValidator(_auto)] = _field(
+        None, doc="torque saturation per joint (None: none)", unit="N m", limits="> 0")
+    tau_rate_max: Annotated[Optional[Pair], BeforeValidator(_auto)] = _field(
+        None, doc="torque rate limit per joint (None: none)", unit="N m/s", limits="> 0")
 
 
 class Supervisor(_Section):
     """Safety supervisor (sampled mode): hold_frames, sin_q2_min, freeze_on_saturation,
     stop_damping [N m s/rad] of the safe stop tau = -K_s qdot."""
 
-    hold_frames: int = Field(default=10, ge=0, le=2**32 - 1)
-    sin_q2_min: float = 0.05
-    freeze_on_saturation: bool = False
-    stop_damping: Pair = (50.0, 5.0)
+    hold_frames: int = _field(10, doc="lost frames (camera periods) held before the safe stop; also encoder ticks",
+                              unit="frames", limits="integer in [0, 2^32 - 1]", ge=0, le=2**32 - 1)
+    sin_q2_min: float = _field(0.05, doc="safe stop when |sin q2| falls below it", unit="1", limits="in [0, 0.999]")
+    freeze_on_saturation: bool = _field(False, doc="freeze the adaptation while the torque saturates (anti-windup)",
+                                        unit="-")
+    stop_damping: Pair = _field((50.0, 5.0), doc="damping K_s of the safe stop tau = -K_s qdot", unit="N m s/rad",
+                                limits=">= 0")
 
 
 class ControllerChoice(_Section):
@@ -297,53 +355,62 @@ class ControllerChoice(_Section):
     ``robust``), 'kelly', 'ibvs', 'broyden' or 'adaptive_jacobian' (these need sampling.mode =
     'sampled')."""
 
-    kind: Literal["paper", "kelly", "ibvs", "broyden", "adaptive_jacobian"] = "paper"
+    kind: Literal["paper", "kelly", "ibvs", "broyden", "adaptive_jacobian"] = _field(
+        "paper", doc="the controller: 'paper' or a baseline of docs/baselines.md (sampled mode only)", unit="-")
 
 
 class Calibration(_Section):
     """What the baselines believe of the camera: (1 + scale_error) times the true scale, phi +
     phi_error [rad], y_c0 + offset_error [px] (eq. (B1) of docs/baselines.md)."""
 
-    scale_error: float = 0.0
-    phi_error: float = 0.0
-    offset_error: Pair = (0.0, 0.0)
+    scale_error: float = _field(0.0, doc="believed scale = (1 + scale_error) times the true one, eq. (B1)", unit="1",
+                                limits="> -1")
+    phi_error: float = _field(0.0, doc="believed phi = phi + phi_error, eq. (B1)", unit="rad",
+                              limits="camera.phi + phi_error in (-pi/2, pi/2)")
+    offset_error: Pair = _field((0.0, 0.0), doc="believed y_c0 = y_c0 + offset_error (enters no law)", unit="px",
+                                limits="finite")
 
 
 class Kelly(_Section):
     """Kelly (1996) image PD with gravity compensation: K_p [N/px], K_v [N m s/rad], desired-velocity
     feedforward on/off."""
 
-    K_p: Pair = (2.0, 2.0)
-    K_v: Pair = (200.0, 20.0)
-    feedforward: bool = True
+    K_p: Pair = _field((2.0, 2.0), doc="image proportional gain, eq. (K1)", unit="N/px", limits="> 0")
+    K_v: Pair = _field((200.0, 20.0), doc="joint damping, eq. (K1)", unit="N m s/rad", limits="> 0")
+    feedforward: bool = _field(True, doc="desired-velocity feedforward K_v (K_p_hat J)^-1 ydot_cd", unit="-")
 
 
 class Ibvs(_Section):
     """Calibrated IBVS: image rate lambda_ [1/s], computed-torque velocity gain K_v [1/s]
     (also the loops of 'broyden')."""
 
-    lambda_: float = 10.0
-    K_v: Pair = (50.0, 50.0)
+    lambda_: float = _field(10.0, doc="image convergence rate, eq. (I1)", unit="1/s", limits="> 0")
+    K_v: Pair = _field((50.0, 50.0), doc="computed-torque velocity-loop gain, eq. (I2)", unit="1/s", limits="> 0")
 
 
 class Broyden(_Section):
     """Broyden image-Jacobian update: step alpha in (0, 1], least joint motion min_step [rad]."""
 
-    alpha: float = 1.0
-    min_step: float = 2e-3
+    alpha: float = _field(1.0, doc="step of the Broyden update, eq. (B2)", unit="1", limits="in (0, 1]")
+    min_step: float = _field(2e-3, doc="least joint motion between two updates", unit="rad", limits="> 0")
 
 
 class AdaptiveJacobian(_Section):
     """Cheah, Liu and Slotine (2006) in image space: alpha [1/s], K_p, K_v, K [N m s/rad], L_k, L_d,
     velocity_cutoff [Hz] of the frame-difference filter (0: none)."""
 
-    alpha: float = 10.0
-    K_p: Pair = (2e-3, 2e-3)
-    K_v: Pair = (2e-4, 2e-4)
-    K: Pair = (200.0, 20.0)
-    L_k: float = 10.0
-    L_d: Five = (20.0, 20.0, 20.0, 20.0, 20.0)
-    velocity_cutoff: float = 20.0
+    alpha: float = _field(10.0, doc="weight of the image error in the sliding vector s, eq. (A3)", unit="1/s",
+                          limits="> 0")
+    K_p: Pair = _field((2e-3, 2e-3), doc="image proportional gain, eq. (A1)", unit="N m/px", limits="> 0")
+    K_v: Pair = _field((2e-4, 2e-4), doc="image velocity gain, eq. (A1) (0: no velocity feedback)", unit="N m s/px",
+                       limits=">= 0")
+    K: Pair = _field((200.0, 20.0), doc="gain on the sliding vector s, eq. (A1)", unit="N m s/rad", limits="> 0")
+    L_k: float = _field(10.0, doc="kinematic adaptation gain, eq. (A4) (0: no kinematic adaptation)", unit="1",
+                        limits=">= 0")
+    L_d: Five = _field((20.0, 20.0, 20.0, 20.0, 20.0), doc="dynamic adaptation gains, eq. (A5) (0: none)", unit="1",
+                       limits=">= 0")
+    velocity_cutoff: float = _field(20.0, doc="cutoff of the filter on frame differences (0: none)", unit="Hz",
+                                    limits=">= 0")
 
 
 class Robust(_Section):
@@ -352,15 +419,23 @@ class Robust(_Section):
     [px] and dead_zone_sigma [rad/s]; projection boxes theta_min/max (theta_1, theta_2) and a_min/max
     (None: none)."""
 
-    leakage: Literal["none", "sigma", "e1"] = "none"
-    sigma_theta: float = 0.0
-    sigma_a: float = 0.0
-    dead_zone_e: float = 0.0
-    dead_zone_sigma: float = 0.0
-    theta_min: Annotated[Optional[Five], BeforeValidator(_auto)] = None
-    theta_max: Annotated[Optional[Five], BeforeValidator(_auto)] = None
-    a_min: Annotated[Optional[Five], BeforeValidator(_auto)] = None
-    a_max: Annotated[Optional[Five], BeforeValidator(_auto)] = None
+    leakage: Literal["none", "sigma", "e1"] = _field("none", doc="leakage of (10) and (41): 'none', 'sigma' or 'e1'",
+                                                     unit="-")
+    sigma_theta: float = _field(0.0, doc="leakage rate of (41')", unit="1/s",
+                                limits=">= 0 (one of sigma_theta, sigma_a > 0 with leakage)")
+    sigma_a: float = _field(0.0, doc="leakage rate of (10')", unit="1/s", limits=">= 0")
+    dead_zone_e: float = _field(0.0, doc="dead zone on |e_c| in (41') (0: none)", unit="px", limits=">= 0")
+    dead_zone_sigma: float = _field(0.0, doc="dead zone on |sigma| in (10') (0: none)", unit="rad/s", limits=">= 0")
+    theta_min: Annotated[Optional[Five], BeforeValidator(_auto)] = _field(
+        None, doc="lower box of the theta projection (theta_1, theta_2; None: none)", unit="as theta_1, theta_2",
+        limits="finite, with theta_max, holds the initial value")
+    theta_max: Annotated[Optional[Five], BeforeValidator(_auto)] = _field(
+        None, doc="upper box of the theta projection (None: none)", unit="as theta_1, theta_2",
+        limits=">= theta_min, holds the initial value")
+    a_min: Annotated[Optional[Five], BeforeValidator(_auto)] = _field(
+        None, doc="lower box of the a_hat projection (None: none)", unit="as a", limits="finite, with a_max")
+    a_max: Annotated[Optional[Five], BeforeValidator(_auto)] = _field(
+        None, doc="upper box of the a_hat projection (None: none)", unit="as a", limits=">= a_min")
 
 
 class Compensation(_Section):
@@ -369,10 +444,11 @@ class Compensation(_Section):
     (None/nan: from the frame's exposure time), predictor (image point advanced to now with K_p_hat
     from theta), time_aligned (error and regressor of (41) at the exposure time)."""
 
-    exposure_encoders: bool = False
-    latency: Annotated[Optional[float], BeforeValidator(_nan_none)] = None
-    predictor: bool = False
-    time_aligned: bool = False
+    exposure_encoders: bool = _field(False, doc="frames carry the encoder angles latched at exposure", unit="-")
+    latency: Annotated[Optional[float], BeforeValidator(_nan_none)] = _field(
+        None, doc="known latency (None/nan: from the frame's exposure time)", unit="s", limits=">= 0")
+    predictor: bool = _field(False, doc="the image predictor (RC5): the image point advanced to now with K_p_hat from theta", unit="-")
+    time_aligned: bool = _field(False, doc="error and regressor of (41) at the exposure time", unit="-")
 
 
 class Adaptation(_Section):
@@ -380,13 +456,16 @@ class Adaptation(_Section):
     'implicit', normalized gradient with mu_theta, mu_a, per-parameter gains gamma_theta_1 (3),
     gamma_theta_2 (2) (None: control.gamma_1, gamma_2), warn_ratio of the event adaptation_stiff."""
 
-    discretization: Literal["euler", "implicit"] = "euler"
-    normalized: bool = False
-    mu_theta: float = 0.0
-    mu_a: float = 0.0
-    gamma_theta_1: Annotated[Optional[Triple], BeforeValidator(_auto)] = None
-    gamma_theta_2: Annotated[Optional[Pair], BeforeValidator(_auto)] = None
-    warn_ratio: float = 1.0
+    discretization: Literal["euler", "implicit"] = _field("euler", doc="'euler' (the paper's sampled scheme) or 'implicit', eq. (RC9)",
+                                                          unit="-")
+    normalized: bool = _field(False, doc="normalized gradient G / (1 + mu |Y|^2), eq. (RC7)", unit="-")
+    mu_theta: float = _field(0.0, doc="mu of (RC7) in the theta law (RC9a)", unit="1/|Psi_i|^2", limits=">= 0")
+    mu_a: float = _field(0.0, doc="mu of (RC7) in the a_hat law (RC9c)", unit="1/|Y|_F^2", limits=">= 0")
+    gamma_theta_1: Annotated[Optional[Triple], BeforeValidator(_auto)] = _field(
+        None, doc="per-entry gains of theta_1 (None: control.gamma_1)", unit="as control.gamma_1", limits=">= 0")
+    gamma_theta_2: Annotated[Optional[Pair], BeforeValidator(_auto)] = _field(
+        None, doc="per-entry gains of theta_2 (None: control.gamma_2)", unit="as control.gamma_2", limits=">= 0")
+    warn_ratio: float = _field(1.0, doc="the event adaptation_stiff when rho of (RC8) reaches it (euler only)", unit="1", limits="> 0")
 
 
 class Start(_Section):
@@ -394,38 +473,44 @@ class Start(_Section):
     'guess' | 'identify', guess_phi [rad], guess_scale [px/m] (f alpha / Z, signed; None/nan: unset),
     identify_duration [s], identify_amplitude [rad]."""
 
-    reference_blend: float = 0.0
-    theta0: Literal["config", "guess", "identify"] = "config"
-    guess_phi: float = 0.0
-    guess_scale: Annotated[Optional[float], BeforeValidator(_nan_none)] = None
-    identify_duration: float = 0.5
-    identify_amplitude: float = 0.05
+    reference_blend: float = _field(0.0, doc="T_b of the reference blend (RC11) (0: none)",
+                                    unit="s", limits=">= 0")
+    theta0: Literal["config", "guess", "identify"] = _field(
+        "config", doc="theta(0): 'config' (initial.theta_*), 'guess' (RC15) or 'identify' (RC12)-(RC16)", unit="-")
+    guess_phi: float = _field(0.0, doc="guessed roll phi_g of (RC15)", unit="rad", limits="finite")
+    guess_scale: Annotated[Optional[float], BeforeValidator(_nan_none)] = _field(
+        None, doc="guessed signed scale s_g = f alpha / Z of (RC15) (None/nan: unset; needed by theta0 = 'guess')", unit="px/m",
+        limits="finite, nonzero")
+    identify_duration: float = _field(0.5, doc="T of the identification motion (RC12)",
+                                      unit="s", limits="> 0")
+    identify_amplitude: float = _field(0.05, doc="A of the identification motion (RC12)", unit="rad",
+                                       limits="> 0")
 
 
 class Config(_Section):
     """A complete closed-loop simulation config. Build it with [`preset()`][avservo.config.preset]."""
 
-    camera: Camera
-    arm: Arm
-    control: Control
-    reference: Reference
-    initial: Initial
-    solver: Solver
-    sampling: Sampling = Field(default_factory=Sampling)
-    vision: Vision = Field(default_factory=Vision)
-    encoder: Encoder = Field(default_factory=Encoder)
-    actuator: Actuator = Field(default_factory=Actuator)
-    supervisor: Supervisor = Field(default_factory=Supervisor)
-    controller: ControllerChoice = Field(default_factory=ControllerChoice)
-    calibration: Calibration = Field(default_factory=Calibration)
-    kelly: Kelly = Field(default_factory=Kelly)
-    ibvs: Ibvs = Field(default_factory=Ibvs)
-    broyden: Broyden = Field(default_factory=Broyden)
-    adaptive_jacobian: AdaptiveJacobian = Field(default_factory=AdaptiveJacobian)
-    robust: Robust = Field(default_factory=Robust)
-    compensation: Compensation = Field(default_factory=Compensation)
-    adaptation: Adaptation = Field(default_factory=Adaptation)
-    start: Start = Field(default_factory=Start)
+    camera: Camera = Field(description="the camera, eq. (1)-(2)", json_schema_extra={"unit": "-"})
+    arm: Arm = Field(description="the planar two-link arm of Sec. 6", json_schema_extra={"unit": "-"})
+    control: Control = Field(description="the controller's gains", json_schema_extra={"unit": "-"})
+    reference: Reference = Field(description="the external reference r of the reference model, eq. (18), (48)-(49)", json_schema_extra={"unit": "-"})
+    initial: Initial = Field(description="the initial states", json_schema_extra={"unit": "-"})
+    solver: Solver = Field(description="the integrator and the output grid", json_schema_extra={"unit": "-"})
+    sampling: Sampling = Field(default_factory=Sampling, description="which loop runs (continuous or sampled) and its rates", json_schema_extra={"unit": "-"})
+    vision: Vision = Field(default_factory=Vision, description="the camera as a sensor (sampled mode)", json_schema_extra={"unit": "-"})
+    encoder: Encoder = Field(default_factory=Encoder, description="the joint encoders (sampled mode)", json_schema_extra={"unit": "-"})
+    actuator: Actuator = Field(default_factory=Actuator, description="torque limits (sampled mode)", json_schema_extra={"unit": "-"})
+    supervisor: Supervisor = Field(default_factory=Supervisor, description="the safety supervisor (sampled mode)", json_schema_extra={"unit": "-"})
+    controller: ControllerChoice = Field(default_factory=ControllerChoice, description="which controller runs (docs/baselines.md)", json_schema_extra={"unit": "-"})
+    calibration: Calibration = Field(default_factory=Calibration, description="what the baselines believe of the camera", json_schema_extra={"unit": "-"})
+    kelly: Kelly = Field(default_factory=Kelly, description="Kelly (1996) baseline", json_schema_extra={"unit": "-"})
+    ibvs: Ibvs = Field(default_factory=Ibvs, description="calibrated IBVS baseline", json_schema_extra={"unit": "-"})
+    broyden: Broyden = Field(default_factory=Broyden, description="Broyden baseline", json_schema_extra={"unit": "-"})
+    adaptive_jacobian: AdaptiveJacobian = Field(default_factory=AdaptiveJacobian, description="Cheah-Liu-Slotine (2006) baseline", json_schema_extra={"unit": "-"})
+    robust: Robust = Field(default_factory=Robust, description="robust modifications of (10) and (41)", json_schema_extra={"unit": "-"})
+    compensation: Compensation = Field(default_factory=Compensation, description="delay compensation of the real-camera variant", json_schema_extra={"unit": "-"})
+    adaptation: Adaptation = Field(default_factory=Adaptation, description="sampled adaptation of the real-camera variant", json_schema_extra={"unit": "-"})
+    start: Start = Field(default_factory=Start, description="the start of the real-camera variant", json_schema_extra={"unit": "-"})
 
     def to_json(self) -> str:
         """The JSON document the core reads; non-finite numbers are refused by field name
@@ -673,10 +758,72 @@ def flatten(cfg: Config) -> dict[str, Any]:
     return out
 
 
+def _type_text(tp: Any) -> str:
+    """The type of a field as the reference shows it: float, int, bool, "a" | "b", float x 2, list of ..."""
+    import typing
+
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is Annotated:
+        return _type_text(args[0])
+    if origin is Union:
+        inner = [a for a in args if a is not type(None)]
+        return " | ".join(_type_text(a) for a in inner) + (" | None" if len(inner) < len(args) else "")
+    if origin is Literal:
+        return " | ".join(json.dumps(a) for a in args)
+    if origin is tuple:
+        return f"{_type_text(args[0])} x {len(args)}"
+    if origin is list:
+        return f"list of {_type_text(args[0])}"
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return "tables (" + ", ".join(tp.model_fields) + ")"
+    return getattr(tp, "__name__", str(tp))
+
+
+#: the reference's unit of a choice or a flag (and of a section)
+NO_UNIT = "-"
+#: the unit of a dimensionless number
+DIMENSIONLESS = "1"
+
+
+def field_reference() -> list[dict[str, Any]]:
+    """Every field of every config section as the reference shows it (docs/reference/config.md): path
+    (``camera.f``; the reference kinds as ``reference[constant].value``), type, unit ([`DIMENSIONLESS`][avservo.config.DIMENSIONLESS]
+    ``"1"``, [`NO_UNIT`][avservo.config.NO_UNIT] ``"-"`` for a choice or a flag), the range the core checks, the description, and
+    the value in each preset (``presets``: name -> value; absent where a preset has no such field)."""
+    dumps = {name: json.loads(_core.preset_json(name)) for name in PRESETS}
+    rows: list[dict[str, Any]] = []
+    kinds = (PaperReference, ConstantReference, SinusoidsReference, SampledReference)
+    for sec, finfo in Config.model_fields.items():
+        models: list[tuple[Optional[str], type[BaseModel]]]
+        if sec == "reference":
+            models = [(str(m.model_fields["kind"].default), m) for m in kinds]
+        else:
+            ann = finfo.annotation
+            assert isinstance(ann, type) and issubclass(ann, BaseModel)
+            models = [(None, ann)]
+        for kind, model in models:
+            for name, f in model.model_fields.items():
+                extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
+                presets = {p: d[sec][name] for p, d in dumps.items()
+                           if name in d[sec] and (kind is None or d[sec].get("kind") == kind)}
+                rows.append({"path": f"{sec}.{name}" if kind is None else f"{sec}[{kind}].{name}", "section": sec,
+                             "kind": kind, "name": name, "type": _type_text(f.annotation), "unit": extra.get("unit"),
+                             "limits": extra.get("limits"), "description": f.description, "presets": presets})
+                if name == "terms":  # the table of one sinusoid term
+                    base = rows[-1]["path"]
+                    for tname, tf in SinusoidTerm.model_fields.items():
+                        te = tf.json_schema_extra if isinstance(tf.json_schema_extra, dict) else {}
+                        rows.append({"path": f"{base}[k].{tname}", "section": sec, "kind": kind,
+                                     "name": f"terms[k].{tname}", "type": _type_text(tf.annotation),
+                                     "unit": te.get("unit"), "limits": te.get("limits"), "description": tf.description,
+                                     "presets": {}})
+    return rows
+
+
 __all__ = [
     "Config", "Camera", "Arm", "Control", "Initial", "Solver", "Sampling", "Vision", "Encoder", "Actuator",
     "Supervisor", "ControllerChoice", "Calibration", "Kelly", "Ibvs", "Broyden", "AdaptiveJacobian", "Robust", "Compensation", "Adaptation", "Start",
     "PaperReference", "ConstantReference",
     "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
-    "dump_config", "load_config", "provenance", "flatten", "ConfigError",
+    "dump_config", "load_config", "provenance", "flatten", "ConfigError", "field_reference", "NO_UNIT", "DIMENSIONLESS",
 ]
