@@ -207,7 +207,7 @@ def test_sweep_table_metrics_figures(tmp_path, capsys):
     assert rc == 0, se
     tab = pq.read_table(out / "results.parquet")
     assert tab.num_rows == 6 and tab.column("run_id").to_pylist() == list(range(6))
-    assert tab.column_names == ["run_id", "point", "camera.phi", "gamma", "seed", "status", "reason", "t_stop",
+    assert tab.column_names == ["run_id", "point", "camera.phi", "gamma", "seed", "status", "converged", "reason", "t_stop",
                                 "rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px", "min_abs_sin_q2", "t_end",
                                 "wall_s", "n_rhs"]
     assert set(tab.column("status").to_pylist()) == {"ok"}

@@ -758,6 +758,18 @@ def flatten(cfg: Config) -> dict[str, Any]:
     return out
 
 
+def random_sources(cfg: Config) -> tuple[str, ...]:
+    """The fields that make a run depend on ``sampling.seed``: the camera's random stream is the only one
+    (sampled mode), drawn for pixel noise (vision.noise_std > 0), dropped frames (vision.drop_rate > 0) and
+    outliers (vision.outlier_rate > 0 with vision.outlier_std > 0). Empty: every seed gives the same run."""
+    if cfg.sampling.mode != "sampled":
+        return ()
+    v = cfg.vision
+    out = [name for name, on in (("vision.noise_std", v.noise_std > 0), ("vision.drop_rate", v.drop_rate > 0),
+                                 ("vision.outlier_rate", v.outlier_rate > 0 and v.outlier_std > 0)) if on]
+    return tuple(out)
+
+
 def _type_text(tp: Any) -> str:
     """The type of a field as the reference shows it: float, int, bool, "a" | "b", float x 2, list of ..."""
     import typing
@@ -825,5 +837,5 @@ __all__ = [
     "Supervisor", "ControllerChoice", "Calibration", "Kelly", "Ibvs", "Broyden", "AdaptiveJacobian", "Robust", "Compensation", "Adaptation", "Start",
     "PaperReference", "ConstantReference",
     "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
-    "dump_config", "load_config", "provenance", "flatten", "ConfigError", "field_reference", "NO_UNIT", "DIMENSIONLESS",
+    "dump_config", "load_config", "provenance", "flatten", "ConfigError", "field_reference", "NO_UNIT", "DIMENSIONLESS", "random_sources",
 ]

@@ -11,6 +11,7 @@ import argparse
 import json
 import shlex
 import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence, TypeVar, Union
 
@@ -151,13 +152,17 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
     except ValueError as e:  # SpecError, ConfigError
         raise UsageError(f"spec file '{args.spec}': {one_line(e)}") from None
     try:
-        if len(spec.axes) and _n_points(spec) > 20000:
-            with console.status(f"validating {_n_points(spec)} points"):
+        with warnings.catch_warnings():  # the plan's warnings are printed below and kept in the summary
+            warnings.simplefilter("ignore", sweep.SweepWarning)
+            if len(spec.axes) and _n_points(spec) > 20000:
+                with console.status(f"validating {_n_points(spec)} points"):
+                    plan = sweep.make_plan(spec, signals=sig)
+            else:
                 plan = sweep.make_plan(spec, signals=sig)
-        else:
-            plan = sweep.make_plan(spec, signals=sig)
     except ValueError as e:
         raise UsageError(f"spec file '{args.spec}': {one_line(e)}") from None
+    for note in plan.notes:
+        err.print(f"avservo sweep: warning: {note}", soft_wrap=True, markup=False)
 
     if args.dry_run:
         _print_plan(console, plan, args)
@@ -321,6 +326,11 @@ def _summary_rows(plan: Plan, summ: Mapping[str, Any]) -> list[tuple[str, str]]:
     rows = [("runs", f"{summ['n_runs']} ({plan.n_points} points x {plan.spec.n_seeds} seeds)")]
     for k, v in summ["by_status"].items():
         rows.append((f"status {k}", str(v)))
+    if summ.get("n_converged") is not None:
+        rows.append(("converged", f"{summ['n_converged']} of {summ['n_runs']} "
+                                  f"({sweep.describe_converged(plan.spec.converged)})"))
+    for note in plan.notes:
+        rows.append(("warning", note))
     for r, n in summ["reasons"].items():
         rows.append(("  stop reason", f"{n} x {r}"))
     for m, d in summ["metrics"].items():
@@ -354,7 +364,7 @@ def _write_summary(out: Path, plan: Plan, summ: Mapping[str, Any], figs: Mapping
                 else f"range [{_fmt(a.range[0])}, {_fmt(a.range[1])}] ({a.scale})")  # type: ignore[index]
         lines.append(f"- `{a.name}`: " + ", ".join(f"`{f}`" for f in a.fields) + f"; {vals}")
     lines += ["", "| quantity | value |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in _summary_rows(plan, summ)]
+    lines += [f"| {k} | {v.replace('|', chr(92) + '|')} |" for k, v in _summary_rows(plan, summ)]  # |sin q2| in a cell
     lines += ["", "Table: `results.parquet` (one row per run; metrics null where undefined: a run that stopped early "
               "keeps only the peaks up to the stop)."]
     if figs:

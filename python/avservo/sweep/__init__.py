@@ -45,15 +45,20 @@ from avservo.sweep.metrics import (  # noqa: F401
     METRICS,
     DEFAULT_METRICS,
     default_window,
+    CONVERGED_DEFAULTS,
+    converged,
+    describe_converged,
 )
 from avservo.sweep.plan import (  # noqa: F401
     FORMAT,
     Plan,
+    SweepWarning,
     design_points,
     make_plan,
 )
 from avservo.sweep.reading import (  # noqa: F401
     table_columns,
+    group_reasons,
     summarize,
 )
 from avservo.sweep.runners import (  # noqa: F401
@@ -98,8 +103,12 @@ __all__ = [
     "METRICS",
     "DEFAULT_METRICS",
     "default_window",
+    "CONVERGED_DEFAULTS",
+    "converged",
+    "describe_converged",
     "FORMAT",
     "Plan",
+    "SweepWarning",
     "design_points",
     "make_plan",
     "STATUSES",
@@ -123,5 +132,6 @@ __all__ = [
     "record_invalid",
     "sweep",
     "table_columns",
+    "group_reasons",
     "summarize",
 ]

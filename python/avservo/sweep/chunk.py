@@ -9,13 +9,13 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NotRequired, Optional, Sequence, TypedDict
+from typing import TYPE_CHECKING, Any, Mapping, NotRequired, Optional, Sequence, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
 from avservo.sweep.fields import Overrides, apply_overrides
-from avservo.sweep.metrics import METRICS, Run
+from avservo.sweep.metrics import CONVERGED_DEFAULTS, METRICS, Run, converged
 
 if TYPE_CHECKING:
     from avservo.api import Result
@@ -34,10 +34,13 @@ class _ChunkResult(TypedDict):
 
 
 def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], metrics: Sequence[str],
-              signals: Optional[Sequence[str]] = None) -> _ChunkResult:
+              signals: Optional[Sequence[str]] = None,
+              thresholds: Optional[Mapping[str, float]] = None) -> _ChunkResult:
     """Run the given (run_id, overrides, window) items through ``avservo.api.simulate_many(..., workers=1)``.
 
-    Returns plain columns: run_id, status, reason, t_stop, wall_s, n_rhs, one per metric, ``elapsed_s``
+    Returns plain columns: run_id, status, converged (status ok and every metric of ``thresholds`` at most
+    its threshold; default [`CONVERGED_DEFAULTS`][avservo.sweep.metrics.CONVERGED_DEFAULTS]), reason, t_stop,
+    wall_s, n_rhs, one per metric, ``elapsed_s``
     (the chunk's wall time) and, when ``signals`` names signals, ``signals`` = {run_id: {column: array}}.
     Pure function of its arguments (apart from wall times): the same item gives the same numbers in any
     process."""
@@ -58,7 +61,7 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], met
     results = iter(avservo.api.simulate_many(runnable, workers=1) if runnable else [])
     n = len(items)
     cols: dict[str, Any] = {"run_id": np.array([it[0] for it in items], dtype=np.int64),
-                            "status": [], "reason": [], "t_stop": np.full(n, np.nan),
+                            "status": [], "converged": np.zeros(n, dtype=bool), "reason": [], "t_stop": np.full(n, np.nan),
                             "wall_s": np.full(n, np.nan), "n_rhs": np.full(n, -1, dtype=np.int64)}
     for m in metrics:
         cols[m] = np.full(n, np.nan)
@@ -86,16 +89,25 @@ def run_chunk(base_json: str, items: Sequence[tuple[int, Overrides, float]], met
                 for m in metrics:
                     met = METRICS[m]
                     if status == "ok" or met.partial:
-                        try:
-                            cols[m][i] = met.fn(run)
-                        except (ValueError, FloatingPointError, IndexError, np.linalg.LinAlgError):
-                            cols[m][i] = math.nan
+                        cols[m][i] = _metric(m, run)
+                if status == "ok":
+                    thr = CONVERGED_DEFAULTS if thresholds is None else thresholds
+                    vals = {m: float(cols[m][i]) if m in cols else _metric(m, run) for m in thr}
+                    cols["converged"][i] = converged(status, vals, thr)
                 if signals:
                     sig_out[int(rid)] = _signal_columns(res, signals)
     out: _ChunkResult = {"columns": cols, "elapsed_s": time.perf_counter() - t0}
     if signals:
         out["signals"] = sig_out
     return out
+
+
+def _metric(name: str, run: Run) -> float:
+    """A metric of a run (NaN where it is undefined)."""
+    try:
+        return float(METRICS[name].fn(run))
+    except (ValueError, FloatingPointError, IndexError, np.linalg.LinAlgError):
+        return math.nan
 
 
 def _signal_columns(res: Result, names: Sequence[str]) -> dict[str, NDArray[np.float64]]:

@@ -102,7 +102,7 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
             for rid in ids:
                 p, _s, ov = plan.run(rid)
                 items.append((rid, ov, plan.window[p]))
-            fut = runner.submit(run_chunk, plan.base_json, items, metrics, sig)
+            fut = runner.submit(run_chunk, plan.base_json, items, metrics, sig, dict(plan.spec.converged))
             inflight[fut] = len(ids)
             fut.add_done_callback(done_q.put)
             st.chunks += 1
@@ -153,7 +153,7 @@ def record_invalid(plan: Plan, store: Store, done: set[int]) -> int:
     if not ids:
         return 0
     n = len(ids)
-    cols = {"run_id": np.array(ids, dtype=np.int64), "status": ["config_error"] * n,
+    cols = {"run_id": np.array(ids, dtype=np.int64), "status": ["config_error"] * n, "converged": np.zeros(n, dtype=bool),
             "reason": [plan.invalid[i // plan.spec.n_seeds] for i in ids], "t_stop": np.full(n, np.nan),
             "wall_s": np.full(n, np.nan), "n_rhs": np.full(n, -1, dtype=np.int64)}
     for m in plan.spec.metrics:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Optional
+from typing import TYPE_CHECKING, Callable, Mapping, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -163,3 +163,23 @@ DEFAULT_METRICS = ("rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px")
 def default_window(duration: float) -> float:
     """Metrics window when the spec sets none: 10 s, at most half the run."""
     return min(10.0, 0.5 * float(duration))
+
+
+#: the default thresholds of the ``converged`` column (docs/reproduction.md, "Sweeps"): a run converged when it
+#: completed (status ok) and every metric named here is at most its threshold. rms |e_c| over the last window
+#: <= 2 px (the preset 'default' ends at 0.28 px, 'real_camera' with 0.5 px noise at 0.38 px) and peak |tau|
+#: <= 1000 N m (the preset 'default' peaks at 65 N m). A spec sets its own in [sweep] converged = {...}.
+CONVERGED_DEFAULTS: dict[str, float] = {"rms_e_c_last": 2.0, "peak_tau": 1000.0}
+
+
+def converged(status: str, values: Mapping[str, float], thresholds: Mapping[str, float]) -> bool:
+    """Whether a run converged: status ok and every thresholded metric finite and at most its threshold
+    (``values``: metric name -> value of this run)."""
+    if status != "ok":
+        return False
+    return all(math.isfinite(values[m]) and values[m] <= thr for m, thr in thresholds.items())
+
+
+def describe_converged(thresholds: Mapping[str, float]) -> str:
+    """The definition of ``converged`` in words: status ok, rms_e_c_last <= 2 px, peak_tau <= 1000 N m."""
+    return ", ".join(["status ok"] + [f"{m} <= {thr:g} {METRICS[m].unit}" for m, thr in thresholds.items()])

@@ -7,7 +7,8 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
@@ -35,6 +36,7 @@ class Plan:
     base_json: str
     fingerprint: str
     window: list[float]                     # metrics window per point [s]
+    notes: list[str] = field(default_factory=list)  # warnings about the plan (also issued as SweepWarning)
 
     @property
     def n_points(self) -> int:
@@ -54,6 +56,10 @@ class Plan:
             return p, self.seeds[p], ov
         s = self.spec.seeds[k]
         return p, s, {**ov, "sampling": {**ov.get("sampling", {}), "seed": s}}
+
+
+class SweepWarning(UserWarning):
+    """A sweep that runs but may not do what its spec says (e.g. seeds on configs without randomness)."""
 
 
 def _values(a: Axis) -> tuple[Any, ...]:
@@ -108,7 +114,7 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
     from pydantic import ValidationError
 
     from avservo._native import core as _core
-    from avservo.config import Config, ConfigError
+    from avservo.config import Config, ConfigError, random_sources
 
     base = spec.base
     bd = base.model_dump()
@@ -124,6 +130,7 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
     n = len(pts)
     first_err: Optional[str] = None
     n_bad = 0
+    n_fixed = 0  # valid points whose seeds all give the same run (no random source)
     for i, pt in enumerate(pts):
         over: Overrides = {}
         for a in spec.axes:
@@ -162,6 +169,8 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
             windows.append(spec.window or default_window(bd["solver"]["duration"]))
         else:
             assert cfg is not None  # msg is None: cfg validated
+            if spec.seeds is not None and len(spec.seeds) > 1 and not random_sources(cfg):
+                n_fixed += 1
             seeds.append(int(cfg.sampling.seed))
             windows.append(spec.window if spec.window is not None else default_window(cfg.solver.duration))
         overrides.append(over)
@@ -170,10 +179,19 @@ def make_plan(spec: Spec, *, signals: Optional[Sequence[str]] = None,
     if first_err is not None:
         more = f" (and {n_bad - 1} more invalid point{'s' if n_bad > 2 else ''})" if n_bad > 1 else ""
         raise SpecError(first_err + more + "; nothing was run")
+    notes = []
+    if n_fixed:
+        assert spec.seeds is not None
+        notes.append(f"[sweep] seeds = {len(spec.seeds)}, but {n_fixed} of {n} points have no random source "
+                     "(vision.noise_std, vision.drop_rate and vision.outlier_rate are 0), so their "
+                     f"{len(spec.seeds)} seeds run identical copies; give the base a random source (e.g. [base] set "
+                     "vision.noise_std = 0.5) or drop seeds")
+        warnings.warn(notes[-1], SweepWarning, stacklevel=2)
     h = hashlib.sha256()
     h.update(json.dumps({"format": FORMAT, "base": base_json, "axes": [a.name for a in spec.axes],
                          "metrics": list(spec.metrics), "window": spec.window, "seeds": spec.seeds,
+                         "converged": spec.converged,
                          "signals": sorted(signals) if signals else None}, sort_keys=True).encode())
     for i, over in enumerate(overrides):
         h.update(json.dumps([over, seeds[i]], sort_keys=True).encode())
-    return Plan(spec, pts, overrides, seeds, invalid, base_json, h.hexdigest()[:32], windows)
+    return Plan(spec, pts, overrides, seeds, invalid, base_json, h.hexdigest()[:32], windows, notes)

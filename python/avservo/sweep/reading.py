@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
 
@@ -28,16 +28,44 @@ def table_columns(tab: pa.Table) -> dict[str, np.ndarray]:
     return out
 
 
+# a number standing alone (not the 2 of q2 or A2): 1e-03, -0.5, 4
+_NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.])")
+
+
+def group_reasons(reasons: Sequence[Optional[str]], top: int = 5) -> dict[str, int]:
+    """The most frequent stop reasons, counted by their text with the numbers set aside; each shown with its
+    numbers as the runs wrote them: the value where they agree, else the range ``min..max`` ("arm Jacobian
+    near singular (|sin q2| = 9.896e-1..9.897e-1, assumption A2)")."""
+    groups: dict[str, tuple[int, list[list[tuple[float, str]]]]] = {}
+    for r in reasons:
+        if r is None:
+            continue
+        text = str(r)
+        key = _NUMBER.sub("\x00", text)
+        nums = _NUMBER.findall(text)
+        n, vals = groups.get(key, (0, [[] for _ in nums]))
+        for j, x in enumerate(nums):
+            vals[j].append((float(x), x))
+        groups[key] = (n + 1, vals)
+    out: dict[str, int] = {}
+    for key, (n, vals) in sorted(groups.items(), key=lambda kv: -kv[1][0])[:top]:
+        parts = key.split("\x00")
+        shown = parts[0]
+        for j, rest in enumerate(parts[1:]):
+            lo, hi = min(vals[j]), max(vals[j])
+            shown += lo[1] if lo[0] == hi[0] else f"{lo[1]}..{hi[1]}"
+            shown += rest
+        out[shown[:160]] = n
+    return out
+
+
 def summarize(tab: pa.Table, spec_metrics: Sequence[str]) -> dict[str, Any]:
-    """Counts by status, the most frequent stop reasons, and min / median / max of each metric over ok runs."""
+    """Counts by status and of converged runs, the most frequent stop reasons (with their numbers), and
+    min / median / max of each metric over ok runs."""
     cols = table_columns(tab)
     st = cols["status"]
     counts = {s: int(np.sum(st == s)) for s in STATUSES if np.any(st == s)}
-    reasons: dict[str, int] = {}
-    for s, r in zip(st, cols["reason"]):
-        if s != "ok" and r is not None:
-            key = re.sub(r"[-+]?\d[\d.eE+-]*", "#", str(r))[:120]
-            reasons[key] = reasons.get(key, 0) + 1
+    reasons = group_reasons([r for s, r in zip(st, cols["reason"]) if s != "ok"])
     ok = st == "ok"
     met = {}
     for m in spec_metrics:
@@ -46,6 +74,9 @@ def summarize(tab: pa.Table, spec_metrics: Sequence[str]) -> dict[str, Any]:
         met[m] = ({"n": int(x.size), "min": float(x.min()), "median": float(np.median(x)), "max": float(x.max())}
                   if x.size else {"n": 0, "min": None, "median": None, "max": None})
     w = np.asarray(cols["wall_s"], dtype=float)
+    conv = cols.get("converged")
     return {"n_runs": int(len(st)), "by_status": counts,
-            "reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])[:5]), "metrics": met,
+            "n_converged": int(sum(bool(c) for c in conv)) if conv is not None else None,
+            "reasons": reasons, "metrics": met,
             "core_wall_s_total": float(np.nansum(w)) if w.size else 0.0}
+

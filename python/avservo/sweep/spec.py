@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
 from avservo.sweep.fields import Overrides, PATH, SpecError, coerce, field_value, flatten_set, parse_path, set_path
-from avservo.sweep.metrics import DEFAULT_METRICS, METRICS
+from avservo.sweep.metrics import CONVERGED_DEFAULTS, DEFAULT_METRICS, METRICS
 
 if TYPE_CHECKING:
     from avservo.config import ConfigError
@@ -55,6 +55,8 @@ class Spec:
     metrics: tuple[str, ...] = DEFAULT_METRICS
     window: Optional[float] = None
     invalid: str = "error"
+    # the converged column: metric -> largest value of a converged run ([sweep] converged = {...})
+    converged: dict[str, float] = field(default_factory=lambda: dict(CONVERGED_DEFAULTS))
     name: str = "sweep"
     path: Optional[Path] = None
     text: Optional[str] = None
@@ -74,7 +76,7 @@ _BASE_KEYS = ("preset", "config", "set")
 _AXIS_KEYS = ("field", "name", "values", "linspace", "logspace", "range", "scale")
 
 
-_SWEEP_KEYS = ("name", "design", "samples", "seed", "seeds", "metrics", "window", "invalid")
+_SWEEP_KEYS = ("name", "design", "samples", "seed", "seeds", "metrics", "window", "invalid", "converged")
 
 
 def _unknown(d: Mapping[str, Any], valid: Sequence[str], where: str) -> None:
@@ -281,6 +283,7 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
     if invalid not in ("error", "record"):
         raise SpecError(f"[sweep] invalid: expected 'error' (stop before running) or 'record' (keep the point as a "
                         f"config_error row), got {invalid!r}")
+    conv = _converged(sw.get("converged", {}))
     sname = sw.get("name", name)
     if not isinstance(sname, str):
         raise SpecError(f"[sweep] name: expected a string, got {sname!r}")
@@ -311,7 +314,25 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
     if seeds is not None and "sampling.seed" in flds:
         raise SpecError("[sweep] seeds and an axis on sampling.seed: use one or the other")
     return Spec(base=base, base_source=source, axes=axes, design=design, samples=samples, design_seed=dseed,
-                seeds=seeds, metrics=tuple(metrics), window=window, invalid=invalid, name=sname)
+                seeds=seeds, metrics=tuple(metrics), window=window, invalid=invalid, name=sname,
+                converged=conv)
+
+
+def _converged(c: Any) -> dict[str, float]:
+    """The thresholds of the converged column: the defaults, with the spec's [sweep] converged = {metric = max}
+    (a metric of METRICS; inf switches a default off)."""
+    where = "[sweep] converged"
+    if not isinstance(c, dict):
+        raise SpecError(f"{where}: expected a table of metric = largest value, e.g. converged = {{rms_e_c_last = 1.0, "
+                        f"peak_tau = 500.0}}, got {c!r}")
+    out = dict(CONVERGED_DEFAULTS)
+    for m, v in c.items():
+        if m not in METRICS:
+            raise SpecError(f"{where}: unknown metric {m!r}; valid: {', '.join(METRICS)}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+            raise SpecError(f"{where}.{m}: expected a number (the largest value of a converged run), got {v!r}")
+        out[m] = float(v)
+    return {m: v for m, v in out.items() if v != math.inf}
 
 
 def load_spec(path: str | Path) -> Spec:
@@ -331,4 +352,4 @@ def load_spec(path: str | Path) -> Spec:
     return spec
 
 
-_RESERVED = ("run_id", "point", "seed", "status", "reason", "t_stop", "wall_s", "n_rhs")
+_RESERVED = ("run_id", "point", "seed", "status", "converged", "reason", "t_stop", "wall_s", "n_rhs")

@@ -46,7 +46,8 @@ def schema(plan: Plan) -> pa.Schema:
     fields: list[pa.Field[Any]] = [pa.field("run_id", pa.int64()), pa.field("point", pa.int64())]
     for a in plan.spec.axes:
         fields.append(pa.field(a.name, _axis_type(a, (p[a.name] for p in plan.points))))
-    fields += [pa.field("seed", pa.int64()), pa.field("status", pa.string()), pa.field("reason", pa.string()),
+    fields += [pa.field("seed", pa.int64()), pa.field("status", pa.string()), pa.field("converged", pa.bool_()),
+               pa.field("reason", pa.string()),
                pa.field("t_stop", pa.float64())]
     fields += [pa.field(m, pa.float64()) for m in plan.spec.metrics]
     fields += [pa.field("wall_s", pa.float64()), pa.field("n_rhs", pa.int64())]
@@ -54,7 +55,8 @@ def schema(plan: Plan) -> pa.Schema:
     meta = {"avservo.sweep": json.dumps({"format": FORMAT, "fingerprint": plan.fingerprint,
                                          "metrics": {m: {"unit": METRICS[m].unit, "doc": METRICS[m].doc}
                                                      for m in plan.spec.metrics},
-                                         "axes": [a.name for a in plan.spec.axes]})}
+                                         "axes": [a.name for a in plan.spec.axes],
+                                         "converged": plan.spec.converged})}
     return pa.schema(fields, metadata=meta)
 
 
@@ -71,6 +73,7 @@ def chunk_table(plan: Plan, cols: Mapping[str, Any], sch: Optional[pa.Schema] = 
         data[a.name] = [json.dumps(v) if (pa.types.is_string(typ) and not isinstance(v, str)) else v for v in vals]
     data["seed"] = np.array([plan.run(int(r))[1] for r in rid], dtype=np.int64)
     data["status"], data["reason"] = list(cols["status"]), list(cols["reason"])
+    data["converged"] = np.asarray(cols["converged"], dtype=bool)
     for k in ("t_stop", *plan.spec.metrics, "wall_s"):
         x = np.asarray(cols[k], dtype=float)
         data[k] = pa.array(x, mask=~np.isfinite(x), type=pa.float64())
