@@ -24,6 +24,8 @@ EXTRA_OF: dict[str, str] = {
     "imageio": "mujoco",
     "imageio_ffmpeg": "mujoco",
     "pandas": "pandas",
+    "xarray": "xarray",
+    "control": "control",
     "optuna": "design",
 }
 

@@ -52,6 +52,14 @@ SIGNAL_DOCS: dict[str, tuple[str, str]] = {
 }
 
 
+#: the named dimension of each vector signal in Result.to_xarray()
+SIGNAL_DIMS: dict[str, str] = {
+    **{n: "joint" for n in ("q", "qdot", "tau", "sigma")},
+    **{n: "axis" for n in ("y", "y_c", "y_cd", "e_c", "r", "v", "x_r", "omega_f", "y_c_meas")},
+    "theta_1": "theta_1_k", "theta_2": "theta_2_k", "a_hat": "a_k",
+}
+
+
 class Signal(NamedTuple):
     """A signal of a Result: its shape (N output rows), unit and meaning."""
 
@@ -85,7 +93,8 @@ class Result:
 
     ``completed`` is False for a run that stopped early (``error`` says when and why; see
     ``simulate(..., on_divergence=...)``). ``save(path)`` / [`load_result()`][avservo.api.load_result] round-trip it,
-    ``to_pandas()`` gives a table, ``plot()`` a matplotlib Figure.
+    ``to_pandas()`` gives a table, ``to_xarray()`` a Dataset with named dimensions and units,
+    ``to_time_response()`` python-control's TimeResponseData, ``plot()`` a matplotlib Figure.
     """
 
     t: F64
@@ -194,6 +203,62 @@ class Result:
             else:
                 cols.update({f"{name}_{j + 1}": x[:, j] for j in range(x.shape[1])})
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+
+    def to_xarray(self) -> Any:
+        """The signals as an xarray Dataset: coordinate ``t`` [s], one variable per signal with named dimensions
+        (``joint`` 1, 2 for q, qdot, tau, sigma; ``axis`` 1, 2 for image and Cartesian vectors; ``theta_1_k``,
+        ``theta_2_k``, ``a_k`` for the parameters) and ``units`` / ``long_name`` in its attributes; the config
+        (JSON), completed, error and the loop mode in the Dataset's attributes. Needs xarray (``avservo[xarray]``)."""
+        from ._extras import need
+
+        xr = need("xarray", "Result.to_xarray()")
+        data = {}
+        for name, sig in SIGNALS.items():
+            x = getattr(self, name)
+            dims = ("t",) if x.ndim == 1 else ("t", SIGNAL_DIMS[name])
+            data[name] = xr.Variable(dims, x, attrs={"units": sig.unit, "long_name": sig.doc})
+        coords = {"t": xr.Variable(("t",), self.t, attrs={"units": "s", "long_name": "output time"}),
+                  "joint": [1, 2], "axis": [1, 2], "theta_1_k": [1, 2, 3], "theta_2_k": [1, 2],
+                  "a_k": ["a1", "a2", "a3", "a4", "a5"]}
+        attrs = {"avservo_config": self.config.to_json(), "completed": int(self.completed),
+                 "error": self.error or "", "mode": self.config.sampling.mode}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def to_time_response(self, outputs: Sequence[str] = ("y_c",), inputs: Sequence[str] = ("r",),
+                         states: bool = True) -> Any:
+        """The run as python-control's ``TimeResponseData`` (``control.TimeResponseData``): time ``t`` [s],
+        the named signals as outputs and inputs (default: the closed loop from the reference ``r`` to the image
+        point ``y_c``), one row per component labelled as the columns of ``to_pandas()`` (``y_c_1``, ``y_c_2``),
+        and with ``states`` the 26 integrated states (``x0`` order, labels ``q_1``, ..., ``ydot_cd_2``). Needs
+        python-control (``avservo[control]``)."""
+        from ._extras import need
+
+        ct = need("control", "Result.to_time_response()")
+
+        def rows(names: Sequence[str]) -> tuple[F64, list[str]]:
+            cols, labels = [], []
+            for name in names:
+                x = self[name]
+                x2 = x[:, None] if x.ndim == 1 else x
+                cols.append(x2)
+                labels += [name] if x2.shape[1] == 1 else [f"{name}_{j + 1}" for j in range(x2.shape[1])]
+            return np.concatenate(cols, axis=1).T, labels
+
+        y, ylab = rows(outputs)
+        u, ulab = rows(inputs) if inputs else (None, None)
+        xs: Optional[F64] = None
+        xlab: Optional[list[str]] = None
+        if states:
+            xs_cols, xlab = [], []
+            for name, _start, width in sorted(STATE_LAYOUT, key=lambda e: e[1]):  # x0 order
+                v = np.asarray(self.states[name], dtype=float)
+                xs_cols.append(v.reshape(len(self.t), width))
+                xlab += [name] if width == 1 else [f"{name}_{j + 1}" for j in range(width)]
+            xs = np.concatenate(xs_cols, axis=1).T
+        return ct.TimeResponseData(self.t, y, states=xs, inputs=u, output_labels=ylab, state_labels=xlab,
+                                   input_labels=ulab, title=f"avservo {self.config.sampling.mode} run",
+                                   sysname="avservo closed loop", success=self.completed,
+                                   message=self.error or "")
 
     def save(self, path: str | Path) -> Path:
         """Write the run to one ``.npz`` file (written atomically): t, every signal, the states,

@@ -60,6 +60,7 @@ from avservo.sweep.reading import (  # noqa: F401
     table_columns,
     group_reasons,
     summarize,
+    to_xarray,
 )
 from avservo.sweep.runners import (  # noqa: F401
     ThreadRunner,
@@ -134,4 +135,5 @@ __all__ = [
     "table_columns",
     "group_reasons",
     "summarize",
+    "to_xarray",
 ]

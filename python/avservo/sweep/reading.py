@@ -1,8 +1,10 @@
-"""Reading a sweep's table back: numpy columns and the summary per metric.
+"""Reading a sweep's table back: numpy columns, the summary per metric, and the grid as an xarray Dataset.
 """
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
@@ -80,3 +82,59 @@ def summarize(tab: pa.Table, spec_metrics: Sequence[str]) -> dict[str, Any]:
             "reasons": reasons, "metrics": met,
             "core_wall_s_total": float(np.nansum(w)) if w.size else 0.0}
 
+
+def _field_units() -> dict[str, str]:
+    """config field path -> unit (from the config reference)."""
+    from avservo.config import field_reference
+
+    return {f"{r['section']}.{r['name']}": str(r["unit"]) for r in field_reference() if r["kind"] in (None, "paper")}
+
+
+def to_xarray(results: pa.Table | str | Path) -> Any:
+    """A sweep's results as an xarray Dataset, for ``.sel`` and ``.plot``: a grid design (and seeds) become
+    dimensions, one per axis (plus ``seed`` with several seeds), with the metrics, ``status``, ``converged``,
+    ``reason``, ``t_stop``, ``wall_s`` and ``run_id`` as variables over them; a random or Latin-hypercube design
+    (not a grid) keeps one dimension ``run`` with the axes as coordinates. Units in the attributes: a metric's,
+    and an axis's where it sets one config field. ``results``: the table, or a sweep's output directory.
+    Needs xarray (``avservo[xarray]``)."""
+    from avservo.sweep.metrics import METRICS
+    from avservo.sweep.store import load_results
+
+    _need("xarray", "avservo.sweep.to_xarray()")
+    _need("pandas", "avservo.sweep.to_xarray()")  # the table goes through a DataFrame
+    tab = results if not isinstance(results, (str, Path)) else load_results(results)
+    meta = json.loads((tab.schema.metadata or {}).get(b"avservo.sweep", b"{}"))
+    axes: list[str] = list(meta.get("axes", []))
+    df = tab.to_pandas()
+    for a in axes:  # vectors (pairs) as their JSON text: an index needs hashable values
+        if df[a].map(lambda v: isinstance(v, (list, tuple)) or hasattr(v, "tolist")).any():
+            df[a] = df[a].map(lambda v: json.dumps(list(v)) if v is not None and not isinstance(v, str) else v)
+    n_seeds = df["seed"].nunique()
+    dims = axes + (["seed"] if n_seeds > 1 else [])
+    n_points = df[axes].drop_duplicates().shape[0] if axes else 0
+    grid = bool(axes) and int(np.prod([df[a].nunique() for a in axes])) == n_points == df["point"].nunique() \
+        and not df.duplicated(dims).any()
+    drop = ["point"] + ([] if n_seeds > 1 else ["seed"])
+    if grid:
+        ds = df.drop(columns=drop).set_index(dims).sort_index().to_xarray()
+    else:
+        ds = df.rename_axis("run").to_xarray().set_coords(axes + ["seed"])
+    units = _field_units()
+    for a in axes:
+        fields = meta.get("axis_fields", {}).get(a, [])
+        if len(fields) == 1 and units.get(fields[0].split("[")[0]) not in (None, "-"):
+            ds[a].attrs["units"] = units[fields[0].split("[")[0]]
+        if fields:
+            ds[a].attrs["long_name"] = ", ".join(fields)
+    for name, info in meta.get("metrics", {}).items():
+        if name in ds:
+            ds[name].attrs.update({"units": info["unit"] if info["unit"] != "-" else "1", "long_name": info["doc"]})
+    for name, unit in (("t_stop", "s"), ("wall_s", "s")):
+        if name in ds:
+            ds[name].attrs["units"] = unit
+    if "converged" in ds:
+        thr = meta.get("converged") or {}
+        ds["converged"].attrs["long_name"] = ", ".join(["status ok"] + [
+            f"{m} <= {v:g} {METRICS[m].unit if m in METRICS else ''}".rstrip() for m, v in thr.items()])
+    ds.attrs["avservo_fingerprint"] = str(meta.get("fingerprint", ""))
+    return ds

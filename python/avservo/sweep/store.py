@@ -56,6 +56,7 @@ def schema(plan: Plan) -> pa.Schema:
                                          "metrics": {m: {"unit": METRICS[m].unit, "doc": METRICS[m].doc}
                                                      for m in plan.spec.metrics},
                                          "axes": [a.name for a in plan.spec.axes],
+                                         "axis_fields": {a.name: list(a.fields) for a in plan.spec.axes},
                                          "converged": plan.spec.converged})}
     return pa.schema(fields, metadata=meta)
 
