@@ -9,6 +9,8 @@ use_directory_urls: false
 
 theme:
   name: material
+  # system fonts: the site loads nothing from the network (Material would fetch its fonts; MathJax is shipped)
+  font: false
   features:
     - navigation.sections
     - navigation.top

@@ -182,3 +182,31 @@ def test_range_probes_cover_the_simple_ranges() -> None:
     assert {"camera.f", "camera.phi", "vision.drop_rate", "broyden.alpha", "control.gamma_1", "supervisor.sin_q2_min",
             "solver.singular_tol", "actuator.tau_max", "calibration.scale_error"} <= paths
     assert len(paths) >= 50
+
+
+# ---------------------------------------------------------------- equations on the site
+def test_equations_are_typeset_by_mathjax_shipped_with_the_site() -> None:
+    yml = (ROOT / "mkdocs.yml").read_text()
+    assert "pymdownx.arithmatex" in yml and "generic: true" in yml
+    js = re.findall(r"^extra_javascript:\n((?:  - .*\n)+)", yml, re.M)
+    assert js, "mkdocs.yml: no extra_javascript"
+    scripts = [ln.strip()[2:] for ln in js[0].splitlines()]
+    assert scripts == ["javascripts/mathjax-config.js", "assets/mathjax/tex-svg.js"]
+    assert not any(re.match(r"https?:", x) for x in scripts)
+    assert not re.search(r"https?://", (ROOT / "docs" / "javascripts" / "mathjax-config.js").read_text())
+    assert re.search(r"^  font: false", yml, re.M)  # the theme's web fonts are not fetched either
+    hooks = _hooks()
+    src = hooks.mathjax_dir()
+    for rel, dest in hooks.MATHJAX_FILES.items():  # what on_files copies into the site
+        assert (src / rel).is_file() and (src / rel).stat().st_size > 0, src / rel
+    assert (src / "es5" / "tex-svg.js").stat().st_size > 1_000_000  # the whole single-file build, no web fonts
+
+
+def test_notation_gives_the_papers_equations_numbered_as_in_the_paper() -> None:
+    text = (ROOT / "docs" / "notation.md").read_text()
+    blocks = re.findall(r"^\$\$\n(.*?)\n\$\$$", text, re.M | re.S)
+    tags = [int(t) for b in blocks for t in re.findall(r"\\tag\{(\d+)\}", b)]
+    assert len(tags) == len(blocks) == len(set(tags)) >= 30  # one number per equation, none twice
+    assert {1, 2, 3, 8, 9, 10, 11, 18, 24, 28, 31, 41, 42, 46, 47, 48, 49} <= set(tags)
+    eq = dict(zip(tags, blocks))
+    assert r"\operatorname{sgn}(d_i)" in eq[41] and r"\frac{f}{Z}" in eq[2] and "c_5" in eq[49]
