@@ -771,7 +771,7 @@ def random_sources(cfg: Config) -> tuple[str, ...]:
 
 
 def _type_text(tp: Any) -> str:
-    """The type of a field as the reference shows it: float, int, bool, "a" | "b", float x 2, list of ..."""
+    """The type of a field as the reference shows it: float, int, bool, "a" or "b", float x 2, list of ..."""
     import typing
 
     origin, args = typing.get_origin(tp), typing.get_args(tp)
@@ -779,9 +779,9 @@ def _type_text(tp: Any) -> str:
         return _type_text(args[0])
     if origin is Union:
         inner = [a for a in args if a is not type(None)]
-        return " | ".join(_type_text(a) for a in inner) + (" | None" if len(inner) < len(args) else "")
+        return " or ".join(_type_text(a) for a in inner) + (" or None" if len(inner) < len(args) else "")
     if origin is Literal:
-        return " | ".join(json.dumps(a) for a in args)
+        return " or ".join(json.dumps(a) for a in args)
     if origin is tuple:
         return f"{_type_text(args[0])} x {len(args)}"
     if origin is list:
