@@ -297,7 +297,7 @@ class Result:
             for j in range(cols.shape[1]):
                 ax.plot(self.t, cols[:, j], lw=1.2, label=name if cols.shape[1] == 1 else f"{name}_{j + 1}")
             unit = SIGNALS[name].unit if name in SIGNALS else "s"
-            ax.set_ylabel(f"{name} [{unit}]")
+            ax.set_ylabel(name if "," in unit or "(" in unit else f"{name} [{unit}]")  # mixed units: the name
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize=8)
         axs[-1].set_xlabel("t [s]")
