@@ -83,7 +83,9 @@ def register(sub: argparse._SubParsersAction[_P]) -> _P:
             "(endpoints are values, not exponents). [sweep]: design = \"grid\" (product, last axis fastest), "
             "\"random\" or \"lhs\" (Latin hypercube) with samples = N and seed = S, the axes then give range = "
             "[lo, hi] (scale = \"log\" for log-uniform) or a set of values; seeds = N (or a list) noise seeds per "
-            "point, set as sampling.seed (sampled mode); window = S, the metrics window (default min(10 s, half the "
+            "point, set as sampling.seed (sampled mode; a warning for points without noise, drops or outliers); converged = "
+            "{rms_e_c_last = 2.0, peak_tau = 1000.0} (the default), the thresholds of the converged column beside "
+            "status; window = S, the metrics window (default min(10 s, half the "
             "run)); invalid = \"error\" (default) or \"record\" (keep invalid points as config_error rows).") + "\n\n"
             f"Metrics (default: {', '.join(DEFAULT_METRICS)}):\n"
             + "\n".join(f"  {m.name:<16} [{m.unit}] {m.doc}" for m in METRICS.values())),
