@@ -30,6 +30,50 @@ class Event(NamedTuple):
 
 F64 = NDArray[np.float64]
 
+#: unit and meaning of every signal of a Result (one source: the attribute docs, plot labels, to_xarray)
+SIGNAL_DOCS: dict[str, tuple[str, str]] = {
+    "q": ("rad", "joint angles q"),
+    "qdot": ("rad/s", "joint velocities qdot"),
+    "y": ("m", "end-effector position in the robot frame, y = k(q), eq. (1), (46)-(47)"),
+    "y_c": ("px", "end-effector position in the image, eq. (1)"),
+    "y_cd": ("px", "desired image trajectory, y_cd = G_m(s) r, eq. (18)"),
+    "e_c": ("px", "image tracking error y_c - y_cd"),
+    "r": ("px", "external reference of the reference model, eq. (48)-(49)"),
+    "tau": ("N m", "joint torques, eq. (9)"),
+    "v": ("m/s^2", "Cartesian control signal of the visual loop, eq. (28), (42)"),
+    "sigma": ("rad/s", "virtual error qdot - qdot_r (joint-space form of eq. (8))"),
+    "theta_1": ("m/px (entry 3: 1)", "adaptive visual-servo parameters theta_1, eq. (40)-(42)"),
+    "theta_2": ("m/px", "adaptive visual-servo parameters theta_2, eq. (40)-(42)"),
+    "a_hat": ("a1-a3 kg m^2, a4-a5 N m", "estimate of the arm parameters a, adapted by eq. (10)"),
+    "V_r": ("J", "Slotine-Li storage function, eq. (11) (joint-space form)"),
+    "x_r": ("m/s", "cascade state x_r = J(q) qdot_r (ydot_r of eq. (14))"),
+    "omega_f": ("px/s", "filtered regressor L^-1(s) omega, eq. (31)"),
+    "y_c_meas": ("px", "the frame the controller used (NaN before the first; = y_c in continuous mode)"),
+}
+
+
+#: the named dimension of each vector signal in Result.to_xarray()
+SIGNAL_DIMS: dict[str, str] = {
+    **{n: "joint" for n in ("q", "qdot", "tau", "sigma")},
+    **{n: "axis" for n in ("y", "y_c", "y_cd", "e_c", "r", "v", "x_r", "omega_f", "y_c_meas")},
+    "theta_1": "theta_1_k", "theta_2": "theta_2_k", "a_hat": "a_k",
+}
+
+
+class Signal(NamedTuple):
+    """A signal of a Result: its shape (N output rows), unit and meaning."""
+
+    shape: str
+    unit: str
+    doc: str
+
+
+#: every signal of a Result by name, in the core's order: shape, unit, meaning
+SIGNALS: dict[str, Signal] = {
+    name: Signal("(N,)" if width == 1 else f"(N, {width})", *SIGNAL_DOCS[name])
+    for name, width in SIGNAL_LAYOUT
+}
+
 #: Format tag of the files Result.save writes.
 RESULT_FORMAT = "avservo.Result/1"
 
@@ -48,41 +92,76 @@ class Result:
     events as (t [s], kind, value)) and ``ticks`` (controller steps).
 
     ``completed`` is False for a run that stopped early (``error`` says when and why; see
-    ``simulate(..., on_divergence=...)``). ``save(path)`` / :func:`load_result` round-trip it,
-    ``to_pandas()`` gives a table, ``plot()`` a matplotlib Figure.
+    ``simulate(..., on_divergence=...)``). ``save(path)`` / [`load_result()`][avservo.api.load_result] round-trip it,
+    ``to_pandas()`` gives a table, ``to_xarray()`` a Dataset with named dimensions and units,
+    ``to_time_response()`` python-control's TimeResponseData, ``plot()`` a matplotlib Figure.
     """
 
     t: F64
+    """Output times [s], shape (N,)."""
     q: F64
+    """Joint angles q [rad], shape (N, 2)."""
     qdot: F64
+    """Joint velocities qdot [rad/s], shape (N, 2)."""
     y: F64
+    """End-effector position in the robot frame, y = k(q), eq. (1), (46)-(47) [m], shape (N, 2)."""
     y_c: F64
+    """End-effector position in the image, eq. (1) [px], shape (N, 2)."""
     y_cd: F64
+    """Desired image trajectory, y_cd = G_m(s) r, eq. (18) [px], shape (N, 2)."""
     e_c: F64
+    """Image tracking error y_c - y_cd [px], shape (N, 2)."""
     r: F64
+    """External reference of the reference model, eq. (48)-(49) [px], shape (N, 2)."""
     tau: F64
+    """Joint torques, eq. (9) [N m], shape (N, 2)."""
     v: F64
+    """Cartesian control signal of the visual loop, eq. (28), (42) [m/s^2], shape (N, 2)."""
     sigma: F64
+    """Virtual error qdot - qdot_r (joint-space form of eq. (8)) [rad/s], shape (N, 2)."""
     theta_1: F64
+    """Adaptive visual-servo parameters theta_1, eq. (40)-(42) [m/px (entry 3: 1)], shape (N, 3)."""
     theta_2: F64
+    """Adaptive visual-servo parameters theta_2, eq. (40)-(42) [m/px], shape (N, 2)."""
     a_hat: F64
+    """Estimate of the arm parameters a, adapted by eq. (10) [a1-a3 kg m^2, a4-a5 N m], shape (N, 5)."""
     V_r: F64
+    """Slotine-Li storage function, eq. (11) (joint-space form) [J], shape (N,)."""
     x_r: F64
+    """Cascade state x_r = J(q) qdot_r (ydot_r of eq. (14)) [m/s], shape (N, 2)."""
     omega_f: F64
+    """Filtered regressor L^-1(s) omega, eq. (31) [px/s], shape (N, 2)."""
     y_c_meas: F64
+    """The frame the controller used (NaN before the first; = y_c in continuous mode) [px], shape (N, 2)."""
     states: dict[str, F64]
+    """The 26 integrated states by name (q, qdot, a_hat, x_r, zeta_y, zeta_v, omega_f, theta_1, theta_2, y_cd,
+    ydot_cd), one row per output time."""
     config: Config
+    """The config of the run."""
     stats: dict[str, Any]
+    """Integrator statistics: method, n_accepted, n_rejected, n_rhs, h_min, h_max [s], wall_time_s [s] (the
+    simulation alone, timed in the core)."""
     K_p: F64
+    """Camera matrix K_p of eq. (1)-(2) [px/m], shape (2, 2)."""
     y_c0: F64
+    """Image offset y_c0 the run used [px], shape (2,)."""
     sgn_d: F64
+    """Signs of d_1, d_2 the run used in eq. (41), shape (2,)."""
     a: F64
+    """True arm parameters a (a1-a3 [kg m^2], a4-a5 [N m]), shape (5,)."""
     x0: F64
+    """Initial state vector of the run, shape (26,)."""
     completed: bool = True
+    """False for a run that stopped early (``error`` says when and why)."""
     error: Optional[str] = None
+    """None, or ``"t = ... s: reason"`` for a run that stopped early."""
     frames: dict[str, np.ndarray] = field(default_factory=dict)
+    """Sampled mode: one row per camera exposure (t_exposure, t_delivery [s], dropped, noise, outlier,
+    y_c_true, y_c_meas [px]); empty in continuous mode."""
     events: list[Event] = field(default_factory=list)
+    """Sampled mode: the supervisor's events (t [s], kind, value)."""
     ticks: int = 0
+    """Sampled mode: the number of controller steps."""
 
     @property
     def signals(self) -> dict[str, F64]:
@@ -98,7 +177,7 @@ class Result:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The names of the arrays ``res[name]`` holds: ``t`` and every signal (:data:`SIGNAL_NAMES`)."""
+        """The names of the arrays ``res[name]`` holds: ``t`` and every signal ([`SIGNAL_NAMES`][avservo.api.SIGNAL_NAMES])."""
         return ("t",) + SIGNAL_NAMES
 
     def __repr__(self) -> str:
@@ -125,10 +204,66 @@ class Result:
                 cols.update({f"{name}_{j + 1}": x[:, j] for j in range(x.shape[1])})
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
 
+    def to_xarray(self) -> Any:
+        """The signals as an xarray Dataset: coordinate ``t`` [s], one variable per signal with named dimensions
+        (``joint`` 1, 2 for q, qdot, tau, sigma; ``axis`` 1, 2 for image and Cartesian vectors; ``theta_1_k``,
+        ``theta_2_k``, ``a_k`` for the parameters) and ``units`` / ``long_name`` in its attributes; the config
+        (JSON), completed, error and the loop mode in the Dataset's attributes. Needs xarray (``avservo[xarray]``)."""
+        from ._extras import need
+
+        xr = need("xarray", "Result.to_xarray()")
+        data = {}
+        for name, sig in SIGNALS.items():
+            x = getattr(self, name)
+            dims = ("t",) if x.ndim == 1 else ("t", SIGNAL_DIMS[name])
+            data[name] = xr.Variable(dims, x, attrs={"units": sig.unit, "long_name": sig.doc})
+        coords = {"t": xr.Variable(("t",), self.t, attrs={"units": "s", "long_name": "output time"}),
+                  "joint": [1, 2], "axis": [1, 2], "theta_1_k": [1, 2, 3], "theta_2_k": [1, 2],
+                  "a_k": ["a1", "a2", "a3", "a4", "a5"]}
+        attrs = {"avservo_config": self.config.to_json(), "completed": int(self.completed),
+                 "error": self.error or "", "mode": self.config.sampling.mode}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def to_time_response(self, outputs: Sequence[str] = ("y_c",), inputs: Sequence[str] = ("r",),
+                         states: bool = True) -> Any:
+        """The run as python-control's ``TimeResponseData`` (``control.TimeResponseData``): time ``t`` [s],
+        the named signals as outputs and inputs (default: the closed loop from the reference ``r`` to the image
+        point ``y_c``), one row per component labelled as the columns of ``to_pandas()`` (``y_c_1``, ``y_c_2``),
+        and with ``states`` the 26 integrated states (``x0`` order, labels ``q_1``, ..., ``ydot_cd_2``). Needs
+        python-control (``avservo[control]``)."""
+        from ._extras import need
+
+        ct = need("control", "Result.to_time_response()")
+
+        def rows(names: Sequence[str]) -> tuple[F64, list[str]]:
+            cols, labels = [], []
+            for name in names:
+                x = self[name]
+                x2 = x[:, None] if x.ndim == 1 else x
+                cols.append(x2)
+                labels += [name] if x2.shape[1] == 1 else [f"{name}_{j + 1}" for j in range(x2.shape[1])]
+            return np.concatenate(cols, axis=1).T, labels
+
+        y, ylab = rows(outputs)
+        u, ulab = rows(inputs) if inputs else (None, None)
+        xs: Optional[F64] = None
+        xlab: Optional[list[str]] = None
+        if states:
+            xs_cols, xlab = [], []
+            for name, _start, width in sorted(STATE_LAYOUT, key=lambda e: e[1]):  # x0 order
+                v = np.asarray(self.states[name], dtype=float)
+                xs_cols.append(v.reshape(len(self.t), width))
+                xlab += [name] if width == 1 else [f"{name}_{j + 1}" for j in range(width)]
+            xs = np.concatenate(xs_cols, axis=1).T
+        return ct.TimeResponseData(self.t, y, states=xs, inputs=u, output_labels=ylab, state_labels=xlab,
+                                   input_labels=ulab, title=f"avservo {self.config.sampling.mode} run",
+                                   sysname="avservo closed loop", success=self.completed,
+                                   message=self.error or "")
+
     def save(self, path: str | Path) -> Path:
         """Write the run to one ``.npz`` file (written atomically): t, every signal, the states,
         K_p, y_c0, sgn_d, a, x0, frames and events, stats, and the config as JSON. It loads without
-        pickle; :func:`load_result` gives back an equal Result."""
+        pickle; [`load_result()`][avservo.api.load_result] gives back an equal Result."""
         from avservo import atomic
 
         arrays: dict[str, np.ndarray] = {"t": self.t, **self.signals}
@@ -161,7 +296,8 @@ class Result:
             cols = x[:, None] if x.ndim == 1 else x
             for j in range(cols.shape[1]):
                 ax.plot(self.t, cols[:, j], lw=1.2, label=name if cols.shape[1] == 1 else f"{name}_{j + 1}")
-            ax.set_ylabel(f"{name} [{_UNITS.get(name, '')}]" if _UNITS.get(name) else name)
+            unit = SIGNALS[name].unit if name in SIGNALS else "s"
+            ax.set_ylabel(name if "," in unit or "(" in unit else f"{name} [{unit}]")  # mixed units: the name
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize=8)
         axs[-1].set_xlabel("t [s]")
@@ -170,8 +306,6 @@ class Result:
         return fig
 
 
-_UNITS = {"q": "rad", "qdot": "rad/s", "y": "m", "y_c": "px", "y_cd": "px", "e_c": "px", "r": "px", "tau": "N m",
-          "v": "m/s^2", "sigma": "rad/s", "x_r": "m/s", "omega_f": "px/s", "y_c_meas": "px"}
 
 _SIGNAL_FIELDS = tuple(f.name for f in fields(Result))[1 : 1 + len(SIGNAL_NAMES)]
 if _SIGNAL_FIELDS != SIGNAL_NAMES:  # the core's layout and the typed fields must agree
@@ -241,7 +375,7 @@ def _outcome(d: Mapping[str, Any], cfg: Config, wall: float, on_divergence: str 
 
 
 def as_config(cfg: Config | dict[str, Any]) -> Config:
-    """``cfg`` as a validated :class:`~avservo.config.Config` (a dict is validated; ConfigError if it is not one)."""
+    """``cfg`` as a validated [`Config`][avservo.config.Config] (a dict is validated; ConfigError if it is not one)."""
     if isinstance(cfg, Config):
         return cfg
     if isinstance(cfg, dict):

@@ -229,7 +229,7 @@ def columns_to_signals(names: Sequence[str], data: np.ndarray) -> dict[str, np.n
 
 def load_csv(path: str | PathLike[str]) -> dict[str, np.ndarray]:
     """The signals of a signals.csv (or a gzip-compressed signals.csv.gz) written by a command, by name (the
-    inverse of :func:`flatten_columns`)."""
+    inverse of [`flatten_columns()`][avservo.metrics.flatten_columns])."""
     import gzip
     with (gzip.open(path, "rt", encoding="utf-8") if str(path).endswith(".gz") else
           open(path, encoding="utf-8")) as fh:
@@ -259,7 +259,7 @@ def json_safe(x: Any) -> Any:
 # ---------------------------------------------------------------- statistics over seeds
 def t_interval(x: Sequence[float], level: float = 0.95) -> tuple[Optional[float], Optional[float], Optional[float]]:
     """Mean and the two-sided t-interval of the mean; (mean, None, None) for a single value. The quantile
-    is :func:`t_quantile_two_sided` (no scipy at run time)."""
+    is [`t_quantile_two_sided()`][avservo.metrics.t_quantile_two_sided] (no scipy at run time)."""
     a = np.asarray([v for v in x if v is not None], dtype=float)
     if a.size == 0:
         return None, None, None

@@ -130,7 +130,7 @@ def cell_stats(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
     """Statistics of the runs of one controller in one cell (rows: columns of runs_table restricted to them).
     Failed runs are counted and excluded from every mean. Keys as avservo.sensing.cell_stats where they mean the
     same (n_runs, n_broken = failed runs, mean_rms_px, ci95_lo_px, ci95_hi_px); ``deterministic`` and
-    ``signature`` as :func:`run_identity`."""
+    ``signature`` as [`run_identity()`][avservo.compare.run_identity]."""
     det, sig = run_identity(rows)
     failed = np.asarray(rows["failed"], dtype=bool)
     ok = ~failed
