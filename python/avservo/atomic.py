@@ -86,14 +86,14 @@ def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
 
 def write_csv(path: str | Path, names: list[str], data: np.ndarray) -> Path:
     """A table as CSV: one header line of names, full float precision; gzip-compressed when ``path`` ends in
-    ``.gz`` (with a zero timestamp, so that the same table gives the same bytes)."""
+    ``.gz`` (no file name and a zero timestamp in its header, so that the same table gives the same bytes)."""
     kw: dict[str, Any] = dict(delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     if not str(path).endswith(".gz"):
         return savetxt(path, data, **kw)
 
     def w(p: Path) -> None:
         import gzip
-        with open(p, "wb") as f, gzip.GzipFile(fileobj=f, mode="wb", mtime=0) as z:
+        with open(p, "wb") as f, gzip.GzipFile(filename="", fileobj=f, mode="wb", mtime=0) as z:
             np.savetxt(z, data, **kw)
     return write_with(path, w)
 
