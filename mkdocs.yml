@@ -9,6 +9,8 @@ use_directory_urls: false
 
 theme:
   name: material
+  # system fonts: the site loads nothing from the network (Material would fetch its fonts; MathJax is shipped)
+  font: false
   features:
     - navigation.sections
     - navigation.top
@@ -31,6 +33,7 @@ nav:
       - Notation: notation.md
       - avservo reproduce: reproduction.md
       - The reproduction report: reproduction-output/report.md
+      - How the reports reason: how-reports-reason.md
   - API reference:
       - reference/index.md
       - Running a loop: reference/api.md
@@ -46,6 +49,7 @@ nav:
 
 exclude_docs: |
   reproduction-output/maps/
+  reproduction-output/signals.*
   reproduction-output/report.html
   compare-output/report.html
 
@@ -56,9 +60,20 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
+  # equations: $...$ and $$...$$ (\tag{n}: the paper's number), typeset by MathJax shipped with the site
+  - pymdownx.arithmatex:
+      generic: true
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
+
+# the config and signal tables, and MathJax copied from its package into the site (scripts/mkdocs_hooks.py)
+hooks:
+  - scripts/mkdocs_hooks.py
+
+extra_javascript:
+  - javascripts/mathjax-config.js
+  - assets/mathjax/tex-svg.js
 
 plugins:
   - search

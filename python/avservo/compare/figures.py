@@ -1,5 +1,5 @@
 """Figures of `avservo compare` (matplotlib Figure objects on the Agg canvas, as avservo.figures; no pyplot,
-the global backend is left alone). Every figure reads the analysis dict of :func:`avservo.compare.analyse`.
+the global backend is left alone). Every figure reads the analysis dict of `avservo.compare.analyse()`.
 
 - ``compare_<factor>``: mean rms |e_c| over the last window against one factor's levels, one series per
   controller, with the 95 % t-interval over the completed seeds; x at the top: every run of the cell failed;
@@ -94,11 +94,12 @@ def fig_factor(an: Mapping[str, Any], factor: str) -> Figure:
 
 def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     """Mean rms |e_c| over frame rate x latency, one heatmap per controller on one (log) colour scale; a cell
-    where every run failed is grey with a red x, one where some failed has a red triangle; numbers: the mean."""
+    where every run failed is grey with a red x, one where some failed a red "▲ k/n" above its number (k of n
+    failed); numbers: the mean."""
     from matplotlib.colors import LogNorm
 
     from avservo.compare.cases import label
-    from avservo.sweep.figures import heatmap
+    from avservo.sweep.figures import FAIL, heatmap
     levels = an["factors"]["rate_latency"]["levels"]
     rates = list(dict.fromkeys(float(lv["value"][0]) for lv in levels))
     lats = list(dict.fromkeys(float(lv["value"][1]) for lv in levels))
@@ -122,12 +123,18 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
     mesh = None
     flat = list(axs.ravel())
     for ax, name in zip(flat, ctrls):
-        mesh = heatmap(ax, rates, lats, cells_of[name], xlog=True, zlog=True, vlim=vlim)
+        mesh = heatmap(ax, rates, lats, cells_of[name], xlog=True, zlog=True, vlim=vlim, mark_some=False)
         with matplotlib.rc_context(RC):
             for (r, lat), z in cells_of[name].items():
+                some = 0 < z["failed"] < z["n"]
                 if math.isfinite(z["median"]):
-                    ax.text(r, lat, f"{z['median']:.2g}", ha="center", va="center", fontsize=7, color="w",
-                            path_effects=_outline())
+                    # the mean below the centre when the cell also carries a failed-some mark above it
+                    ax.annotate(f"{z['median']:.2g}", (r, lat), xytext=(0, -6 if some else 0), textcoords="offset points",
+                                ha="center", va="center", fontsize=7.5, color="w", path_effects=_outline())
+                if some:
+                    ax.annotate(f"▲ {z['failed']}/{z['n']}", (r, lat), xytext=(0, 7), textcoords="offset points",
+                                ha="center", va="center", fontsize=7, color=FAIL, fontweight="bold",
+                                path_effects=[_white()])
             ax.set_xticks(rates)
             ax.set_xticklabels([f"{r:g}" for r in rates])
             ax.minorticks_off()
@@ -141,9 +148,15 @@ def fig_rate_latency(an: Mapping[str, Any]) -> Figure:
             cb = fig.colorbar(mesh, ax=flat[:len(ctrls)], shrink=0.9)
             use_log = isinstance(mesh.norm, LogNorm)
             cb.set_label(f"mean rms $|e_c|$, last {an['grid']['window']:g} s [px]" + (" (log)" if use_log else ""))
-    fig.suptitle(f"Frame rate × latency ({_duration(an)}; noise {an['grid']['nominal']['noise']:g} px). "
-                 "Grey with x: every run failed; triangle: some failed (excluded from the mean)", fontsize=9.5)
+    fig.suptitle(f"Frame rate × latency ({_duration(an)}; noise {an['grid']['nominal']['noise']:g} px). Number: the "
+                 "mean over the completed runs; grey with x: every run failed; ▲ k/n: k of the n runs failed (excluded "
+                 "from the mean)", fontsize=9.5)
     return fig
+
+
+def _white() -> AbstractPathEffect:
+    from matplotlib import patheffects
+    return patheffects.withStroke(linewidth=2.2, foreground="w")
 
 
 def _outline() -> list[AbstractPathEffect]:

@@ -1,9 +1,9 @@
 """The `avservo simulate` tool: one run, continuous or sampled, written out with its signals, config,
 metrics, figures and a report whose every sentence is computed from the run.
 
-The loop comes from the config (`[sampling] mode = "continuous" | "sampled"`). :class:`Simulate` fills
-in the steps of the command skeleton (:mod:`avservo.output.skeleton`); the command line
-(:mod:`avservo.cli.simulate`) builds it from the parsed arguments.
+The loop comes from the config (`[sampling] mode = "continuous" | "sampled"`). `Simulate` fills
+in the steps of the command skeleton (`avservo.output.skeleton`); the command line
+(`avservo.cli.simulate`) builds it from the parsed arguments.
 """
 # long: the tool's steps and its report, whose every sentence is computed from the run (sampled and continuous)
 from __future__ import annotations
@@ -46,7 +46,7 @@ FIG_CAPTIONS = {
     "tracking_error": "image tracking error e_c = y_c - y_cd (whole run, after the first transient, |e_c| on a log scale)",
     "image_trajectory": "camera-plane trajectory y_c against the desired y_cd",
     "torques": "joint torques tau_1, tau_2 (the first seconds and the rest of the run)",
-    "theta": "visual-servo parameters theta_1, theta_2 against the matching family theta*",
+    "theta": "visual-servo parameters theta_1, theta_2 against the matching family theta∗",
     "a_hat": "robot parameter estimates a_hat / a",
     "lyapunov": "V_r of eq. (11)",
     FRAMES_STEM: "camera frames y_c_meas (dots) against the true y_c, measurement error, supervisor events",
@@ -218,7 +218,7 @@ class Simulate(Command):
         return save_figures(self.name, self.out, self.args.format, builders, FIG_CAPTIONS, self.files, self.fig_failed)
 
     def report(self) -> Doc:
-        """The report of the run (:func:`_report`)."""
+        """The report of the run (`_report()`)."""
         import avservo
 
         return _report(cfg=self.cfg, command=self.command_line, version=avservo.__version__, source=self.source,

@@ -3,7 +3,7 @@ DIR/parts/ (written to a temporary name, then renamed), the merged DIR/results.p
 files is the sweep's state: a re-run reads the run ids they hold and runs the rest.
 
 pyarrow is imported only by this module's functions, so a Dask worker that runs
-:func:`avservo.sweep.chunk.run_chunk` does not import it.
+[`avservo.sweep.chunk.run_chunk()`][avservo.sweep.chunk.run_chunk] does not import it.
 """
 from __future__ import annotations
 
@@ -46,7 +46,8 @@ def schema(plan: Plan) -> pa.Schema:
     fields: list[pa.Field[Any]] = [pa.field("run_id", pa.int64()), pa.field("point", pa.int64())]
     for a in plan.spec.axes:
         fields.append(pa.field(a.name, _axis_type(a, (p[a.name] for p in plan.points))))
-    fields += [pa.field("seed", pa.int64()), pa.field("status", pa.string()), pa.field("reason", pa.string()),
+    fields += [pa.field("seed", pa.int64()), pa.field("status", pa.string()), pa.field("converged", pa.bool_()),
+               pa.field("reason", pa.string()),
                pa.field("t_stop", pa.float64())]
     fields += [pa.field(m, pa.float64()) for m in plan.spec.metrics]
     fields += [pa.field("wall_s", pa.float64()), pa.field("n_rhs", pa.int64())]
@@ -54,12 +55,14 @@ def schema(plan: Plan) -> pa.Schema:
     meta = {"avservo.sweep": json.dumps({"format": FORMAT, "fingerprint": plan.fingerprint,
                                          "metrics": {m: {"unit": METRICS[m].unit, "doc": METRICS[m].doc}
                                                      for m in plan.spec.metrics},
-                                         "axes": [a.name for a in plan.spec.axes]})}
+                                         "axes": [a.name for a in plan.spec.axes],
+                                         "axis_fields": {a.name: list(a.fields) for a in plan.spec.axes},
+                                         "converged": plan.spec.converged})}
     return pa.schema(fields, metadata=meta)
 
 
 def chunk_table(plan: Plan, cols: Mapping[str, Any], sch: Optional[pa.Schema] = None) -> pa.Table:
-    """A pyarrow table (schema of :func:`schema`) from the columns run_chunk returned."""
+    """A pyarrow table (schema of [`schema()`][avservo.sweep.store.schema]) from the columns run_chunk returned."""
     import pyarrow as pa
     sch = sch if sch is not None else schema(plan)
     rid = np.asarray(cols["run_id"], dtype=np.int64)
@@ -71,6 +74,7 @@ def chunk_table(plan: Plan, cols: Mapping[str, Any], sch: Optional[pa.Schema] = 
         data[a.name] = [json.dumps(v) if (pa.types.is_string(typ) and not isinstance(v, str)) else v for v in vals]
     data["seed"] = np.array([plan.run(int(r))[1] for r in rid], dtype=np.int64)
     data["status"], data["reason"] = list(cols["status"]), list(cols["reason"])
+    data["converged"] = np.asarray(cols["converged"], dtype=bool)
     for k in ("t_stop", *plan.spec.metrics, "wall_s"):
         x = np.asarray(cols[k], dtype=float)
         data[k] = pa.array(x, mask=~np.isfinite(x), type=pa.float64())
