@@ -145,3 +145,32 @@ def test_config_file_preset_key_sets_provenance_base(tmp_path):
     assert cfg.control.gamma_1 == avservo.preset("paper").control.gamma_1
     f.write_text(avservo.dump_config(avservo.preset("default")))
     assert config_from_args(argparse.Namespace(config=str(f), preset=None, duration=None))[2] == "default"
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare", "simulate", "reproduce"])
+def test_help_is_wrapped_to_the_terminal_width(command):
+    """Every command's help fits the terminal (COLUMNS) as argparse's own does; the TOML examples of sweep
+    and compare are kept as written (their lines are short), the paragraphs are refilled."""
+    def help_lines(columns: int) -> list[str]:
+        env = {k: v for k, v in __import__("os").environ.items() if k != "COLUMNS"}
+        p = subprocess.run([sys.executable, "-m", "avservo", command, "--help"], capture_output=True, text=True,
+                           timeout=60, env={**env, "COLUMNS": str(columns)})
+        assert p.returncode == 0, p.stderr
+        return p.stdout.splitlines()
+
+    from avservo.cli import compare, sweep
+    verbatim = {"    " + ln for ln in (compare.CONFIG_EXAMPLE + sweep.SPEC_EXAMPLE).splitlines()}
+    narrow, wide = help_lines(70), help_lines(160)
+    prose = [ln for ln in narrow if ln not in verbatim]
+    assert max(len(ln) for ln in prose) <= 70, max(prose, key=len)
+    assert max(len(ln) for ln in wide) > 110         # refilled to the wider terminal, not to a fixed width
+    if command in ("sweep", "compare"):
+        assert any(ln.startswith("    [base]") for ln in narrow)   # the TOML example, verbatim
+
+
+def test_compare_defaults_its_output_directory(capsys):
+    assert main(["compare", "--help"]) == 0
+    assert "(default: avservo-compare)" in " ".join(capsys.readouterr().out.split())
+    from avservo.cli.main import build_parser
+    args = build_parser().parse_args(["compare", "--quick"])
+    assert args.out == "avservo-compare"

@@ -1,4 +1,4 @@
-"""Command line: `avservo compare [--config FILE] [--quick] --out DIR` (argparse glue around avservo.compare).
+"""Command line: `avservo compare [--config FILE] [--quick] [--out DIR]` (argparse glue around avservo.compare).
 
 Exit status: 0 done (failed runs are results, counted in the report); 1 a chunk failed outside the simulation
 (what finished is kept in DIR/store; the same command resumes); 2 a bad option, config file, grid point or
@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
-from avservo.cli.options import FORMATS, add_config, add_force, add_format, add_out, add_workers
+from avservo.cli.options import FORMATS, ParagraphsFormatter, add_config, add_force, add_format, add_out, add_workers
 from avservo.output.errors import UsageError, one_line
 
 if TYPE_CHECKING:
@@ -22,6 +22,9 @@ if TYPE_CHECKING:
 
     from avservo.cli.options import Parser
     from avservo.compare.cases import Cases, Grid, Variants
+
+DEFAULT_OUT = "avservo-compare"
+
 
 CONFIG_EXAMPLE = """\
 [base]                     # the base config, as in a sweep spec: preset = NAME or config = FILE, and set
@@ -57,17 +60,12 @@ box_factor = 5.0           # paper_projection: the box around the initial values
 
 def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser:
     """Add the `compare` subcommand to the subparsers of ``avservo``."""
-    import textwrap
-
-    def para(text: str) -> str:
-        return textwrap.fill(text, 100)
-
     s = sub.add_parser(
         "compare", help="run every controller (the paper's, its robust variants, the baselines) over a grid of "
         "sensing and modelling factors and write figures, a runs table and a report with a verdict",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ParagraphsFormatter,
         description=(
-            para("Run the paper's scheme, three robust variants of it (sigma-modification, dead zone, projection), "
+            ("Run the paper's scheme, three robust variants of it (sigma-modification, dead zone, projection), "
                  "four baselines (Kelly's image PD, calibrated IBVS, Broyden IBVS, adaptive Jacobian) and the paper's "
                  "scheme designed for each cell's camera (avservo.design's default rules) on the same "
                  "plant, reference and sampled camera model over a grid: pixel noise; frame rate x latency; "
@@ -81,16 +79,16 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
                  "command is given again).") + "\n\n"
             "A --config file (TOML; unknown keys are refused):\n\n"
             + "\n".join("    " + ln for ln in CONFIG_EXAMPLE.splitlines()) + "\n\n"
-            + para("Default grid: 31 cells x 9 controllers x 20 seeds of 20 s (docs/compare.md gives the measured "
+            + ("Default grid: 31 cells x 9 controllers x 20 seeds of 20 s (docs/compare.md gives the measured "
                    "wall time); --quick: 10 cells, 20 seeds, 8 s runs (rms over the last 4 s).")),
-        epilog=("examples:  avservo compare --out cmp  |  avservo compare --quick --out cmp-quick  |  "
+        epilog=("examples:  avservo compare  |  avservo compare --out cmp  |  avservo compare --quick --out cmp-quick  |  "
                 "avservo compare --config cmp/compare.toml --out cmp2.  Exit status: 0 done, 1 a chunk failed "
                 "outside the simulation, 2 bad option, config or directory (nothing run), 130 interrupted."))
-    add_out(s, help="output directory: new or empty (or holding this same comparison, which then resumes); "
-            "otherwise refused unless --force", required=True)
+    add_out(s, DEFAULT_OUT, f"output directory (default: {DEFAULT_OUT}): new or empty (or holding this same "
+            "comparison, which then resumes); otherwise refused unless --force")
     add_config(s, "base config, grid and variant rules (see above); keys it omits keep their defaults")
     s.add_argument("--quick", action="store_true",
-                   help="the quick grid (9 cells, 20 seeds, 8 s runs) as the defaults that --config overrides")
+                   help="the quick grid (10 cells, 20 seeds, 8 s runs) as the defaults that --config overrides")
     add_force(s, "write into a non-empty DIR: its store of another comparison is discarded, files of the "
               "same name are overwritten, others are left alone")
     add_workers(s, "parallel threads (default: one per CPU core)")

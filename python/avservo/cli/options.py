@@ -15,7 +15,8 @@ from typing import Any, NoReturn, Optional, Sequence
 from avservo.output.skeleton import config_from_args, output_set, write_out
 
 __all__ = [
-    "DEFAULT_OUT", "FORCE_HELP", "FORMATS", "MAX_WORKERS", "OUT_HELP", "Parser", "add_config", "add_duration",
+    "DEFAULT_OUT", "FORCE_HELP", "FORMATS", "MAX_WORKERS", "OUT_HELP", "ParagraphsFormatter", "Parser", "add_config",
+    "add_duration",
     "add_force", "add_format", "add_out", "add_preset", "add_workers", "config_from_args", "default_duration",
     "output_set", "positive_seconds", "preset_names", "workers", "write_out",
 ]
@@ -76,6 +77,38 @@ def default_duration() -> str:
         return f", {avservo.preset('default').solver.duration:g} s in preset 'default'"
     except Exception:  # noqa: BLE001
         return ""
+
+
+class ParagraphsFormatter(argparse.RawDescriptionHelpFormatter):
+    """argparse help that keeps a long description's layout and still fits the terminal: paragraphs (blocks
+    separated by a blank line) are filled to the terminal's width as argparse's default formatter does; a
+    block indented by 4 spaces or more (a TOML example) is kept as written; a line indented by 2 or 3 spaces
+    is an item of a list, wrapped with a hanging indent."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        import textwrap
+
+        blocks: list[str] = []
+        for block in text.split("\n\n"):
+            lines = block.splitlines()
+            if lines and all(ln.startswith("    ") or not ln.strip() for ln in lines):
+                blocks.append("\n".join(indent + ln for ln in lines))
+                continue
+            out: list[str] = []
+            para: list[str] = []
+            for ln in lines + [""]:
+                lead = len(ln) - len(ln.lstrip(" "))
+                if ln.strip() and lead == 0:
+                    para.append(ln)
+                    continue
+                if para:
+                    out.append(textwrap.fill(" ".join(para), width, initial_indent=indent, subsequent_indent=indent))
+                    para = []
+                if ln.strip():
+                    pad = indent + " " * lead
+                    out.append(textwrap.fill(ln.strip(), width, initial_indent=pad, subsequent_indent=pad + "    "))
+            blocks.append("\n".join(out))
+        return "\n\n".join(blocks)
 
 
 # ---------------------------------------------------------------- the shared options

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence, TypeVar, Union
 
-from avservo.cli.options import add_force, add_format, add_out, add_workers
+from avservo.cli.options import ParagraphsFormatter, add_force, add_format, add_out, add_workers
 from avservo.cli.options import workers as _workers
 from avservo.output.errors import UsageError, one_line
 from avservo.sweep.progress import run_with_progress
@@ -59,25 +59,20 @@ metrics = ["rms_e_c_last", "peak_e_c", "peak_tau", "settle_1px"]
 
 def register(sub: argparse._SubParsersAction[_P]) -> _P:
     """Add the `sweep` subcommand to the subparsers of ``avservo``."""
-    import textwrap
-
     from avservo.sweep.metrics import DEFAULT_METRICS, METRICS
-
-    def para(text: str) -> str:
-        return textwrap.fill(text, 100)
 
     s = sub.add_parser(
         "sweep", help="run a parameter study from a TOML spec (resumable; in-process or on a Dask cluster)",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ParagraphsFormatter,
         description=(
-            para("Run every point of a sweep spec and store one row per run in DIR/results.parquet: the swept values, the "
+            ("Run every point of a sweep spec and store one row per run in DIR/results.parquet: the swept values, the "
             "seed, the status (ok, diverged with the reason, config_error), the metrics, the wall time. Every point "
             "is validated before anything runs. Results are written as each chunk of runs finishes (DIR/parts/, each "
             "file written to a temporary name, then renamed), so re-running the same command after a crash, a kill "
             "or Ctrl-C runs only what is missing.  At the end: a summary table (also DIR/summary.md and "
             "summary.json) and figures (one axis: line plots; two: heatmaps; failed runs marked).") + "\n\n"
             "A spec:\n\n" + "\n".join("    " + ln for ln in SPEC_EXAMPLE.splitlines()) + "\n\n"
-            + para("Axes: field = a dotted config path (e.g. camera.phi, control.gamma_1, initial.q[1]) or a list of paths "
+            + ("Axes: field = a dotted config path (e.g. camera.phi, control.gamma_1, initial.q[1]) or a list of paths "
             "set to the same value; values = [...], linspace = [start, stop, num] or logspace = [start, stop, num] "
             "(endpoints are values, not exponents). [sweep]: design = \"grid\" (product, last axis fastest), "
             "\"random\" or \"lhs\" (Latin hypercube) with samples = N and seed = S, the axes then give range = "
