@@ -21,6 +21,7 @@ OUTPUTS = {
     "custom_reference.py": ["references.png", "circle.npz", "figure_eight.npz"],
     "sweep.py": ["study/results.parquet", "sweep.md", "figures/heatmaps.png"],
     "external_plant.py": ["external_plant.npz", "external_plant.json"],
+    "my_plant.py": ["my_plant.npz", "my_plant.json"],
     "animation.py": ["run.gif", "saved/signals.npz", "saved.mp4"],
     "baselines.py": ["baselines.md", "baselines.csv", "baselines.png"],
     "design_30hz.py": ["designed.toml", "design_30hz.json"],
@@ -60,6 +61,10 @@ def test_example_numbers(tmp_path: Path):
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "o" / "external_plant.json").read_text())
     assert s["check_max_abs_dq_rad"] < 1e-9
+    r = _run("my_plant.py", tmp_path / "p", tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "p" / "my_plant.json").read_text())
+    assert s["check_max_abs_dq_rad"] < 1e-9 and s["completed"]
     r = _run("camera.py", tmp_path / "c", tmp_path)
     s = json.loads((tmp_path / "c" / "camera.json").read_text())
     assert s["new camera"]["camera"]["phi"] == -0.6 and s["default camera"]["camera"]["phi"] == 1.0

@@ -9,6 +9,7 @@ Quick start::
 
 from .api import SIGNAL_NAMES, DivergenceError, Event, Result, arm_open_loop, load_result, simulate, simulate_many
 from .controller import Controller
+from .plant import CameraPlant, Plant
 from .design import Design, design
 from .config import (
     PRESETS,
@@ -38,7 +39,7 @@ from .theory import (
 from ._version import __version__ as __version__
 
 __all__ = [
-    "Config", "ConfigError", "Controller", "Design", "DivergenceError", "Event", "PRESETS", "Result", "SDU", "SPR", "SIGNAL_NAMES",
+    "CameraPlant", "Config", "ConfigError", "Controller", "Design", "DivergenceError", "Event", "PRESETS", "Plant", "Result", "SDU", "SPR", "SIGNAL_NAMES",
     "arm_matrices", "arm_open_loop", "arm_parameters", "camera_matrix", "design", "dump_config", "forward_kinematics", "load_config",
     "load_result", "preset", "provenance", "regressor", "resolved_sgn_d", "resolved_y_c0", "sdu", "simulate",
     "simulate_many", "spr_certificate", "theta_star",

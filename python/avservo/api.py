@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from avservo._native import core as _core
 from .config import Config, ConfigError
+from .plant import Plant, check as check_plant
 
 SIGNAL_LAYOUT: tuple[tuple[str, int], ...] = tuple(_core.signal_layout())
 STATE_LAYOUT: tuple[tuple[str, int, int], ...] = tuple(_core.state_layout())
@@ -251,7 +252,8 @@ def as_config(cfg: Config | dict[str, Any]) -> Config:
     raise ConfigError(f"config must be an avservo.Config or a dict, got {type(cfg).__name__}")
 
 
-def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float], object]] = None, plant: Any = None,
+def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float], object]] = None,
+             plant: Optional[Plant] = None,
              on_divergence: Literal["raise", "return"] = "raise") -> Result:
     """Integrate the closed loop of ``config``.
 
@@ -262,20 +264,19 @@ def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float
     and ``error`` saying when and why.
 
     ``plant``: run the sampled loop (docs/architecture.md) on your own plant instead of the
-    analytic arm. It needs ``state() -> [q1, q2, qdot1, qdot2]`` and
+    analytic arm: an :class:`avservo.Plant`, with ``state() -> [q1, q2, qdot1, qdot2]`` and
     ``advance(t1, tau, t_out) -> array (len(t_out) + 1, 4)``: integrate to t1 with tau held and
     return the states at the times t_out (all inside the segment) and at t1. An optional
-    ``image(t, q) -> [u, v] or None`` replaces the analytic camera (None: the feature was lost).
-    The core calls it once per event (controller tick, camera exposure or delivery).
+    ``image(t, q) -> [u, v] or None`` (an :class:`avservo.CameraPlant`) replaces the analytic
+    camera (None: the feature was lost). The core calls it once per event (controller tick, camera
+    exposure or delivery). A plant that lacks a method gets a ConfigError naming it before the run.
     """
     if on_divergence not in ("raise", "return"):
         raise ConfigError(f"on_divergence = {on_divergence!r}: must be 'raise' or 'return'")
     cfg = as_config(config)
     t0 = time.perf_counter()
     if plant is not None:
-        for m in ("state", "advance"):
-            if not callable(getattr(plant, m, None)):
-                raise ConfigError(f"plant: {type(plant).__name__} has no method {m}(); see avservo.simulate's docstring")
+        check_plant(plant)
         d = _core.simulate_plant(cfg.to_json(), plant, progress)
         return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
     d = _core.simulate(cfg.to_json(), progress)

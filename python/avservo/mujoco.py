@@ -26,7 +26,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from typing import Any, Iterable, Optional, Sequence, TypedDict, Union
+from typing import TYPE_CHECKING, Any, Iterable, Optional, Sequence, TypedDict, Union
 
 
 def _loads(*names: str) -> bool:
@@ -462,3 +462,11 @@ class RenderedArm(MujocoArm):
     def close(self) -> None:
         """Free the renderer."""
         self.views.close()
+
+
+if TYPE_CHECKING:
+    from .plant import CameraPlant, Plant
+
+    def _as_plants(arm: MujocoArm, rendered: RenderedArm) -> tuple[Plant, CameraPlant]:
+        """mypy --strict checks here that both arms are plants for ``simulate(cfg, plant=...)``."""
+        return arm, rendered
