@@ -395,3 +395,21 @@ def test_report_html_shows_the_markdown(cont: Path, samp: Path):
     from test_report_html import assert_html_shows_markdown  # noqa: E402
     for out in (cont, samp):
         assert_html_shows_markdown(out)  # the same text and tables, every figure embedded
+
+
+def test_simulation_time_and_command_time_are_labelled_as_such(tmp_path: Path, capsys):
+    """One meaning per number: the console shows the simulation time (the run) and the command time (run, figures,
+    files) on two labelled rows; report.md states the simulation time as such; metrics.json keeps both under those
+    names, the command time the larger."""
+    out = tmp_path / "out"
+    assert main(["simulate", str(_write(tmp_path / "c.toml", CONT_TOML)), "--out", str(out)]) == 0
+    console = capsys.readouterr().out
+    assert "wall time" not in console
+    rows = {ln.split("│")[1].strip(): ln.split("│")[2].strip() for ln in console.splitlines() if ln.count("│") == 3}
+    sim, cmd = rows["simulation time (the run)"], rows["command time (run, figures, files)"]
+    met = json.loads((out / "metrics.json").read_text())
+    assert "wall_time_s" not in met and 0 < met["simulation_time_s"] < met["command_time_s"]
+    assert sim == f"{met['simulation_time_s']:.2f} s"
+    assert float(cmd.split()[0]) >= float(sim.split()[0])
+    md = (out / "report.md").read_text()
+    assert "wall time" not in md and "s simulation time (the integration alone" in md

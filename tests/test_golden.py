@@ -36,7 +36,7 @@ def _modes(preset: str) -> tuple[str, ...]:
 
 # wall-clock quantities: masked on the lines that report wall time, and in the table "Cost per run"
 _TIME_QTY = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)? ?(min|ms|s)\b")
-_WALL_LINE = re.compile(r"wall time|runs/s|Total: |\bin \d+(\.\d+)? s\b")
+_WALL_LINE = re.compile(r"wall time|simulation time|command time|runs/s|Total: |\bin \d+(\.\d+)? s\b")
 _NUMBER = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)?")
 
 

@@ -225,8 +225,8 @@ class Mujoco(Command):
                        self.args)
 
     def metrics_json(self, wall_total: float) -> dict[str, Any]:
-        """Every number of the report, with the total wall time."""
-        self.met["wall_time_s"] = wall_total
+        """Every number of the report, with the command time (the whole command so far: runs, figures, video)."""
+        self.met["command_time_s"] = wall_total
         return self.met
 
     def summary(self) -> int:
@@ -604,14 +604,14 @@ def _report(cfg: Config, command: str, source: str, met: dict[str, Any], figs: d
     if "rendered" in runs:
         _rendered_section(d, g, met, cfg)
     d.h(2, "Time")
-    d.table(["run", "wall time", "per simulated second", "real-time factor"],
+    d.table(["run", "simulation time", "per simulated second", "real-time factor"],
             [(k, f"{g(r['wall_s'])} s", f"{g(r['wall_per_simulated_s'])} s", f"{g(1.0 / r['wall_per_simulated_s'])}x")
              for k, r in runs.items()])
     fr = met.get("frames")
     if fr and fr.get("render_ms_mean") is not None:
         share = fr["render_s_total"] / max(runs["rendered"]["wall_s"], 1e-12)
         d.p(f"Rendering and detection took {g(fr['render_ms_mean'])} ms and {g(fr['detect_ms_mean'])} ms per frame "
-            f"({g(100 * share)} % of the rendered run's wall time; MUJOCO_GL = {pl['gl_backend']}).")
+            f"({g(100 * share)} % of the rendered run's simulation time; MUJOCO_GL = {pl['gl_backend']}).")
     if figs or fig_failed:
         d.h(2, "Figures")
         for f in figs.values():
@@ -683,7 +683,7 @@ def _print_summary(console: Console, met: dict[str, Any], out: Path) -> None:
     for k, r in met["runs"].items():
         if "rms_e_c_last_px" in r:
             tb.add_row(f"{k}: rms |e_c|, last {g(r['window_s'])} s", f"{g(r['rms_e_c_last_px'])} px")
-        tb.add_row(f"{k}: wall per simulated s", f"{g(r['wall_per_simulated_s'])} s")
+        tb.add_row(f"{k}: simulation time per simulated s", f"{g(r['wall_per_simulated_s'])} s")
     fr = met.get("frames")
     if fr and fr.get("error_rms_px") is not None:
         tb.add_row("detector rms / max error", f"{g(fr['error_rms_px'])} / {g(fr['error_max_px'])} px")

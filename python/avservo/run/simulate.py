@@ -177,7 +177,7 @@ class Simulate(Command):
         self.metrics_doc = {"run": run_info, "main": self.met, "bounds": self.bounds, "a_tilde_bound": self.a_bound,
                             "sampled": self.samp, "stats": dict(res.stats), "K_p": self.K_p.tolist(),
                             "y_c0": np.asarray(res.y_c0).tolist(), "sgn_d": np.asarray(res.sgn_d).tolist(),
-                            "wall_time_s": {"run": self.wall_run}}
+                            "simulation_time_s": self.wall_run}
 
     def figures(self) -> None:
         """The figures of the run (none with --no-figures or fewer than two samples); the files the report lists."""
@@ -228,14 +228,15 @@ class Simulate(Command):
                        base=self.base, out=self.out)
 
     def metrics_json(self, wall_total: float) -> dict[str, Any]:
-        """Every number of the report, with the total wall time."""
-        self.metrics_doc["wall_time_s"]["total"] = wall_total
+        """Every number of the report, with the command time (the whole command so far: the run, figures, files)."""
+        self.metrics_doc["command_time_s"] = wall_total
         return self.metrics_doc
 
     def summary(self) -> int:
         """The console table; exit status 1 if the run stopped early (a warning after a safe stop), else 0."""
         run_info, samp, shown = self.run_info, self.samp, self.shown
-        _print_summary(self.console, run_info, self.met, samp, shown, time.perf_counter() - self.t_start, bool(self.figs))
+        _print_summary(self.console, run_info, self.met, samp, shown, (self.wall_run, time.perf_counter() - self.t_start),
+                       bool(self.figs))
         if self.failed is not None:
             print(f"avservo simulate: error: the run stopped early at t = {self.t_fail:.6g} s of {self.T:g} s: "
                   f"{_flat(self.failed)}; partial result ({_n(run_info['n_samples'], 'output sample')}) written to "
@@ -404,7 +405,8 @@ def _loop_sentence(g: Callable[..., str], cfg: Config, stats: dict[str, Any], sa
     if samp is None:
         return (f"Continuous loop (`sampling.mode = \"continuous\"`): the closed loop is one ODE, integrated with "
                 f"{integ}; {g(T)} s requested, {g(stats.get('n_accepted'))} steps, {g(stats.get('n_rhs'))} "
-                f"right-hand-side evaluations, {g(wall)} s wall time.")
+                f"right-hand-side evaluations, {g(wall)} s simulation time (the integration alone; the command's "
+                f"time, figures and files included, is in metrics.json).")
     v, en, ac, su = cfg.vision, cfg.encoder, cfg.actuator, cfg.supervisor
     cam = [f"{g(v.rate)} Hz", f"latency {g(1e3 * v.latency)} ms"]
     cam.append(f"noise std {g(v.noise_std)} px" if v.noise_std > 0 else "no noise")
@@ -428,7 +430,8 @@ def _loop_sentence(g: Callable[..., str], cfg: Config, stats: dict[str, Any], sa
             f"{', '.join(cam)} (seed {cfg.sampling.seed}); encoders: {enc}; actuator: {', '.join(act)}; supervisor: "
             f"holds up to {su.hold_frames} lost frames, safe stop below |sin q2| = {g(su.sin_q2_min)}. Between events "
             f"the arm is integrated with {integ}: {g(stats.get('n_accepted'))} steps, {g(stats.get('n_rhs'))} "
-            f"right-hand-side evaluations, {g(wall)} s wall time for {g(T)} s requested.")
+            f"right-hand-side evaluations, {g(wall)} s simulation time for {g(T)} s requested (the loop alone; the "
+            "command's time, figures and files included, is in metrics.json).")
 
 
 def _verdict(g: Callable[..., str], tsec: Callable[..., str], run: dict[str, Any], met: dict[str, Any],
@@ -622,7 +625,7 @@ def _sampled_section(d: Doc, g: Callable[..., str], samp: dict[str, Any], cfg: C
 # ---------------------------------------------------------------- console
 
 def _print_summary(console: Console, run: dict[str, Any], met: Optional[dict[str, Any]],
-                   samp: Optional[dict[str, Any]], out: Path, wall: float, figures: bool) -> None:
+                   samp: Optional[dict[str, Any]], out: Path, times: tuple[float, float], figures: bool) -> None:
     from rich.table import Table
 
     from avservo.output.numbers import g, tsec
@@ -643,7 +646,8 @@ def _print_summary(console: Console, run: dict[str, Any], met: Optional[dict[str
         tb.add_row("supervisor events", ", ".join(f"{k} {n}" for k, n in samp["events"]["by_kind"].items()) or "none")
         ss = samp["safe_stop"]
         tb.add_row("safe stop", f"t = {g(ss['t_s'])} s ({ss['cause']})" if ss["happened"] else "none")
-    tb.add_row("wall time", f"{wall:.2f} s")
+    tb.add_row("simulation time (the run)", f"{times[0]:.2f} s")
+    tb.add_row("command time (run, figures, files)", f"{times[1]:.2f} s")
     console.print(tb)
     console.print(f"wrote {out}/ (report.html, report.md, metrics.json, signals.csv, signals.npz, config.toml"
                   + (", frames.csv, events.csv" if samp is not None else "") + (", figures/)" if figures else ")"))
