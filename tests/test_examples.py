@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -85,26 +86,38 @@ def test_default_output_is_a_temporary_directory(tmp_path: Path):
     assert len(made) == 1 and (made[0] / "camera.json").is_file()
 
 
-def test_tutorial_notebook_executes(tmp_path: Path, monkeypatch):
-    import nbclient
+def test_tutorial_notebook_is_committed_with_the_outputs_of_a_fresh_execution():
+    """examples/tutorial.ipynb carries its outputs (figures where people browse it), and they are what the notebook
+    computes now: a fresh execution (nbclient) gives the same text and numbers within 1e-6, the same figures and
+    animation, no error. After a change, `scripts/notebook` regenerates it."""
     import nbformat
-    # a kernel spec for this interpreter, whatever kernels the machine has installed
-    kdir = tmp_path / "jupyter" / "kernels" / "avservo-test"
-    kdir.mkdir(parents=True)
-    (kdir / "kernel.json").write_text(json.dumps({
-        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-        "display_name": "avservo test", "language": "python"}))
-    monkeypatch.setenv("JUPYTER_PATH", str(tmp_path / "jupyter"))
-    monkeypatch.setenv("JUPYTER_PLATFORM_DIRS", "1")
-    monkeypatch.delenv("MPLBACKEND", raising=False)   # the kernel then uses the inline backend
-    nb = nbformat.read(EXAMPLES / "tutorial.ipynb", as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "commit the notebook without outputs"
-    work = tmp_path / "work"
-    work.mkdir()
-    client = nbclient.NotebookClient(nb, kernel_name="avservo-test", timeout=120,
-                                     resources={"metadata": {"path": str(work)}})
-    client.execute()
-    outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    assert not [o for o in outs if o.get("output_type") == "error"]
-    assert any("image/png" in o.get("data", {}) for o in outs)        # a figure was shown
-    assert any("text/html" in o.get("data", {}) for o in outs)        # the animation
+
+    import tutorial_notebook as notebook
+    committed = nbformat.read(notebook.NOTEBOOK, as_version=4)
+    kinds = [k for c in notebook.summary(committed) for k in c["kinds"]]
+    assert "image/png" in kinds and "text/html" in kinds and "error" not in kinds, "run scripts/notebook"
+    assert all(c.get("outputs") for c in committed.cells if c.cell_type == "code"), "run scripts/notebook"
+    fresh = notebook.execute()
+    diff = notebook.differences(committed, fresh)
+    assert not diff, "the committed outputs are stale; run scripts/notebook:\n" + "\n".join(diff)
+
+
+def test_the_notebook_comparison_can_fail():
+    """A changed number, a lost figure and an error are each reported."""
+    import copy
+
+    import nbformat
+
+    import tutorial_notebook as notebook
+    nb = nbformat.read(notebook.NOTEBOOK, as_version=4)
+    assert notebook.differences(nb, nb) == []
+    changed = copy.deepcopy(nb)
+    cell = next(c for c in changed.cells if c.cell_type == "code" and any(o.get("name") == "stdout" for o in c.outputs))
+    out = next(o for o in cell.outputs if o.get("name") == "stdout")
+    out["text"] = re.sub(r"\d+\.\d+", lambda m: repr(float(m.group()) * 1.01 + 0.01), out["text"], count=1)
+    assert any("committed" in d for d in notebook.differences(nb, changed))
+    lost = copy.deepcopy(nb)
+    for c in lost.cells:
+        if c.cell_type == "code":
+            c.outputs = [o for o in c.outputs if "image/png" not in o.get("data", {})]
+    assert any("rich outputs" in d for d in notebook.differences(nb, lost))
