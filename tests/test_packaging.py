@@ -110,3 +110,23 @@ def test_the_mujoco_tool_imports_without_mujoco():
     p = _run("import avservo.run.mujoco, avservo.cli.mujoco; from avservo.cli.main import build_parser; "
              "build_parser(); print('ok')", blocked=("mujoco", "imageio", "imageio_ffmpeg"))
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+
+
+def test_classifiers_claim_only_what_is_built_and_tested():
+    """scripts/wheel-smoke builds and tests the Linux x86_64 wheel on CPython 3.11 alone: the classifiers say no
+    more (macOS and Windows wheels come from .github/workflows/release.yml, untested)."""
+    cls = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["classifiers"]
+    assert [c for c in cls if c.startswith("Operating System")] == ["Operating System :: POSIX :: Linux"]
+    versions = [c for c in cls if c.startswith("Programming Language :: Python :: 3.")]
+    assert versions == ["Programming Language :: Python :: 3.11"], versions
+
+
+def test_the_release_workflow_builds_every_platform_and_says_it_is_not_run_here():
+    text = (ROOT / ".github" / "workflows" / "release.yml").read_text()
+    assert "NOT RUN HERE" in text and text.count("PyO3/maturin-action@v1") >= 4
+    for job in ("linux:", "macos:", "windows:", "sdist:"):
+        assert f"\n  {job}" in text, job
+    assert 'manylinux: "2014"' in text and "aarch64" in text
+    smoke = (ROOT / "scripts" / "wheel-smoke").read_text()
+    assert "--zig --compatibility manylinux2014" in smoke and "auditwheel show" in smoke and "maturin sdist" in smoke
+    assert "maturin build --release --zig --compatibility manylinux2014" in (ROOT / "README.md").read_text()
