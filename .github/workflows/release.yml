@@ -1,7 +1,8 @@
 # Release wheels and the sdist for the public repository's CI (GitHub Actions, maturin's action).
 # NOT RUN HERE: this project's own CI is .ci/run -> scripts/test, which builds the manylinux2014 x86_64
 # wheel with maturin's zig linker, checks it with auditwheel and smoke-tests it in a fresh virtualenv
-# without Rust (scripts/wheel-smoke). The macOS and Windows wheels below are built by this workflow only
+# without Rust (scripts/wheel-smoke); scripts/wheels also builds the aarch64 wheel here (auditwheel-checked, not
+# run: no aarch64 machine). The macOS and Windows wheels below are built by this workflow only
 # and are not tested anywhere yet; pyproject.toml's classifiers claim Linux alone for that reason.
 name: release
 
