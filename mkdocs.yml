@@ -38,6 +38,7 @@ nav:
       - Running a loop: reference/api.md
       - Configs: reference/config.md
       - Controller: reference/controller.md
+      - Your own plant: reference/plant.md
       - Theory helpers: reference/theory.md
       - Design: reference/design.md
       - Sweeps: reference/study.md

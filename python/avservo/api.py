@@ -398,10 +398,10 @@ def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float
     and ``error`` saying when and why.
 
     ``plant``: run the sampled loop (docs/architecture.md) on your own plant instead of the
-    analytic arm: an :class:`avservo.Plant`, with ``state() -> [q1, q2, qdot1, qdot2]`` and
+    analytic arm: an [`avservo.Plant`][avservo.plant.Plant], with ``state() -> [q1, q2, qdot1, qdot2]`` and
     ``advance(t1, tau, t_out) -> array (len(t_out) + 1, 4)``: integrate to t1 with tau held and
     return the states at the times t_out (all inside the segment) and at t1. An optional
-    ``image(t, q) -> [u, v] or None`` (an :class:`avservo.CameraPlant`) replaces the analytic
+    ``image(t, q) -> [u, v] or None`` (an [`avservo.CameraPlant`][avservo.plant.CameraPlant]) replaces the analytic
     camera (None: the feature was lost). The core calls it once per event (controller tick, camera
     exposure or delivery). A plant that lacks a method gets a ConfigError naming it before the run.
     """

@@ -2,8 +2,8 @@
 
 The core drives the plant once per event of the sampled loop (a controller tick, a camera exposure, a
 frame's delivery; docs/architecture.md): it reads the state at the start, then asks the plant to
-integrate each segment between two events with the torque held (zero-order hold). :class:`Plant` is
-what every plant has; :class:`CameraPlant` adds its own camera. Both are ``typing.Protocol`` classes:
+integrate each segment between two events with the torque held (zero-order hold). `Plant` is
+what every plant has; `CameraPlant` adds its own camera. Both are ``typing.Protocol`` classes:
 a plant does not inherit from them, it only has the methods (``isinstance(p, avservo.Plant)`` checks
 that it does, and mypy checks the signatures).
 """
@@ -44,10 +44,10 @@ class Plant(Protocol):
 
 @runtime_checkable
 class CameraPlant(Plant, Protocol):
-    """A :class:`Plant` with its own camera: ``image`` replaces the analytic camera (1)."""
+    """A [`Plant`][avservo.plant.Plant] with its own camera: ``image`` replaces the analytic camera (1)."""
 
     def image(self, t: float, q: NDArray[np.float64]) -> Optional[Sequence[float]]:
-        """The image point [u, v] [px] of the end effector at time ``t`` [s] and joint angles ``q``
+        """The image point (u, v) in px of the end effector at time ``t`` [s] and joint angles ``q``
         (2,) [rad], as a detector would report it; None when the feature is not seen (the supervisor
         then holds the last good frame). Called at every camera exposure."""
         ...
