@@ -33,6 +33,7 @@ nav:
       - Notation: notation.md
       - avservo reproduce: reproduction.md
       - The reproduction report: reproduction-output/report.md
+      - How the reports reason: how-reports-reason.md
   - API reference:
       - reference/index.md
       - Running a loop: reference/api.md
@@ -49,6 +50,7 @@ nav:
 
 exclude_docs: |
   reproduction-output/maps/
+  reproduction-output/signals.*
   reproduction-output/report.html
   compare-output/report.html
 

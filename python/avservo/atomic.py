@@ -68,6 +68,14 @@ def savez(path: str | Path, **arrays: Any) -> Path:
     return write_with(path, w)
 
 
+def savez_compressed(path: str | Path, **arrays: Any) -> Path:
+    """``numpy.savez_compressed`` of ``arrays`` to ``path``, atomically; the path."""
+    def w(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savez_compressed(f, **arrays)
+    return write_with(path, w)
+
+
 def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
     """``numpy.savetxt`` of ``data`` (keywords ``kw``) to ``path``, atomically; the path."""
     def w(p: Path) -> None:
@@ -77,8 +85,17 @@ def savetxt(path: str | Path, data: np.ndarray, **kw: Any) -> Path:
 
 
 def write_csv(path: str | Path, names: list[str], data: np.ndarray) -> Path:
-    """A table as CSV: one header line of names, full float precision."""
-    return savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    """A table as CSV: one header line of names, full float precision; gzip-compressed when ``path`` ends in
+    ``.gz`` (no file name and a zero timestamp in its header, so that the same table gives the same bytes)."""
+    kw: dict[str, Any] = dict(delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    if not str(path).endswith(".gz"):
+        return savetxt(path, data, **kw)
+
+    def w(p: Path) -> None:
+        import gzip
+        with open(p, "wb") as f, gzip.GzipFile(filename="", fileobj=f, mode="wb", mtime=0) as z:
+            np.savetxt(z, data, **kw)
+    return write_with(path, w)
 
 
 def savefig(fig: Any, path: str | Path, **kw: Any) -> Path:

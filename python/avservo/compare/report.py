@@ -22,10 +22,14 @@ PKG = "avservo.compare"
 
 
 def _ci(st: Mapping[str, Any]) -> str:
+    if st.get("deterministic") and st["n_completed"]:
+        return f"{g(st['mean_rms_px'])} (one deterministic run)"   # every seed identical: no interval
     return compare.interval_text(st["mean_rms_px"], st["ci95_lo_px"], st["ci95_hi_px"], none="—", one="")
 
 
-def _mci(m: Mapping[str, Any]) -> str:
+def _mci(m: Mapping[str, Any], det: bool = False) -> str:
+    if det and m["mean"] is not None:
+        return f"{g(m['mean'])} (one deterministic run)"
     return compare.interval_text(m["mean"], m["lo"], m["hi"], none="—", one="")
 
 
@@ -91,7 +95,9 @@ def _verdict(an: Mapping[str, Any]) -> Section:
     per_cell = ""
     if base:
         others = [s["b"] for s in base]
-        rows = [[compare.cell_name(an, key)] + [_outcome_word(vc["pairs"][b]) for b in others]
+        dups = {s["b"]: {k: {**d, "same_as_name": compare.cell_name(an, d["same_as"])}
+                         for k, d in (s.get("duplicates") or {}).items()} for s in base}
+        rows = [[compare.cell_name(an, key)] + [_outcome_word(vc["pairs"][b], dups[b].get(key)) for b in others]
                 for key, vc in v["cells"].items()]
         per_cell = table(["cell"] + [f"paper against {compare.label(b)}" for b in others], rows)
     bc = v["best_counts"]
@@ -101,7 +107,7 @@ def _verdict(an: Mapping[str, Any]) -> Section:
     failures = "; ".join(f"{compare.label(k)} {o['n_failed']} of {o['n_runs']} ({g(100 * o['failure_rate'])} %)"
                          for k, o in ov.items())
     return templates.section(
-        PKG, "verdict.md.j2", n_cells=an["n_cells"], against_baselines=[s["sentence"] for s in base],
+        PKG, "verdict.md.j2", n_cells=an["n_cells"], min_completed=compare.MIN_COMPLETED, against_baselines=[s["sentence"] for s in base],
         per_cell=per_cell, variants=[s["sentence"] for s in var],
         effort=[s["sentence"] for s in v.get("other_summary") or []], lowest=lowest, failures=failures,
         nominal=_nominal_text(an), nominal_sentences=an["verdict"]["cells"][an["nominal"]]["sentences"])
@@ -109,12 +115,21 @@ def _verdict(an: Mapping[str, Any]) -> Section:
 
 _WORDS = {"wins": "wins", "loses": "**loses**", "indistinguishable": "not distinguishable",
           "wins_b_failed": "wins (the baseline failed in every run)",
-          "loses_a_failed": "**loses** (the paper's scheme failed in every run)", "both_failed": "both failed"}
+          "loses_a_failed": "**loses** (the paper's scheme failed in every run)", "both_failed": "both failed",
+          "wins_failures": "wins (fewer failures)", "loses_failures": "**loses** (more failures)"}
 
 
-def _outcome_word(o: Mapping[str, Any]) -> str:
+def _outcome_word(o: Mapping[str, Any], dup: Mapping[str, Any] | None = None) -> str:
     w = _WORDS[o["outcome"]]
-    return w + (f", {g(o['ratio'])}" if o.get("ratio") is not None else "")
+    if o.get("basis") == "failures" and o["outcome"] == "indistinguishable":
+        w += " (failure rates)"
+    w += f", {g(o['ratio'])}" if o.get("ratio") is not None and o.get("basis") != "failures" else ""
+    if o.get("basis") == "deterministic":
+        w += " (one deterministic run each)"
+    if dup:
+        who = " and ".join(f"{compare.label(n)}'s" for n in dup["who"])
+        w += f" (not counted: {who} runs are those of {dup['same_as_name']})"
+    return w
 
 
 def _nominal_text(an: Mapping[str, Any]) -> str:
@@ -146,7 +161,7 @@ def _summary_table(an: Mapping[str, Any]) -> Section:
                      _mci(st["chatter_last"]), wl))
     d.table(["controller", "nominal: rms |e_c| [px], mean [95 % interval]", "nominal: failed",
              "failed, whole grid", "nominal: rms |τ| [N m]", "nominal: chatter [N m/s]",
-             "cells: paper wins / loses / not distinguishable"], rows)
+             "cells: paper wins / loses / not distinguishable (repeated runs counted once)"], rows)
     return d
 
 
@@ -217,8 +232,9 @@ def _effort(an: Mapping[str, Any], figs: Mapping[str, Any]) -> Section:
         by = an["cells"][lv["cell"]]["by_controller"]
         for k in ctrls:
             st = by[k]
-            rows.append((_level("noise", lv["value"]), compare.label(k), _mci(st["rms_tau"]), _mci(st["chatter_last"]),
-                         _mci(st["chatter"]), _fails(st)))
+            det = bool(st.get("deterministic"))
+            rows.append((_level("noise", lv["value"]), compare.label(k), _mci(st["rms_tau"], det),
+                         _mci(st["chatter_last"], det), _mci(st["chatter"], det), _fails(st)))
     d.table(["level", "controller", "rms |τ| [N m]", "chatter, last window [N m/s]", "chatter, whole run [N m/s]",
              "failed"], rows)
     if "compare_effort" in figs:
@@ -301,7 +317,8 @@ def _designed_targets(an: Mapping[str, Any]) -> Section:
     if pair:
         d.ul([pair[0]["sentence"]])
     d.p("**Targets** (issue 17; a cell's lowest counts only where the designed variant's interval separates from "
-        "every other controller's, or where no other controller completed a run):")
+        "every other controller's, or where no other controller completed a run; a controller with fewer than "
+        f"{compare.MIN_COMPLETED} completed runs is compared by failure rates):")
     d.ul(t["sentences"])
     rows = []
     for key, c in t["cells"].items():
