@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from avservo._native import core as _core
 from .config import Config, ConfigError
+from .plant import Plant, check as check_plant
 
 SIGNAL_LAYOUT: tuple[tuple[str, int], ...] = tuple(_core.signal_layout())
 STATE_LAYOUT: tuple[tuple[str, int, int], ...] = tuple(_core.state_layout())
@@ -417,7 +418,8 @@ def _signal_names(signals: Optional[Sequence[str]]) -> Optional[list[str]]:
     return [n for n in signals if n != "t"]
 
 
-def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float], object]] = None, plant: Any = None,
+def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float], object]] = None,
+             plant: Optional[Plant] = None,
              on_divergence: Literal["raise", "return"] = "raise", signals: Optional[Sequence[str]] = None) -> Result:
     """Integrate the closed loop of ``config``.
 
@@ -428,11 +430,12 @@ def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float
     and ``error`` saying when and why.
 
     ``plant``: run the sampled loop (docs/architecture.md) on your own plant instead of the
-    analytic arm. It needs ``state() -> [q1, q2, qdot1, qdot2]`` and
+    analytic arm: an [`avservo.Plant`][avservo.plant.Plant], with ``state() -> [q1, q2, qdot1, qdot2]`` and
     ``advance(t1, tau, t_out) -> array (len(t_out) + 1, 4)``: integrate to t1 with tau held and
     return the states at the times t_out (all inside the segment) and at t1. An optional
-    ``image(t, q) -> [u, v] or None`` replaces the analytic camera (None: the feature was lost).
-    The core calls it once per event (controller tick, camera exposure or delivery).
+    ``image(t, q) -> [u, v] or None`` (an [`avservo.CameraPlant`][avservo.plant.CameraPlant]) replaces the analytic
+    camera (None: the feature was lost). The core calls it once per event (controller tick, camera
+    exposure or delivery). A plant that lacks a method gets a ConfigError naming it before the run.
 
     ``signals``: the names of the signals to record (default: all). The core computes and stores
     only those (``t`` and the states are always recorded); an unknown name is a ConfigError naming
@@ -444,9 +447,7 @@ def simulate(config: Config | dict[str, Any], progress: Optional[Callable[[float
     names = _signal_names(signals)
     t0 = time.perf_counter()
     if plant is not None:
-        for m in ("state", "advance"):
-            if not callable(getattr(plant, m, None)):
-                raise ConfigError(f"plant: {type(plant).__name__} has no method {m}(); see avservo.simulate's docstring")
+        check_plant(plant)
         d = _core.simulate_plant(cfg.to_json(), plant, progress, names)
         return _outcome(d, cfg, time.perf_counter() - t0, on_divergence)
     d = _core.simulate(cfg.to_json(), progress, names)
