@@ -18,6 +18,7 @@ EXTRA_OF: dict[str, str] = {
     "pyarrow": "report",
     "jinja2": "report",
     "markdown_it": "report",
+    "filelock": "report",
     "dask": "dask",
     "distributed": "dask",
     "mujoco": "mujoco",

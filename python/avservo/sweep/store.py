@@ -11,7 +11,7 @@ import json
 import re
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Mapping, Optional, Sequence, TextIO
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -94,28 +94,28 @@ class Store:
         self.sigdir = self.out / "signals"
         self.manifest = self.out / "sweep.json"
         self.results = self.out / "results.parquet"
-        self._lock_fh: Optional[TextIO] = None
+        self._lock: Any = None  # a filelock.FileLock while held
         self._seq = 0
         self._schema: Optional[pa.Schema] = None
 
     # -- opening
     def lock(self) -> None:
-        """Take the directory's lock (StoreError if another sweep holds it)."""
-        import fcntl
+        """Take the directory's lock (StoreError if another sweep holds it): an exclusive ``filelock``
+        on DIR/.lock (flock on POSIX, LockFileEx on Windows), released by the system if the process dies."""
+        filelock = _need("filelock", "avservo sweep")
         self.out.mkdir(parents=True, exist_ok=True)
-        fh = open(self.out / ".lock", "a+")
+        lk = filelock.FileLock(self.out / ".lock", timeout=0, thread_local=False)
         try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
+            lk.acquire()
+        except filelock.Timeout:
             raise StoreError(f"output directory '{self.out}' is in use by another avservo sweep") from None
-        self._lock_fh = fh
+        self._lock = lk
 
     def unlock(self) -> None:
         """Release the lock."""
-        if self._lock_fh is not None:
-            self._lock_fh.close()
-            self._lock_fh = None
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
 
     OWN = ("sweep.json", "spec.toml", "base.toml", "parts", "signals", "figures", "results.parquet", "summary.md",
            "summary.json", ".lock")
