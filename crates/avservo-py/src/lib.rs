@@ -10,9 +10,9 @@ use avservo::supervisor::Supervised;
 use avservo::{arm, projection, regressor as reg, sdu as sdu_mod, AvError, N_SIGNALS, N_STATE, SIGNAL_LAYOUT, STATE_LAYOUT};
 use nalgebra::{Matrix2, Vector2};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::create_exception;
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -503,6 +503,42 @@ fn theta_star<'py>(py: Python<'py>, k_p: PyReadonlyArray2<'py, f64>, u: f64) -> 
 
 /// 2 floats from a numpy float64 array (fast path) or any sequence of 2 numbers.
 #[inline]
+/// A shape as Python prints it: (3,), (2, 1).
+fn py_shape(s: &[usize]) -> String {
+    let parts: Vec<String> = s.iter().map(|d| d.to_string()).collect();
+    if parts.len() == 1 { format!("({},)", parts[0]) } else { format!("({})", parts.join(", ")) }
+}
+
+/// `out=` of Controller.step as a float64 array it may write: TypeError for another type or dtype,
+/// ConfigError (a ValueError) for another shape, a non-contiguous, read-only or borrowed array.
+fn out_array<'py>(o: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let want = "a writeable, contiguous float64 numpy array of shape (2,)";
+    let Ok(u) = o.cast::<PyUntypedArray>() else {
+        let ty = o.get_type().name().map(|n| n.to_string()).unwrap_or_default();
+        return Err(PyTypeError::new_err(format!("out: expected {want}, got {ty}")));
+    };
+    let dt = u.dtype();
+    if !dt.is_equiv_to(&numpy::dtype::<f64>(o.py())) {
+        return Err(PyTypeError::new_err(format!("out: expected {want}, got dtype {}", dt.str().map(|s| s.to_string()).unwrap_or_default())));
+    }
+    if u.shape() != [2] {
+        return Err(cfg_err(AvError::Shape { field: "out".into(), expected: "shape (2,)".into(), got: py_shape(u.shape()) }));
+    }
+    let a = o.cast_into::<PyArray1<f64>>().map_err(|_| PyTypeError::new_err(format!("out: expected {want}")))?;
+    if !a.is_contiguous() {
+        return Err(cfg_err(AvError::Shape { field: "out".into(), expected: want.into(), got: "a non-contiguous view".into() }));
+    }
+    if let Err(e) = a.try_readwrite() {
+        let why = if a.getattr("flags").and_then(|f| f.getattr("writeable")).and_then(|w| w.extract::<bool>()).unwrap_or(true) {
+            format!("an array in use ({e})")
+        } else {
+            "a read-only array".to_string()
+        };
+        return Err(cfg_err(AvError::Shape { field: "out".into(), expected: want.into(), got: why }));
+    }
+    Ok(a)
+}
+
 fn pair(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vector2<f64>> {
     if let Ok(a) = obj.cast::<PyArray1<f64>>() {
         let r = a.readonly();
@@ -546,10 +582,15 @@ impl PyController {
         q: &Bound<'py, PyAny>,
         qdot: &Bound<'py, PyAny>,
         y_c: Option<&Bound<'py, PyAny>>,
-        out: Option<Bound<'py, PyArray1<f64>>>,
+        out: Option<Bound<'py, PyAny>>,
         q_exposure: Option<&Bound<'py, PyAny>>,
         t_exposure: Option<f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        // out= is checked before anything changes: a bad one leaves the controller as it was
+        let out = match out {
+            Some(o) if !o.is_none() => Some(out_array(o)?),
+            _ => None,
+        };
         let tn = avservo::supervisor::tick_ns(t, self.t_last).map_err(cfg_err)?;
         let (q, qdot) = (pair(q, "q")?, pair(qdot, "qdot")?);
         let y = match y_c {
@@ -570,11 +611,9 @@ impl PyController {
         match out {
             Some(o) => {
                 {
-                    let mut w = o.readwrite();
-                    let s = w.as_slice_mut().map_err(|_| cfg_err(AvError::Shape { field: "out".into(), expected: "a contiguous float64 array of shape (2,)".into(), got: "non-contiguous".into() }))?;
-                    if s.len() != 2 {
-                        return Err(cfg_err(AvError::Shape { field: "out".into(), expected: "shape (2,)".into(), got: format!("({},)", s.len()) }));
-                    }
+                    // out_array proved it writeable, contiguous, (2,) and not borrowed: these cannot fail
+                    let mut w = o.try_readwrite().map_err(|e| PyValueError::new_err(format!("out: {e}")))?;
+                    let s = w.as_slice_mut().map_err(|e| PyValueError::new_err(format!("out: {e}")))?;
                     s.copy_from_slice(tau.as_slice());
                 }
                 Ok(o)
