@@ -179,21 +179,107 @@ if _SIGNAL_FIELDS != SIGNAL_NAMES:  # the core's layout and the typed fields mus
                       "rebuild the extension (scripts/setup)")
 
 
+class ResultFileError(ValueError):
+    """A file :func:`load_result` refuses: not one ``Result.save`` writes, damaged, inconsistent (the
+    message names the array or key), or larger unpacked than its size allows (a compression bomb)."""
+
+
+RESULT_MAX_INFLATION = 20
+"""A file may unpack to at most this many times its size beyond :data:`RESULT_INFLATION_FREE` bytes
+(``Result.save`` stores its arrays uncompressed: about 1 time)."""
+
+
+RESULT_INFLATION_FREE = 64 << 20
+
+
+def _members(path: str | Path) -> None:
+    """ResultFileError unless ``path`` is a zip archive whose members unpack to a size its own allows."""
+    import zipfile
+
+    try:
+        size = Path(path).stat().st_size
+        with zipfile.ZipFile(path) as zf:
+            unpacked = sum(i.file_size for i in zf.infolist())
+    except (OSError, zipfile.BadZipFile, ValueError) as e:
+        raise ResultFileError(f"{path}: not a file written by avservo.Result.save ({' '.join(str(e).split())})") from None
+    if unpacked > RESULT_INFLATION_FREE + RESULT_MAX_INFLATION * size:
+        raise ResultFileError(f"{path}: unpacks to {unpacked:,} bytes from {size:,} (more than {RESULT_MAX_INFLATION} times "
+                              "its size); not a file Result.save writes (it stores arrays uncompressed), refused unread")
+
+
+def _array(z: Any, name: str, path: str | Path, kind: str = "f", shape: Optional[tuple[Optional[int], ...]] = None) -> Any:
+    """Member ``name`` of the archive, checked: dtype kind (f: float, U: text), shape (None: any length)."""
+    if name not in z.files:
+        raise ResultFileError(f"{path}: array {name!r} is missing")
+    try:
+        x = z[name]
+    except Exception as e:  # noqa: BLE001 - numpy's errors for a damaged member: one line naming it
+        raise ResultFileError(f"{path}: array {name!r} is unreadable ({type(e).__name__}: {' '.join(str(e).split())})") from None
+    if kind == "f" and x.dtype.kind not in "f":
+        raise ResultFileError(f"{path}: array {name!r} has dtype {x.dtype}, expected floating point")
+    if kind == "U" and x.dtype.kind != "U":
+        raise ResultFileError(f"{path}: array {name!r} has dtype {x.dtype}, expected text")
+    if shape is not None and (x.ndim != len(shape) or any(w is not None and w != d for w, d in zip(shape, x.shape))):
+        want = "(" + ", ".join("n" if w is None else str(w) for w in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise ResultFileError(f"{path}: array {name!r} has shape {x.shape}, expected {want}")
+    return x
+
+
 def load_result(path: str | Path) -> Result:
-    """The Result that ``Result.save(path)`` wrote: the same signals (bit for bit) and an equal config."""
-    with np.load(path, allow_pickle=False) as z:
+    """The Result that ``Result.save(path)`` wrote: the same signals (bit for bit) and an equal config.
+
+    Checked before it is returned: the archive's unpacked size (:data:`RESULT_MAX_INFLATION`), every
+    array's dtype and shape (one row per output time), ``t`` finite and strictly increasing, the event
+    arrays of one length, the config valid. Anything else raises :class:`ResultFileError` (a ValueError)
+    naming the array or key."""
+    _members(path)
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as e:  # noqa: BLE001 - whatever numpy raises for a file it cannot open
+        raise ResultFileError(f"{path}: not a file written by avservo.Result.save ({' '.join(str(e).split())})") from None
+    with z:
         if "meta_json" not in z.files:
-            raise ValueError(f"{path}: not a file written by avservo.Result.save")
-        meta = json.loads(str(z["meta_json"]))
+            raise ResultFileError(f"{path}: not a file written by avservo.Result.save")
+        try:
+            meta = json.loads(str(_array(z, "meta_json", path, "U", ())))
+        except ValueError as e:
+            raise ResultFileError(f"{path}: meta_json is not JSON ({e})") from None
+        if not isinstance(meta, dict):
+            raise ResultFileError(f"{path}: meta_json is not a JSON object")
         if meta.get("format") != RESULT_FORMAT:
-            raise ValueError(f"{path}: format {meta.get('format')!r}, expected {RESULT_FORMAT!r}")
-        cfg = as_config(json.loads(str(z["config_json"])))
-        events = [Event(float(t), str(k), float(v)) for t, k, v in zip(z["events_t"], z["events_kind"], z["events_value"])]
+            raise ResultFileError(f"{path}: format {meta.get('format')!r}, expected {RESULT_FORMAT!r}")
+        for k, typ in (("states", list), ("frames", list), ("stats", dict), ("completed", bool), ("ticks", int)):
+            if not isinstance(meta.get(k), typ) or (typ is int and isinstance(meta.get(k), bool)):
+                raise ResultFileError(f"{path}: meta_json {k!r} is {meta.get(k)!r}, expected a {typ.__name__}")
+        if not (meta.get("error") is None or isinstance(meta.get("error"), str)):
+            raise ResultFileError(f"{path}: meta_json 'error' is {meta.get('error')!r}, expected text or null")
+        for k in ("states", "frames"):
+            if not all(isinstance(x, str) for x in meta[k]):
+                raise ResultFileError(f"{path}: meta_json {k!r} must list names")
+        t = _array(z, "t", path, "f", (None,))
+        n = len(t)
+        if not np.all(np.isfinite(t)):
+            raise ResultFileError(f"{path}: array 't' holds a non-finite time")
+        if n > 1 and not np.all(np.diff(t) > 0):
+            raise ResultFileError(f"{path}: array 't' is not strictly increasing")
+        sig = {name: _array(z, name, path, "f", (n,) if name == "V_r" else (n, w)) for name, w in SIGNAL_LAYOUT}
+        widths = {name: w for name, _o, w in STATE_LAYOUT}
+        states = {k: _array(z, f"state_{k}", path, "f", (n, widths.get(k))) for k in meta["states"]}
+        frames = {k: _array(z, f"frames_{k}", path, "any") for k in meta["frames"]}
+        fixed = {k: _array(z, k, path, "f") for k in ("K_p", "y_c0", "sgn_d", "a", "x0")}
+        ev_t, ev_v = _array(z, "events_t", path, "f", (None,)), _array(z, "events_value", path, "f", (None,))
+        ev_k = _array(z, "events_kind", path, "U", (None,))
+        if not len(ev_t) == len(ev_k) == len(ev_v):
+            raise ResultFileError(f"{path}: events_t, events_kind and events_value have lengths {len(ev_t)}, {len(ev_k)}, "
+                                  f"{len(ev_v)}; expected one length")
+        try:
+            cfg = as_config(json.loads(str(_array(z, "config_json", path, "U", ()))))
+        except ValueError as e:  # JSONDecodeError, ConfigError
+            raise ResultFileError(f"{path}: config_json: {' '.join(str(e).split())}") from None
+        events = [Event(float(t_), str(k), float(v)) for t_, k, v in zip(ev_t, ev_k, ev_v)]
         return Result(
-            t=z["t"], **{n: z[n] for n in SIGNAL_NAMES}, states={k: z[f"state_{k}"] for k in meta["states"]},
-            config=cfg, stats=meta["stats"], K_p=z["K_p"], y_c0=z["y_c0"], sgn_d=z["sgn_d"], a=z["a"], x0=z["x0"],
-            completed=bool(meta["completed"]), error=meta["error"], frames={k: z[f"frames_{k}"] for k in meta["frames"]},
-            events=events, ticks=int(meta["ticks"]))
+            t=t, **sig, states=states, config=cfg, stats=meta["stats"], **fixed,
+            completed=bool(meta["completed"]), error=meta["error"], frames=frames, events=events, ticks=int(meta["ticks"]))
 
 
 class DivergenceError(RuntimeError):
