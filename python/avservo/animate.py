@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterator, Optional, Sequence
@@ -44,6 +43,7 @@ DEFAULT_FPS = 20.0
 #: Without --duration or --stride: real time, at most this many seconds of video.
 MAX_DEFAULT_VIDEO_S = 10.0
 _DPI = 80.0
+MAX_LINK_M = 1e3  # the longest link length [m] a video is drawn for (a larger one is a typo or an overflow)
 _TRAIL_POINTS = 300  # a trail is drawn with at most this many points
 
 _GREEN, _BLUE, _ARM = "#2ca02c", "#1f77b4", "0.25"
@@ -142,24 +142,30 @@ def load_run(path: str | Path) -> Run:
     cfg_path = npz.parent / "config.toml"
     if not cfg_path.is_file():
         raise AnimationError(f"'{npz.parent}' has no config.toml beside {npz.name} (the arm's link lengths are in it)")
-    try:
-        with open(cfg_path, "rb") as f:
-            doc = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise AnimationError(f"'{cfg_path}' is not readable TOML: {' '.join(str(e).split())}") from None
     import avservo.api
     import avservo.config
     import avservo._version
+
+    try:
+        doc = avservo.config.parse_toml(cfg_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:  # ConfigError (invalid or too deeply nested TOML), UnicodeDecodeError
+        raise AnimationError(f"'{cfg_path}' is not readable TOML: {' '.join(str(e).split())}") from None
 
     try:
         base = avservo.config.preset(str(doc.get("preset", "default")))
     except ValueError as e:
         raise AnimationError(f"'{cfg_path}': {e}") from None
     arm, samp, ctrl = doc.get("arm", {}), doc.get("sampling", {}), doc.get("controller", {})
+    for sec, d in (("arm", arm), ("sampling", samp), ("controller", ctrl)):
+        if not isinstance(d, dict):
+            raise AnimationError(f"'{cfg_path}': {sec}: expected a table, got {d!r}")
     try:
         l1, l2 = float(arm.get("l1", base.arm.l1)), float(arm.get("l2", base.arm.l2))
     except (TypeError, ValueError):
         raise AnimationError(f"'{cfg_path}': arm.l1 and arm.l2 must be numbers") from None
+    for k, v in (("l1", l1), ("l2", l2)):
+        if not (math.isfinite(v) and 0 < v <= MAX_LINK_M):  # the frame's limits are (l1 + l2) times a margin
+            raise AnimationError(f"'{cfg_path}': arm.{k} = {v:g}: expected a finite length > 0 and <= {MAX_LINK_M:g} m")
     title = _title(str(samp.get("mode", base.sampling.mode)), str(ctrl.get("kind", base.controller.kind)))
     try:
         with np.load(npz, allow_pickle=False) as z:

@@ -574,11 +574,40 @@ def load_config(path: str | Path) -> Config:
     if not p.is_file():
         raise FileNotFoundError(f"config file not found: {p}")
     try:
-        d = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: invalid TOML: {e}") from None
+        d = parse_toml(p.read_text(encoding="utf-8"))
+    except (ConfigError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{p}: {e}") from None
     base = d.pop("preset", "default")
+    if not isinstance(base, str):
+        raise ConfigError(f"{p}: preset: expected a preset name (a string), got {base!r}")
     return preset(base, d)
+
+
+TOML_MAX_DEPTH = 32
+"""The deepest nesting of tables and arrays a TOML file of avservo may have (a config needs 4)."""
+
+
+def parse_toml(text: str) -> dict[str, Any]:
+    """``tomllib.loads(text)``, or ConfigError ("invalid TOML: ...") for bad TOML, including a document
+    nested deeper than :data:`TOML_MAX_DEPTH` (which would otherwise reach Python's recursion limit)."""
+    import tomllib
+
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"invalid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(f"invalid TOML: nested more than {TOML_MAX_DEPTH} levels deep") from None
+    stack: list[tuple[Any, int]] = [(doc, 1)]
+    while stack:  # iterative: the check itself must not recurse
+        x, depth = stack.pop()
+        if depth > TOML_MAX_DEPTH:
+            raise ConfigError(f"invalid TOML: nested more than {TOML_MAX_DEPTH} levels deep")
+        if isinstance(x, dict):
+            stack.extend((v, depth + 1) for v in x.values())
+        elif isinstance(x, list):
+            stack.extend((v, depth + 1) for v in x)
+    return doc
 
 
 # Where each value comes from: ("paper", where) | ("unspecified", our choice) | ("choice", why).
@@ -678,5 +707,5 @@ __all__ = [
     "Supervisor", "ControllerChoice", "Calibration", "Kelly", "Ibvs", "Broyden", "AdaptiveJacobian", "Robust", "Compensation", "Adaptation", "Start",
     "PaperReference", "ConstantReference",
     "SinusoidsReference", "SampledReference", "SinusoidTerm", "PRESETS", "preset", "with_overrides",
-    "dump_config", "load_config", "provenance", "flatten", "ConfigError",
+    "dump_config", "load_config", "parse_toml", "provenance", "flatten", "ConfigError",
 ]

@@ -21,7 +21,6 @@ import json
 import shlex
 import sys
 import time
-import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, ClassVar, Optional, Sequence
 
@@ -59,8 +58,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[Any, str, str]:
                 raise FileNotFoundError(f"config file '{path}' not found")
             cfg = avservo.config.load_config(str(path))
             # provenance base: the file's own `preset` key, as load_config reads it
-            with open(path, "rb") as fh:
-                base = str(tomllib.load(fh).get("preset", "default"))
+            base = str(avservo.config.parse_toml(path.read_text(encoding="utf-8")).get("preset", "default"))
             source = f"file `{path}`" + (f" (preset `{base}`)" if base != "default" else "")
         else:
             name = args.preset or "default"
@@ -71,8 +69,6 @@ def config_from_args(args: argparse.Namespace) -> tuple[Any, str, str]:
             source += f", `--duration {args.duration:g}`"
     except FileNotFoundError as e:
         raise UsageError(one_line(e)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"config file '{args.config}' is not valid TOML: {one_line(e)}") from None
     except ValueError as e:  # avservo.config.ConfigError, pydantic ValidationError, unknown preset
         where = f"config file '{args.config}': " if args.config else ""
         raise UsageError(where + one_line(e)) from None
