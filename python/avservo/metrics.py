@@ -121,7 +121,8 @@ def theta_errors(theta_1: np.ndarray, theta_2: np.ndarray, K_p: np.ndarray, u_sd
 def lyapunov_stats(t: np.ndarray, V: np.ndarray) -> dict[str, float]:
     """Range of V_r of eq. (11) and its largest rise between successive samples (Theorem 2: dV_r/dt <= 0)."""
     V = np.asarray(V, dtype=float)
-    d = np.diff(V)
+    with np.errstate(invalid="ignore", over="ignore"):  # inf - inf in a run whose V_r overflowed: NaN, ignored by max
+        d = np.diff(V)
     rise = float(max(0.0, d.max())) if d.size else 0.0
     return {"initial": float(V[0]), "final": float(V[-1]), "min": float(V.min()), "max": float(V.max()),
             "max_rise": rise, "max_rise_rel": rise / float(V.max()) if V.max() > 0 else 0.0}
