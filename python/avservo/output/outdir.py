@@ -187,11 +187,14 @@ class OutputSet:
         dest.mkdir(exist_ok=True)
         old = read_manifest(dest)
         new = {r.as_posix() for r in rels}
+        olds = [rel for e in (old["files"] if old is not None else [])
+                if (rel := _safe_rel(e.get("path") if isinstance(e, dict) else None)) is not None]
+        for rel in [*olds, *rels]:  # before anything changes: no path may lead out of DIR through a symlink
+            _inside(dest, rel, self.path)
         if old is not None:
             (dest / MANIFEST).unlink()  # from here DIR is incomplete until the new manifest
-            for e in old["files"]:
-                rel = _safe_rel(e.get("path") if isinstance(e, dict) else None)
-                if rel is None or rel.as_posix() in new:
+            for rel in olds:
+                if rel.as_posix() in new:
                     continue
                 target = dest / rel
                 if target.is_file() or target.is_symlink():
@@ -205,6 +208,16 @@ class OutputSet:
         shutil.rmtree(self.work, ignore_errors=True)
         self._made = []
         return self.path
+
+
+def _inside(dest: Path, rel: Path, shown: Path) -> None:
+    """OutputError unless DIR/rel's directory, every symlink resolved, is DIR or inside it (the entry itself
+    may be a symlink: replacing or removing it touches only the link)."""
+    top = os.path.realpath(dest)
+    parent = os.path.realpath(dest / rel.parent)
+    if parent != top and not parent.startswith(top + os.sep):
+        raise OutputError(f"--out '{shown}': '{rel.as_posix()}' leads outside the directory (through a symbolic link, "
+                          f"to '{parent}'); nothing was changed: remove the link, or choose another --out")
 
 
 def _prune(d: Path, top: Path) -> None:
