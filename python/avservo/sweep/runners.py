@@ -3,8 +3,11 @@ cluster; dask is imported only here).
 """
 from __future__ import annotations
 
+import contextlib
 import os
-from typing import TYPE_CHECKING, Any, Callable, Optional
+import signal
+import threading
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Optional
 
 from avservo.sweep.chunk import worker_info
 from avservo.sweep.store import StoreError
@@ -38,6 +41,25 @@ class ThreadRunner:
         self._pool.shutdown(wait=wait, cancel_futures=True)  # idempotent
 
 
+LOOPBACK = "127.0.0.1"
+
+
+@contextlib.contextmanager
+def _sigint_ignored_by_children() -> Iterator[None]:
+    """SIGINT ignored while the LocalCluster starts its worker processes, which inherit that (an ignored
+    signal stays ignored across exec, and Python then installs no KeyboardInterrupt handler): a Ctrl-C from
+    a terminal, sent to the whole process group, reaches only this process, which stops the sweep cleanly
+    instead of the workers dying mid-chunk. Outside the main thread nothing is changed."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 class DaskRunner:
     """A dask.distributed cluster: a LocalCluster started here (``local(n)``: n worker processes with one
     thread each) or an existing scheduler (``connect(address)``). Each task is one chunk."""
@@ -65,9 +87,12 @@ class DaskRunner:
         import dask
         from dask.distributed import Client, LocalCluster
         n = int(workers or os.cpu_count() or 1)
-        with dask.config.set(cls.LOCAL_CONFIG):
+        with dask.config.set(cls.LOCAL_CONFIG), _sigint_ignored_by_children():
+            # every server on loopback: the scheduler, the workers, and the scheduler's HTTP server (the dashboard
+            # routes, /info, /json: ":0" would listen on every interface); docs/security.md
             cluster = LocalCluster(  # type: ignore[no-untyped-call]  # distributed leaves it unannotated
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+                n_workers=n, threads_per_worker=1, processes=True, host=LOOPBACK, dashboard_address=f"{LOOPBACK}:0",
+                worker_dashboard_address=None, silence_logs=logging.ERROR)
             client = Client(cluster)  # type: ignore[no-untyped-call]  # as LocalCluster
         return cls(client, cluster, f"dask LocalCluster, {n} worker process{'es' if n != 1 else ''}")
 
