@@ -103,8 +103,7 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
 # ---------------------------------------------------------------- command
 
 def _read_config(args: argparse.Namespace) -> tuple[Any, str, Grid, Variants]:
-    import tomllib
-
+    import avservo.config
     from avservo import compare
     from avservo import sweep
     if args.config is None:
@@ -117,8 +116,8 @@ def _read_config(args: argparse.Namespace) -> tuple[Any, str, Grid, Variants]:
     if not p.is_file():
         raise UsageError(f"config file '{p}' not found")
     try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        doc = avservo.config.parse_toml(p.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as e:  # ConfigError: invalid TOML, or nested too deeply
         raise UsageError(f"config file '{p}' is not valid TOML: {one_line(e)}") from None
     try:
         base, source, grid, var = compare.parse_doc(doc, p.parent, quick=args.quick)
@@ -184,7 +183,9 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if not resume:
             store.clear()
             store.start(plan, signals=None, command="avservo " + shlex.join(list(argv)))
-        done = store.done_ids(plan.fingerprint)
+        done = store.done_ids(plan=plan)
+        for f, why in store.set_aside:  # a damaged or inconsistent part: renamed *.bad, its runs run again
+            console.print(f"set aside '{f}' ({why}); its runs run again", soft_wrap=True)
         todo = [i for i in range(plan.n_runs) if i not in done]
         console.print(f"avservo compare: {plan.n_runs} runs ({len(cases.cells)} cells x {len(grid.controllers)} "
                       f"controllers x {grid.seeds} seeds, {grid.duration:g} s each) on {runner.describe()}"

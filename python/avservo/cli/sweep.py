@@ -150,17 +150,37 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
         raise UsageError(one_line(e)) from None
     except ValueError as e:  # SpecError, ConfigError
         raise UsageError(f"spec file '{args.spec}': {one_line(e)}") from None
+    if spec.base_outside:
+        console.print(f"note: the base config is '{spec.base_file}', outside the working directory (recorded in "
+                      "sweep.json with its SHA-256)", soft_wrap=True)
+    from avservo.sweep import plan as sweep_plan
+    n_pts = sweep_plan.n_points(spec)
+    if args.dry_run and n_pts > sweep_plan.DRY_RUN_FULL:  # a sample of the points: instant at any size
+        pre = sweep_plan.preview(spec)
+        if pre.first_error is not None and spec.invalid == "error":
+            raise UsageError(f"spec file '{args.spec}': {pre.first_error} ({pre.n_bad} invalid of {pre.checked} points "
+                             "checked)")
+        _print_plan(console, spec, pre.n_points, f"{pre.checked} of {pre.n_points} points checked (spread over the "
+                    "plan; a run checks every point before it starts)"
+                    + (f", {pre.n_bad} of them kept as config_error rows" if pre.n_bad else ", all valid"))
+        return 0
     try:
-        if len(spec.axes) and _n_points(spec) > 20000:
-            with console.status(f"validating {_n_points(spec)} points"):
+        if n_pts > 20000:
+            with console.status(f"validating {n_pts} points"):
                 plan = sweep.make_plan(spec, signals=sig)
         else:
             plan = sweep.make_plan(spec, signals=sig)
     except ValueError as e:
         raise UsageError(f"spec file '{args.spec}': {one_line(e)}") from None
 
+    if sig:  # before anything runs: how much --signals stores, and chunks capped to fit in memory
+        est = sweep_plan.signal_estimate(plan, sig)
+        console.print(f"--signals: about {_bytes(est.per_run_bytes)} per run, {_bytes(est.total_bytes)} for the "
+                      f"{plan.n_runs} runs (uncompressed; zstd-compressed in signals/), chunks of at most "
+                      f"{est.chunk_cap} run{'s' if est.chunk_cap != 1 else ''}", soft_wrap=True)
     if args.dry_run:
-        _print_plan(console, plan, args)
+        _print_plan(console, spec, plan.n_points, "every point valid"
+                    + (f" except {len(plan.invalid)} kept as config_error rows" if plan.invalid else ""))
         return 0
 
     out = Path(args.out)
@@ -202,7 +222,9 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
             store.start(plan, signals=sig, command="avservo " + shlex.join(list(argv)))
         elif not (out / "base.toml").exists():
             store.write_copies(plan)
-        done = store.done_ids(plan.fingerprint)
+        done = store.done_ids(plan=plan)
+        for f, why in store.set_aside:  # a damaged or inconsistent part: renamed *.bad, its runs run again
+            console.print(f"set aside '{f}' ({why}); its runs run again", soft_wrap=True)
         n_invalid = sweep.record_invalid(plan, store, done)
         todo = [i for i in range(plan.n_runs) if i not in done]
         resumed = len(done) - n_invalid if prev is not None else 0
@@ -243,15 +265,11 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
         store.unlock()
 
 
-def _n_points(spec: Spec) -> int:
-    if spec.design != "grid":
-        assert spec.samples is not None  # a random / lhs design has samples
-        return int(spec.samples)
-    n = 1
-    for a in spec.axes:
-        assert a.values is not None  # a grid axis has values
-        n *= len(a.values)
-    return n
+def _bytes(n: int) -> str:
+    for unit, k in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= k:
+            return f"{n / k:.3g} {unit}"
+    return f"{n} bytes"
 
 
 def _range(xs: Sequence[int]) -> Optional[list[int]]:
@@ -378,10 +396,9 @@ def _print_summary(console: Console, plan: Plan, summ: Mapping[str, Any], out: P
                   soft_wrap=True)
 
 
-def _print_plan(console: Console, plan: Plan, args: argparse.Namespace) -> None:
+def _print_plan(console: Console, sp: Spec, n_points: int, checked: str) -> None:
     from rich.markup import escape
     from rich.table import Table
-    sp = plan.spec
     tb = Table(title=f"avservo sweep --dry-run: {sp.name}", show_header=True, header_style="bold")
     tb.add_column("axis")
     tb.add_column("fields")
@@ -392,6 +409,5 @@ def _print_plan(console: Console, plan: Plan, args: argparse.Namespace) -> None:
                 else f"[{_fmt(a.range[0])}, {_fmt(a.range[1])}] {a.scale}")  # type: ignore[index]
         tb.add_row(escape(a.name), escape(", ".join(a.fields)), escape(vals))
     console.print(tb)
-    console.print(f"{plan.n_points} points x {sp.n_seeds} seed{'s' if sp.n_seeds != 1 else ''} = {plan.n_runs} runs; "
-                  f"base: {sp.base_source}; metrics: {', '.join(sp.metrics)}; every point valid"
-                  + (f" except {len(plan.invalid)} kept as config_error rows" if plan.invalid else ""), soft_wrap=True)
+    console.print(f"{n_points} points x {sp.n_seeds} seed{'s' if sp.n_seeds != 1 else ''} = {n_points * sp.n_seeds} runs; "
+                  f"base: {sp.base_source}; metrics: {', '.join(sp.metrics)}; {checked}", soft_wrap=True)

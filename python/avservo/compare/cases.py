@@ -303,6 +303,10 @@ def make_plan(base: Any, grid: Grid, var: Variants, base_source: str = "") -> tu
     the case) and its cases."""
     pb = prepared_base(base, grid)
     cases = build_cases(base, grid, var)
+    n = len(cases.ids) * grid.seeds
+    if n > sweep.spec.MAX_RUNS:
+        raise sweep.SpecError(f"[grid]: {n:,} runs ({len(cases.ids)} cases x {grid.seeds} seeds) is more than "
+                              f"{sweep.spec.MAX_RUNS:,}, the most runs of one sweep; give fewer seeds or levels")
     axis = sweep.Axis("case", (), tuple(cases.ids), derive=lambda k: cases.overrides[k])
     spec = sweep.Spec(base=pb, base_source=base_source or "base config", axes=[axis], seeds=tuple(range(grid.seeds)),
                   metrics=METRIC_NAMES, window=float(grid.window), invalid="error", name="compare")

@@ -80,6 +80,8 @@ def parse_doc(doc: Mapping[str, Any], base_dir: Any = None, quick: bool = False)
             upd[k] = _number(v, w, 0.0, True)
         elif k == "seeds":
             upd[k] = _integer(v, w, 2)
+            if upd[k] > spec.MAX_RUNS:
+                raise sweep.SpecError(f"{w}: {upd[k]} is more than {spec.MAX_RUNS:,}, the most runs of one sweep")
         elif k == "max_steps_per_s":
             upd[k] = _integer(v, w, 1)
         elif k == "controllers":

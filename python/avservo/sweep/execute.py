@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
 import numpy as np
 
 from avservo.sweep.chunk import run_chunk
-from avservo.sweep.plan import Plan, make_plan
+from avservo.sweep.plan import Plan, make_plan, signal_estimate
 from avservo.sweep.runners import ThreadRunner
 from avservo.sweep.spec import Spec, load_spec
 from avservo.sweep.store import Store, StoreError
@@ -35,7 +35,11 @@ CHUNK_MAX = 2000
 INFLIGHT_PER_WORKER = 2
 
 
-def chunk_size(remaining: int, workers: int, per_run_s: Optional[float], fixed: Optional[int] = None) -> int:
+STOP_GRACE_S = 10.0        # after a stop request, chunks still in flight this long are abandoned
+
+
+def chunk_size(remaining: int, workers: int, per_run_s: Optional[float], fixed: Optional[int] = None,
+               cap: Optional[int] = None) -> int:
     """Runs in the next chunk.
 
     - before any chunk has finished: CHUNK_FIRST runs (the first wave measures the cost per run);
@@ -46,14 +50,15 @@ def chunk_size(remaining: int, workers: int, per_run_s: Optional[float], fixed: 
       work), and the progress bar moves about once a second per worker;
     - never more than remaining / (2 workers), so the end of the sweep still keeps every worker busy,
       and never more than CHUNK_MAX (2000) runs, so a chunk's result stays small.
-    ``fixed`` (--chunk-size) overrides all of this."""
+    ``fixed`` (--chunk-size) overrides all of this; ``cap`` (the signals' memory, :func:`signal_estimate`)
+    bounds every chunk, fixed or not."""
     if fixed:
-        return max(1, min(int(fixed), remaining))
-    if per_run_s is None:
-        n = CHUNK_FIRST
+        n = int(fixed)
     else:
-        n = int(CHUNK_TARGET_S / max(per_run_s, 1e-6))
-    n = min(n, CHUNK_MAX, math.ceil(remaining / (2 * max(workers, 1))))
+        n = CHUNK_FIRST if per_run_s is None else int(CHUNK_TARGET_S / max(per_run_s, 1e-6))
+        n = min(n, CHUNK_MAX, math.ceil(remaining / (2 * max(workers, 1))))
+    if cap is not None:
+        n = min(n, int(cap))
     return max(1, min(n, remaining))
 
 
@@ -89,13 +94,14 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
     workers = runner.workers
     metrics = tuple(plan.spec.metrics)
     sig = tuple(signals) if signals else None
+    cap = signal_estimate(plan, sig).chunk_cap if sig else None
     error: Optional[BaseException] = None
 
     def submit_more() -> None:
         nonlocal pos
         while pos < len(pending) and len(inflight) < INFLIGHT_PER_WORKER * workers and not should_stop() \
                 and error is None:
-            n = chunk_size(len(pending) - pos, workers, per_run, fixed_chunk)
+            n = chunk_size(len(pending) - pos, workers, per_run, fixed_chunk, cap)
             ids = pending[pos:pos + n]
             pos += n
             items = []
@@ -109,7 +115,16 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
             st.chunk_sizes.append(len(ids))
 
     submit_more()
+    t_stop: Optional[float] = None   # when the stop was first seen
     while inflight:
+        if t_stop is None and should_stop():
+            t_stop = time.perf_counter()
+        if t_stop is not None and time.perf_counter() - t_stop > STOP_GRACE_S:
+            for f in inflight:  # a lost worker, a chunk far longer than planned: their runs are run on resume
+                f.cancel()
+            inflight.clear()
+            st.stopped = True
+            break
         try:
             fut = done_q.get(timeout=0.2)
         except queue.Empty:
@@ -184,7 +199,7 @@ def sweep(spec: Spec | str | Path, out: str | Path, *, runner: Any = None, worke
             prev = None
         if prev is None:
             store.start(plan, signals=signals, command="avservo.study.sweep")
-        done = store.done_ids(plan.fingerprint)
+        done = store.done_ids(plan=plan)
         record_invalid(plan, store, done)
         todo = [i for i in range(plan.n_runs) if i not in done]
         if todo:

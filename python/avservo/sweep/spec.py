@@ -21,6 +21,15 @@ if TYPE_CHECKING:
 DESIGNS = ("grid", "random", "lhs")
 
 
+MAX_RUNS = 1_000_000
+"""The most runs one sweep plans (points x seeds), and so the most points of an axis, samples or seeds:
+checked from the spec's numbers before any point is made. A larger study is several sweeps."""
+
+
+SEED_MAX = 2**63 - 1
+"""The largest seed a sweep takes: the results table stores seeds as int64 (the config allows up to 2^64 - 1)."""
+
+
 @dataclass(frozen=True)
 class Axis:
     """One swept quantity: a column of the table, set into one or more config fields."""
@@ -58,6 +67,16 @@ class Spec:
     name: str = "sweep"
     path: Optional[Path] = None
     text: Optional[str] = None
+    base_file: Optional[Path] = None  # [base] config = FILE, resolved (symlinks too)
+
+    @property
+    def base_outside(self) -> bool:
+        """True if the base config file lies outside the working directory (said on the console, and kept
+        in sweep.json with its SHA-256)."""
+        if self.base_file is None:
+            return False
+        cwd = Path.cwd().resolve()
+        return cwd != self.base_file and cwd not in self.base_file.parents
 
     @property
     def n_seeds(self) -> int:
@@ -91,11 +110,13 @@ def _num(v: Any, where: str, *, positive: bool = False) -> float:
     return float(v)
 
 
-def _int(v: Any, where: str, lo: int = 0) -> int:
+def _int(v: Any, where: str, lo: int = 0, hi: Optional[int] = None, what: str = "") -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise SpecError(f"{where}: expected an integer, got {v!r}")
     if v < lo:
         raise SpecError(f"{where}: must be >= {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise SpecError(f"{where}: {v} is more than {hi:,}{what}")
     return v
 
 
@@ -115,6 +136,8 @@ def _space(v: Any, where: str, log: bool) -> list[float]:
         raise SpecError(f"{where}: num must be an integer, got {n!r}")
     if n < 1:
         raise SpecError(f"{where}: empty axis (num = {n}); give num >= 1")
+    if n > MAX_RUNS:
+        raise SpecError(f"{where}: num = {n} is more than {MAX_RUNS:,}, the most runs of one sweep")
     if log:
         if not (a > 0 and b > 0):
             raise SpecError(f"{where}: logspace endpoints must be > 0; they are values, not exponents "
@@ -202,6 +225,10 @@ def parse_base(b: Any, base_dir: Optional[Path] = None, where: str = "[base]") -
     _unknown(b, _BASE_KEYS, where)
     if "preset" in b and "config" in b:
         raise SpecError(f"{where}: give preset or config, not both")
+    if "config" in b and not (isinstance(b["config"], str) and b["config"]):
+        raise SpecError(f"{where} config: expected a file name (a string), got {b['config']!r}")
+    if "preset" in b and not isinstance(b["preset"], str):
+        raise SpecError(f"{where} preset: expected a preset name (a string), got {b['preset']!r}")
     try:
         if "config" in b:
             p = Path(b["config"])
@@ -254,7 +281,7 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
     else:
         if "samples" not in sw:
             raise SpecError(f"[sweep] samples: design = {design!r} needs the number of points, e.g. samples = 100")
-        samples = _int(sw["samples"], "[sweep] samples", 1)
+        samples = _int(sw["samples"], "[sweep] samples", 1, MAX_RUNS, ", the most runs of one sweep")
     dseed = _int(sw.get("seed", 0), "[sweep] seed", 0)
     seeds = None
     if "seeds" in sw:
@@ -262,11 +289,14 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
         if isinstance(s, list):
             if not s:
                 raise SpecError("[sweep] seeds: empty list")
-            seeds = tuple(_int(x, "[sweep] seeds", 0) for x in s)
+            if len(s) > MAX_RUNS:
+                raise SpecError(f"[sweep] seeds: {len(s)} seeds is more than {MAX_RUNS:,}, the most runs of one sweep")
+            seeds = tuple(_int(x, "[sweep] seeds", 0, SEED_MAX, " (2^63 - 1), the largest seed the results table "
+                               "stores") for x in s)
             if len(set(seeds)) != len(seeds):
                 raise SpecError(f"[sweep] seeds: repeated seed in {list(seeds)}")
         else:
-            ns = _int(s, "[sweep] seeds", 1)
+            ns = _int(s, "[sweep] seeds", 1, MAX_RUNS, ", the most runs of one sweep")
             seeds = tuple(range(ns))
     metrics = sw.get("metrics", list(DEFAULT_METRICS))
     if not isinstance(metrics, list) or not metrics:
@@ -310,22 +340,34 @@ def parse_spec(doc: Mapping[str, Any], base_dir: Optional[Path] = None, *, name:
             raise SpecError(f"field {f!r} and the whole {m.group(1)}.{m.group(2)} are both swept")
     if seeds is not None and "sampling.seed" in flds:
         raise SpecError("[sweep] seeds and an axis on sampling.seed: use one or the other")
+    n_points = samples if samples is not None else math.prod(len(a.values or ()) for a in axes)
+    n_runs = n_points * (len(seeds) if seeds else 1)
+    if n_runs > MAX_RUNS:
+        shape = " x ".join(str(len(a.values or ())) for a in axes) if samples is None else f"{samples} samples"
+        raise SpecError(f"spec: {n_runs:,} runs ({shape} points x {len(seeds) if seeds else 1} seeds) is more than "
+                        f"{MAX_RUNS:,}, the most runs of one sweep; use fewer points, or split the study into sweeps")
+    bfile = None
+    bdoc = doc.get("base", {})
+    if isinstance(bdoc, dict) and isinstance(bdoc.get("config"), str):
+        bfile = Path(bdoc["config"]) if Path(bdoc["config"]).is_absolute() or base_dir is None else base_dir / bdoc["config"]
+        bfile = bfile.resolve()
     return Spec(base=base, base_source=source, axes=axes, design=design, samples=samples, design_seed=dseed,
-                seeds=seeds, metrics=tuple(metrics), window=window, invalid=invalid, name=sname)
+                seeds=seeds, metrics=tuple(metrics), window=window, invalid=invalid, name=sname, base_file=bfile)
 
 
 def load_spec(path: str | Path) -> Spec:
     """A Spec from a TOML file."""
-    import tomllib
+    import avservo.config
+    from avservo.config import ConfigError
 
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"spec file '{p}' not found")
     text = p.read_text(encoding="utf-8")
     try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SpecError(f"invalid TOML: {e}") from None
+        doc = avservo.config.parse_toml(text)
+    except ConfigError as e:
+        raise SpecError(str(e)) from None
     spec = parse_spec(doc, p.parent, name=p.stem)
     spec.path, spec.text = p, text
     return spec

@@ -97,6 +97,7 @@ class Store:
         self._lock: Any = None  # a filelock.FileLock while held
         self._seq = 0
         self._schema: Optional[pa.Schema] = None
+        self.set_aside: list[tuple[Path, str]] = []   # parts the last done_ids() renamed *.bad, and why
 
     # -- opening
     def lock(self) -> None:
@@ -141,6 +142,10 @@ class Store:
         """Remove this module's files from DIR (for --force), leaving other files alone."""
         import shutil
         for d in (self.parts, self.sigdir, self.out / "figures"):
+            if d.is_symlink():  # removing it whole would follow the link out of DIR: refused
+                raise StoreError(f"'{d}' is a symbolic link; --force removes only files inside '{self.out}': remove "
+                                 "the link yourself, or choose another --out")
+        for d in (self.parts, self.sigdir, self.out / "figures"):
             if d.is_dir():
                 shutil.rmtree(d)
         for f in (self.results, self.manifest, self.out / "summary.md", self.out / "summary.json",
@@ -164,7 +169,7 @@ class Store:
                "design": sp.design, "axes": [{"name": a.name, "fields": list(a.fields), "source": a.source,
                                               "scale": a.scale} for a in sp.axes],
                "metrics": list(sp.metrics), "window": sp.window, "signals": list(signals) if signals else None,
-               "base": sp.base_source, "command": command,
+               "base": sp.base_source, "base_file": _file_record(sp.base_file, sp.base_outside), "command": command,
                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         self.write_copies(plan)
         atomic.write_text(self.manifest, json.dumps(man, indent=1))  # last: it marks the directory as this sweep's
@@ -182,32 +187,92 @@ class Store:
     def _part_files(self, d: Path) -> list[Path]:
         return sorted(d.glob("part-*.parquet")) if d.is_dir() else []
 
-    def done_ids(self, fingerprint: Optional[str] = None) -> set[int]:
-        """Run ids in the finished part files; leftover temporary files are removed, an unreadable part is
-        set aside (renamed *.bad) so that its runs are run again. With ``fingerprint``, a part written by
-        another sweep (its schema metadata) is refused (StoreError)."""
+    def check_results_file(self) -> None:
+        """StoreError if DIR/results.parquet exists and is not a regular file (a directory, say): the merge
+        could not replace it, and it is not this module's to remove."""
+        r = self.results
+        if (r.exists() or r.is_symlink()) and (r.is_symlink() or not r.is_file()):
+            raise StoreError(f"'{r}' is not a regular file; move it away (the results are in '{self.parts}') and "
+                             "re-run the same command")
+
+    def done_ids(self, fingerprint: Optional[str] = None, *, plan: Optional[Plan] = None) -> set[int]:
+        """Run ids in the finished part files; leftover temporary files are removed. Every part is read
+        whole (each data page decoded), so a damaged one is set aside (renamed *.bad, listed in
+        :attr:`set_aside`) and its runs are run again. With ``plan``, a part must also have every column of
+        the plan's table, run ids of the plan only, each once, and (with --signals) a readable signals part
+        of the same runs; one that does not is set aside too. With ``fingerprint`` (``plan``'s by default),
+        a part written by another sweep (its schema metadata) is refused (StoreError): nothing is renamed."""
         import pyarrow.parquet as pq
+        if plan is not None and fingerprint is None:
+            fingerprint = plan.fingerprint
+        self.check_results_file()
         for d in (self.parts, self.sigdir):
             if d.is_dir():
                 for tmp in d.glob(".*.tmp"):
                     tmp.unlink(missing_ok=True)
+        need = set(schema(plan).names) if plan is not None else {"run_id"}
         done: set[int] = set()
         seq = 0
+        bad: list[tuple[Path, str]] = []
         for f in self._part_files(self.parts):
             seq = max(seq, int(re.sub(r"\D", "", f.stem) or 0))
             try:
-                tab = pq.read_table(f, columns=["run_id"])
-                ids: list[Any] = tab.column("run_id").to_pylist()  # int64, never null (the schema)
+                tab = pq.read_table(f)  # every page: a damaged page fails here, not in the merge
                 meta = json.loads((tab.schema.metadata or {}).get(b"avservo.sweep", b"{}"))
-            except Exception:  # noqa: BLE001 - a damaged file: its runs are redone
-                f.rename(f.with_suffix(".parquet.bad"))
+            except Exception as e:  # noqa: BLE001 - a damaged file (any of pyarrow's errors): its runs are redone
+                bad.append((f, f"unreadable: {type(e).__name__}"))
                 continue
             if fingerprint is not None and meta.get("fingerprint") != fingerprint:
                 raise StoreError(f"'{f}' belongs to another sweep (fingerprint {meta.get('fingerprint')}); use "
                                  "--force to start over, or choose another --out")
-            done.update(int(i) for i in ids)
+            why = self._part_problem(tab, need, plan)
+            if why is None and plan is not None and self.sigdir.is_dir() and (self.sigdir / f.name).exists():
+                why = self._signals_problem(self.sigdir / f.name, tab)
+            if why is not None:
+                bad.append((f, why))
+                continue
+            done.update(int(i) for i in tab.column("run_id").to_numpy())  # checked: integers, no null
+        for f, why in bad:
+            f.rename(f.with_suffix(".parquet.bad"))
+            s = self.sigdir / f.name
+            if s.exists():
+                s.rename(s.with_suffix(".parquet.bad"))
+        self.set_aside = [(f.with_suffix(".parquet.bad"), why) for f, why in bad]
         self._seq = seq
         return done
+
+    @staticmethod
+    def _part_problem(tab: pa.Table, need: set[str], plan: Optional[Plan]) -> Optional[str]:
+        """Why a readable part cannot be taken as finished runs, or None."""
+        missing = sorted(need - set(tab.column_names))
+        if missing:
+            return f"missing column {missing[0]!r}"
+        rid = tab.column("run_id")
+        if rid.null_count:
+            return "a null run_id"
+        ids = np.asarray(rid.to_numpy(zero_copy_only=False))
+        if ids.dtype.kind not in "iu":
+            return f"run_id of type {rid.type}"
+        if np.unique(ids).size != ids.size:
+            return "a run_id twice"
+        if plan is not None and ids.size and (int(ids.min()) < 0 or int(ids.max()) >= plan.n_runs):
+            out = ids[(ids < 0) | (ids >= plan.n_runs)]
+            return f"run id {int(out[0])} outside the plan's 0..{plan.n_runs - 1}"
+        return None
+
+    @staticmethod
+    def _signals_problem(path: Path, tab: pa.Table) -> Optional[str]:
+        import pyarrow.parquet as pq
+        try:
+            st = pq.read_table(path)
+            ids = set(st.column("run_id").to_pylist())
+        except Exception as e:  # noqa: BLE001 - a damaged signals file: the chunk's runs are redone
+            return f"its signals part is unreadable ({type(e).__name__})"
+        ok_rows = {int(r) for r, s in zip(tab.column("run_id").to_numpy(), tab.column("status").to_pylist())
+                   if s == "ok"} if "status" in tab.column_names else set()
+        if not ok_rows <= ids:
+            return "its signals part lacks runs of the part"
+        return None
 
     def write_part(self, plan: Plan, cols: Mapping[str, Any], sig: Optional[Mapping[int, Mapping[str, np.ndarray]]]) -> Path:
         """Write one chunk's rows (and signals) as a part file, atomically; its path."""
@@ -235,12 +300,26 @@ class Store:
         import pyarrow.parquet as pq
         from avservo import atomic
 
+        self.check_results_file()
         sch = schema(plan)
-        tabs = [pq.read_table(f).cast(sch) for f in self._part_files(self.parts)]
+        tabs = [pq.read_table(f).select(sch.names).cast(sch) for f in self._part_files(self.parts)]
         tab = pa.concat_tables(tabs) if tabs else sch.empty_table()
         tab = _dedupe_sorted(tab)
         atomic.write_with(self.results, lambda p: pq.write_table(tab, p, compression="zstd"), suffix=".parquet")
         return tab
+
+
+def _file_record(path: Optional[Path], outside: bool) -> Optional[dict[str, Any]]:
+    """The base config file's provenance: its resolved path, SHA-256, and whether it is outside the working
+    directory (None without a base config file)."""
+    if path is None:
+        return None
+    import hashlib
+    try:
+        sha: Optional[str] = hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        sha = None
+    return {"path": str(path), "sha256": sha, "outside_working_directory": outside}
 
 
 def _dedupe_sorted(tab: pa.Table) -> pa.Table:
