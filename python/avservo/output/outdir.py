@@ -4,7 +4,9 @@
   one, not holding files unless ``--force``) and creates a staging directory beside it
   (``.NAME.avservo-staging-PID-XXXX``), which proves the place writable.
 - The command writes every file into the staging directory, each through :mod:`avservo.atomic`.
-- :meth:`OutputSet.commit` moves the files into DIR and writes ``manifest.json`` last: every file of
+- :meth:`OutputSet.commit` writes ``manifest.json`` into the staging directory (so a full disk fails
+  before DIR changes), checks that no path leads out of DIR through a symlink, then moves the files
+  into DIR by renames and the manifest last: every file of
   the set with its size and SHA-256, the command and the avservo version. A DIR without a manifest is
   incomplete. Before the move, the files of the previous set that its manifest lists are removed, so
   ``--force`` replaces the whole output set: no file of an earlier run stays beside the new ones.
@@ -175,15 +177,16 @@ class OutputSet:
                          for r in rels]}
         text = json.dumps(man, indent=1) + "\n"
         dest = self._full
+        # the manifest is written in the staging directory first: from here on only renames, which need no space
+        # (a full disk fails here, before DIR changes)
+        atomic.write_text(self.work / MANIFEST, text)
         if not dest.exists():
-            atomic.write_text(self.work / MANIFEST, text)
             try:
                 os.rename(self.work, dest)  # the whole set appears at once
                 self._made = []
                 return self.path
             except OSError:
                 pass  # DIR appeared meanwhile: move file by file below
-            (self.work / MANIFEST).unlink()
         dest.mkdir(exist_ok=True)
         old = read_manifest(dest)
         new = {r.as_posix() for r in rels}
@@ -204,7 +207,7 @@ class OutputSet:
             target = dest / r
             target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(self.work / r, target)
-        atomic.write_text(dest / MANIFEST, text)
+        os.replace(self.work / MANIFEST, dest / MANIFEST)  # last: DIR holds the new set
         shutil.rmtree(self.work, ignore_errors=True)
         self._made = []
         return self.path
