@@ -200,10 +200,17 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
         tab = store.merge(plan)
     except sweep.StoreError as e:  # e.g. a part written by another comparison
         raise UsageError(str(e)) from None
+    except OSError as e:  # a full disk while writing the table or the manifest: the parts are kept
+        raise UsageError(f"cannot write to --out '{out}' ({e.strerror or e}); the finished runs are kept in "
+                         f"'{out / 'store' / 'parts'}': free space and re-run the same command") from None
     finally:
         runner.close()
         store.unlock()
-    _write_outputs(out, args, argv, base, source, grid, var, tab, cases, (wall_runs, ran, engine, t_start), console)
+    try:
+        _write_outputs(out, args, argv, base, source, grid, var, tab, cases, (wall_runs, ran, engine, t_start), console)
+    except OSError as e:  # a full disk while writing the report: the runs are kept in the store
+        raise UsageError(f"cannot write to --out '{out}' ({e.strerror or e}); the finished runs are kept in "
+                         f"'{out / 'store' / 'parts'}': free space and re-run the same command") from None
     return 0
 
 

@@ -259,6 +259,9 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
         return 0
     except sweep.StoreError as e:
         raise UsageError(str(e)) from None
+    except OSError as e:  # a full disk while writing the table, summary or manifest: the parts are kept
+        raise UsageError(f"cannot write to --out '{out}' ({e.strerror or e}); the finished runs are kept in "
+                         f"'{out / 'parts'}': free space and re-run the same command") from None
     finally:
         if runner is not None:
             runner.close()

@@ -141,7 +141,13 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
                 error = e
             continue
         cols = out["columns"]
-        store.write_part(plan, cols, out.get("signals"))
+        try:
+            store.write_part(plan, cols, out.get("signals"))
+        except OSError as e:  # a full disk, a lost mount: no more chunks; the parts written so far are kept
+            if error is None:
+                error = StoreError(f"cannot write to '{store.out}' ({e.strerror or e}); free space there (or choose "
+                                   "another --out)")
+            continue
         nf = sum(1 for s in cols["status"] if s != "ok")
         for s in cols["status"]:
             st.by_status[s] = st.by_status.get(s, 0) + 1

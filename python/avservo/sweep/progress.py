@@ -54,7 +54,7 @@ def run_with_progress(console: Console, plan: Plan, store: Store, runner: _Runne
     names the avservo command in the bar and the messages (`avservo compare` runs its grid through this too)."""
     from .execute import execute
     from .reading import table_columns
-    from .store import load_results
+    from .store import StoreError, load_results
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
@@ -89,6 +89,12 @@ def run_with_progress(console: Console, plan: Plan, store: Store, runner: _Runne
                   "same command to run the rest", file=sys.stderr)
             runner.close(wait=False)
             return None, 130
+        except StoreError as e:  # the store cannot be written (a full disk): say so, keep what is written
+            prog.stop()
+            n = len(store.done_ids())
+            print(f"avservo {command}: error: {e}; {n} of {plan.n_runs} runs done and kept; then re-run the same "
+                  "command to resume", file=sys.stderr)
+            return None, 1
         except Exception as e:  # noqa: BLE001 - a crashed chunk (worker lost, ...): keep what finished
             prog.stop()
             n = len(store.done_ids())
