@@ -28,6 +28,7 @@ nav:
       - avservo compare: compare.md
       - The comparison report: compare-output/report.md
       - Modelling choices: choices.md
+      - Security and faults: security.md
       - Notation: notation.md
       - avservo reproduce: reproduction.md
       - The reproduction report: reproduction-output/report.md
