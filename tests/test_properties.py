@@ -265,7 +265,12 @@ def test_load_result_on_mutated_files(saved_arrays, data):
         key = data.draw(st.sampled_from(sorted(a) + ["meta"]))
         how = data.draw(st.sampled_from(["replace", "drop", "truncate", "meta"]))
         if how == "meta" or key == "meta":
-            meta = json.loads(str(a["meta_json"]))
+            try:                                         # an earlier draw may have replaced or dropped it
+                meta = json.loads(str(a["meta_json"]))
+            except (KeyError, ValueError):
+                continue
+            if not isinstance(meta, dict) or not meta:
+                continue
             k = data.draw(st.sampled_from(sorted(meta)))
             meta[k] = data.draw(st.one_of(scalar, st.lists(scalar, max_size=2), st.none()))
             a["meta_json"] = np.array(json.dumps(meta))
