@@ -13,6 +13,7 @@ import json
 import math
 import os
 import tempfile
+import warnings
 import zipfile
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
@@ -338,12 +339,15 @@ def test_controller_step_arguments(calls, mode):
                 o = o[::2]
             out = o
         try:
-            tau = c.step(t, q, qdot, y_c=y_c, out=out, q_exposure=q_e, t_exposure=t_e)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                tau = c.step(t, q, qdot, y_c=y_c, out=out, q_exposure=q_e, t_exposure=t_e)
         except (ValueError, TypeError) as e:             # ConfigError is a ValueError
             assert str(e), type(e)
             continue
         except BaseException as e:                        # a PanicException, an OverflowError, ...: the bug
             raise AssertionError(f"{type(e).__name__}: {e}") from None
+        assert not caught, [str(w.message) for w in caught]   # e.g. numpy's ComplexWarning for a complex q
         assert tau.shape == (2,) and tau.dtype == np.float64
         assert np.all(np.isfinite(tau)), tau             # documented: always finite
         if out is not None:

@@ -540,6 +540,11 @@ fn out_array<'py>(o: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
 }
 
 fn pair(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vector2<f64>> {
+    if let Ok(u) = obj.cast::<PyUntypedArray>() {
+        if u.dtype().kind() == b'c' {  // numpy would drop the imaginary part with a warning
+            return Err(PyTypeError::new_err(format!("{field}: expected 2 real numbers, got a complex array")));
+        }
+    }
     if let Ok(a) = obj.cast::<PyArray1<f64>>() {
         let r = a.readonly();
         if let Ok(s) = r.as_slice() {
