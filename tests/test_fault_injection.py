@@ -183,7 +183,7 @@ def test_every_kind_of_damaged_part_is_set_aside_and_rerun(tmp_path, capsys, sma
         assert len(sweep.load_signals(out, rid)["e_c_1"]) == 101
 
 
-def test_a_part_of_another_sweep_is_refused_and_nothing_renamed(tmp_path, small):
+def test_a_part_of_another_sweep_is_refused_and_nothing_renamed(tmp_path, capsys, small):
     spec, done, _ = small
     out = tmp_path / "out"
     shutil.copytree(done, out)
@@ -192,20 +192,18 @@ def test_a_part_of_another_sweep_is_refused_and_nothing_renamed(tmp_path, small)
     meta = json.loads(tab.schema.metadata[b"avservo.sweep"])
     meta["fingerprint"] = "0" * 32
     pq.write_table(tab.replace_schema_metadata({b"avservo.sweep": json.dumps(meta)}), part)
-    r = subprocess.run([sys.executable, "-m", "avservo.cli", "sweep", str(spec), "--out", str(out), "--signals", "e_c"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "--force" in one_line(r.stderr)
+    rc = main(["sweep", str(spec), "--out", str(out), "--signals", "e_c"])
+    assert rc == 2 and "--force" in one_line(capsys.readouterr().err)
     assert sorted(x.name for x in (out / "parts").iterdir()) == sorted(x.name for x in (done / "parts").iterdir())
 
 
-def test_an_unreadable_manifest_is_refused_with_the_way_out(tmp_path, small):
+def test_an_unreadable_manifest_is_refused_with_the_way_out(tmp_path, capsys, small):
     spec, done, _ = small
     out = tmp_path / "out"
     shutil.copytree(done, out)
     (out / "sweep.json").write_text("{ half")
-    r = subprocess.run([sys.executable, "-m", "avservo.cli", "sweep", str(spec), "--out", str(out)],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "--force" in one_line(r.stderr)
+    rc = main(["sweep", str(spec), "--out", str(out)])
+    assert rc == 2 and "--force" in one_line(capsys.readouterr().err)
     assert len(list((out / "parts").glob("part-*.parquet"))) == 3
 
 

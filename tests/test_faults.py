@@ -72,6 +72,14 @@ def one_line_error(r: subprocess.CompletedProcess, rc: int = 2) -> str:
     return lines[0]
 
 
+def one_line_in_process(capsys, *argv: str, rc: int = 2) -> str:
+    """`avservo ARGV` in this process (for inputs that cannot take the machine): exit status rc, one line."""
+    got, _, err = run_cli(capsys, *argv)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert got == rc and len(lines) == 1, (got, err[-3000:])
+    return lines[0]
+
+
 def no_wall(tab: pa.Table) -> pa.Table:
     return tab.drop(["wall_s"])
 
@@ -192,13 +200,13 @@ def test_part_with_a_dropped_column_is_set_aside(tmp_path, capsys, finished):
     assert no_wall(pq.read_table(out / "results.parquet")).equals(no_wall(ref))
 
 
-def test_results_file_that_is_a_directory_is_refused_in_one_line(tmp_path, finished):
+def test_results_file_that_is_a_directory_is_refused_in_one_line(tmp_path, capsys, finished):
     spec, _ = finished
     out = copy_sweep(spec.parent / "ref", tmp_path / "out")
     (out / "results.parquet").unlink()
     (out / "results.parquet").mkdir()
     (out / "results.parquet" / "mine.txt").write_text("keep me")
-    msg = one_line_error(cli("sweep", str(spec), "--out", str(out), "--no-figures"))
+    msg = one_line_in_process(capsys, "sweep", str(spec), "--out", str(out), "--no-figures")
     assert "is not a regular file" in msg
     assert (out / "results.parquet" / "mine.txt").read_text() == "keep me"
     assert len(list((out / "parts").glob("part-*.parquet"))) == 3
@@ -251,27 +259,27 @@ def test_sizes_and_bad_types_in_a_spec_are_one_line(tmp_path, label):
     assert not (tmp_path / "out").exists()
 
 
-def test_compare_seeds_1e12_and_deep_toml_are_one_line(tmp_path):
+def test_compare_seeds_1e12_and_deep_toml_are_one_line(tmp_path, capsys):
     for i, text in enumerate(("[grid]\nseeds = 1000000000000\n", DEEP)):
         cfg = write(tmp_path, text, f"c{i}.toml")
-        msg = one_line_error(cli("compare", "--config", str(cfg), "--out", str(tmp_path / f"o{i}"), timeout=60))
+        msg = one_line_in_process(capsys, "compare", "--config", str(cfg), "--out", str(tmp_path / f"o{i}"))
         assert "seeds" in msg or "nested" in msg
 
 
-def test_simulate_deep_toml_is_one_line(tmp_path):
+def test_simulate_deep_toml_is_one_line(tmp_path, capsys):
     cfg = write(tmp_path, DEEP, "deep.toml")
-    assert "nested more than" in one_line_error(cli("simulate", str(cfg), "--out", str(tmp_path / "o")))
+    assert "nested more than" in one_line_in_process(capsys, "simulate", str(cfg), "--out", str(tmp_path / "o"))
 
 
 @pytest.mark.parametrize("where", ["seeds", "base", "axis"])
-def test_seeds_at_or_above_2_63_are_refused_before_running(tmp_path, where):
+def test_seeds_at_or_above_2_63_are_refused_before_running(tmp_path, capsys, where):
     big = 2**63
     body = {"seeds": _axes('[[axis]]\nfield = "camera.phi"\nvalues = [0.1]\n', f"[sweep]\nseeds = [1, {big}]\n"),
             "base": f'[base]\nset = {{ "solver.duration" = 1.0, "sampling.seed" = {big} }}\n'
                     '[[axis]]\nfield = "camera.phi"\nvalues = [0.1]\n',
             "axis": _axes(f'[[axis]]\nfield = "sampling.seed"\nvalues = [3, {big}]\n')}[where]
     spec = write(tmp_path, body)
-    msg = one_line_error(cli("sweep", str(spec), "--out", str(tmp_path / "out")))
+    msg = one_line_in_process(capsys, "sweep", str(spec), "--out", str(tmp_path / "out"))
     assert "2^63 - 1" in msg
     assert not (tmp_path / "out").exists()
 
@@ -421,7 +429,7 @@ def test_local_dask_cluster_listens_on_loopback_only():
         runner.close()
 
 
-def test_force_does_not_follow_a_symlink_out_of_the_directory(tmp_path):
+def test_force_does_not_follow_a_symlink_out_of_the_directory(tmp_path, capsys):
     outside = tmp_path / "outside"
     outside.mkdir()
     (outside / "x.txt").write_text("not yours")
@@ -430,9 +438,10 @@ def test_force_does_not_follow_a_symlink_out_of_the_directory(tmp_path):
     (d / "link").symlink_to(outside, target_is_directory=True)
     (d / "manifest.json").write_text(json.dumps({"generator": "avservo", "version": "0", "command": "x",
                                                  "files": [{"path": "link/x.txt", "bytes": 9, "sha256": ""}]}))
-    r = cli("simulate", "--preset", "default", "--duration", "0.2", "--out", str(d), "--force", "--no-figures")
+    msg = one_line_in_process(capsys, "simulate", "--preset", "default", "--duration", "0.2", "--out", str(d), "--force",
+                              "--no-figures")
     assert (outside / "x.txt").read_text() == "not yours"
-    assert "leads outside" in one_line_error(r)
+    assert "leads outside" in msg
 
 
 def test_base_config_outside_the_working_directory_is_recorded_and_said(tmp_path, capsys, monkeypatch):

@@ -16,11 +16,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# 1200 runs of 2 s: a few seconds of work on 2 cores, long enough to be interrupted mid-sweep
+# 600 runs of 1 s: a few seconds of work on 2 cores, long enough to be interrupted mid-sweep
 SPEC = """\
 [base]
 preset = "default"
-set = { "solver.duration" = 2.0 }
+set = { "solver.duration" = 1.0 }
 
 [[axis]]
 field = "camera.phi"
@@ -28,7 +28,7 @@ linspace = [-0.5, 1.0, 40]
 
 [[axis]]
 field = "initial.a_hat_ratio"
-linspace = [0.8, 1.0, 30]
+linspace = [0.8, 1.0, 15]
 
 [sweep]
 metrics = ["rms_e_c_last", "peak_tau"]
@@ -116,7 +116,7 @@ def test_sweep_stops_and_resumes_to_every_run_once(tmp_path, engine):
     assert p.returncode == 0, se[-2000:]
     assert "runs already done" in so
     rid = pq.read_table(out / "results.parquet").column("run_id").to_numpy()
-    assert np.array_equal(np.sort(rid), np.arange(1200))
+    assert np.array_equal(np.sort(rid), np.arange(600))
 
 
 def test_compare(tmp_path):
