@@ -308,6 +308,14 @@ def test_signals_are_estimated_up_front_and_chunks_capped(tmp_path, capsys, monk
     assert len(sweep.load_signals(tmp_path / "out", 5)["e_c_1"]) == 101
 
 
+def test_signals_larger_than_the_free_space_are_warned_of(tmp_path, capsys, monkeypatch):
+    import shutil
+    spec = write(tmp_path, SPEC)
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**9, 10**9 - 1000, 1000))
+    rc, _, err = run_cli(capsys, "sweep", str(spec), "--signals", "all", "--dry-run")
+    assert rc == 0 and "warning: --signals may need more than the 1 kB free" in err, err
+
+
 # ---------------------------------------------------------------- item 9: load_result
 
 @pytest.fixture(scope="module")

@@ -178,6 +178,11 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
         console.print(f"--signals: about {_bytes(est.per_run_bytes)} per run, {_bytes(est.total_bytes)} for the "
                       f"{plan.n_runs} runs (uncompressed; zstd-compressed in signals/), chunks of at most "
                       f"{est.chunk_cap} run{'s' if est.chunk_cap != 1 else ''}", soft_wrap=True)
+        free = _free_bytes(Path(args.out))
+        if free is not None and est.total_bytes > free:
+            err.print(f"avservo sweep: warning: --signals may need more than the {_bytes(free)} free where --out "
+                      f"'{args.out}' is (about {_bytes(est.total_bytes)} before compression); a full disk stops the "
+                      "sweep, keeping what finished", soft_wrap=True)
     if args.dry_run:
         _print_plan(console, spec, plan.n_points, "every point valid"
                     + (f" except {len(plan.invalid)} kept as config_error rows" if plan.invalid else ""))
@@ -266,6 +271,18 @@ def cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if runner is not None:
             runner.close()
         store.unlock()
+
+
+def _free_bytes(out: Path) -> Optional[int]:
+    """Free bytes on the file system of --out (or of its nearest existing parent), None if unknown."""
+    import shutil
+    p = out
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return int(shutil.disk_usage(p).free)
+    except OSError:
+        return None
 
 
 def _bytes(n: int) -> str:
