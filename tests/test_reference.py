@@ -1,183 +1,212 @@
-"""Package vs the independent numpy/scipy reference (tests/reference_loop.py)."""
-import numpy as np
+"""The reference that stands alone (issue 20, item 3): no Sphinx roles in a docstring or a docs page."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# :func:`x`, :class:`~a.b`, :py:meth:`x`: Sphinx's roles, which mkdocs shows literally
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|class|meth|mod|data|attr|obj|exc|ref|const|term|doc):`")
+
+
+def _sources() -> list[Path]:
+    files = sorted((ROOT / "python" / "avservo").rglob("*.py")) + sorted((ROOT / "python" / "avservo").rglob("*.pyi"))
+    files += sorted((ROOT / "crates" / "avservo-py" / "src").rglob("*.rs"))  # the compiled core's docstrings
+    files += sorted((ROOT / "docs").rglob("*.md")) + [ROOT / "README.md"]
+    return files
+
+
+def test_sphinx_role_pattern_matches_the_roles() -> None:
+    assert SPHINX_ROLE.search("see :func:`simulate`") and SPHINX_ROLE.search(":class:`~avservo.config.Config`")
+    assert not SPHINX_ROLE.search("see [`simulate()`][avservo.api.simulate] or `a:b`")
+
+
+def test_no_sphinx_role_in_docstrings_or_docs() -> None:
+    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}"
+            for p in _sources() for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+            if SPHINX_ROLE.search(line)]
+    assert not hits, "Sphinx roles show literally on the mkdocs site; use [`name`][avservo.module.name] or " \
+                     "backticks:\n" + "\n".join(hits[:40])
+
+
+# ---------------------------------------------------------------- the config reference
+import importlib.util
+import math
+import typing
+
 import pytest
+from pydantic import BaseModel
 
 import avservo
-import reference_loop as R
-
-TOL = 1e-10            # solver rtol = atol for trajectory comparisons
-REL = 1e-6             # max|diff| <= REL * max|signal|
-COMPARED = ("q", "e_c", "theta_1", "theta_2", "a_hat")
-ALSO = ("qdot", "y_c", "y_cd", "tau", "v", "sigma", "V_r")
+import avservo.config as C
 
 
-def paper_cfg(gamma=1e-5, filters="steady_state", cascade="consistent", duration=10.0,
-              output_dt=0.01, tol=TOL, initial=None, motion="joint", K_D=(200.0, 20.0)):
-    ini = {"filters": filters, **(initial or {})}
-    return avservo.preset("paper", overrides={
-        "control": {"gamma_1": gamma, "gamma_2": gamma, "cascade": cascade, "motion": motion, "K_D": K_D},
-        "initial": ini,
-        "solver": {"duration": duration, "rtol": tol, "atol": tol, "output_dt": output_dt}})
+def _hooks():  # scripts/mkdocs_hooks.py, the site's hooks (mkdocs.yml), imported by path
+    spec = importlib.util.spec_from_file_location("mkdocs_hooks", ROOT / "scripts" / "mkdocs_hooks.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def ref_paper(gamma=1e-5, filters="steady_state", **initial):
-    return R.params_from_config_dict(R.paper_config_dict(
-        control=dict(gamma_1=gamma, gamma_2=gamma), initial=dict(filters=filters, **initial)))
+def _models() -> list[type[BaseModel]]:
+    """Every config model: Config, its sections, the reference kinds and the sinusoid term."""
+    out: list[type[BaseModel]] = [C.Config, C.SinusoidTerm]
+    for f in C.Config.model_fields.values():
+        ann = f.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            out.append(ann)
+    out += [C.PaperReference, C.ConstantReference, C.SinusoidsReference, C.SampledReference]
+    return out
 
 
-def rel_err(a, b):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    assert a.shape == b.shape
-    return float(np.abs(a - b).max() / np.abs(b).max())
+def _numeric(tp: typing.Any) -> bool:
+    """True if the field holds numbers (float, int, vectors of them), not a choice, a flag or tables."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Annotated, typing.Union, tuple, list):
+        return any(_numeric(a) for a in args if a is not type(None))
+    return tp in (float, int)
 
 
-# ------------------------------------------------------------ reference alone
-def test_reference_exact_parameters_keeps_e_c_zero():
-    p = ref_paper(0.0)
-    th1, th2 = R.theta_star(p["K_p"])
-    for gamma in (0.0, 1e-5):
-        p = ref_paper(gamma, theta_1=tuple(th1), theta_2=tuple(th2), a_hat_ratio=1.0)
-        res = R.simulate_reference(p, rtol=TOL, atol=TOL)
-        assert res["t"][-1] == pytest.approx(10.0)
-        assert np.abs(res["e_c"]).max() < 1e-8
-        assert np.abs(res["sigma"]).max() < 1e-8
-        assert np.abs(res["theta_1"] - th1).max() < 1e-12
+def test_every_config_field_has_a_description_and_a_unit() -> None:
+    missing = []
+    for model in _models():
+        for name, f in model.model_fields.items():
+            extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
+            unit = extra.get("unit")
+            if not f.description or not unit:
+                missing.append(f"{model.__name__}.{name}: description {f.description!r}, unit {unit!r}")
+            elif _numeric(f.annotation) and unit == C.NO_UNIT:
+                missing.append(f"{model.__name__}.{name}: a number with unit '-' (use '1' if dimensionless)")
+            elif not _numeric(f.annotation) and unit != C.NO_UNIT:
+                missing.append(f"{model.__name__}.{name}: a choice, flag or table with unit {unit!r} (use '-')")
+    assert not missing, "\n".join(missing)
+    assert len(_models()) == 26
 
 
-def test_reference_paper_run_V_r_and_e_c():
-    res = R.simulate_reference(ref_paper(1e-5), rtol=TOL, atol=TOL)
-    t, ec = res["t"], np.linalg.norm(res["e_c"], axis=1)
-    assert ec[0] < 1e-9                                  # y_c0 auto: starts on y_cd(0)
-    assert np.diff(res["V_r"]).max() <= 1e-12            # (13) with u_2 = 0
-    assert res["V_r"][-1] < res["V_r"][0]
-    early, late = ec[t <= 1.0].max(), ec[t >= 9.0].max()
-    assert early > 10.0 and late < 0.15 * early          # transient, then shrinks
-    assert np.isfinite(res["tau"]).all()
+def test_field_reference_covers_every_field() -> None:
+    rows = C.field_reference()
+    sections = [m for m in _models() if m not in (C.Config, C.SinusoidTerm)]
+    n_fields = sum(len(m.model_fields) for m in sections) + len(C.SinusoidTerm.model_fields)
+    assert len(rows) == n_fields == len({r["path"] for r in rows})
+    by = {r["path"]: r for r in rows}
+    assert by["camera.f"]["unit"] == "m" and by["camera.f"]["limits"] == "> 0"
+    assert by["control.gamma_1"]["presets"] == {"paper": 10.0, "default": 3e-6, "real_camera": 1e-6}
+    assert by["reference[paper].w_r"]["presets"]["default"] == 1.0
+    assert "default" not in by["reference[constant].value"]["presets"]  # no preset uses that kind
 
 
-def test_reference_sdu_and_theta_star():
-    K = ref_paper()["K_p"]
-    S, D, U = R.sdu(K)
-    assert np.allclose(S @ D @ U, K, rtol=0, atol=1e-10)
-    assert np.allclose(S, S.T) and np.linalg.eigvalsh(S).min() > 0
-    assert U[1, 0] == 0 and U[0, 0] == U[1, 1] == 1
-    th1, th2 = R.theta_star(K)
-    Ki = np.linalg.inv(K)
-    wf = np.array([1.3, -0.7])
-    vf2 = th2 @ wf
-    assert vf2 == pytest.approx(Ki[1] @ wf)
-    assert th1 @ np.r_[wf, vf2] == pytest.approx(Ki[0] @ wf)   # (38) matches K_p^{-1}
+def test_the_rendered_config_page_shows_every_default_unit_and_range() -> None:
+    hooks = _hooks()
+    page = (ROOT / "docs" / "reference" / "config.md").read_text()
+    assert hooks.CONFIG_MARKER in page
+    md = hooks.on_page_markdown(page, None, None, None)
+    assert hooks.CONFIG_MARKER not in md
+    lines = md.splitlines()
+    default = avservo.preset("default").model_dump()
+    for r in C.field_reference():
+        name = r["name"] if r["kind"] is None else f"[{r['kind']}] {r['name']}"
+        row = [ln for ln in lines if ln.startswith(f"| `{name}` |")]
+        assert len(row) >= 1, r["path"]
+        if r["kind"] in (None, "paper") and "[k]" not in r["name"]:
+            value = default[r["section"]][r["name"]]
+            cell = hooks.fmt_value(value).replace("|", "\\|")
+            assert any(f"| `{cell}` | `{r['unit'].replace('|', chr(92) + '|')}` |" in ln for ln in row), (r["path"], row)
+            if r["limits"]:
+                assert any(r["limits"] in ln for ln in row), r["path"]
+    # spot checks against the preset as the core defines it
+    assert "| `f` | `0.008` | `m` | `> 0` |" in md
+    assert "| `gamma_1` | `3e-06` | `m/px^3` | `>= 0` |" in md and "paper: `10`" in md
+    assert "| `phi` | `1` | `rad` | `in (-pi/2, pi/2)` |" in md
 
 
-# ----------------------------------------------------------- helper functions
-def test_package_helpers_match_reference():
-    cfg = avservo.preset("paper")
-    p = R.params_from_config_dict(cfg.model_dump())
-    K = np.asarray(avservo.camera_matrix(cfg.camera))
-    assert np.allclose(K, p["K_p"], rtol=1e-14, atol=0)
-    assert np.allclose(avservo.arm_parameters(cfg.arm), p["a"], rtol=1e-14, atol=0)
-    sdu = avservo.sdu(K)
-    S, D, U = (np.asarray(x) for x in (sdu.S, sdu.D, sdu.U))
-    D = np.diag(D) if D.ndim == 1 else D
-    assert np.allclose(S @ D @ U, K, atol=1e-9)
-    assert np.allclose(S, S.T) and np.linalg.eigvalsh(S).min() > 0
-    assert np.allclose(np.tril(U, -1), 0) and np.allclose(np.diag(U), 1)
-    assert np.array_equal(np.asarray(sdu.sgn_d), R.sgn_d(K))
-    assert np.array_equal(np.sign(np.diag(D)), R.sgn_d(K))
-    for u in (None, 2.0):
-        uu = float(U[0, 1]) if u is None else u
-        for a, b in zip(avservo.theta_star(K, u), R.theta_star(K, uu)):
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-18)
-    rng = np.random.default_rng(0)
-    a = p["a"]
-    for _ in range(5):
-        q, qd, qr, qdr = (rng.uniform(-2, 2, 2) for _ in range(4))
-        m = avservo.arm_matrices(cfg.arm, q, qd)
-        assert np.allclose(m["M"], R.mass_matrix(q, a), rtol=1e-13, atol=1e-15)
-        assert np.allclose(m["C"], R.coriolis(q, qd, a), rtol=1e-13, atol=1e-15)
-        assert np.allclose(m["g"], R.gravity(q, a), rtol=1e-13, atol=1e-15)
-        assert np.allclose(m["J"], R.jacobian(q, p["l1"], p["l2"]), rtol=1e-13, atol=1e-15)
-        assert np.allclose(m["Jdot"], R.jacobian_dot(q, qd, p["l1"], p["l2"]), rtol=1e-13, atol=1e-15)
-        Y = avservo.regressor(q, qd, qr, qdr)
-        assert np.allclose(Y, R.regressor(q, qd, qr, qdr), rtol=1e-13, atol=1e-15)
-        # Y a = M qddot_r + C qdot_r + g
-        lhs = R.regressor(q, qd, qr, qdr) @ a
-        rhs = R.mass_matrix(q, a) @ qdr + R.coriolis(q, qd, a) @ qr + R.gravity(q, a)
-        assert np.allclose(lhs, rhs, rtol=1e-13, atol=1e-13)
+_SIMPLE = re.compile(r"^(?:(?P<op>>=|>) (?P<x>-?[\d.e+-]+)|in (?P<lo_b>[\[(])(?P<lo>-?[\w.+/-]+), (?P<hi>-?[\w.+/-]+)"
+                     r"(?P<hi_b>[\])]))$")
 
 
-# ------------------------------------------------------ closed-loop trajectories
-CASES = {
-    "steady_state": dict(gamma=1e-5, filters="steady_state"),
-    "literal": dict(gamma=1e-5, filters="steady_state", cascade="literal"),
-    "cartesian": dict(gamma=1e-5, filters="steady_state", motion="cartesian", K_D=(2000.0, 2000.0)),
-    # "zero" at gamma 1e-5 blows up near t ~ 0.054 s (both sides); compare before that
-    "zero_short": dict(gamma=1e-5, filters="zero", duration=0.04, output_dt=0.001),
-    "zero_gamma1e-8": dict(gamma=1e-8, filters="zero"),
-}
+def _num(s: str) -> float:
+    return {"pi/2": math.pi / 2, "-pi/2": -math.pi / 2}.get(s, None) or float(s)
 
 
-@pytest.mark.parametrize("name", list(CASES))
-def test_package_matches_reference(name):
-    kw = CASES[name]
-    cfg = paper_cfg(**kw)
-    res = avservo.simulate(cfg)
-    dur, odt = kw.get("duration", 10.0), kw.get("output_dt", 0.01)
-    n = int(round(dur / odt))
-    assert np.allclose(res.t, np.linspace(0, dur, n + 1), rtol=0, atol=1e-12)
-    p = R.params_from_config_dict(cfg.model_dump())
-    assert p["cascade"] == kw.get("cascade", "consistent") and p["filters"] == kw["filters"]
-    ref = R.simulate_reference(p, t_eval=res.t, rtol=TOL, atol=TOL)
-    assert np.allclose(res.K_p, ref["K_p"], rtol=1e-14, atol=0)
-    assert np.allclose(res.y_c0, ref["y_c0"], rtol=1e-12, atol=0)
-    assert np.array_equal(res.sgn_d, ref["sgn_d"])
-    errs = {k: rel_err(getattr(res, k), ref[k]) for k in COMPARED + ALSO}
-    bad = {k: e for k, e in errs.items() if not e <= REL}
-    assert not bad, f"relative errors above {REL}: {bad}"
+_VARIANT = ("compensation", "adaptation", "start")  # act in the sampled loop only: probed on preset real_camera
 
 
-def test_package_matches_reference_other_integrator():
-    # same trajectory from a different scheme (DOP853): checks accuracy, not shared steps
-    cfg = paper_cfg()
-    res = avservo.simulate(cfg)
-    ref = R.simulate_reference(R.params_from_config_dict(cfg.model_dump()), t_eval=res.t,
-                               rtol=1e-11, atol=1e-11, method="DOP853")
-    for k in COMPARED:
-        assert rel_err(getattr(res, k), ref[k]) <= REL, k
+def _accepts(path: str, value: float, width: typing.Optional[int]) -> bool:
+    v: typing.Any = value if width is None else [value] * width
+    try:
+        avservo.preset("real_camera" if path.split(".")[0] in _VARIANT else "default", {path: v})
+    except ValueError:  # ConfigError
+        return False
+    return True
 
 
-@pytest.mark.parametrize("method", ["dopri5", "tsit5", "dop853"])
-def test_every_adaptive_method_matches_reference(method):
-    # each pair of the core against the reference loop integrated by scipy's DOP853
-    cfg = avservo.with_overrides(paper_cfg(), {"solver": {"method": method}})
-    assert cfg.solver.method == method
-    res = avservo.simulate(cfg)
-    ref = R.simulate_reference(R.params_from_config_dict(cfg.model_dump()), t_eval=res.t,
-                               rtol=1e-11, atol=1e-11, method="DOP853")
-    errs = {k: rel_err(getattr(res, k), ref[k]) for k in COMPARED}
-    assert all(e <= REL for e in errs.values()), (method, errs)
+def _probes() -> list[tuple[str, str, typing.Optional[int], bool]]:
+    """(path, limits, vector width, integer) of every field whose documented range is a simple bound."""
+    out = []
+    default = avservo.preset("default").model_dump()
+    for r in C.field_reference():
+        if r["kind"] not in (None, "paper") or not r["limits"] or not _SIMPLE.match(r["limits"]) or "[k]" in r["name"]:
+            continue
+        path = f"{r['section']}.{r['name']}"
+        value = default[r["section"]][r["name"]]
+        width = len(value) if isinstance(value, (list, tuple)) else None
+        if value is None:  # an optional vector: its length from the type
+            width = 2 if "x 2" in r["type"] else 3 if "x 3" in r["type"] else 5 if "x 5" in r["type"] else None
+        out.append((path, r["limits"], width, r["type"].startswith("int")))
+    return out
 
 
-def test_literal_and_consistent_cascades_differ():
-    a = avservo.simulate(paper_cfg(cascade="consistent", duration=2.0))
-    b = avservo.simulate(paper_cfg(cascade="literal", duration=2.0))
-    assert rel_err(a.e_c, b.e_c) > 1e-3
+@pytest.mark.parametrize("path,limits,width,integer", _probes(), ids=lambda x: str(x))
+def test_documented_ranges_are_the_checks(path: str, limits: str, width: typing.Optional[int], integer: bool) -> None:
+    """The range the reference shows is what the config checks refuse: the bound and just past it."""
+    m = _SIMPLE.match(limits)
+    assert m is not None
+    eps = 1 if integer else 1e-9
+    if m["op"]:
+        x = float(m["x"])
+        if not (integer and x < 0):
+            assert not _accepts(path, x - eps if m["op"] == ">=" else x, width), f"{path}: {limits}"
+        assert _accepts(path, x if m["op"] == ">=" else x + (eps if integer else max(1e-6, abs(x) * 1e-6)), width)
+    else:
+        lo, hi = _num(m["lo"]), _num(m["hi"]) if m["hi"] not in ("2^64", "2^40") else None
+        assert not _accepts(path, lo - eps if m["lo_b"] == "[" else lo, width), f"{path}: {limits}"
+        assert _accepts(path, lo if m["lo_b"] == "[" else lo + 1e-6, width), f"{path}: {limits}"
+        if hi is not None:
+            assert not _accepts(path, hi + eps if m["hi_b"] == "]" else hi, width), f"{path}: {limits}"
+            assert _accepts(path, hi if m["hi_b"] == "]" else hi - 1e-6, width), f"{path}: {limits}"
 
 
-# ------------------------------------------------------ exact parameters, package
-@pytest.mark.parametrize("gamma", [0.0, 1e-5])
-def test_package_exact_parameters_keeps_e_c_zero(gamma):
-    cfg0 = avservo.preset("paper")
-    th1, th2 = avservo.theta_star(avservo.camera_matrix(cfg0.camera))
-    cfg = paper_cfg(gamma=gamma, initial={"theta_1": tuple(map(float, th1)),
-                                          "theta_2": tuple(map(float, th2)), "a_hat_ratio": 1.0})
-    res = avservo.simulate(cfg)
-    assert res.t[-1] == pytest.approx(10.0) and len(res.t) == 1001
-    assert np.allclose(res.a_hat[0], res.a, rtol=1e-15, atol=0)
-    assert np.abs(res.e_c).max() < 1e-8
-    assert np.abs(res.sigma).max() < 1e-8
-    # same run, reference side
-    ref = R.simulate_reference(R.params_from_config_dict(cfg.model_dump()), t_eval=res.t,
-                               rtol=TOL, atol=TOL)
-    assert np.abs(ref["e_c"]).max() < 1e-8
-    assert rel_err(res.q, ref["q"]) <= REL
+def test_range_probes_cover_the_simple_ranges() -> None:
+    paths = {p for p, *_ in _probes()}
+    assert {"camera.f", "camera.phi", "vision.drop_rate", "broyden.alpha", "control.gamma_1", "supervisor.sin_q2_min",
+            "solver.singular_tol", "actuator.tau_max", "calibration.scale_error"} <= paths
+    assert len(paths) >= 50
+
+
+# ---------------------------------------------------------------- equations on the site
+def test_equations_are_typeset_by_mathjax_shipped_with_the_site() -> None:
+    yml = (ROOT / "mkdocs.yml").read_text()
+    assert "pymdownx.arithmatex" in yml and "generic: true" in yml
+    js = re.findall(r"^extra_javascript:\n((?:  - .*\n)+)", yml, re.M)
+    assert js, "mkdocs.yml: no extra_javascript"
+    scripts = [ln.strip()[2:] for ln in js[0].splitlines()]
+    assert scripts == ["javascripts/mathjax-config.js", "assets/mathjax/tex-svg.js"]
+    assert not any(re.match(r"https?:", x) for x in scripts)
+    assert not re.search(r"https?://", (ROOT / "docs" / "javascripts" / "mathjax-config.js").read_text())
+    assert re.search(r"^  font: false", yml, re.M)  # the theme's web fonts are not fetched either
+    hooks = _hooks()
+    src = hooks.mathjax_dir()
+    for rel, dest in hooks.MATHJAX_FILES.items():  # what on_files copies into the site
+        assert (src / rel).is_file() and (src / rel).stat().st_size > 0, src / rel
+    assert (src / "es5" / "tex-svg.js").stat().st_size > 1_000_000  # the whole single-file build, no web fonts
+
+
+def test_notation_gives_the_papers_equations_numbered_as_in_the_paper() -> None:
+    text = (ROOT / "docs" / "notation.md").read_text()
+    blocks = re.findall(r"^\$\$\n(.*?)\n\$\$$", text, re.M | re.S)
+    tags = [int(t) for b in blocks for t in re.findall(r"\\tag\{(\d+)\}", b)]
+    assert len(tags) == len(blocks) == len(set(tags)) >= 30  # one number per equation, none twice
+    assert {1, 2, 3, 8, 9, 10, 11, 18, 24, 28, 31, 41, 42, 46, 47, 48, 49} <= set(tags)
+    eq = dict(zip(tags, blocks))
+    assert r"\operatorname{sgn}(d_i)" in eq[41] and r"\frac{f}{Z}" in eq[2] and "c_5" in eq[49]

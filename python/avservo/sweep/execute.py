@@ -1,6 +1,6 @@
-"""The scheduler loop shared by both back ends (:func:`execute`): chunks sized to about ``CHUNK_TARGET_S``
+"""The scheduler loop shared by both back ends ([`execute()`][avservo.sweep.execute.execute]): chunks sized to about ``CHUNK_TARGET_S``
 of work each from the measured cost per run, at most two chunks in flight per worker, a part written as
-each chunk finishes, a clean stop on request; and :func:`sweep`, a whole sweep from Python.
+each chunk finishes, a clean stop on request; and [`sweep()`][avservo.sweep.execute.sweep], a whole sweep from Python.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def chunk_size(remaining: int, workers: int, per_run_s: Optional[float], fixed: 
       work), and the progress bar moves about once a second per worker;
     - never more than remaining / (2 workers), so the end of the sweep still keeps every worker busy,
       and never more than CHUNK_MAX (2000) runs, so a chunk's result stays small.
-    ``fixed`` (--chunk-size) overrides all of this; ``cap`` (the signals' memory, :func:`signal_estimate`)
+    ``fixed`` (--chunk-size) overrides all of this; ``cap`` (the signals' memory, `signal_estimate`)
     bounds every chunk, fixed or not."""
     if fixed:
         n = int(fixed)
@@ -108,7 +108,7 @@ def execute(plan: Plan, store: Store, runner: Any, todo: Sequence[int], *, signa
             for rid in ids:
                 p, _s, ov = plan.run(rid)
                 items.append((rid, ov, plan.window[p]))
-            fut = runner.submit(run_chunk, plan.base_json, items, metrics, sig)
+            fut = runner.submit(run_chunk, plan.base_json, items, metrics, sig, dict(plan.spec.converged))
             inflight[fut] = len(ids)
             fut.add_done_callback(done_q.put)
             st.chunks += 1
@@ -174,7 +174,7 @@ def record_invalid(plan: Plan, store: Store, done: set[int]) -> int:
     if not ids:
         return 0
     n = len(ids)
-    cols = {"run_id": np.array(ids, dtype=np.int64), "status": ["config_error"] * n,
+    cols = {"run_id": np.array(ids, dtype=np.int64), "status": ["config_error"] * n, "converged": np.zeros(n, dtype=bool),
             "reason": [plan.invalid[i // plan.spec.n_seeds] for i in ids], "t_stop": np.full(n, np.nan),
             "wall_s": np.full(n, np.nan), "n_rhs": np.full(n, -1, dtype=np.int64)}
     for m in plan.spec.metrics:
