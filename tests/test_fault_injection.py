@@ -274,7 +274,9 @@ def test_sweep_on_a_real_full_disk_tmpfs(tmp_path, small):
         argv[4] = str(big)
         r = subprocess.run(argv, capture_output=True, text=True, timeout=120)
         assert r.returncode in (1, 2), r.stdout[-1000:]
-        assert "No space left on device" in one_line(r.stderr)
+        assert "warning: --signals may need more than" in r.stderr    # said up front
+        err = "\n".join(ln for ln in r.stderr.splitlines() if "warning:" not in ln)
+        assert "No space left on device" in one_line(err)
         subprocess.run(["mount", "-o", "remount,size=64m", str(mnt)], check=True)
         r = subprocess.run(argv, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr[-2000:]

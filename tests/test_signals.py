@@ -72,7 +72,7 @@ def ctrl_c(p: subprocess.Popen, within: float = 30.0) -> tuple[str, str, float]:
 
 
 def one_line_130(p: subprocess.Popen, se: str) -> str:
-    lines = [ln for ln in se.splitlines() if ln.strip()]
+    lines = [ln for ln in se.splitlines() if ln.strip() and ": warning: " not in ln]  # the plan's own warnings
     assert p.returncode == 130, (p.returncode, se[-2000:])
     assert len(lines) == 1, se[-3000:]
     assert "Traceback" not in se and "KeyboardInterrupt" not in se, se[-3000:]

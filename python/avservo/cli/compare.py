@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import sys
 import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
@@ -167,10 +169,14 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
     console = Console(highlight=False)
     base, source, grid, var = _read_config(args)
     try:
-        plan, cases = compare.make_plan(base, grid, var, source)
+        with warnings.catch_warnings():  # the plan's warnings on one line each, as avservo sweep prints them
+            warnings.simplefilter("ignore", sweep.SweepWarning)
+            plan, cases = compare.make_plan(base, grid, var, source)
     except ValueError as e:  # SpecError (a bad grid point, named), ConfigError
         where = f"config file '{args.config}': " if args.config else ""
         raise UsageError(where + one_line(e)) from None
+    for note in plan.notes:
+        print(f"avservo compare: warning: {note}", file=sys.stderr)
     out = Path(args.out)
     resume = _check_out(out, args.force, plan.fingerprint)
     store = sweep.Store(out / "store")
