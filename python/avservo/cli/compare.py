@@ -175,10 +175,10 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
     except ValueError as e:  # SpecError (a bad grid point, named), ConfigError
         where = f"config file '{args.config}': " if args.config else ""
         raise UsageError(where + one_line(e)) from None
-    for note in plan.notes:
-        print(f"avservo compare: warning: {note}", file=sys.stderr)
     out = Path(args.out)
     resume = _check_out(out, args.force, plan.fingerprint)
+    for note in plan.notes:  # once --out is known good
+        print(f"avservo compare: warning: {note}", file=sys.stderr)
     store = sweep.Store(out / "store")
     try:
         store.lock()
