@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import sys
 import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
@@ -101,8 +103,7 @@ def register(sub: argparse._SubParsersAction[Parser]) -> argparse.ArgumentParser
 # ---------------------------------------------------------------- command
 
 def _read_config(args: argparse.Namespace) -> tuple[Any, str, Grid, Variants]:
-    import tomllib
-
+    import avservo.config
     from avservo import compare
     from avservo import sweep
     if args.config is None:
@@ -115,8 +116,8 @@ def _read_config(args: argparse.Namespace) -> tuple[Any, str, Grid, Variants]:
     if not p.is_file():
         raise UsageError(f"config file '{p}' not found")
     try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        doc = avservo.config.parse_toml(p.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as e:  # ConfigError: invalid TOML, or nested too deeply
         raise UsageError(f"config file '{p}' is not valid TOML: {one_line(e)}") from None
     try:
         base, source, grid, var = compare.parse_doc(doc, p.parent, quick=args.quick)
@@ -166,12 +167,16 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
     console = Console(highlight=False)
     base, source, grid, var = _read_config(args)
     try:
-        plan, cases = compare.make_plan(base, grid, var, source)
+        with warnings.catch_warnings():  # the plan's warnings on one line each, as avservo sweep prints them
+            warnings.simplefilter("ignore", sweep.SweepWarning)
+            plan, cases = compare.make_plan(base, grid, var, source)
     except ValueError as e:  # SpecError (a bad grid point, named), ConfigError
         where = f"config file '{args.config}': " if args.config else ""
         raise UsageError(where + one_line(e)) from None
     out = Path(args.out)
     resume = _check_out(out, args.force, plan.fingerprint)
+    for note in plan.notes:  # once --out is known good
+        print(f"avservo compare: warning: {note}", file=sys.stderr)
     store = sweep.Store(out / "store")
     try:
         store.lock()
@@ -182,7 +187,9 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if not resume:
             store.clear()
             store.start(plan, signals=None, command="avservo " + shlex.join(list(argv)))
-        done = store.done_ids(plan.fingerprint)
+        done = store.done_ids(plan=plan)
+        for f, why in store.set_aside:  # a damaged or inconsistent part: renamed *.bad, its runs run again
+            console.print(f"set aside '{f}' ({why}); its runs run again", soft_wrap=True)
         todo = [i for i in range(plan.n_runs) if i not in done]
         console.print(f"avservo compare: {plan.n_runs} runs ({len(cases.cells)} cells x {len(grid.controllers)} "
                       f"controllers x {grid.seeds} seeds, {grid.duration:g} s each) on {runner.describe()}"
@@ -197,10 +204,17 @@ def cmd_compare(args: argparse.Namespace, argv: Sequence[str]) -> int:
         tab = store.merge(plan)
     except sweep.StoreError as e:  # e.g. a part written by another comparison
         raise UsageError(str(e)) from None
+    except OSError as e:  # a full disk while writing the table or the manifest: the parts are kept
+        raise UsageError(f"cannot write to --out '{out}' ({e.strerror or e}); the finished runs are kept in "
+                         f"'{out / 'store' / 'parts'}': free space and re-run the same command") from None
     finally:
         runner.close()
         store.unlock()
-    _write_outputs(out, args, argv, base, source, grid, var, tab, cases, (wall_runs, ran, engine, t_start), console)
+    try:
+        _write_outputs(out, args, argv, base, source, grid, var, tab, cases, (wall_runs, ran, engine, t_start), console)
+    except OSError as e:  # a full disk while writing the report: the runs are kept in the store
+        raise UsageError(f"cannot write to --out '{out}' ({e.strerror or e}); the finished runs are kept in "
+                         f"'{out / 'store' / 'parts'}': free space and re-run the same command") from None
     return 0
 
 

@@ -4,7 +4,9 @@
   one, not holding files unless ``--force``) and creates a staging directory beside it
   (``.NAME.avservo-staging-PID-XXXX``), which proves the place writable.
 - The command writes every file into the staging directory, each through [`avservo.atomic`][avservo.atomic].
-- `OutputSet.commit()` moves the files into DIR and writes ``manifest.json`` last: every file of
+- `OutputSet.commit()` writes ``manifest.json`` into the staging directory (so a full disk fails
+  before DIR changes), checks that no path leads out of DIR through a symlink, then moves the files
+  into DIR by renames and the manifest last: every file of
   the set with its size and SHA-256, the command and the avservo version. A DIR without a manifest is
   incomplete. Before the move, the files of the previous set that its manifest lists are removed, so
   ``--force`` replaces the whole output set: no file of an earlier run stays beside the new ones.
@@ -175,23 +177,27 @@ class OutputSet:
                          for r in rels]}
         text = json.dumps(man, indent=1) + "\n"
         dest = self._full
+        # the manifest is written in the staging directory first: from here on only renames, which need no space
+        # (a full disk fails here, before DIR changes)
+        atomic.write_text(self.work / MANIFEST, text)
         if not dest.exists():
-            atomic.write_text(self.work / MANIFEST, text)
             try:
                 os.rename(self.work, dest)  # the whole set appears at once
                 self._made = []
                 return self.path
             except OSError:
                 pass  # DIR appeared meanwhile: move file by file below
-            (self.work / MANIFEST).unlink()
         dest.mkdir(exist_ok=True)
         old = read_manifest(dest)
         new = {r.as_posix() for r in rels}
+        olds = [rel for e in (old["files"] if old is not None else [])
+                if (rel := _safe_rel(e.get("path") if isinstance(e, dict) else None)) is not None]
+        for rel in [*olds, *rels]:  # before anything changes: no path may lead out of DIR through a symlink
+            _inside(dest, rel, self.path)
         if old is not None:
             (dest / MANIFEST).unlink()  # from here DIR is incomplete until the new manifest
-            for e in old["files"]:
-                rel = _safe_rel(e.get("path") if isinstance(e, dict) else None)
-                if rel is None or rel.as_posix() in new:
+            for rel in olds:
+                if rel.as_posix() in new:
                     continue
                 target = dest / rel
                 if target.is_file() or target.is_symlink():
@@ -201,10 +207,20 @@ class OutputSet:
             target = dest / r
             target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(self.work / r, target)
-        atomic.write_text(dest / MANIFEST, text)
+        os.replace(self.work / MANIFEST, dest / MANIFEST)  # last: DIR holds the new set
         shutil.rmtree(self.work, ignore_errors=True)
         self._made = []
         return self.path
+
+
+def _inside(dest: Path, rel: Path, shown: Path) -> None:
+    """OutputError unless DIR/rel's directory, every symlink resolved, is DIR or inside it (the entry itself
+    may be a symlink: replacing or removing it touches only the link)."""
+    top = os.path.realpath(dest)
+    parent = os.path.realpath(dest / rel.parent)
+    if parent != top and not parent.startswith(top + os.sep):
+        raise OutputError(f"--out '{shown}': '{rel.as_posix()}' leads outside the directory (through a symbolic link, "
+                          f"to '{parent}'); nothing was changed: remove the link, or choose another --out")
 
 
 def _prune(d: Path, top: Path) -> None:
