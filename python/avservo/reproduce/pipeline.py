@@ -412,7 +412,7 @@ def _print_summary(console: Console, met: Mapping[str, Any], studies: Optional[M
         pr = studies["gamma10_probe"]["dopri5"]
         tb.add_row("gamma = 10 probe", (f"stopped at t = {g(pr['t_reached_s'])} s" if not pr["completed"] else "completed")
                    + f", {g(pr['rhs_per_sim_s'])} RHS/sim. s")
-    tb.add_row("wall time", f"{wall:.1f} s")
+    tb.add_row("command time (runs, figures, files)", f"{wall:.1f} s")
     console.print(tb)
     if main_failed:
         console.print(f"[bold red]main run stopped early:[/] {main_failed}")
