@@ -262,9 +262,9 @@ def test_sweep_on_a_real_full_disk_tmpfs(tmp_path, small):
     mnt = tmp_path / "disk"
     mnt.mkdir()
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"this machine does not allow mounting a tmpfs here ({r.stderr.strip()}); the injected "
-                    "ENOSPC tests above cover the same paths")
+    # not a skip: like the other setup requirements, a machine that cannot mount here fails the setup
+    assert r.returncode == 0, (f"mounting a 1 MB tmpfs failed ({r.stderr.strip()}): this test needs root and a kernel "
+                               "that lets it mount (as CI runs scripts/test)")
     try:
         out = mnt / "out"
         argv = [sys.executable, "-m", "avservo.cli", "sweep", str(spec), "--out", str(out), "--signals", "all",
