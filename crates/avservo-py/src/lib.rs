@@ -512,8 +512,6 @@ fn theta_star<'py>(py: Python<'py>, k_p: PyReadonlyArray2<'py, f64>, u: f64) -> 
     Ok((vec1(py, &t1), vec1(py, &t2)))
 }
 
-/// 2 floats from a numpy float64 array (fast path) or any sequence of 2 numbers.
-#[inline]
 /// A shape as Python prints it: (3,), (2, 1).
 fn py_shape(s: &[usize]) -> String {
     let parts: Vec<String> = s.iter().map(|d| d.to_string()).collect();
@@ -550,12 +548,9 @@ fn out_array<'py>(o: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
     Ok(a)
 }
 
+/// 2 floats from a numpy float64 array (fast path) or any sequence of 2 numbers.
+#[inline]
 fn pair(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vector2<f64>> {
-    if let Ok(u) = obj.cast::<PyUntypedArray>() {
-        if u.dtype().kind() == b'c' {  // numpy would drop the imaginary part with a warning
-            return Err(PyTypeError::new_err(format!("{field}: expected 2 real numbers, got a complex array")));
-        }
-    }
     if let Ok(a) = obj.cast::<PyArray1<f64>>() {
         let r = a.readonly();
         if let Ok(s) = r.as_slice() {
@@ -563,6 +558,12 @@ fn pair(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vector2<f64>> {
                 return Ok(Vector2::new(s[0], s[1]));
             }
             return Err(cfg_err(AvError::Shape { field: field.into(), expected: "shape (2,)".into(), got: format!("({},)", s.len()) }));
+        }
+    }
+    // not a float64 array: refuse a complex one before extract() would cast it
+    if let Ok(u) = obj.cast::<PyUntypedArray>() {
+        if u.dtype().kind() == b'c' {  // numpy would drop the imaginary part with a warning
+            return Err(PyTypeError::new_err(format!("{field}: expected 2 real numbers, got a complex array")));
         }
     }
     let v: Vec<f64> = obj.extract().map_err(|_| cfg_err(AvError::Shape { field: field.into(), expected: "2 numbers".into(), got: obj.repr().map(|r| r.to_string()).unwrap_or_default() }))?;
