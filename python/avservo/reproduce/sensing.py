@@ -86,9 +86,10 @@ _DESIGNS: dict[str, Any] = {}
 
 
 def is_random(cfg: Any) -> bool:
-    """Whether the run depends on sampling.seed (the camera's stream is the only randomness)."""
-    v = cfg.vision
-    return bool(v.noise_std > 0 or v.drop_rate > 0 or v.outlier_rate > 0)
+    """Whether the run depends on sampling.seed (`avservo.config.random_sources`)."""
+    from avservo.config import random_sources
+
+    return bool(random_sources(cfg))
 
 
 def _seeds(cfg: Any, n: int) -> list[int]:
