@@ -182,10 +182,13 @@ pub struct SamplingConfig {
     pub vs_update: VsUpdate,
     /// run seed; each random component draws its own stream from it
     pub seed: u64,
+    /// the arm between events [s]: 0, the adaptive pair of solver.method; > 0, classic RK4 steps
+    /// of at most this length (crate::plant_fixed)
+    pub plant_rk4_step: f64,
 }
 impl Default for SamplingConfig {
     fn default() -> Self {
-        SamplingConfig { mode: LoopMode::Continuous, controller_rate: 1000.0, vs_update: VsUpdate::OnFrame, seed: 0 }
+        SamplingConfig { mode: LoopMode::Continuous, controller_rate: 1000.0, vs_update: VsUpdate::OnFrame, seed: 0, plant_rk4_step: 0.0 }
     }
 }
 
@@ -886,6 +889,7 @@ impl Config {
         };
         let s = &self.sampling;
         between("sampling.controller_rate", s.controller_rate, 1e-3, 1e6, "in [1e-3, 1e6] Hz")?;
+        nonneg("sampling.plant_rk4_step", s.plant_rk4_step)?;
         let v = &self.vision;
         between("vision.rate", v.rate, 1e-3, 1e6, "in [1e-3, 1e6] Hz")?;
         nonneg("vision.latency", v.latency)?;

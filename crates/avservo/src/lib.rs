@@ -25,6 +25,7 @@ pub mod open_loop;
 pub mod paper_law;
 pub mod paper_sampled;
 pub mod plant;
+pub mod plant_fixed;
 pub mod projection;
 pub mod reference;
 pub mod regressor;

@@ -8,6 +8,7 @@ use crate::error::{AvError, Divergence, RunError};
 use crate::hybrid_loop::{HybridLoop, Row};
 use crate::integrate::{Bdf, DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsitouras54};
 use crate::plant::{ArmPlant, Integrated};
+use crate::plant_fixed::FixedStepped;
 use crate::resolve::{resolve, Resolved};
 use crate::sensors::{CameraSensor, Encoders, Frame};
 use crate::signals::{signal_name, val, Selection, Signals, N_SIGNALS};
@@ -121,6 +122,10 @@ pub fn simulate_recording(cfg: &Config, sel: Selection, progress: &mut dyn FnMut
     let grid = try_output_grid(cfg, sel)?;
     let mut traj = empty_trajectory(&sys, cfg, grid.len(), sel)?;
     if cfg.sampling.mode == LoopMode::Sampled {
+        if cfg.sampling.plant_rk4_step > 0.0 {
+            let lp = hybrid_loop_with(cfg, &sys, arm_plant_rk4(cfg, &sys));
+            return simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress);
+        }
         // the arm integrated by the configured pair (rk4 is refused in sampled mode by validate)
         return match cfg.solver.method {
             Method::Tsit5 => {
@@ -206,6 +211,12 @@ fn erk<T>(cfg: &Config) -> Erk<T> {
 /// The analytic arm of `cfg` from its initial state, integrated by the pair T.
 fn arm_plant<T: Tableau<S, W>, const S: usize, const W: usize>(cfg: &Config, sys: &Resolved) -> Integrated<ArmPlant, 4, T, S, W> {
     Integrated::new(ArmPlant { arm: sys.arm, singular_tol: sys.singular_tol }, erk::<T>(cfg), 0.0, &sys.arm_x0())
+}
+
+/// The analytic arm of `cfg` from its initial state, advanced by classic RK4 steps of at most
+/// `sampling.plant_rk4_step` between events.
+pub fn arm_plant_rk4(cfg: &Config, sys: &Resolved) -> FixedStepped<ArmPlant, 4> {
+    FixedStepped::new(ArmPlant { arm: sys.arm, singular_tol: sys.singular_tol }, cfg.sampling.plant_rk4_step, cfg.solver.max_steps, 0.0, &sys.arm_x0())
 }
 
 /// The hybrid loop of `cfg`, resolved as `sys` (docs/architecture.md): the analytic arm, the camera sensor, the
