@@ -22,13 +22,25 @@ pub trait SegmentPlant<const NX: usize>: Plant<NX> {
     /// What a step computes once at its start x0.
     type Base: Copy;
     fn base(&self, x0: &SVector<f64, NX>) -> Self::Base;
-    /// dx/dt at x near the step's start; equals `derivative` up to rounding.
+    /// The base at x near the point of `base`, derived from it (the next step's base, from the
+    /// step's end); None: too far, use `base(x)`.
+    fn rebase(&self, base: &Self::Base, x: &SVector<f64, NX>) -> Option<Self::Base>;
+    /// dx/dt at x near the point of `base`; equals `derivative` up to rounding.
     fn derivative_near(&self, base: &Self::Base, t: f64, x: &SVector<f64, NX>, tau: &Vector2<f64>, dx: &mut SVector<f64, NX>);
-    /// `check` at the step's end x (near its start).
-    fn check_near(&self, _base: &Self::Base, t: f64, x: &SVector<f64, NX>) -> Option<Divergence> {
+    /// dx/dt at the point x of `base` itself.
+    #[inline(always)]
+    fn derivative_at(&self, base: &Self::Base, t: f64, x: &SVector<f64, NX>, tau: &Vector2<f64>, dx: &mut SVector<f64, NX>) {
+        self.derivative_near(base, t, x, tau, dx)
+    }
+    /// `check` at x, given the base at x.
+    fn check_at(&self, _base: &Self::Base, t: f64, x: &SVector<f64, NX>) -> Option<Divergence> {
         self.check(t, x)
     }
 }
+
+/// Steps whose base is derived from the previous step's end before it is computed afresh: each
+/// derivation adds about an ulp of rounding to sin and cos, so they stay within ~64 ulps.
+pub const REBASE_MAX: u32 = 64;
 
 /// An explicit Runge-Kutta method of S stages without error estimate.
 pub trait FixedTableau<const S: usize> {
@@ -66,7 +78,7 @@ pub fn hermite<const N: usize>(theta: f64, h: f64, x0: &SVector<f64, N>, f0: &SV
 /// every step: a non-finite state, the plant's check, `progress` false (`Interrupted`), and
 /// more than `max_steps` steps.
 #[derive(Debug, Clone)]
-pub struct FixedStepped<P, const NX: usize, T = ClassicRk4, const S: usize = 4> {
+pub struct FixedStepped<P: SegmentPlant<NX>, const NX: usize, T = ClassicRk4, const S: usize = 4> {
     pub plant: P,
     /// longest step [s]
     pub h_max: f64,
@@ -75,23 +87,25 @@ pub struct FixedStepped<P, const NX: usize, T = ClassicRk4, const S: usize = 4> 
     x: SVector<f64, NX>,
     steps: usize,
     stats: Stats,
+    /// the base at x, and how many steps it was derived over
+    base: Option<(P::Base, u32)>,
     tableau: std::marker::PhantomData<T>,
 }
 
 impl<P: SegmentPlant<NX>, const NX: usize, T: FixedTableau<S>, const S: usize> FixedStepped<P, NX, T, S> {
     pub fn new(plant: P, h_max: f64, max_steps: usize, t0: f64, x0: &SVector<f64, NX>) -> Self {
-        FixedStepped { plant, h_max, max_steps, t: t0, x: *x0, steps: 0, stats: Stats::default(), tableau: std::marker::PhantomData }
+        FixedStepped { plant, h_max, max_steps, t: t0, x: *x0, steps: 0, stats: Stats::default(), base: None, tableau: std::marker::PhantomData }
     }
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.x
     }
 
-    /// One step of size h from (t, x) with tau held: x(t + h), the base and k_1 = f(t, x).
+    /// One step of size h from (t, x) with tau held, `base` at x: x(t + h) and k_1 = f(t, x).
     #[inline(always)]
-    pub fn step(plant: &P, t: f64, x: &SVector<f64, NX>, h: f64, tau: &Vector2<f64>) -> (SVector<f64, NX>, P::Base, SVector<f64, NX>) {
-        let base = plant.base(x);
+    pub fn step(plant: &P, base: &P::Base, t: f64, x: &SVector<f64, NX>, h: f64, tau: &Vector2<f64>) -> (SVector<f64, NX>, SVector<f64, NX>) {
+        let base = *base;
         let mut k = [SVector::<f64, NX>::zeros(); S];
-        plant.derivative_near(&base, t, x, tau, &mut k[0]);
+        plant.derivative_at(&base, t, x, tau, &mut k[0]);
         for s in 1..S {
             let mut dx = SVector::<f64, NX>::zeros();
             for (j, a) in T::A[s].iter().enumerate().take(s) {
@@ -108,10 +122,13 @@ impl<P: SegmentPlant<NX>, const NX: usize, T: FixedTableau<S>, const S: usize> F
                 dx += *b * k[j];
             }
         }
-        (x + h * dx, base, k[0])
+        (x + h * dx, k[0])
     }
 
     fn stop(&mut self, reason: Divergence, t: f64, x: SVector<f64, NX>) -> Stopped {
+        if self.x != x {
+            self.base = None;
+        }
         self.t = t;
         self.x = x;
         Stopped { reason, t, stats: self.stats }
@@ -149,7 +166,11 @@ impl<P: SegmentPlant<NX>, const NX: usize, T: FixedTableau<S>, const S: usize> S
             }
             let t_new = if i == n { t1 } else { t0 + span * (i as f64 / n as f64) };
             let h = t_new - t;
-            let (x_new, base, f0) = Self::step(&self.plant, t, &x, h, tau);
+            let (base, age) = match self.base {
+                Some((b, age)) if age < REBASE_MAX => (b, age),
+                _ => (self.plant.base(&x), 0),
+            };
+            let (x_new, f0) = Self::step(&self.plant, &base, t, &x, h, tau);
             self.steps += 1;
             let st = &mut self.stats;
             st.n_rhs += S;
@@ -179,7 +200,12 @@ impl<P: SegmentPlant<NX>, const NX: usize, T: FixedTableau<S>, const S: usize> S
             if !x.iter().all(|v| v.is_finite()) {
                 return Err(self.stop(Divergence::NonFinite, t, x));
             }
-            if let Some(reason) = self.plant.check_near(&base, t, &x) {
+            let next = match self.plant.rebase(&base, &x) {
+                Some(b) => (b, age + 1),
+                None => (self.plant.base(&x), 0),
+            };
+            self.base = Some(next);
+            if let Some(reason) = self.plant.check_at(&next.0, t, &x) {
                 return Err(self.stop(reason, t, x));
             }
             if !progress(t) {
@@ -196,16 +222,21 @@ impl<P: SegmentPlant<NX>, const NX: usize, T: FixedTableau<S>, const S: usize> S
 }
 
 /// Largest |q - q0| [rad] for which a stage takes sin and cos of q by angle addition from q0;
-/// beyond it, libm. At |d| <= 1/16 the truncated series below err by < 1e-19 (the next terms,
-/// d^10/10! and d^11/11!), far below an ulp.
-pub const ANGLE_ADDITION_MAX: f64 = 1.0 / 16.0;
+/// beyond it, libm. At |d| <= 1/32 the truncated series below err by at most the next terms,
+/// d^9/9! < 8e-20 (sin) and d^8/8! < 2.3e-17 (cos), below half an ulp of their values.
+pub const ANGLE_ADDITION_MAX: f64 = 1.0 / 32.0;
 
-/// sin d and cos d by their Taylor series to d^9 and d^8 (|d| <= ANGLE_ADDITION_MAX).
+/// sin d and cos d by their Taylor series to d^7 and d^6 (|d| <= ANGLE_ADDITION_MAX).
 #[inline(always)]
 pub fn small_sin_cos(d: f64) -> (f64, f64) {
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
     let d2 = d * d;
-    let s = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
-    let c = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    let s = d + d * d2 * (S3 + d2 * (S5 + d2 * S7));
+    let c = 1.0 + d2 * (-0.5 + d2 * (C4 + d2 * C6));
     (s, c)
 }
 
@@ -242,6 +273,16 @@ impl SegmentPlant<4> for ArmPlant {
         ArmBase { q0, trig: Trig::new(&q0) }
     }
     #[inline(always)]
+    fn derivative_at(&self, base: &ArmBase, _t: f64, x: &Vector4<f64>, tau: &Vector2<f64>, dx: &mut Vector4<f64>) {
+        let qdot = Vector2::new(x[2], x[3]);
+        let qddot = self.arm.forward_dynamics_trig(&base.trig, &qdot, tau);
+        *dx = Vector4::new(qdot[0], qdot[1], qddot[0], qddot[1]);
+    }
+    #[inline(always)]
+    fn rebase(&self, base: &ArmBase, x: &Vector4<f64>) -> Option<ArmBase> {
+        base.trig_at(x[0], x[1]).map(|trig| ArmBase { q0: Vector2::new(x[0], x[1]), trig })
+    }
+    #[inline(always)]
     fn derivative_near(&self, base: &ArmBase, t: f64, x: &Vector4<f64>, tau: &Vector2<f64>, dx: &mut Vector4<f64>) {
         match base.trig_at(x[0], x[1]) {
             Some(trig) => {
@@ -252,12 +293,11 @@ impl SegmentPlant<4> for ArmPlant {
             None => self.derivative(t, x, tau, dx),
         }
     }
+    /// |sin q2| < singular_tol, with sin q2 from the base at x (as `ArmPlant::check`).
     #[inline(always)]
-    fn check_near(&self, base: &ArmBase, t: f64, x: &Vector4<f64>) -> Option<Divergence> {
-        match base.trig_at(x[0], x[1]) {
-            Some(trig) => (trig.s2.abs() < self.singular_tol).then_some(Divergence::SingularJacobian { sin_q2: trig.s2 }),
-            None => self.check(t, x),
-        }
+    fn check_at(&self, base: &ArmBase, _t: f64, _x: &Vector4<f64>) -> Option<Divergence> {
+        let s2 = base.trig.s2;
+        (s2.abs() < self.singular_tol).then_some(Divergence::SingularJacobian { sin_q2: s2 })
     }
 }
 
@@ -283,6 +323,10 @@ impl<P: Plant<NX>, const NX: usize> SegmentPlant<NX> for NoReuse<P> {
     type Base = ();
     #[inline(always)]
     fn base(&self, _x0: &SVector<f64, NX>) {}
+    #[inline(always)]
+    fn rebase(&self, _base: &(), _x: &SVector<f64, NX>) -> Option<()> {
+        Some(())
+    }
     #[inline(always)]
     fn derivative_near(&self, _base: &(), t: f64, x: &SVector<f64, NX>, tau: &Vector2<f64>, dx: &mut SVector<f64, NX>) {
         self.0.derivative(t, x, tau, dx)
