@@ -285,7 +285,8 @@ class Solver(_Section):
 class Sampling(_Section):
     """Which loop runs: 'continuous' (one ODE, Sec. 6) or 'sampled' (hybrid loop of
     docs/architecture.md). controller_rate [Hz]; vs_update 'on_frame' (visual servo at frames) or
-    'every_tick' (at every tick on the held frame); seed of the run."""
+    'every_tick' (at every tick on the held frame); seed of the run; plant_rk4_step [s]: 0, the arm
+    between events by the adaptive pair of solver.method, > 0, by classic RK4 steps of at most this length."""
 
     mode: Literal["continuous", "sampled"] = _field(
         "continuous", doc="'continuous': one ODE (Sec. 6); 'sampled': the hybrid loop of docs/architecture.md", unit="-")
@@ -296,6 +297,9 @@ class Sampling(_Section):
         "every tick on the held frame", unit="-")
     seed: int = _field(0, doc="seed of the run's random streams (the camera's: noise, drops, outliers)", unit="1",
                        limits="integer in [0, 2^64 - 1]", ge=0, le=2**64 - 1)
+    plant_rk4_step: float = _field(
+        0.0, doc="the arm between events (sampled mode): 0, the adaptive pair of solver.method; > 0, classic RK4 "
+        "steps of at most this length, each segment in equal steps (docs/choices.md)", unit="s", limits=">= 0")
 
 
 class Vision(_Section):
@@ -739,6 +743,8 @@ _PROVENANCE: dict[str, tuple[str, str]] = {
     "sampling.controller_rate": ("choice", "1 kHz, a typical torque-loop rate (sampled mode only)"),
     "sampling.vs_update": ("choice", "on_frame: the visual servo runs at the frames, v held between them; it tracks better than every_tick below the controller rate (sensing study of the reproduction report)"),
     "sampling.seed": ("choice", "seed of the run's random streams"),
+    "sampling.plant_rk4_step": ("choice", "0: the arm between events by the adaptive pair of solver.method; RK4 at 1e-3 s is "
+                                          "the cheaper option (docs/choices.md, bench/results.md section hybrid_scan)"),
     **{f"vision.{k}": ("choice", "sensor model, not in the paper (sampled mode only)") for k in (
         "rate", "latency", "noise_std", "quantization", "drop_rate", "drop_model", "burst_length", "outlier_rate", "outlier_std")},
     **{f"encoder.{k}": ("choice", "sensor model, not in the paper (sampled mode only)") for k in ("counts_per_rev", "velocity", "velocity_cutoff")},

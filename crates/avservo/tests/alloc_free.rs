@@ -148,6 +148,30 @@ fn hybrid_run_allocates_nothing_after_setup() {
 }
 
 #[test]
+fn a_hybrid_run_with_the_rk4_plant_allocates_nothing() {
+    // the same 1 s sampled run as above with sampling.plant_rk4_step = 1 ms, rows also inside segments
+    let mut cfg = Config::default_preset();
+    cfg.sampling.mode = avservo::config::LoopMode::Sampled;
+    cfg.sampling.plant_rk4_step = 1e-3;
+    cfg.vision.rate = 250.0;
+    cfg.vision.noise_std = 0.3;
+    cfg.vision.latency = 0.001;
+    cfg.vision.drop_rate = 0.05;
+    let sys = avservo::resolve::resolve(&cfg).unwrap();
+    let mut lp = avservo::simulate::hybrid_loop_with(&cfg, &sys, avservo::simulate::arm_plant_rk4(&cfg, &sys));
+    let grid: Vec<f64> = (0..=400).map(|k| k as f64 * 0.0025 + 0.0001).filter(|t| *t <= 1.0).collect();
+    lp.frames.reserve(300);
+    let mut rows = 0usize;
+    let (r, n) = count_allocs(|| lp.run(1_000_000_000, &grid, &mut |row| { black_box(row.q); rows += 1; }, &mut |_| true));
+    r.unwrap();
+    assert_eq!(lp.ticks, 1001);
+    assert_eq!(rows, grid.len());
+    let st = avservo::blocks::SteppedPlant::stats(&lp.plant);
+    assert!(st.n_rhs > 4 * 1000, "{st:?}");
+    assert_eq!(n, 0, "a 1 s hybrid run with the rk4 plant allocated {n} times");
+}
+
+#[test]
 fn closed_loop_rhs_allocates_nothing() {
     let (_, cl, x0) = setup();
     let (acc, n) = count_allocs(|| {
