@@ -175,6 +175,18 @@ def test_exact_sensing_other_pairs(method):
     compare_events(res, ref)
 
 
+def test_exact_sensing_rk4_plant():
+    """(a) over 3 s with the arm advanced by classic RK4 at 1 ms (sampling.plant_rk4_step): the same
+    trajectory and events within the same REL as the adaptive pairs."""
+    cfg = core_cfg(3.0, sampling={"vs_update": "every_tick", "plant_rk4_step": 1e-3})
+    assert cfg.sampling.plant_rk4_step == 1e-3
+    res, ref = run_both(cfg)
+    errs = compare(res, ref)
+    print("rk4 plant:", errs)
+    compare_events(res, ref)
+    assert res.stats["n_rhs"] == 4 * res.stats["n_accepted"]
+
+
 def test_camera_stream_is_the_specified_chacha8():
     """The core's recorded per-exposure errors are the spec's ChaCha8 stream 1, six uniforms each."""
     cfg = core_cfg(2.0, vision={"noise_std": 0.5, "drop_rate": 0.1, "outlier_rate": 0.2,

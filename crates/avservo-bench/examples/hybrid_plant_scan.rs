@@ -197,11 +197,44 @@ fn ratio(rounds: usize, duration: f64) {
     }
 }
 
+/// `plant` over the events of `log` with its torques (avservo_bench::hybrid::replay_plant for any plant).
+#[inline(never)]
+fn replay<P: SteppedPlant>(log: &avservo_bench::hybrid::TickLog, mut plant: P) -> avservo::integrate::Stats {
+    let (mut k, mut tau, mut next_out) = (0usize, nalgebra::Vector2::zeros(), 0usize);
+    for win in log.events.windows(2) {
+        if k < log.t_ns.len() && log.t_ns[k] == win[0] {
+            tau = log.tau[k];
+            k += 1;
+        }
+        plant.advance(win[1] as f64 / 1e9, &tau, &[], &mut next_out, &mut |_, _, _, _| {}, &mut |_| true).expect("plant replay");
+    }
+    black_box(plant.q_qdot());
+    plant.stats()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let num = |i: usize, d: f64| args.get(i).map(|s| s.parse::<f64>().expect("a number")).unwrap_or(d);
     match args.first().map(String::as_str) {
         Some("ratio") => ratio(num(1, 15.0) as usize, num(2, 100.0)),
+        Some("replay") => {
+            // the plant alone over one run's events and torques: log-only, then adaptive | rk4
+            // the log of a run with the same plant integration (an open-loop replay of another run's
+            // torques drifts away from it)
+            let cfg = avservo_bench::hybrid_config();
+            let (p, x0) = arm(&cfg);
+            let sys = resolve(&cfg).unwrap();
+            let log = match args.get(1).map(String::as_str) {
+                Some("rk4") | Some("log-rk4") => avservo_bench::hybrid::tick_log_with(&cfg, avservo::simulate::hybrid_loop_with(&cfg, &sys, FixedStepped::<_, 4>::new(p, 1e-3, usize::MAX, 0.0, &x0))),
+                _ => avservo_bench::hybrid::tick_log(&cfg),
+            };
+            let st = match args.get(1).map(String::as_str) {
+                Some("adaptive") => replay(&log, avservo::simulate::hybrid_loop(&cfg, &resolve(&cfg).unwrap()).plant),
+                Some("rk4") => replay(&log, FixedStepped::<_, 4>::new(p, 1e-3, usize::MAX, 0.0, &x0)),
+                _ => Default::default(),
+            };
+            eprintln!("replay: {st:?}");
+        }
         Some("one") => {
             let mut cfg = if args.get(1).map(String::as_str) == Some("continuous") { Config::default_preset() } else { avservo_bench::hybrid_config() };
             if args.get(1).map(String::as_str) == Some("rk4") {

@@ -28,8 +28,12 @@ pub struct TickLog {
 /// One hybrid run of `cfg` with rows at every tick. The encoders must be exact
 /// (`encoder.counts_per_rev = 0`, velocity "exact"), so that the row's (q, qdot) is the reading.
 pub fn tick_log(cfg: &Config) -> TickLog {
+    tick_log_with(cfg, hybrid_loop(cfg, &resolve(cfg).expect("hybrid config")))
+}
+
+/// [`tick_log`] of the hybrid loop `lp` (e.g. on another plant integration).
+pub fn tick_log_with<P: SteppedPlant, C: avservo::blocks::Controller>(cfg: &Config, mut lp: avservo::hybrid_loop::HybridLoop<P, C>) -> TickLog {
     assert!(cfg.encoder.counts_per_rev == 0 && cfg.encoder.velocity == avservo::config::VelocitySource::Exact, "exact encoders only");
-    let mut lp = hybrid_loop(cfg, &resolve(cfg).expect("hybrid config"));
     let t_end = (cfg.solver.duration * 1e9).round() as u64;
     let rate = cfg.sampling.controller_rate;
     let t_ns: Vec<u64> = (0..).map(|k| schedule_ns(k, rate)).take_while(|&t| t <= t_end).collect();

@@ -434,6 +434,8 @@ def _loop_sentence(g: Callable[..., str], cfg: Config, stats: dict[str, Any], sa
     act = []
     act.append(f"|tau| <= {g(list(ac.tau_max))} N m" if ac.tau_max is not None else "no saturation")
     act.append(f"rate <= {g(list(ac.tau_rate_max))} N m/s" if ac.tau_rate_max is not None else "no rate limit")
+    if cfg.sampling.plant_rk4_step > 0:
+        integ = f"classic RK4 (steps of at most {g(cfg.sampling.plant_rk4_step)} s, `sampling.plant_rk4_step`)"
     vs = ("at every tick on the newest frame, held" if cfg.sampling.vs_update == "every_tick" else
           "only at ticks with a new frame")
     return (f"Sampled-data loop (`sampling.mode = \"sampled\"`, docs/architecture.md): controller at "
