@@ -154,6 +154,7 @@ RANGE_CASES = [
     # the sampled loop's sections (docs/architecture.md)
     ("sampling.controller_rate", 0.0, "sampling.controller_rate", ("[1e-3, 1e6] Hz",)),
     ("sampling.controller_rate", 2e6, "sampling.controller_rate", ("[1e-3, 1e6] Hz",)),
+    ("sampling.plant_rk4_step", -1e-3, "sampling.plant_rk4_step", NONNEG),
     ("vision.rate", -60.0, "vision.rate", ("[1e-3, 1e6] Hz",)),
     ("vision.latency", -0.01, "vision.latency", NONNEG),
     ("vision.latency", 2.0, "vision.latency", ("62 camera periods",)),
@@ -213,6 +214,7 @@ NONFINITE_CASES = [
     ("reference.c1", INF, "reference.c1", FINITE),
     ("sampling.controller_rate", NAN, "sampling.controller_rate", FINITE + ("[1e-3, 1e6] Hz",)),
     ("vision.latency", INF, "vision.latency", FINITE),
+    ("sampling.plant_rk4_step", NAN, "sampling.plant_rk4_step", FINITE),
     ("vision.noise_std", NAN, "vision.noise_std", FINITE),
     ("actuator.tau_max", (INF, 1.0), "actuator.tau_max", FINITE),
 ]

@@ -6,7 +6,8 @@
 //!   - one fixed explicit step per segment (steps <= h_max): Euler, explicit midpoint, Kutta's
 //!     third order, classic RK4, the 5th-order solution of Dormand-Prince without its error
 //!     estimate; the stages take sin/cos of q by angle addition from the step's start
-//!     (`plant_fixed::SegmentPlant`), RK4 also without that reuse,
+//!     (`plant_fixed::SegmentPlant`), RK4 also without that reuse;
+//!
 //! against a reference of the same sampled loop: dopri5 at rtol = atol = 1e-12 between events.
 //! Per case: RHS per tick, max |q - q_ref| [rad], |qdot - qdot_ref| [rad/s] and |e_c - e_c_ref|
 //! [px] over the 10,001 output rows, max |y_c - y_c_ref| of the true image point at the 6,001

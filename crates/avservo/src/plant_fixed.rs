@@ -151,7 +151,7 @@ impl<P: SegmentPlant<NX>, const NX: usize, T: FixedTableau<S>, const S: usize> S
     ) -> Result<(), Stopped> {
         let t0 = self.t;
         let span = t1 - t0;
-        if !(span > 0.0) {
+        if span.is_nan() || span <= 0.0 {
             return Ok(());
         }
         // equal steps of at most h_max; a span within 1e-6 h_max of k h_max (an event time

@@ -70,7 +70,7 @@ fn a_long_segment_is_split_into_equal_steps_of_at_most_h_max() {
     // a span a few ulps above h_max is still one step
     let mut p = FixedStepped::<_, 4>::new(NoReuse(Oscillators), 1e-3, usize::MAX, 99.999, &X0);
     p.advance(100.0, &TAU, &[], &mut 0, &mut |_, _, _, _| {}, &mut |_| true).unwrap();
-    assert!(100.0 - 99.999 > 1e-3);
+    assert!(std::hint::black_box(100.0f64) - 99.999 > 1e-3, "the span is above h_max");
     assert_eq!(p.stats().n_accepted, 1);
 }
 
