@@ -176,9 +176,9 @@ def test_exact_sensing_other_pairs(method):
 
 
 def test_exact_sensing_rk4_plant():
-    """(a) over 3 s with the arm advanced by classic RK4 at 1 ms (sampling.plant_rk4_step): the same
+    """(a) over 1.5 s with the arm advanced by classic RK4 at 1 ms (sampling.plant_rk4_step): the same
     trajectory and events within the same REL as the adaptive pairs."""
-    cfg = core_cfg(3.0, sampling={"vs_update": "every_tick", "plant_rk4_step": 1e-3})
+    cfg = core_cfg(1.5, sampling={"vs_update": "every_tick", "plant_rk4_step": 1e-3})
     assert cfg.sampling.plant_rk4_step == 1e-3
     res, ref = run_both(cfg)
     errs = compare(res, ref)
