@@ -1,0 +1,173 @@
+//! SUNDIALS CVODE (the system's libsundials through sundials-sys) on an `OdeSystem<26>`, driven
+//! the way the core's integrators are: one internal step at a time (CV_ONE_STEP, stop time at the
+//! end of the grid), output times served by CVodeGetDky inside the last step, and after each step
+//! the core's checks (step-size collapse, finite state, the system's `check`, `progress`). The
+//! step budget counts all steps (CVODE's mxstep counts per CVode call, i.e. one in CV_ONE_STEP). Adams uses fixed-point
+//! iteration (CVODE's recommendation for non-stiff problems) or Newton with the dense solver; BDF
+//! uses Newton with the dense direct solver and CVODE's own difference-quotient Jacobian.
+
+use crate::{collapse, count, Run};
+use avservo::integrate::{OdeSystem, Stats};
+use avservo::{State, N_STATE};
+use std::ffi::{c_int, c_long, c_void};
+use std::ptr::null_mut;
+use sundials_sys as sd;
+
+#[derive(Debug, Clone, Copy)]
+pub enum Kind {
+    /// CV_ADAMS with SUNNonlinSol_FixedPoint (no Jacobian)
+    AdamsFixedPoint,
+    /// CV_ADAMS with Newton and SUNLinSol_Dense
+    AdamsNewton,
+    /// CV_BDF with Newton and SUNLinSol_Dense
+    Bdf,
+}
+
+struct UserData<'a, S> {
+    sys: &'a S,
+    n_rhs: usize,
+}
+
+/// CVRhsFn: f(t, y) into ydot; a non-finite derivative is a recoverable error (CVODE retries with
+/// a smaller step and stops with CV_REPTD_RHSFUNC_ERR if that keeps failing).
+unsafe extern "C" fn rhs<S: OdeSystem<N_STATE>>(t: f64, y: sd::N_Vector, ydot: sd::N_Vector, ud: *mut c_void) -> c_int {
+    let ud = unsafe { &mut *(ud as *mut UserData<S>) };
+    let x = State::from_column_slice(unsafe { std::slice::from_raw_parts(sd::N_VGetArrayPointer(y), N_STATE) });
+    let mut dx = State::zeros();
+    ud.sys.rhs(t, &x, &mut dx);
+    ud.n_rhs += 1;
+    unsafe { std::slice::from_raw_parts_mut(sd::N_VGetArrayPointer(ydot), N_STATE) }.copy_from_slice(dx.as_slice());
+    if dx.iter().all(|v| v.is_finite()) {
+        0
+    } else {
+        1
+    }
+}
+
+fn ok(flag: c_int, what: &str) {
+    assert!(flag >= 0, "CVODE {what}: flag {flag}");
+}
+
+fn view(v: sd::N_Vector) -> State {
+    State::from_column_slice(unsafe { std::slice::from_raw_parts(sd::N_VGetArrayPointer(v), N_STATE) })
+}
+
+/// Integrates `sys` from (t0, x0) over `t_out` at rtol = atol = tol.
+pub fn run<S: OdeSystem<N_STATE>>(
+    sys: &S,
+    kind: Kind,
+    tol: f64,
+    max_steps: usize,
+    t0: f64,
+    x0: &State,
+    t_out: &[f64],
+    observe: &mut dyn FnMut(usize, f64, &State),
+    progress: &mut dyn FnMut(f64) -> bool,
+) -> Run {
+    let a0 = count::allocs();
+    let mut ud = UserData { sys, n_rhs: 0 };
+    let t_end = *t_out.last().unwrap();
+    let mut stop = None;
+    let (mut ctx, y, yout, mut mem, mat, ls, nls);
+    unsafe {
+        ctx = null_mut();
+        ok(sd::SUNContext_Create(null_mut(), &mut ctx), "SUNContext_Create");
+        y = sd::N_VNew_Serial(N_STATE as sd::sunindextype, ctx);
+        yout = sd::N_VNew_Serial(N_STATE as sd::sunindextype, ctx);
+        std::slice::from_raw_parts_mut(sd::N_VGetArrayPointer(y), N_STATE).copy_from_slice(x0.as_slice());
+        let lmm = match kind {
+            Kind::Bdf => sd::CV_BDF,
+            _ => sd::CV_ADAMS,
+        };
+        mem = sd::CVodeCreate(lmm, ctx);
+        ok(sd::CVodeInit(mem, Some(rhs::<S>), t0, y), "CVodeInit");
+        ok(sd::CVodeSStolerances(mem, tol, tol), "CVodeSStolerances");
+        ok(sd::CVodeSetUserData(mem, &mut ud as *mut UserData<S> as *mut c_void), "CVodeSetUserData");
+        ok(sd::CVodeSetMaxNumSteps(mem, max_steps as c_long), "CVodeSetMaxNumSteps");
+        ok(sd::CVodeSetStopTime(mem, t_end), "CVodeSetStopTime");
+        match kind {
+            Kind::AdamsFixedPoint => {
+                mat = null_mut();
+                ls = null_mut();
+                nls = sd::SUNNonlinSol_FixedPoint(y, 0, ctx);
+                ok(sd::CVodeSetNonlinearSolver(mem, nls), "CVodeSetNonlinearSolver");
+            }
+            Kind::AdamsNewton | Kind::Bdf => {
+                nls = null_mut();
+                mat = sd::SUNDenseMatrix(N_STATE as sd::sunindextype, N_STATE as sd::sunindextype, ctx);
+                ls = sd::SUNLinSol_Dense(y, mat, ctx);
+                ok(sd::CVodeSetLinearSolver(mem, ls, mat), "CVodeSetLinearSolver");
+            }
+        }
+    }
+    let a1 = count::allocs();
+    let mut next = 0;
+    while next < t_out.len() && t_out[next] <= t0 {
+        observe(next, t_out[next], x0);
+        next += 1;
+    }
+    let mut t = t0;
+    let mut steps = 0usize;
+    while next < t_out.len() {
+        if steps >= max_steps {
+            stop = Some(("max steps".into(), t));
+            break;
+        }
+        steps += 1;
+        let flag = unsafe { sd::CVode(mem, t_end, y, &mut t, sd::CV_ONE_STEP) };
+        if flag < 0 {
+            unsafe { sd::CVodeGetCurrentTime(mem, &mut t) };
+            stop = Some((format!("CVODE flag {flag}"), t));
+            break;
+        }
+        while next < t_out.len() && t_out[next] <= t {
+            ok(unsafe { sd::CVodeGetDky(mem, t_out[next], 0, yout) }, "CVodeGetDky");
+            observe(next, t_out[next], &view(yout));
+            next += 1;
+        }
+        let x = view(y);
+        let mut h = 0.0;
+        unsafe { sd::CVodeGetLastStep(mem, &mut h) };
+        if h.abs() < collapse(t) {
+            stop = Some((format!("StepSizeCollapse h {h:e}"), t));
+        } else if !x.iter().all(|v| v.is_finite()) {
+            stop = Some(("non-finite state".into(), t));
+        } else if let Some(reason) = sys.check(t, &x) {
+            stop = Some((format!("{reason:?}"), t));
+        } else if !progress(t) {
+            stop = Some(("interrupted".into(), t));
+        }
+        if stop.is_some() {
+            break;
+        }
+    }
+    let a2 = count::allocs();
+    let mut st = Stats::default();
+    unsafe {
+        let (mut nst, mut netf, mut ncfn, mut nje, mut nsetups): (c_long, c_long, c_long, c_long, c_long) = (0, 0, 0, 0, 0);
+        ok(sd::CVodeGetNumSteps(mem, &mut nst), "CVodeGetNumSteps");
+        ok(sd::CVodeGetNumErrTestFails(mem, &mut netf), "CVodeGetNumErrTestFails");
+        ok(sd::CVodeGetNumNonlinSolvConvFails(mem, &mut ncfn), "CVodeGetNumNonlinSolvConvFails");
+        if !ls.is_null() {
+            ok(sd::CVodeGetNumJacEvals(mem, &mut nje), "CVodeGetNumJacEvals");
+            ok(sd::CVodeGetNumLinSolvSetups(mem, &mut nsetups), "CVodeGetNumLinSolvSetups");
+        }
+        st.n_accepted = nst as usize;
+        st.n_rejected = (netf + ncfn) as usize;
+        st.n_jac = nje as usize;
+        st.n_lu = nsetups as usize; // the dense solver factors I - gamma J at every setup
+        st.n_rhs = ud.n_rhs; // CVODE's nfe plus the difference-quotient Jacobian's nfeLS
+        sd::N_VDestroy(y);
+        sd::N_VDestroy(yout);
+        sd::CVodeFree(&mut mem as *mut *mut c_void);
+        if !ls.is_null() {
+            sd::SUNLinSolFree(ls);
+            sd::SUNMatDestroy(mat);
+        }
+        if !nls.is_null() {
+            sd::SUNNonlinSolFree(nls);
+        }
+        sd::SUNContext_Free(&mut ctx);
+    }
+    Run { stats: st, stop, allocs_setup: a1 - a0, allocs_run: a2 - a1 }
+}
