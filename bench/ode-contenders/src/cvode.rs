@@ -7,7 +7,9 @@
 //! uses Newton with the dense direct solver and CVODE's own difference-quotient Jacobian.
 
 use crate::{collapse, count, Run};
+use avservo::integrate::bdf::fd_jacobian;
 use avservo::integrate::{OdeSystem, Stats};
+use nalgebra::SMatrix;
 use avservo::{State, N_STATE};
 use std::ffi::{c_int, c_long, c_void};
 use std::ptr::null_mut;
@@ -21,6 +23,9 @@ pub enum Kind {
     AdamsNewton,
     /// CV_BDF with Newton and SUNLinSol_Dense
     Bdf,
+    /// CV_BDF as `Bdf`, the Jacobian by the core's `fd_jacobian` (CVodeSetJacFn) instead of
+    /// CVODE's difference quotients, whose cvLsDenseDQJac allocates a vector (N_VCloneEmpty) per call
+    BdfCoreJac,
 }
 
 struct UserData<'a, S> {
@@ -42,6 +47,26 @@ unsafe extern "C" fn rhs<S: OdeSystem<N_STATE>>(t: f64, y: sd::N_Vector, ydot: s
     } else {
         1
     }
+}
+
+/// CVLsJacFn: the core's forward-difference Jacobian at (t, y) with fy = f(t, y), into CVODE's
+/// column-major dense matrix.
+unsafe extern "C" fn jac<S: OdeSystem<N_STATE>>(
+    t: f64,
+    y: sd::N_Vector,
+    fy: sd::N_Vector,
+    m: sd::SUNMatrix,
+    ud: *mut c_void,
+    _t1: sd::N_Vector,
+    _t2: sd::N_Vector,
+    _t3: sd::N_Vector,
+) -> c_int {
+    let ud = unsafe { &mut *(ud as *mut UserData<S>) };
+    let mut j = SMatrix::<f64, N_STATE, N_STATE>::zeros();
+    fd_jacobian(ud.sys, t, &view(y), &view(fy), &mut j);
+    ud.n_rhs += N_STATE;
+    unsafe { std::slice::from_raw_parts_mut(sd::SUNDenseMatrix_Data(m), N_STATE * N_STATE) }.copy_from_slice(j.as_slice());
+    0
 }
 
 fn ok(flag: c_int, what: &str) {
@@ -76,7 +101,7 @@ pub fn run<S: OdeSystem<N_STATE>>(
         yout = sd::N_VNew_Serial(N_STATE as sd::sunindextype, ctx);
         std::slice::from_raw_parts_mut(sd::N_VGetArrayPointer(y), N_STATE).copy_from_slice(x0.as_slice());
         let lmm = match kind {
-            Kind::Bdf => sd::CV_BDF,
+            Kind::Bdf | Kind::BdfCoreJac => sd::CV_BDF,
             _ => sd::CV_ADAMS,
         };
         mem = sd::CVodeCreate(lmm, ctx);
@@ -92,11 +117,14 @@ pub fn run<S: OdeSystem<N_STATE>>(
                 nls = sd::SUNNonlinSol_FixedPoint(y, 0, ctx);
                 ok(sd::CVodeSetNonlinearSolver(mem, nls), "CVodeSetNonlinearSolver");
             }
-            Kind::AdamsNewton | Kind::Bdf => {
+            Kind::AdamsNewton | Kind::Bdf | Kind::BdfCoreJac => {
                 nls = null_mut();
                 mat = sd::SUNDenseMatrix(N_STATE as sd::sunindextype, N_STATE as sd::sunindextype, ctx);
                 ls = sd::SUNLinSol_Dense(y, mat, ctx);
                 ok(sd::CVodeSetLinearSolver(mem, ls, mat), "CVodeSetLinearSolver");
+                if let Kind::BdfCoreJac = kind {
+                    ok(sd::CVodeSetJacFn(mem, Some(jac::<S>)), "CVodeSetJacFn");
+                }
             }
         }
     }

@@ -10,6 +10,7 @@
 //!                   round gave the same e_c bit for bit
 //!   behaviour       each method interrupted by `progress` at t >= 50 s, and on an RHS that turns
 //!                   non-finite at t >= 30 s: how and where it stops, and the rows it served
+//!   versions        the SUNDIALS version of the headers it was built against
 //!
 //! Run by bench/cvode_scan.py (which builds this crate and writes bench/results.md).
 
@@ -37,13 +38,14 @@ enum M {
     Diffsol(dsol::Kind),
 }
 
-const METHODS: [(&str, M); 10] = [
+const METHODS: [(&str, M); 11] = [
     ("dopri5", M::Core(Method::Dopri5)),
     ("tsit5", M::Core(Method::Tsit5)),
     ("bdf", M::Core(Method::Bdf)),
     ("cvode-adams", M::Cvode(cvode::Kind::AdamsFixedPoint)),
     ("cvode-adams-newton", M::Cvode(cvode::Kind::AdamsNewton)),
     ("cvode-bdf", M::Cvode(cvode::Kind::Bdf)),
+    ("cvode-bdf-corejac", M::Cvode(cvode::Kind::BdfCoreJac)),
     ("diffsol-bdf", M::Diffsol(dsol::Kind::Bdf)),
     ("diffsol-tr_bdf2", M::Diffsol(dsol::Kind::TrBdf2)),
     ("diffsol-esdirk34", M::Diffsol(dsol::Kind::Esdirk34)),
@@ -150,10 +152,10 @@ fn scan(rounds: usize) {
     let reference: Vec<[f64; 2]> = simulate(&rc, &mut |_| true).expect("reference").signals.iter().map(|r| [r[10], r[11]]).collect();
     count::counting(true);
     self_check(&sys, &x0, &grid);
-    // half decades 1e-3 .. 1e-10; a method stops scanning after two consecutive points at or below
+    // half decades 1e-3 .. 1e-12; a method stops scanning after two consecutive points at or below
     // 1e-7 px, or after a run whose CPU time exceeds CAP_MS (bench/work_precision.py's rules)
     const CAP_MS: f64 = 4000.0;
-    let tols: Vec<f64> = (6..=20).map(|k| 10f64.powf(-(k as f64) / 2.0)).collect();
+    let tols: Vec<f64> = (6..=24).map(|k| 10f64.powf(-(k as f64) / 2.0)).collect();
     let mut active = vec![true; METHODS.len()];
     let mut below = vec![0usize; METHODS.len()];
     println!("method tol n_rhs n_steps n_rejected n_jac n_lu max_err_e_c_px cpu_ms_median allocs_setup allocs_run deterministic stop");
@@ -256,8 +258,14 @@ fn main() {
     match args.next().as_deref() {
         Some("scan") => scan(args.next().and_then(|a| a.parse().ok()).unwrap_or(3)),
         Some("behaviour") => behaviour(),
+        Some("versions") => println!(
+            "sundials_headers {}.{}.{}",
+            sundials_sys::SUNDIALS_VERSION_MAJOR,
+            sundials_sys::SUNDIALS_VERSION_MINOR,
+            sundials_sys::SUNDIALS_VERSION_PATCH
+        ),
         _ => {
-            eprintln!("usage: ode-contenders scan [rounds] | behaviour");
+            eprintln!("usage: ode-contenders scan [rounds] | behaviour | versions");
             std::process::exit(2);
         }
     }
