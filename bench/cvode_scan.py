@@ -93,6 +93,11 @@ def verdict(got: dict[str, dict[float, dict | None]]) -> dict[str, dict[str, lis
     return res
 
 
+def lv(L: float) -> str:
+    """A level as written in the issue: 1e-3, 1e-5, 1e-7."""
+    return f"{L:.0e}".replace("e-0", "e-")
+
+
 def ratio(a: dict | None, b: dict | None) -> str:
     return f"{a['cpu'] / b['cpu']:.2f}x" if a is not None and b is not None else ""
 
@@ -127,11 +132,11 @@ def render(rows: list[dict], beh: dict, versions: str, cmd: str, wall: float, lo
             g = got[m][L]
             if g is None:
                 tight = min((r for r in rows if r["method"] == m), key=lambda r: r["tol"])
-                body.append(f"| {L:g} | {m} | not reached (tightest {tight['tol']:.3g}: {tight['err']:.2g} px) | > "
+                body.append(f"| {lv(L)} | {m} | not reached (tightest {tight['tol']:.3g}: {tight['err']:.2g} px) | > "
                             f"{tight['n_rhs']} | | | | > {tight['cpu']:.1f} | | | | |")
                 continue
             rel = " | ".join(ratio(g, got[c][L]) for c in CORE)
-            body.append(f"| {L:g} | {m} | {g['tol']:.3g} ({g['err']:.2g} px) | {g['n_rhs']} | {g['n_steps']} | "
+            body.append(f"| {lv(L)} | {m} | {g['tol']:.3g} ({g['err']:.2g} px) | {g['n_rhs']} | {g['n_steps']} | "
                         f"{g['n_jac']} | {g['n_lu']} | {g['cpu']:.1f} | {rel} | {g['allocs_run']} |")
     ver = verdict(got)
     body += ["", "### Does a contender beat an in-core method at every level?", ""]
@@ -141,7 +146,7 @@ def render(rows: list[dict], beh: dict, versions: str, cmd: str, wall: float, lo
         for c in CORE:
             miss = v[c]
             parts.append(f"cheaper than {c} at every level" if not miss else
-                         f"not cheaper than {c} at {', '.join(f'{L:g}' for L in miss)} px")
+                         f"not cheaper than {c} at {', '.join(lv(L) for L in miss)} px")
         body.append(f"- {m}: " + "; ".join(parts) + ".")
     if not winners:
         body += ["", "No contender is cheaper than any in-core method at all three levels."]
