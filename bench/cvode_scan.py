@@ -15,6 +15,7 @@ tolerance's, not interpolated.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import subprocess
@@ -205,18 +206,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--save-raw", type=Path, help="also keep the executable's output (JSON) here")
+    ap.add_argument("--from-raw", type=Path, help="render a saved run instead of running")
     a = ap.parse_args()
     if a.rounds < 2:
         ap.error("--rounds must be at least 2 (determinism compares rounds)")
-    subprocess.run(["cargo", "build", "--release", "-q", "--manifest-path", str(CRATE / "Cargo.toml")], check=True)
-    exe = str(CRATE / "target/release/ode-contenders")
-    load = os.getloadavg()
-    t0 = time.perf_counter()
-    scan = subprocess.run([exe, "scan", str(a.rounds)], check=True, capture_output=True, text=True).stdout
-    beh = subprocess.run([exe, "behaviour"], check=True, capture_output=True, text=True).stdout
-    wall = time.perf_counter() - t0
-    cmd = f"nice -n 10 .venv/bin/python bench/cvode_scan.py --rounds {a.rounds}"
-    text = render(parse_scan(scan), parse_behaviour(beh), versions(), cmd, wall, load)
+    if a.from_raw:
+        raw = json.loads(a.from_raw.read_text())
+    else:
+        subprocess.run(["cargo", "build", "--release", "-q", "--manifest-path", str(CRATE / "Cargo.toml")], check=True)
+        exe = str(CRATE / "target/release/ode-contenders")
+        load = os.getloadavg()
+        t0 = time.perf_counter()
+        scan = subprocess.run([exe, "scan", str(a.rounds)], check=True, capture_output=True, text=True).stdout
+        beh = subprocess.run([exe, "behaviour"], check=True, capture_output=True, text=True).stdout
+        raw = {"scan": scan, "behaviour": beh, "wall": time.perf_counter() - t0, "load": load, "versions": versions(),
+               "cmd": f"nice -n 10 .venv/bin/python bench/cvode_scan.py --rounds {a.rounds}"}
+        if a.save_raw:
+            a.save_raw.write_text(json.dumps(raw))
+    text = render(parse_scan(raw["scan"]), parse_behaviour(raw["behaviour"]), raw["versions"], raw["cmd"], raw["wall"],
+                  tuple(raw["load"]))
     print(text)
     if not a.no_write:
         replace_section(ROOT / "bench" / "results.md", "cvode_scan", text)

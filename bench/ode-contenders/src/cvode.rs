@@ -6,7 +6,7 @@
 //! iteration (CVODE's recommendation for non-stiff problems) or Newton with the dense solver; BDF
 //! uses Newton with the dense direct solver and CVODE's own difference-quotient Jacobian.
 
-use crate::{collapse, count, Run};
+use crate::{count, Run, Task};
 use avservo::integrate::bdf::fd_jacobian;
 use avservo::integrate::{OdeSystem, Stats};
 use nalgebra::SMatrix;
@@ -77,18 +77,9 @@ fn view(v: sd::N_Vector) -> State {
     State::from_column_slice(unsafe { std::slice::from_raw_parts(sd::N_VGetArrayPointer(v), N_STATE) })
 }
 
-/// Integrates `sys` from (t0, x0) over `t_out` at rtol = atol = tol.
-pub fn run<S: OdeSystem<N_STATE>>(
-    sys: &S,
-    kind: Kind,
-    tol: f64,
-    max_steps: usize,
-    t0: f64,
-    x0: &State,
-    t_out: &[f64],
-    observe: &mut dyn FnMut(usize, f64, &State),
-    progress: &mut dyn FnMut(f64) -> bool,
-) -> Run {
+/// Runs `task`.
+pub fn run<S: OdeSystem<N_STATE>>(task: &Task<S>, kind: Kind, observe: &mut dyn FnMut(usize, f64, &State), progress: &mut dyn FnMut(f64) -> bool) -> Run {
+    let Task { sys, tol, max_steps, x0, t_out } = *task;
     let a0 = count::allocs();
     let mut ud = UserData { sys, n_rhs: 0 };
     let t_end = *t_out.last().unwrap();
@@ -105,7 +96,7 @@ pub fn run<S: OdeSystem<N_STATE>>(
             _ => sd::CV_ADAMS,
         };
         mem = sd::CVodeCreate(lmm, ctx);
-        ok(sd::CVodeInit(mem, Some(rhs::<S>), t0, y), "CVodeInit");
+        ok(sd::CVodeInit(mem, Some(rhs::<S>), 0.0, y), "CVodeInit");
         ok(sd::CVodeSStolerances(mem, tol, tol), "CVodeSStolerances");
         ok(sd::CVodeSetUserData(mem, &mut ud as *mut UserData<S> as *mut c_void), "CVodeSetUserData");
         ok(sd::CVodeSetMaxNumSteps(mem, max_steps as c_long), "CVodeSetMaxNumSteps");
@@ -129,12 +120,8 @@ pub fn run<S: OdeSystem<N_STATE>>(
         }
     }
     let a1 = count::allocs();
-    let mut next = 0;
-    while next < t_out.len() && t_out[next] <= t0 {
-        observe(next, t_out[next], x0);
-        next += 1;
-    }
-    let mut t = t0;
+    let mut next = task.serve_start(observe);
+    let mut t = 0.0;
     let mut steps = 0usize;
     while next < t_out.len() {
         if steps >= max_steps {
@@ -153,18 +140,9 @@ pub fn run<S: OdeSystem<N_STATE>>(
             observe(next, t_out[next], &view(yout));
             next += 1;
         }
-        let x = view(y);
         let mut h = 0.0;
         unsafe { sd::CVodeGetLastStep(mem, &mut h) };
-        if h.abs() < collapse(t) {
-            stop = Some((format!("StepSizeCollapse h {h:e}"), t));
-        } else if !x.iter().all(|v| v.is_finite()) {
-            stop = Some(("non-finite state".into(), t));
-        } else if let Some(reason) = sys.check(t, &x) {
-            stop = Some((format!("{reason:?}"), t));
-        } else if !progress(t) {
-            stop = Some(("interrupted".into(), t));
-        }
+        stop = task.after_step(t, h, &view(y), progress);
         if stop.is_some() {
             break;
         }

@@ -6,7 +6,7 @@
 //! core's `fd_jacobian`. Driven as the core's integrators are: one step at a time, stop time at the
 //! end of the grid, output times served by diffsol's interpolation, then the core's checks (`cvode`'s).
 
-use crate::{collapse, count, Run};
+use crate::{count, Run, Task};
 use avservo::integrate::{OdeSystem, Stats};
 use avservo::{State, N_STATE};
 use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
@@ -23,18 +23,9 @@ pub enum Kind {
     Tsit45,
 }
 
-/// Integrates `sys` from (t0, x0) over `t_out` at rtol = atol = tol.
-pub fn run<S: OdeSystem<N_STATE>>(
-    sys: &S,
-    kind: Kind,
-    tol: f64,
-    max_steps: usize,
-    t0: f64,
-    x0: &State,
-    t_out: &[f64],
-    observe: &mut dyn FnMut(usize, f64, &State),
-    progress: &mut dyn FnMut(f64) -> bool,
-) -> Run {
+/// Runs `task`.
+pub fn run<S: OdeSystem<N_STATE>>(task: &Task<S>, kind: Kind, observe: &mut dyn FnMut(usize, f64, &State), progress: &mut dyn FnMut(f64) -> bool) -> Run {
+    let Task { sys, tol, max_steps, x0, t_out } = *task;
     let a0 = count::allocs();
     let n_rhs = Cell::new(0usize);
     let n_base = Cell::new(0usize);
@@ -47,7 +38,7 @@ pub fn run<S: OdeSystem<N_STATE>>(
         dx
     };
     let problem = OdeBuilder::<M>::new()
-        .t0(t0)
+        .t0(0.0)
         .rtol(tol)
         .atol([tol])
         .rhs_implicit(
@@ -86,11 +77,7 @@ pub fn run<S: OdeSystem<N_STATE>>(
             *s.config_mut().as_base_mut().maximum_number_timesteps = max_steps;
             let mut v = s.state().y.clone();
             let a1 = count::allocs();
-            let mut next = 0;
-            while next < t_out.len() && t_out[next] <= t0 {
-                observe(next, t_out[next], x0);
-                next += 1;
-            }
+            let mut next = task.serve_start(observe);
             let mut stop = None;
             let mut steps = 0usize;
             while next < t_out.len() {
@@ -114,16 +101,7 @@ pub fn run<S: OdeSystem<N_STATE>>(
                     next += 1;
                 }
                 let x = State::from_column_slice(s.state().y.inner().as_slice());
-                let h = s.state().h;
-                if h.abs() < collapse(t) {
-                    stop = Some((format!("StepSizeCollapse h {h:e}"), t));
-                } else if !x.iter().all(|v| v.is_finite()) {
-                    stop = Some(("non-finite state".to_string(), t));
-                } else if let Some(reason) = sys.check(t, &x) {
-                    stop = Some((format!("{reason:?}"), t));
-                } else if !progress(t) {
-                    stop = Some(("interrupted".to_string(), t));
-                }
+                stop = task.after_step(t, s.state().h, &x, progress);
                 if stop.is_some() || matches!(r, OdeSolverStopReason::TstopReached) {
                     break;
                 }

@@ -18,10 +18,10 @@ mod count;
 mod cvode;
 mod dsol;
 
-use avservo::config::{FilterInit, Method};
+use avservo::config::Method;
 use avservo::error::Divergence;
 use avservo::integrate::{Bdf, Dopri5, Integrator, OdeSystem, Stats, Tsit5};
-use avservo::{simulate, ClosedLoop, Config, State, N_SIGNALS, N_STATE};
+use avservo::{simulate, ClosedLoop, State, N_SIGNALS, N_STATE};
 
 /// One run's counts, how it stopped early (if it did) and its heap allocations.
 pub struct Run {
@@ -29,6 +29,45 @@ pub struct Run {
     pub stop: Option<(String, f64)>,
     pub allocs_setup: usize,
     pub allocs_run: usize,
+}
+
+/// One integration: the system, rtol = atol = tol, the step budget, x(0) at t = 0, the output grid.
+pub struct Task<'a, S> {
+    pub sys: &'a S,
+    pub tol: f64,
+    pub max_steps: usize,
+    pub x0: &'a State,
+    pub t_out: &'a [f64],
+}
+
+impl<S: OdeSystem<N_STATE>> Task<'_, S> {
+    /// Serves the output times t_out[..] <= 0 with x0; the index of the next one.
+    pub fn serve_start(&self, observe: &mut dyn FnMut(usize, f64, &State)) -> usize {
+        let mut next = 0;
+        while next < self.t_out.len() && self.t_out[next] <= 0.0 {
+            observe(next, self.t_out[next], self.x0);
+            next += 1;
+        }
+        next
+    }
+
+    /// The core's checks after an accepted step of size h to (t, x): why the run stops, if it does
+    /// (a step below 10 eps |t| as `erk`'s StepSizeCollapse, a non-finite state, the system's
+    /// `check`, `progress` false).
+    pub fn after_step(&self, t: f64, h: f64, x: &State, progress: &mut dyn FnMut(f64) -> bool) -> Option<(String, f64)> {
+        let why = if h.abs() < 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE) {
+            format!("StepSizeCollapse h {h:e}")
+        } else if !x.iter().all(|v| v.is_finite()) {
+            "non-finite state".into()
+        } else if let Some(reason) = self.sys.check(t, x) {
+            format!("{reason:?}")
+        } else if !progress(t) {
+            "interrupted".into()
+        } else {
+            return None;
+        };
+        Some((why, t))
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -51,11 +90,6 @@ const METHODS: [(&str, M); 11] = [
     ("diffsol-esdirk34", M::Diffsol(dsol::Kind::Esdirk34)),
     ("diffsol-tsit45", M::Diffsol(dsol::Kind::Tsit45)),
 ];
-
-/// The core's step-size floor at t (`erk`): a step below it stops the run (StepSizeCollapse).
-pub fn collapse(t: f64) -> f64 {
-    10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE)
-}
 
 fn cpu_s() -> f64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
@@ -91,20 +125,11 @@ fn run<S: OdeSystem<N_STATE>>(
             };
             Run { stats, stop, allocs_setup: 0, allocs_run: a1 - a0 }
         }
-        M::Cvode(k) => cvode::run(sys, k, tol, max_steps, 0.0, x0, grid, observe, progress),
-        M::Diffsol(k) => dsol::run(sys, k, tol, max_steps, 0.0, x0, grid, observe, progress),
+        M::Cvode(k) => cvode::run(&Task { sys, tol, max_steps, x0, t_out: grid }, k, observe, progress),
+        M::Diffsol(k) => dsol::run(&Task { sys, tol, max_steps, x0, t_out: grid }, k, observe, progress),
     }
 }
 
-fn loop_config() -> Config {
-    let mut c = Config::preset("paper").unwrap();
-    c.control.gamma_1 = 1e-5;
-    c.control.gamma_2 = 1e-5;
-    c.initial.filters = FilterInit::SteadyState;
-    c.solver.duration = 100.0;
-    c.solver.output_dt = 0.01;
-    c
-}
 
 /// e_c at every output time of a run of `m` (and the run), from the loop's own signals.
 fn e_c_run(m: M, sys: &ClosedLoop, tol: f64, max_steps: usize, x0: &State, grid: &[f64]) -> (Vec<[f64; 2]>, Run, f64) {
@@ -139,7 +164,7 @@ fn self_check(sys: &ClosedLoop, x0: &State, grid: &[f64]) {
 }
 
 fn scan(rounds: usize) {
-    let base = loop_config();
+    let base = avservo_bench::work_precision_loop();
     let sys = ClosedLoop::new(&base).unwrap();
     let x0 = sys.initial_state(&base);
     let grid = avservo::simulate::output_grid(&base);
@@ -226,7 +251,7 @@ impl OdeSystem<N_STATE> for Poisoned<'_> {
 }
 
 fn behaviour() {
-    let base = loop_config();
+    let base = avservo_bench::work_precision_loop();
     let sys = ClosedLoop::new(&base).unwrap();
     let x0 = sys.initial_state(&base);
     let grid = avservo::simulate::output_grid(&base);

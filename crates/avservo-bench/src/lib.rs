@@ -6,6 +6,18 @@ pub mod hybrid;
 
 use avservo::{simulate, Config, State, N_STATE};
 
+/// bench/work_precision.py's loop: preset `paper`, gamma_1 = gamma_2 = 1e-5, steady-state filters,
+/// 100 s, output every 0.01 s (method and tolerances left at the preset's).
+pub fn work_precision_loop() -> Config {
+    let mut c = Config::preset("paper").unwrap();
+    c.control.gamma_1 = 1e-5;
+    c.control.gamma_2 = 1e-5;
+    c.initial.filters = avservo::config::FilterInit::SteadyState;
+    c.solver.duration = 100.0;
+    c.solver.output_dt = 0.01;
+    c
+}
+
 /// SplitMix64: a small deterministic generator, so benches and tests need no extra crate.
 #[derive(Debug, Clone)]
 pub struct SplitMix(pub u64);
