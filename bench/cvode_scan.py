@@ -75,23 +75,41 @@ def at_levels(rows: list[dict]) -> dict[str, dict[float, dict | None]]:
     return {m: {L: reach([r for r in rows if r["method"] == m], L) for L in LEVELS} for m in methods}
 
 
+def front(got: dict[str, dict[float, dict | None]], L: float) -> dict | None:
+    """The cheapest in-core point reaching L (None: no in-core method reaches it)."""
+    pts = [got[c][L] for c in CORE if got.get(c, {}).get(L) is not None]
+    return min(pts, key=lambda g: g["cpu"]) if pts else None
+
+
 def verdict(got: dict[str, dict[float, dict | None]]) -> dict[str, dict[str, list[float]]]:
-    """contender -> in-core method -> the levels where the contender is NOT cheaper (CPU) than it
-    (a level the contender does not reach counts as not cheaper; one the in-core method does not
-    reach counts as cheaper if the contender reaches it)."""
+    """contender -> in-core method (and "front", the cheapest in-core method at each level) -> the
+    levels where the contender is NOT cheaper (CPU) than it (a level the contender does not reach
+    counts as not cheaper; one the in-core method does not reach counts as cheaper if the contender
+    reaches it)."""
     res: dict[str, dict[str, list[float]]] = {}
-    for m, lv in got.items():
+    for m, lv_ in got.items():
         if m in CORE:
             continue
         res[m] = {}
-        for c in CORE:
+        for c in CORE + ("front",):
             miss = []
             for L in LEVELS:
-                a, b = lv[L], got[c][L]
+                a, b = lv_[L], (front(got, L) if c == "front" else got[c][L])
                 if a is None or (b is not None and a["cpu"] >= b["cpu"]):
                     miss.append(L)
             res[m][c] = miss
     return res
+
+
+def rules(rows: list[dict], beh: dict, m: str) -> dict:
+    """The core's rules for method m over the scan: allocations while integrating (max over the
+    runs, and whether they grow with the run), bit-identical rounds, and whether the interrupt and
+    the NaN RHS stop it as they stop the core (interrupted; StepSizeCollapse)."""
+    rs = [r for r in rows if r["method"] == m]
+    allocs = [r["allocs_run"] for r in rs]
+    return {"allocs": max(allocs), "grows": len(set(allocs)) > 1, "det": all(r["det"] for r in rs),
+            "interrupt": "interrupt" in beh[(m, "interrupt@50")]["stop"].lower(),
+            "nan": "stepsizecollapse" in beh[(m, "nan-rhs@30")]["stop"].lower().replace(" ", "")}
 
 
 def lv(L: float) -> str:
@@ -139,20 +157,6 @@ def render(rows: list[dict], beh: dict, versions: str, cmd: str, wall: float, lo
             rel = " | ".join(ratio(g, got[c][L]) for c in CORE)
             body.append(f"| {lv(L)} | {m} | {g['tol']:.3g} ({g['err']:.2g} px) | {g['n_rhs']} | {g['n_steps']} | "
                         f"{g['n_jac']} | {g['n_lu']} | {g['cpu']:.1f} | {rel} | {g['allocs_run']} |")
-    ver = verdict(got)
-    body += ["", "### Does a contender beat an in-core method at every level?", ""]
-    winners = [(m, c) for m, v in ver.items() for c, miss in v.items() if not miss]
-    for m, v in ver.items():
-        parts = []
-        for c in CORE:
-            miss = v[c]
-            parts.append(f"cheaper than {c} at every level" if not miss else
-                         f"not cheaper than {c} at {', '.join(lv(L) for L in miss)} px")
-        body.append(f"- {m}: " + "; ".join(parts) + ".")
-    if not winners:
-        body += ["", "No contender is cheaper than any in-core method at all three levels."]
-    else:
-        body += ["", "Cheaper at all three levels: " + ", ".join(f"{m} than {c}" for m, c in winners) + "."]
     body += ["", "### The core's rules", "",
              "Allocations: heap allocations (malloc, calloc, realloc, of Rust and of the C library alike: the bench "
              "executable interposes them) in the solver's setup and between the first and the last step, over the whole "
@@ -177,6 +181,7 @@ def render(rows: list[dict], beh: dict, versions: str, cmd: str, wall: float, lo
             cells.append(f"{b['stop']} at t = {b['t']:.4f} s, {b['rows']} rows (last {b['last']:.2f} s)")
         body.append(f"| {m} | {'-'.join(str(s) for s in (setup[0], setup[-1])) if len(setup) > 1 else setup[0]} | "
                     f"{run_s} | {det} | {cells[0]} | {cells[1]} |")
+    body += verdict_text(rows, beh, got)
     body += ["", "Every point of the scan:", "",
              "| method | tol | RHS | steps | rejected | Jacobians | LUs | max err e_c [px] | CPU [ms] | allocations "
              "setup / run | stopped |", "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -185,6 +190,53 @@ def render(rows: list[dict], beh: dict, versions: str, cmd: str, wall: float, lo
                     f"| {r['n_lu']} | {r['err']:.3g} | {r['cpu']:.2f} | {r['allocs_setup']} / {r['allocs_run']} | "
                     f"{r['stop'].replace('_', ' ')} |")
     return "\n".join(body)
+
+
+def verdict_text(rows: list[dict], beh: dict, got: dict) -> list[str]:
+    """The answer to issue 22's question, from the levels table and the rules table."""
+    ver = verdict(got)
+    out = ["", "### Does a contender beat an in-core method at every level?", "",
+           "Cheaper: less CPU time at the level (a level the in-core method does not reach counts for a contender that "
+           "reaches it; one the contender does not reach counts against it). The front: the cheapest in-core method at "
+           "each level.", "",
+           "| contender | " + " | ".join(f"cheaper than {c}" for c in CORE) + " | cheaper than the front | CPU / front at "
+           + ", ".join(lv(L) for L in LEVELS) + " px |", "|---|---|---|---|---|---|"]
+    for m, v in ver.items():
+        cells = ["every level" if not v[c] else "not at " + ", ".join(lv(L) for L in v[c]) for c in CORE + ("front",)]
+        rel = ", ".join(ratio(got[m][L], front(got, L)) or "n/r" for L in LEVELS)
+        out.append(f"| {m} | " + " | ".join(cells) + f" | {rel} |")
+    out.append("")
+    wins = [(m, c) for m, v in ver.items() for c in CORE if not v[c]]
+    if not wins:
+        out.append("No contender is cheaper than an in-core method at every level.")
+    for m, c in wins:
+        nr = [lv(L) for L in LEVELS if got[c][L] is None]
+        r = rules(rows, beh, m)
+        fails = []
+        if r["allocs"]:
+            fails.append(f"allocates while integrating (up to {r['allocs']} per run"
+                         + (", growing with the run" if r["grows"] else "") + ")")
+        if not r["det"]:
+            fails.append("is not bit-identical across rounds")
+        if not (r["interrupt"] and r["nan"]):
+            fails.append("does not stop on the interrupt or the NaN RHS as the core does")
+        out.append(f"- {m} is cheaper than {c} at every level" + (f" ({c} does not reach {', '.join(nr)} px)" if nr else "")
+                   + ("; it meets the core's rules as driven here (no allocation while integrating, bit-identical "
+                      "rounds, interrupt and NaN RHS stop it as they stop the core)" if not fails else
+                      "; of the core's rules it " + " and ".join(fails)) + ".")
+    beat_front = [m for m, v in ver.items() if not v["front"]]
+    if not beat_front:
+        out.append("")
+        out.append("No contender is cheaper than the front at every level, so none is proposed for the core: "
+                   + "; ".join(f"{m} misses it at {', '.join(lv(L) for L in v['front'])} px" for m, v in ver.items()) + ".")
+    for m in beat_front:
+        r = rules(rows, beh, m)
+        ok_rules = not r["allocs"] and r["det"] and r["interrupt"] and r["nan"]
+        out.append("")
+        out.append(f"{m} is cheaper than the front at every level" + (
+            " and meets the core's rules as driven here: proposed for the core." if ok_rules else
+            ", but does not meet the core's rules (see the table above): not proposed."))
+    return out
 
 
 def versions() -> str:

@@ -52,16 +52,24 @@ def test_reach_needs_every_tighter_point():
     assert got[1e-5] is None
 
 
+def render(pts, allocs=0, det=1):
+    rows = S.parse_scan(scan_text(pts, allocs=allocs, det=det))
+    return S.render(rows, S.parse_behaviour(behaviour_text(pts)), "Versions: x.", "cmd", 1.0, (0.0, 0.0, 0.0))
+
+
 def test_verdict_finds_a_contender_cheaper_everywhere():
     pts = core() | {"cvode-bdf": points([5.0] * 4), "diffsol-bdf": points([5.0, 5.0, 20.0, 20.0])}
     ver = S.verdict(S.at_levels(S.parse_scan(scan_text(pts))))
-    assert ver["cvode-bdf"] == {"dopri5": [], "tsit5": [], "bdf": []}
+    assert ver["cvode-bdf"] == {"dopri5": [], "tsit5": [], "bdf": [], "front": []}
     assert ver["diffsol-bdf"]["bdf"] == [1e-7]   # 20 ms at the level against 10 ms
-    text = S.render(S.parse_scan(scan_text(pts)), S.parse_behaviour(behaviour_text(pts)), "Versions: x.", "cmd", 1.0,
-                    (0.0, 0.0, 0.0))
-    assert "Cheaper at all three levels: cvode-bdf than dopri5, cvode-bdf than tsit5, cvode-bdf than bdf." in text
-    assert "diffsol-bdf: cheaper than dopri5 at 1e-3 px" not in text
-    assert "diffsol-bdf: not cheaper than dopri5 at 1e-7 px" in text
+    text = render(pts)
+    assert "- cvode-bdf is cheaper than bdf at every level; it meets the core's rules as driven here" in text
+    assert "| diffsol-bdf | not at 1e-7 | not at 1e-7 | not at 1e-7 | not at 1e-7 | 0.50x, 0.50x, 2.00x |" in text
+    assert "cvode-bdf is cheaper than the front at every level and meets the core's rules as driven here: proposed" in text
+    # the same run allocating while integrating is not proposed
+    text = render(pts, allocs=3)
+    assert "of the core's rules it allocates while integrating (up to 3 per run)" in text
+    assert "cvode-bdf is cheaper than the front at every level, but does not meet the core's rules" in text
 
 
 def test_a_level_not_reached_is_not_a_win():
@@ -70,8 +78,18 @@ def test_a_level_not_reached_is_not_a_win():
     rows = S.parse_scan(scan_text(pts, allocs=7, det=0))
     ver = S.verdict(S.at_levels(rows))
     assert ver["diffsol-tsit45"]["tsit5"] == [1e-7]
-    text = S.render(rows, S.parse_behaviour(behaviour_text(pts)), "Versions: x.", "cmd", 1.0, (0.0, 0.0, 0.0))
-    assert "No contender is cheaper than any in-core method at all three levels." in text
+    text = render(pts, allocs=7, det=0)
+    assert "No contender is cheaper than an in-core method at every level." in text
+    assert "so none is proposed for the core: diffsol-tsit45 misses it at 1e-7 px." in text
     assert "| 1e-7 | diffsol-tsit45 | not reached (tightest 1e-12: 5e-06 px)" in text
     # allocations and determinism come from the rows: 7 per run, no round agreed
     assert "| diffsol-tsit45 | 5 | 7-7 (0.070-0.070; 3.50-3.50) | no: 0.001, 1e-06, 1e-09, 1e-12 |" in text
+
+
+def test_an_in_core_method_short_of_a_level_is_named():
+    """Beating a method that does not reach a level is said with that qualification."""
+    pts = core() | {"cvode-adams": points([20.0] * 4)}
+    pts["bdf"] = points([30.0] * 4, (5e-4, 5e-6, 5e-6, 5e-6))
+    text = render(pts)
+    assert "- cvode-adams is cheaper than bdf at every level (bdf does not reach 1e-7 px);" in text
+    assert "cvode-adams misses it at 1e-3, 1e-5, 1e-7 px" in text
