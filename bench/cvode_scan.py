@@ -139,8 +139,9 @@ def render(rows: list[dict], beh: dict, versions: str, cmd: str, wall: float, lo
         "forward difference of the same RHS (27 RHS per dense Jacobian, as the core's `fd_jacobian`). RHS counts are "
         "calls of the RHS, the Jacobians' included; LUs: LU factorizations (core) or linear-solver setups (CVODE "
         "`nsetups`, diffsol `number_of_linear_solver_setups`, each one factorization of the dense iteration matrix). "
-        "Rejected: error-test plus nonlinear-solver failures. Scan: rtol = atol over half decades from 1e-3; a method "
-        "stops after two consecutive points at or below 1e-7 px or a run over 4 s.", "",
+        "Rejected: error-test plus nonlinear-solver failures. CPU: thread CPU time of the whole call (a contender's "
+        "setup included). Scan: rtol = atol over half decades from 1e-3 to 1e-12; a method stops after two consecutive "
+        "points at or below 1e-7 px or a run over 4 s.", "",
         "| method | what |", "|---|---|"]
     body += [f"| {m} | {NOTES[m]} |" for m in methods if m in NOTES]
     body += ["", "### Cost at the levels", "",
