@@ -162,7 +162,7 @@ pub fn run<S: OdeSystem<N_STATE>>(task: &Task<S>, kind: Kind, observe: &mut dyn 
         st.n_rejected = (netf + ncfn) as usize;
         st.n_jac = nje as usize;
         st.n_lu = nsetups as usize; // the dense solver factors I - gamma J at every setup
-        st.n_rhs = ud.n_rhs; // CVODE's nfe plus the difference-quotient Jacobian's nfeLS
+        st.n_rhs = ud.n_rhs; // every RHS call: nfe, the difference-quotient Jacobian's nfeLS, 26 per `jac`
         sd::N_VDestroy(y);
         sd::N_VDestroy(yout);
         sd::CVodeFree(&mut mem as *mut *mut c_void);
