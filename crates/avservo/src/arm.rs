@@ -104,6 +104,53 @@ impl Arm {
         solve2(&self.inertia_trig(t), &rhs)
     }
 
+    // Partials of the terms above (the closed loop's analytic Jacobian, `closed_loop`).
+
+    /// dJ/dq_k, k = 1, 2, of J = dk/dq (46)-(47). Jdot = dJ/dq_1 qdot_1 + dJ/dq_2 qdot_2, so these
+    /// are also d(Jdot)/d(qdot_k).
+    #[inline]
+    pub fn jacobian_dq_trig(&self, t: &Trig) -> [Matrix2<f64>; 2] {
+        let (a, b) = (self.l2 * t.c12, self.l2 * t.s12);
+        [
+            Matrix2::new(-self.l1 * t.c1 - a, -a, -self.l1 * t.s1 - b, -b),
+            Matrix2::new(-a, -a, -b, -b),
+        ]
+    }
+
+    /// d(Jdot)/dq_k = sum_m d2J/(dq_k dq_m) qdot_m along qdot.
+    #[inline]
+    pub fn jacobian_dot_dq_trig(&self, t: &Trig, qdot: &Vector2<f64>) -> [Matrix2<f64>; 2] {
+        let w1 = qdot[0];
+        let w12 = qdot[0] + qdot[1];
+        let (a, b) = (self.l2 * t.s12 * w12, self.l2 * t.c12 * w12);
+        [
+            Matrix2::new(self.l1 * t.s1 * w1 + a, a, -self.l1 * t.c1 * w1 - b, -b),
+            Matrix2::new(a, a, -b, -b),
+        ]
+    }
+
+    /// Partials of the forward dynamics (3), qddot = M^{-1} (tau - C qdot - g), at its solution
+    /// qddot: (d qddot/dq, d qddot/dqdot, d qddot/dtau = M^{-1}). From M qddot + n(q, qdot) = tau,
+    /// n = C qdot + g: d qddot/dq = -M^{-1} (dM/dq qddot + dn/dq), d qddot/dqdot = -M^{-1} dn/dqdot.
+    #[inline]
+    pub fn forward_dynamics_partials_trig(&self, t: &Trig, qdot: &Vector2<f64>, qddot: &Vector2<f64>) -> (Matrix2<f64>, Matrix2<f64>, Matrix2<f64>) {
+        let a = &self.a;
+        let (w1, w2) = (qdot[0], qdot[1]);
+        let m = self.inertia_trig(t);
+        let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+        let m_inv = Matrix2::new(m[(1, 1)], -m[(0, 1)], -m[(1, 0)], m[(0, 0)]) / det;
+        // C qdot = h (-(2 w1 w2 + w2^2), w1^2), h = a2 sin q2; dM/dq2 = -a2 sin q2 [[2, 1], [1, 0]]
+        let h = a[1] * t.s2;
+        let dh = a[1] * t.c2;
+        let dm2_qddot = Vector2::new(-h * (2.0 * qddot[0] + qddot[1]), -h * qddot[0]);
+        let dcq_dq2 = dh * Vector2::new(-(2.0 * w1 * w2 + w2 * w2), w1 * w1);
+        let dg_dq1 = Vector2::new(a[3] * t.c1 + a[4] * t.c12, a[4] * t.c12);
+        let dg_dq2 = Vector2::new(a[4] * t.c12, a[4] * t.c12);
+        let dn_dq = Matrix2::from_columns(&[dg_dq1, dg_dq2 + dcq_dq2 + dm2_qddot]);
+        let dn_dqdot = Matrix2::new(-2.0 * h * w2, -2.0 * h * (w1 + w2), 2.0 * h * w1, 0.0);
+        (-(m_inv * dn_dq), -(m_inv * dn_dqdot), m_inv)
+    }
+
     pub fn forward_kinematics(&self, q: &Vector2<f64>) -> Vector2<f64> {
         self.forward_kinematics_trig(&Trig::new(q))
     }

@@ -9,8 +9,8 @@ use crate::paper_law::PaperController;
 use crate::projection::Camera;
 use crate::resolve::{resolve, Resolved};
 use crate::signals::{val, val2, Selection, Signals};
-use crate::state::{put, v2, CtrlState};
-use nalgebra::{Vector2, Vector5};
+use crate::state::{add_cols, put, v2, CtrlState};
+use nalgebra::{SMatrix, Vector2, Vector5};
 
 pub use crate::signals::{N_SIGNALS, SIGNAL_LAYOUT};
 pub use crate::state::{idx, State, N_STATE, STATE_LAYOUT};
@@ -79,6 +79,29 @@ impl ClosedLoop {
         Eval { dx, y, y_c, e_c: c.e_c, r: c.r, tau: c.tau, v: c.v, sigma: c.sigma }
     }
 
+    /// The analytic Jacobian df/dx of [`ClosedLoop::eval`]'s dx at (t, x), every entry written:
+    /// dq/dt = qdot; the controller's rows (`PaperController::jacobian_trig`, with y_c(q) of
+    /// (1)-(2), (46)-(47): dy_c/dq = K_p J(q) of the true arm); the arm's rows (3) by
+    /// `Arm::forward_dynamics_partials_trig`, d qddot/dx = M^{-1} d tau/dx + the explicit q, qdot terms.
+    pub fn jacobian_into(&self, t: f64, x: &State, jac: &mut SMatrix<f64, N_STATE, N_STATE>) {
+        jac.fill(0.0);
+        let q = v2(x, idx::Q);
+        let qdot = v2(x, idx::QDOT);
+        let xc = CtrlState::from_column_slice(&x.as_slice()[idx::A_HAT..]);
+        let trig = Trig::new(&q);
+        let y_c = self.camera.project(&self.arm.forward_kinematics_trig(&trig));
+        let dyc_dq = self.camera.k_p * self.arm.jacobian_trig(&trig);
+        let (tau, d_tau) = self.controller.jacobian_trig(t, &xc, &trig, &qdot, &y_c, &dyc_dq, jac);
+        jac[(idx::Q, idx::QDOT)] = 1.0;
+        jac[(idx::Q + 1, idx::QDOT + 1)] = 1.0;
+        let qddot = self.arm.forward_dynamics_trig(&trig, &qdot, &tau);
+        let (f_q, f_qdot, m_inv) = self.arm.forward_dynamics_partials_trig(&trig, &qdot, &qddot);
+        let mut d_qddot = m_inv * d_tau;
+        add_cols(&mut d_qddot, idx::Q, &f_q);
+        add_cols(&mut d_qddot, idx::QDOT, &f_qdot);
+        jac.fixed_view_mut::<2, N_STATE>(idx::QDOT, 0).copy_from(&d_qddot);
+    }
+
     /// One output row in SIGNAL_LAYOUT order.
     pub fn signals(&self, t: f64, x: &State, row: &mut [f64; N_SIGNALS]) {
         self.row(t, x, Selection::ALL).pack(row);
@@ -143,6 +166,12 @@ impl OdeSystem<N_STATE> for ClosedLoop {
     #[inline]
     fn rhs(&self, t: f64, x: &State, dx: &mut State) {
         *dx = self.eval(t, x).dx;
+    }
+
+    /// The analytic Jacobian ([`ClosedLoop::jacobian_into`]): no RHS evaluations.
+    fn jacobian(&self, t: f64, x: &State, _f0: &State, jac: &mut SMatrix<f64, N_STATE, N_STATE>) -> usize {
+        self.jacobian_into(t, x, jac);
+        0
     }
 
     fn check(&self, _t: f64, x: &State) -> Option<Divergence> {

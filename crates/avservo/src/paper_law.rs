@@ -9,13 +9,14 @@
 use crate::arm::{Arm, Trig};
 use crate::cascade::Cascade;
 use crate::config::{FilterInit, InitialConfig};
-use crate::reference::{reference_model, Reference};
+use crate::cascade::Wrt;
+use crate::reference::{reference_model, reference_model_partials, Reference};
 use crate::slotine_li::SlotineLi;
-use crate::visual_servo::{VisualServo, VsState};
-use nalgebra::{Vector2, Vector3, Vector5};
+use crate::visual_servo::{vs_in, VisualServo, VsState, N_VS_IN};
+use nalgebra::{Matrix2, SMatrix, Vector2, Vector3, Vector5};
 
 pub use crate::state::{cidx, CtrlState, N_CTRL};
-use crate::state::{put, v2};
+use crate::state::{add_cols, idx, put, v2, Rows, N_STATE};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PaperController {
@@ -86,6 +87,70 @@ impl PaperController {
         put(&mut e.d, cidx::THETA_2, vs.d.theta_2.as_slice());
         e.e_c = e_c;
         e
+    }
+
+    /// The controller's rows of the closed loop's Jacobian: writes d(dx_c/dt)/dx into the rows
+    /// `idx::A_HAT..` of `jac` (columns: the loop state, `idx`; the rows must be zero on entry)
+    /// and returns tau with d tau/dx. The measurements are the loop's q, qdot and y_c(q), with
+    /// `dyc_dq` = dy_c/dq. The chain rule through `evaluate_trig`, block by block, with each
+    /// block's partials: `VisualServo::partials`, `Cascade::partials`, `SlotineLi::partials`,
+    /// `reference_model_partials`, J's derivatives from `Arm`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn jacobian_trig(&self, t: f64, x: &CtrlState, trig: &Trig, qdot: &Vector2<f64>, y_c: &Vector2<f64>, dyc_dq: &Matrix2<f64>, jac: &mut SMatrix<f64, N_STATE, N_STATE>) -> (Vector2<f64>, Rows<2>) {
+        let r = self.reference.eval(t);
+        let e_c = y_c - v2(x, cidx::Y_CD);
+        // visual servo (24)-(43): its state columns, y_c(q), e_c = y_c(q) - y_cd
+        let vs_s = Self::vs_state(x);
+        let vs = self.visual_servo.evaluate(&vs_s, y_c, &r, &e_c);
+        let vp = self.visual_servo.partials(&vs_s, y_c, &r, &e_c);
+        fn to_loop<const R: usize>(p: &SMatrix<f64, R, N_VS_IN>, dyc_dq: &Matrix2<f64>) -> Rows<R> {
+            let mut out = Rows::<R>::zeros();
+            add_cols(&mut out, idx::ZETA_Y, &p.fixed_columns::<{ vs_in::N_STATE }>(0).into_owned());
+            let (pyc, pec) = (p.fixed_columns::<2>(vs_in::Y_C), p.fixed_columns::<2>(vs_in::E_C));
+            add_cols(&mut out, idx::Q, &((pyc + pec) * dyc_dq));
+            add_cols(&mut out, idx::Y_CD, &(-pec).into_owned());
+            out
+        }
+        let d_v = to_loop(&vp.v, dyc_dq);
+        jac.fixed_view_mut::<{ vs_in::N_STATE }, N_STATE>(idx::ZETA_Y, 0).copy_from(&to_loop(&vp.d, dyc_dq));
+        // cascade (14), (16)
+        let kin = &self.kinematics;
+        let (a_hat, x_r) = (Self::a_hat(x), v2(x, cidx::X_R));
+        let j = kin.jacobian_trig(trig);
+        let j_dot = kin.jacobian_dot_trig(trig, qdot);
+        let dj = kin.jacobian_dq_trig(trig);
+        let cas = self.cascade.evaluate(&x_r, &vs.v, qdot, &j, &j_dot);
+        let cp = self.cascade.partials(&cas, &j, &j_dot, &dj, &kin.jacobian_dot_dq_trig(trig, qdot));
+        let tangent = |w: &Wrt| {
+            let mut out = w.v * d_v;
+            add_cols(&mut out, idx::Q, &w.q);
+            add_cols(&mut out, idx::QDOT, &w.qdot);
+            add_cols(&mut out, idx::X_R, &w.x_r);
+            out
+        };
+        let (d_qdot_r, d_sigma, d_qddot_r) = (tangent(&cp.qdot_r), tangent(&cp.sigma), tangent(&cp.qddot_r));
+        jac.fixed_view_mut::<2, N_STATE>(idx::X_R, 0).copy_from(&tangent(&cp.dx_r));
+        // Slotine-Li (9)-(10)
+        let sl = &self.slotine_li;
+        let tau = sl.law(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat, &j).tau;
+        let sp = sl.partials(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat, &j, &dj);
+        let mut d_tau = sp.tau.qdot_r * d_qdot_r + sp.tau.qddot_r * d_qddot_r + sp.tau.sigma * d_sigma;
+        add_cols(&mut d_tau, idx::Q, &sp.tau.q);
+        add_cols(&mut d_tau, idx::QDOT, &sp.tau.qdot);
+        add_cols(&mut d_tau, idx::A_HAT, &sp.tau.a_hat);
+        let mut d_a = sp.da_hat.qdot_r * d_qdot_r + sp.da_hat.qddot_r * d_qddot_r + sp.da_hat.sigma * d_sigma;
+        add_cols(&mut d_a, idx::Q, &sp.da_hat.q);
+        add_cols(&mut d_a, idx::QDOT, &sp.da_hat.qdot);
+        add_cols(&mut d_a, idx::A_HAT, &sp.da_hat.a_hat);
+        jac.fixed_view_mut::<5, N_STATE>(idx::A_HAT, 0).copy_from(&d_a);
+        // reference model (18): d y_cd/dt = ydot_cd, d ydot_cd/dt = yddot_cd
+        let (dy, dyd) = reference_model_partials(self.visual_servo.lambda_c);
+        for i in 0..2 {
+            jac[(idx::Y_CD + i, idx::YDOT_CD + i)] = 1.0;
+            jac[(idx::YDOT_CD + i, idx::Y_CD + i)] = dy;
+            jac[(idx::YDOT_CD + i, idx::YDOT_CD + i)] = dyd;
+        }
+        (tau, d_tau)
     }
 
     /// The visual-servo part of the state.

@@ -72,3 +72,9 @@ impl Reference {
 pub fn reference_model(lambda_c: f64, y_cd: &Vector2<f64>, ydot_cd: &Vector2<f64>, r: &Vector2<f64>) -> Vector2<f64> {
     lambda_c * lambda_c * (r - y_cd) - 2.0 * lambda_c * ydot_cd
 }
+
+/// Partials of (18)'s yddot_cd: (d/dy_cd, d/dydot_cd) = (-lambda_c^2, -2 lambda_c), times I.
+#[inline]
+pub fn reference_model_partials(lambda_c: f64) -> (f64, f64) {
+    (-lambda_c * lambda_c, -2.0 * lambda_c)
+}

@@ -9,7 +9,7 @@
 //!   the sampled loop also clips after each update.
 
 use crate::config::{Leakage, RobustConfig};
-use nalgebra::{SVector, Vector2};
+use nalgebra::{Matrix2, SVector, Vector2};
 
 /// The modification of one adaptation law with N parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,6 +70,50 @@ impl<const N: usize> Modification<N> {
             Some((lo, hi)) if (x >= hi[i] && rate > 0.0) || (x <= lo[i] && rate < 0.0) => 0.0,
             _ => rate,
         }
+    }
+
+    // Partials (the closed loop's analytic Jacobian). The dead zone and the projection are
+    // piecewise smooth: the derivative of the branch taken.
+
+    /// d dz(e, d)/de: 1 outside the zone (or without one), 0 inside.
+    #[inline]
+    pub fn dead_zone_scalar_slope(&self, e: f64) -> f64 {
+        if self.dead_zone == 0.0 || e.abs() > self.dead_zone {
+            1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// d[sigma max(0, 1 - d/|sigma|)]/dsigma = (1 - d/|sigma|) I + d/|sigma|^3 sigma sigma^T outside
+    /// the zone, 0 inside.
+    #[inline]
+    pub fn dead_zone_vec_jacobian(&self, s: &Vector2<f64>) -> Matrix2<f64> {
+        if self.dead_zone == 0.0 {
+            return Matrix2::identity();
+        }
+        let n = s.norm();
+        if n <= self.dead_zone {
+            Matrix2::zeros()
+        } else {
+            Matrix2::identity() * (1.0 - self.dead_zone / n) + (self.dead_zone / (n * n * n)) * (s * s.transpose())
+        }
+    }
+
+    /// (dL/dx, dL/de) of the leakage term `leak(x, i, e)`.
+    #[inline]
+    pub fn leak_partials(&self, x: f64, i: usize, e: f64) -> (f64, f64) {
+        match self.leakage {
+            Leakage::None => (0.0, 0.0),
+            Leakage::Sigma => (self.rate, 0.0),
+            Leakage::E1 => (self.rate * e, self.rate * (x - self.center[i])),
+        }
+    }
+
+    /// Whether `project(x, i, rate)` holds the rate at 0 (its derivative is then 0).
+    #[inline]
+    pub fn projecting(&self, x: f64, i: usize, rate: f64) -> bool {
+        matches!(&self.bounds, Some((lo, hi)) if (x >= hi[i] && rate > 0.0) || (x <= lo[i] && rate < 0.0))
     }
 
     /// Entry i clipped to the box.

@@ -74,3 +74,13 @@ pub(crate) fn v2<const N: usize>(x: &SVector<f64, N>, i: usize) -> Vector2<f64> 
 pub(crate) fn put<const N: usize>(x: &mut SVector<f64, N>, i: usize, v: &[f64]) {
     x.as_mut_slice()[i..i + v.len()].copy_from_slice(v);
 }
+
+/// Partials of R quantities with respect to the closed-loop state (one column per state, `idx`).
+pub type Rows<const R: usize> = nalgebra::SMatrix<f64, R, N_STATE>;
+
+/// m[:, col..col + C] += b: a block of partials with respect to the states col..col + C.
+#[inline]
+pub(crate) fn add_cols<const R: usize, const C: usize>(m: &mut Rows<R>, col: usize, b: &nalgebra::SMatrix<f64, R, C>) {
+    let mut v = m.fixed_view_mut::<R, C>(0, col);
+    v += b;
+}

@@ -149,7 +149,7 @@ impl<const N: usize> Lu<N> {
 }
 
 /// Forward-difference Jacobian of f at (t, x) with f0 = f(t, x): N RHS evaluations.
-pub fn fd_jacobian<const N: usize, Y: OdeSystem<N>>(sys: &Y, t: f64, x: &SVector<f64, N>, f0: &SVector<f64, N>, jac: &mut SMatrix<f64, N, N>) {
+pub fn fd_jacobian<const N: usize, Y: OdeSystem<N> + ?Sized>(sys: &Y, t: f64, x: &SVector<f64, N>, f0: &SVector<f64, N>, jac: &mut SMatrix<f64, N, N>) {
     let mut xp = *x;
     let mut fp = SVector::<f64, N>::zeros();
     for j in 0..N {
@@ -228,8 +228,7 @@ impl<const N: usize> BdfRun<N> {
         d[0] = *x0;
         d[1] = f0 * h;
         let mut jac = SMatrix::<f64, N, N>::zeros();
-        fd_jacobian(sys, t0, x0, &f0, &mut jac);
-        stats.n_rhs += N;
+        stats.n_rhs += sys.jacobian(t0, x0, &f0, &mut jac);
         stats.n_jac = 1;
         BdfRun { t: t0, d, order: 1, h, n_equal_steps: 0, jac, lu: None, c_lu: f64::NAN, steps_lu: 0, stats, steps: 0, coeffs: Coeffs::new() }
     }
@@ -373,8 +372,7 @@ impl<const N: usize> BdfRun<N> {
                     }
                     let mut f = SVector::<f64, N>::zeros();
                     sys.rhs(t_new, &x_predict, &mut f);
-                    fd_jacobian(sys, t_new, &x_predict, &f, &mut self.jac);
-                    self.stats.n_rhs += N + 1;
+                    self.stats.n_rhs += 1 + sys.jacobian(t_new, &x_predict, &f, &mut self.jac);
                     self.stats.n_jac += 1;
                     self.lu = None;
                     current_jac = true;
@@ -494,7 +492,7 @@ pub fn fixed_steps<const N: usize, Y: OdeSystem<N>>(sys: &Y, t0: f64, h: f64, hi
         let mut corr = SVector::<f64, N>::zeros();
         for _ in 0..50 {
             sys.rhs(t_new, &x, &mut f);
-            fd_jacobian(sys, t_new, &x, &f, &mut jac);
+            sys.jacobian(t_new, &x, &f, &mut jac);
             let lu = Lu::new(SMatrix::<f64, N, N>::identity() - c * jac).expect("nonsingular");
             let dy = lu.solve(&(c * f - psi - corr));
             x += dy;

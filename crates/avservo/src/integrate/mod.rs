@@ -24,7 +24,7 @@ pub use step_size::StepSizeController;
 pub use tsit5::{Tsit5, Tsit5Run, Tsitouras54};
 
 use crate::error::Divergence;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 /// dx/dt = f(t, x).
 pub trait OdeSystem<const N: usize> {
@@ -32,6 +32,12 @@ pub trait OdeSystem<const N: usize> {
     /// Called after every accepted step; Some stops the integration.
     fn check(&self, _t: f64, _x: &SVector<f64, N>) -> Option<Divergence> {
         None
+    }
+    /// J = df/dx at (t, x), where f0 = f(t, x); returns the RHS evaluations it used (counted in
+    /// Stats::n_rhs). Default: forward differences (`bdf::fd_jacobian`), N evaluations.
+    fn jacobian(&self, t: f64, x: &SVector<f64, N>, f0: &SVector<f64, N>, jac: &mut SMatrix<f64, N, N>) -> usize {
+        bdf::fd_jacobian(self, t, x, f0, jac);
+        N
     }
 }
 
