@@ -62,8 +62,12 @@ def main() -> None:
         f"start {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} on {os.cpu_count()} cores, shared). The work-precision "
         "loop (preset `paper`, gamma 1e-5, steady-state filters, 100 s, output every 0.01 s); error = max |e_c - "
         "e_c_ref| [px] against dopri5 at 1e-12. `bdf`: `solver.method = \"bdf\"` through `simulate` (the LU kept by "
-        "CVODE's rule); `bdf-scipy-lu-rule`: the same integrator with a new LU at every step-size or order change "
-        "(scipy's BDF), called on the loop directly. RHS counts include the Jacobians' (27 each).", "",
+        "CVODE's rule) with the loop's analytic Jacobian; `bdf-scipy-lu-rule`: the same integrator with a new LU at "
+        "every step-size or order change (scipy's BDF), called on the loop directly; `bdf-fd-jacobian`: `bdf`'s LU rule "
+        "with the Jacobian by forward differences (`OdeSystem::jacobian`'s default) in place of the analytic one, "
+        "called directly (CPU times of the direct calls: medians over the rounds, run after the rotation). RHS counts "
+        "include what the Jacobians evaluate: 1 for the analytic one after a Newton failure (f at the predictor), 27 by "
+        "forward differences.", "",
         "| level [px] | method | tolerance reaching it | RHS | steps | Jacobians | LUs | CPU time [ms] | CPU / best pair |",
         "|---|---|---|---|---|---|---|---|---|"]
     for L in LEVELS:

@@ -7,8 +7,8 @@
 //!   nice -n 10 cargo run --release -p avservo-bench --example bdf_scan [rounds]
 
 use avservo::config::{FilterInit, Method};
-use avservo::integrate::{Bdf, Integrator, Stats};
-use avservo::{simulate, ClosedLoop, Config, Trajectory};
+use avservo::integrate::{Bdf, Integrator, OdeSystem, Stats};
+use avservo::{simulate, ClosedLoop, Config, State, Trajectory, N_STATE};
 
 fn cpu_s() -> f64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
@@ -20,23 +20,36 @@ fn e_c(tr: &Trajectory) -> Vec<[f64; 2]> {
     tr.signals.iter().map(|r| [r[10], r[11]]).collect()
 }
 
-/// The loop integrated by scipy's BDF algorithm (a new LU at every step-size or order change):
-/// its e_c on the grid, statistics and thread CPU time [ms].
-fn scipy_rule(cfg: &Config) -> (Vec<[f64; 2]>, Stats, f64) {
+/// The loop with the provided forward-difference Jacobian (`OdeSystem::jacobian`'s default, 26 RHS)
+/// in place of its analytic one.
+struct FdJacobian<'a>(&'a ClosedLoop);
+impl OdeSystem<N_STATE> for FdJacobian<'_> {
+    fn rhs(&self, t: f64, x: &State, dx: &mut State) {
+        self.0.rhs(t, x, dx);
+    }
+    fn check(&self, t: f64, x: &State) -> Option<avservo::Divergence> {
+        self.0.check(t, x)
+    }
+}
+
+/// The loop integrated by the BDF called directly: `reuse_lu` false is scipy's rule (a new LU at
+/// every step-size or order change); `fd` uses forward differences for the Jacobian. Its e_c on the
+/// grid, statistics and thread CPU time [ms].
+fn direct(cfg: &Config, reuse_lu: bool, fd: bool) -> (Vec<[f64; 2]>, Stats, f64) {
     let sys = ClosedLoop::new(cfg).unwrap();
     let x0 = sys.initial_state(cfg);
     let grid = avservo::simulate::output_grid(cfg);
     let mut ec = Vec::with_capacity(grid.len());
-    let mut bdf = Bdf { reuse_lu: false, ..Bdf::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps) };
+    let mut bdf = Bdf { reuse_lu, ..Bdf::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps) };
+    let mut observe = |_: usize, t: f64, x: &State| {
+        let mut row = [0.0; avservo::N_SIGNALS];
+        sys.signals(t, x, &mut row);
+        ec.push([row[10], row[11]]);
+    };
     let t0 = cpu_s();
-    let st = bdf
-        .integrate(&sys, 0.0, &x0, &grid, &mut |_, t, x| {
-            let mut row = [0.0; avservo::N_SIGNALS];
-            sys.signals(t, x, &mut row);
-            ec.push([row[10], row[11]]);
-        }, &mut |_| true)
-        .unwrap();
-    (ec, st, (cpu_s() - t0) * 1e3)
+    let st = if fd { bdf.integrate(&FdJacobian(&sys), 0.0, &x0, &grid, &mut observe, &mut |_| true) } else { bdf.integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut |_| true) }.unwrap();
+    let ms = (cpu_s() - t0) * 1e3;
+    (ec, st, ms)
 }
 
 fn main() {
@@ -82,8 +95,19 @@ fn main() {
         let mut c = base.clone();
         c.solver.rtol = tol;
         c.solver.atol = tol;
-        let (ec, s, ms) = scipy_rule(&c);
-        let err = ec.iter().zip(&reference).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
-        println!("bdf-scipy-lu-rule {tol:.3e} {} {} {} {} {} {err:.3e} {ms:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu);
+        for (name, reuse_lu, fd) in [("bdf-scipy-lu-rule", false, false), ("bdf-fd-jacobian", true, true)] {
+            // median CPU time over the rounds, as the methods above
+            let mut ms = Vec::new();
+            let mut last = None;
+            for _ in 0..rounds {
+                let (ec, s, t) = direct(&c, reuse_lu, fd);
+                ms.push(t);
+                last = Some((ec, s));
+            }
+            ms.sort_by(f64::total_cmp);
+            let (ec, s) = last.unwrap();
+            let err = ec.iter().zip(&reference).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
+            println!("{name} {tol:.3e} {} {} {} {} {} {err:.3e} {:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu, ms[ms.len() / 2]);
+        }
     }
 }

@@ -9,7 +9,7 @@ use crate::paper_law::PaperController;
 use crate::projection::Camera;
 use crate::resolve::{resolve, Resolved};
 use crate::signals::{val, val2, Selection, Signals};
-use crate::state::{add_cols, put, v2, CtrlState};
+use crate::state::{add_cols, mul_rows, put, set_rows, v2, CtrlState};
 use nalgebra::{SMatrix, Vector2, Vector5};
 
 pub use crate::signals::{N_SIGNALS, SIGNAL_LAYOUT};
@@ -84,7 +84,7 @@ impl ClosedLoop {
     /// (1)-(2), (46)-(47): dy_c/dq = K_p J(q) of the true arm); the arm's rows (3) by
     /// `Arm::forward_dynamics_partials_trig`, d qddot/dx = M^{-1} d tau/dx + the explicit q, qdot terms.
     pub fn jacobian_into(&self, t: f64, x: &State, jac: &mut SMatrix<f64, N_STATE, N_STATE>) {
-        jac.fill(0.0);
+        jac.as_mut_slice().fill(0.0);
         let q = v2(x, idx::Q);
         let qdot = v2(x, idx::QDOT);
         let xc = CtrlState::from_column_slice(&x.as_slice()[idx::A_HAT..]);
@@ -96,10 +96,10 @@ impl ClosedLoop {
         jac[(idx::Q + 1, idx::QDOT + 1)] = 1.0;
         let qddot = self.arm.forward_dynamics_trig(&trig, &qdot, &tau);
         let (f_q, f_qdot, m_inv) = self.arm.forward_dynamics_partials_trig(&trig, &qdot, &qddot);
-        let mut d_qddot = m_inv * d_tau;
+        let mut d_qddot = mul_rows(&m_inv, &d_tau);
         add_cols(&mut d_qddot, idx::Q, &f_q);
         add_cols(&mut d_qddot, idx::QDOT, &f_qdot);
-        jac.fixed_view_mut::<2, N_STATE>(idx::QDOT, 0).copy_from(&d_qddot);
+        set_rows(jac, idx::QDOT, &d_qddot);
     }
 
     /// One output row in SIGNAL_LAYOUT order.

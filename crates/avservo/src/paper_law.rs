@@ -16,7 +16,7 @@ use crate::visual_servo::{vs_in, VisualServo, VsState, N_VS_IN};
 use nalgebra::{Matrix2, SMatrix, Vector2, Vector3, Vector5};
 
 pub use crate::state::{cidx, CtrlState, N_CTRL};
-use crate::state::{add_cols, idx, put, v2, Rows, N_STATE};
+use crate::state::{add_cols, idx, mul_rows, put, set_rows, v2, Rows, N_STATE};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PaperController {
@@ -105,14 +105,21 @@ impl PaperController {
         let vp = self.visual_servo.partials(&vs_s, y_c, &r, &e_c);
         fn to_loop<const R: usize>(p: &SMatrix<f64, R, N_VS_IN>, dyc_dq: &Matrix2<f64>) -> Rows<R> {
             let mut out = Rows::<R>::zeros();
-            add_cols(&mut out, idx::ZETA_Y, &p.fixed_columns::<{ vs_in::N_STATE }>(0).into_owned());
-            let (pyc, pec) = (p.fixed_columns::<2>(vs_in::Y_C), p.fixed_columns::<2>(vs_in::E_C));
-            add_cols(&mut out, idx::Q, &((pyc + pec) * dyc_dq));
-            add_cols(&mut out, idx::Y_CD, &(-pec).into_owned());
+            out.data.0[idx::ZETA_Y..idx::ZETA_Y + vs_in::N_STATE].copy_from_slice(&p.data.0[..vs_in::N_STATE]);
+            for m in 0..2 {
+                for i in 0..R {
+                    let (pyc, pec) = (p[(i, vs_in::Y_C + m)], p[(i, vs_in::E_C + m)]);
+                    out[(i, idx::Y_CD + m)] = -pec;
+                    // through y_c(q): (p_y_c + p_e_c) dy_c/dq
+                    for k in 0..2 {
+                        out[(i, idx::Q + k)] += (pyc + pec) * dyc_dq[(m, k)];
+                    }
+                }
+            }
             out
         }
         let d_v = to_loop(&vp.v, dyc_dq);
-        jac.fixed_view_mut::<{ vs_in::N_STATE }, N_STATE>(idx::ZETA_Y, 0).copy_from(&to_loop(&vp.d, dyc_dq));
+        set_rows(jac, idx::ZETA_Y, &to_loop(&vp.d, dyc_dq));
         // cascade (14), (16)
         let kin = &self.kinematics;
         let (a_hat, x_r) = (Self::a_hat(x), v2(x, cidx::X_R));
@@ -122,27 +129,27 @@ impl PaperController {
         let cas = self.cascade.evaluate(&x_r, &vs.v, qdot, &j, &j_dot);
         let cp = self.cascade.partials(&cas, &j, &j_dot, &dj, &kin.jacobian_dot_dq_trig(trig, qdot));
         let tangent = |w: &Wrt| {
-            let mut out = w.v * d_v;
+            let mut out = mul_rows(&w.v, &d_v);
             add_cols(&mut out, idx::Q, &w.q);
             add_cols(&mut out, idx::QDOT, &w.qdot);
             add_cols(&mut out, idx::X_R, &w.x_r);
             out
         };
         let (d_qdot_r, d_sigma, d_qddot_r) = (tangent(&cp.qdot_r), tangent(&cp.sigma), tangent(&cp.qddot_r));
-        jac.fixed_view_mut::<2, N_STATE>(idx::X_R, 0).copy_from(&tangent(&cp.dx_r));
+        set_rows(jac, idx::X_R, &tangent(&cp.dx_r));
         // Slotine-Li (9)-(10)
         let sl = &self.slotine_li;
         let tau = sl.law(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat, &j).tau;
         let sp = sl.partials(trig, qdot, &cas.qdot_r, &cas.qddot_r, &cas.sigma, &a_hat, &j, &dj);
-        let mut d_tau = sp.tau.qdot_r * d_qdot_r + sp.tau.qddot_r * d_qddot_r + sp.tau.sigma * d_sigma;
+        let mut d_tau = mul_rows(&sp.tau.qdot_r, &d_qdot_r) + mul_rows(&sp.tau.qddot_r, &d_qddot_r) + mul_rows(&sp.tau.sigma, &d_sigma);
         add_cols(&mut d_tau, idx::Q, &sp.tau.q);
         add_cols(&mut d_tau, idx::QDOT, &sp.tau.qdot);
         add_cols(&mut d_tau, idx::A_HAT, &sp.tau.a_hat);
-        let mut d_a = sp.da_hat.qdot_r * d_qdot_r + sp.da_hat.qddot_r * d_qddot_r + sp.da_hat.sigma * d_sigma;
+        let mut d_a = mul_rows(&sp.da_hat.qdot_r, &d_qdot_r) + mul_rows(&sp.da_hat.qddot_r, &d_qddot_r) + mul_rows(&sp.da_hat.sigma, &d_sigma);
         add_cols(&mut d_a, idx::Q, &sp.da_hat.q);
         add_cols(&mut d_a, idx::QDOT, &sp.da_hat.qdot);
         add_cols(&mut d_a, idx::A_HAT, &sp.da_hat.a_hat);
-        jac.fixed_view_mut::<5, N_STATE>(idx::A_HAT, 0).copy_from(&d_a);
+        set_rows(jac, idx::A_HAT, &d_a);
         // reference model (18): d y_cd/dt = ydot_cd, d ydot_cd/dt = yddot_cd
         let (dy, dyd) = reference_model_partials(self.visual_servo.lambda_c);
         for i in 0..2 {

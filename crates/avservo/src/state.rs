@@ -81,6 +81,33 @@ pub type Rows<const R: usize> = nalgebra::SMatrix<f64, R, N_STATE>;
 /// m[:, col..col + C] += b: a block of partials with respect to the states col..col + C.
 #[inline]
 pub(crate) fn add_cols<const R: usize, const C: usize>(m: &mut Rows<R>, col: usize, b: &nalgebra::SMatrix<f64, R, C>) {
-    let mut v = m.fixed_view_mut::<R, C>(0, col);
-    v += b;
+    for (mj, bj) in m.data.0[col..col + C].iter_mut().zip(b.data.0.iter()) {
+        for (x, y) in mj.iter_mut().zip(bj) {
+            *x += y;
+        }
+    }
+}
+
+/// Rows row..row + R of the loop's Jacobian `jac` = b (plain loops: nalgebra's strided view
+/// copies are several times slower at these shapes).
+#[inline]
+pub(crate) fn set_rows<const R: usize>(jac: &mut nalgebra::SMatrix<f64, N_STATE, N_STATE>, row: usize, b: &Rows<R>) {
+    for (jj, bj) in jac.data.0.iter_mut().zip(b.data.0.iter()) {
+        jj[row..row + R].copy_from_slice(bj);
+    }
+}
+
+/// a b for partials b with respect to the loop state: a plain loop over the columns (nalgebra's
+/// generic product is several times slower at these shapes).
+#[inline]
+pub(crate) fn mul_rows<const R: usize, const K: usize>(a: &nalgebra::SMatrix<f64, R, K>, b: &Rows<K>) -> Rows<R> {
+    let mut out = Rows::<R>::zeros();
+    for (o, bj) in out.data.0.iter_mut().zip(b.data.0.iter()) {
+        for (k, bkj) in bj.iter().enumerate() {
+            for (i, oi) in o.iter_mut().enumerate() {
+                *oi += a[(i, k)] * bkj;
+            }
+        }
+    }
+    out
 }
