@@ -1,4 +1,4 @@
-//! The hot paths allocate nothing: Controller::step, ClosedLoop's RHS, and a whole adaptive (dopri5, tsit5, dop853, bdf) or Rk4
+//! The hot paths allocate nothing: Controller::step, ClosedLoop's RHS, and a whole adaptive (dopri5, tsit5, dop853, bdf, adams, lsoda) or Rk4
 //! integration of the closed loop (no-op observer and progress).
 //!
 //! A counting global allocator counts only on the thread inside `count_allocs`, so the harness
@@ -6,7 +6,7 @@
 
 use avservo::config::Config;
 
-use avservo::integrate::{Bdf, Dop853, Dopri5, Integrator, OdeSystem, Rk4, Tsit5};
+use avservo::integrate::{Bdf, Dop853, Dopri5, Integrator, Multistep, OdeSystem, Rk4, Tsit5};
 use avservo::{ClosedLoop, State};
 use nalgebra::Vector2;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -187,6 +187,8 @@ fn adaptive_closed_loop_runs_allocate_nothing() {
         ("dop853", count_run(&mut Dop853::new(rt, at, ms), &cl, &x0)),
         // Jacobian, LU and differences on the stack too
         ("bdf", count_run(&mut Bdf::new(rt, at, ms), &cl, &x0)),
+        ("adams", count_run(&mut Multistep::adams(rt, at, ms), &cl, &x0)),
+        ("lsoda", count_run(&mut Multistep::lsoda(rt, at, ms), &cl, &x0)),
     ] {
         assert!(stats.n_accepted > 10, "{name}: {stats:?}");
         assert_eq!(n, 0, "{name} over 1 s ({} steps) allocated {n} times", stats.n_accepted);

@@ -4,36 +4,35 @@
 //! (`change_d`, their R U of Sec. 2.2); the NDF modification kappa of their Table 1; a simplified
 //! Newton iteration on I - c J, c = h / alpha_k, whose LU is kept while the step size and order
 //! stay and reused after a rejection; the Jacobian re-evaluated only when Newton fails to converge.
-//! Dense output is the interpolating polynomial of D. Failure and interrupt behaviour are the
-//! explicit pairs' (`erk`). Everything lives on the stack: a step does no heap allocation.
+//! This file holds the BDF corrector and its iteration matrix; the step loop, step and order
+//! selection and dense output (the interpolating polynomial of D) are the multistep engine's
+//! (`lsoda`), shared with Adams. Everything lives on the stack: a step does no heap allocation.
 
-use super::step_size::{rms_scaled, StepSizeController};
-use super::{finite, observe_start, stop_after_step, Integrator, OdeSystem, Stats, Stopped};
-use crate::error::Divergence;
+use super::adams;
+use super::step_size::rms_scaled;
+use super::{finite, OdeSystem, Stats};
 use nalgebra::{SMatrix, SVector};
 
 /// Highest order.
 pub const MAX_ORDER: usize = 5;
 /// Newton iterations per attempt.
-const NEWTON_MAXITER: usize = 4;
-const MIN_FACTOR: f64 = 0.2;
-const MAX_FACTOR: f64 = 10.0;
+pub(super) const NEWTON_MAXITER: usize = 4;
 /// NDF coefficients kappa_k (Shampine and Reichelt, Table 1; kappa_5 = 0: BDF5).
 const KAPPA: [f64; MAX_ORDER + 1] = [0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0];
-/// Backward differences kept: orders 0..=MAX_ORDER + 2.
-const ND: usize = MAX_ORDER + 3;
+/// Orders the difference rescaling serves (Adams' too).
+const MAX_Q: usize = adams::MAX_ORDER;
 
 /// gamma_k = sum_{j <= k} 1/j, alpha_k = (1 - kappa_k) gamma_k, and the error constants
 /// kappa_k gamma_k + 1/(k + 1).
 #[derive(Debug, Clone, Copy)]
-struct Coeffs {
-    gamma: [f64; MAX_ORDER + 2],
-    alpha: [f64; MAX_ORDER + 2],
-    error_const: [f64; MAX_ORDER + 2],
+pub(super) struct Coeffs {
+    pub gamma: [f64; MAX_ORDER + 2],
+    pub alpha: [f64; MAX_ORDER + 2],
+    pub error_const: [f64; MAX_ORDER + 2],
 }
 
 impl Coeffs {
-    fn new() -> Self {
+    pub fn new() -> Self {
         let mut gamma = [0.0; MAX_ORDER + 2];
         let mut alpha = [0.0; MAX_ORDER + 2];
         let mut error_const = [0.0; MAX_ORDER + 2];
@@ -50,8 +49,8 @@ impl Coeffs {
 }
 
 /// R(order, factor): R[i][j] = prod_{r=1..i} (r - 1 - factor j) / r (Shampine and Reichelt, (2.5)).
-fn r_matrix(order: usize, factor: f64) -> [[f64; MAX_ORDER + 1]; MAX_ORDER + 1] {
-    let mut r = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
+fn r_matrix(order: usize, factor: f64) -> [[f64; MAX_Q + 1]; MAX_Q + 1] {
+    let mut r = [[0.0; MAX_Q + 1]; MAX_Q + 1];
     for j in 0..=order {
         r[0][j] = 1.0;
     }
@@ -63,17 +62,18 @@ fn r_matrix(order: usize, factor: f64) -> [[f64; MAX_ORDER + 1]; MAX_ORDER + 1] 
     r
 }
 
-/// The differences D[0..=order] for the step size h factor: D <- (R U)^T D.
-fn change_d<const N: usize>(d: &mut [SVector<f64, N>; ND], order: usize, factor: f64) {
+/// The differences D[0..=order] for the step size h factor: D <- (R U)^T D (any polynomial of
+/// degree <= order, so Adams' too).
+pub(super) fn change_d<const N: usize, const M: usize>(d: &mut [SVector<f64, N>; M], order: usize, factor: f64) {
     let r = r_matrix(order, factor);
     let u = r_matrix(order, 1.0);
-    let mut ru = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
+    let mut ru = [[0.0; MAX_Q + 1]; MAX_Q + 1];
     for i in 0..=order {
         for j in 0..=order {
             ru[i][j] = (0..=order).map(|k| r[i][k] * u[k][j]).sum();
         }
     }
-    let mut new = [SVector::<f64, N>::zeros(); MAX_ORDER + 1];
+    let mut new = [SVector::<f64, N>::zeros(); MAX_Q + 1];
     for (j, nj) in new.iter_mut().enumerate().take(order + 1) {
         for (i, di) in d.iter().enumerate().take(order + 1) {
             *nj += ru[i][j] * di;
@@ -149,7 +149,7 @@ impl<const N: usize> Lu<N> {
 }
 
 /// Forward-difference Jacobian of f at (t, x) with f0 = f(t, x): N RHS evaluations.
-pub fn fd_jacobian<const N: usize, Y: OdeSystem<N>>(sys: &Y, t: f64, x: &SVector<f64, N>, f0: &SVector<f64, N>, jac: &mut SMatrix<f64, N, N>) {
+pub fn fd_jacobian<const N: usize, Y: OdeSystem<N> + ?Sized>(sys: &Y, t: f64, x: &SVector<f64, N>, f0: &SVector<f64, N>, jac: &mut SMatrix<f64, N, N>) {
     let mut xp = *x;
     let mut fp = SVector::<f64, N>::zeros();
     for j in 0..N {
@@ -162,46 +162,21 @@ pub fn fd_jacobian<const N: usize, Y: OdeSystem<N>>(sys: &Y, t: f64, x: &SVector
     }
 }
 
-/// Settings of a BDF run (the explicit pairs' fields: tolerances, step budget, first step).
-#[derive(Debug, Clone, Copy)]
-pub struct Bdf {
-    pub rtol: f64,
-    pub atol: f64,
-    pub max_steps: usize,
-    /// initial step; None: Hairer's selection for order 1
-    pub h0: Option<f64>,
-    /// keep the LU across step-size and order changes by CVODE's rule (false: refactor at every
-    /// change, as scipy's BDF)
-    pub reuse_lu: bool,
+/// Newton's tolerance (on the scaled increment), as scipy's: max(10 eps / rtol, min(0.03, rtol^0.5)).
+pub(super) fn newton_tol(rtol: f64) -> f64 {
+    (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()))
 }
 
-impl Bdf {
-    pub fn new(rtol: f64, atol: f64, max_steps: usize) -> Self {
-        Bdf { rtol, atol, max_steps, h0: None, reuse_lu: true }
-    }
-
-    /// Newton's tolerance (on the scaled increment), as scipy's: max(10 eps / rtol, min(0.03, rtol^0.5)).
-    fn newton_tol(&self) -> f64 {
-        (10.0 * f64::EPSILON / self.rtol).max(0.03f64.min(self.rtol.sqrt()))
-    }
-}
-
-/// A BDF integration in progress: the differences D, order, step size, Jacobian and its LU.
+/// The BDF phase's iteration matrix: the Jacobian, the LU of I - c J and its c, and the steps
+/// since it was factored.
 #[derive(Debug, Clone)]
-pub struct BdfRun<const N: usize> {
-    pub t: f64,
-    d: [SVector<f64, N>; ND],
-    pub order: usize,
-    pub h: f64,
-    n_equal_steps: usize,
-    jac: SMatrix<f64, N, N>,
-    lu: Option<Lu<N>>,
-    /// c = h / alpha_k of the factored matrix, and the steps since it was factored
+pub(super) struct Implicit<const N: usize> {
+    pub jac: SMatrix<f64, N, N>,
+    pub lu: Option<Lu<N>>,
     c_lu: f64,
-    steps_lu: usize,
-    pub stats: Stats,
-    steps: usize,
-    coeffs: Coeffs,
+    pub steps_lu: usize,
+    /// the Jacobian belongs to the current step (a failure then halves h)
+    current_jac: bool,
 }
 
 /// Outcome of one simplified Newton iteration.
@@ -212,43 +187,21 @@ struct Newton<const N: usize> {
     d: SVector<f64, N>,
 }
 
-impl<const N: usize> BdfRun<N> {
-    /// Starts at (t0, x0): f(t0, x0), the first step (unless `h0` is set) and the Jacobian.
-    pub fn start<Y: OdeSystem<N>>(cfg: &Bdf, sys: &Y, t0: f64, x0: &SVector<f64, N>) -> Self {
-        let mut stats = Stats::default();
-        let mut f0 = SVector::<f64, N>::zeros();
-        sys.rhs(t0, x0, &mut f0);
-        stats.n_rhs += 1;
-        let h = match cfg.h0 {
-            Some(h) => h,
-            // the order-1 error estimator: exponent 1/2
-            None => StepSizeController { rtol: cfg.rtol, atol: cfg.atol, err_exp: 0.5 }.initial_step(sys, t0, x0, &f0, &mut stats),
-        };
-        let mut d = [SVector::<f64, N>::zeros(); ND];
-        d[0] = *x0;
-        d[1] = f0 * h;
-        let mut jac = SMatrix::<f64, N, N>::zeros();
-        fd_jacobian(sys, t0, x0, &f0, &mut jac);
-        stats.n_rhs += N;
-        stats.n_jac = 1;
-        BdfRun { t: t0, d, order: 1, h, n_equal_steps: 0, jac, lu: None, c_lu: f64::NAN, steps_lu: 0, stats, steps: 0, coeffs: Coeffs::new() }
+impl<const N: usize> Implicit<N> {
+    pub fn new() -> Self {
+        Implicit { jac: SMatrix::zeros(), lu: None, c_lu: f64::NAN, steps_lu: 0, current_jac: false }
     }
 
-    /// The current solution x(t).
-    pub fn x(&self) -> SVector<f64, N> {
-        self.d[0]
+    /// J at (t, x) by the system's `jacobian` (f = f(t, x) given), counted in `stats`.
+    pub fn evaluate<Y: OdeSystem<N>>(&mut self, sys: &Y, t: f64, x: &SVector<f64, N>, f: &SVector<f64, N>, stats: &mut Stats) {
+        stats.n_rhs += sys.jacobian(t, x, f, &mut self.jac);
+        stats.n_jac += 1;
+        self.lu = None;
     }
 
-    /// x(to) from the interpolating polynomial of D (to in the last step, t - h <= to <= t).
-    pub fn dense(&self, to: f64) -> SVector<f64, N> {
-        let mut x = self.d[0];
-        let mut p = 1.0;
-        for k in 1..=self.order {
-            // (to - t_{k-1}) / (k h) with t_{k-1} = t - (k - 1) h
-            p *= (to - (self.t - (k - 1) as f64 * self.h)) / (k as f64 * self.h);
-            x += p * self.d[k];
-        }
-        x
+    /// A new step begins: its Jacobian is not yet the current one.
+    pub fn new_step(&mut self) {
+        self.current_jac = false;
     }
 
     /// The simplified Newton iteration for x_new = x_predict + d at t_new (scipy's solve_bdf_system).
@@ -285,179 +238,62 @@ impl<const N: usize> BdfRun<N> {
         Newton { converged: false, n_iter: NEWTON_MAXITER, x, d }
     }
 
-    fn stopped(&self, reason: Divergence) -> Stopped {
-        Stopped { reason, t: self.t, stats: self.stats }
-    }
-
-    /// Integrates to `t_end` exactly, never past it. Output times t_out[*next_out..] in (t, t_end)
-    /// are served by dense output (t_end itself too when `observe_end`).
+    /// The BDF corrector at t_new = t + h from the differences D of order k (Shampine and Reichelt,
+    /// (2.3) with kappa): x_new = x_predict + d with (I - c J) d = c f(x_new) - psi, c = h / alpha_k,
+    /// psi = sum gamma_j D_j / alpha_k. The LU is kept by CVODE's rule when `reuse_lu`; a failure
+    /// with an older LU refactors, then re-evaluates the Jacobian once. Some((x_new, d, Newton
+    /// iterations)), None: no convergence with the current Jacobian.
     #[allow(clippy::too_many_arguments)]
-    pub fn advance<Y: OdeSystem<N>>(
-        &mut self,
-        cfg: &Bdf,
-        sys: &Y,
-        t_end: f64,
-        t_out: &[f64],
-        next_out: &mut usize,
-        observe_end: bool,
-        observe: &mut dyn FnMut(usize, f64, &SVector<f64, N>),
-        progress: &mut dyn FnMut(f64) -> bool,
-    ) -> Result<(), Stopped> {
-        let (rtol, atol) = (cfg.rtol, cfg.atol);
-        let newton_tol = cfg.newton_tol();
-        let co = self.coeffs;
-        while self.t < t_end {
-            let t = self.t;
-            let min_step = 10.0 * ((t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE));
-            let order = self.order;
-            let mut current_jac = false;
-            let mut rejected = 0usize;
-            // try steps until one is accepted
-            let (x_new, d_corr, t_new, safety, err_norm, scale) = loop {
-                if self.steps >= cfg.max_steps {
-                    return Err(self.stopped(Divergence::MaxSteps { steps: self.steps }));
-                }
-                // NaN-safe: a NaN step size collapses too
-                if !(self.h >= min_step) {
-                    return Err(self.stopped(Divergence::StepSizeCollapse { h: self.h }));
-                }
-                self.steps += 1;
-                let mut t_new = t + self.h;
-                if t_new >= t_end {
-                    t_new = t_end;
-                    change_d(&mut self.d, order, (t_end - t) / self.h);
-                    self.h = t_end - t;
-                    self.n_equal_steps = 0;
-                    if !cfg.reuse_lu {
-                        self.lu = None;
-                    }
-                }
-                let h = t_new - t;
-                let mut x_predict = SVector::<f64, N>::zeros();
-                for dk in &self.d[..=order] {
-                    x_predict += dk;
-                }
-                let scale_p = x_predict.map(|v| atol + rtol * v.abs());
-                let mut psi = SVector::<f64, N>::zeros();
-                for k in 1..=order {
-                    psi += co.gamma[k] * self.d[k];
-                }
-                psi /= co.alpha[order];
-                let c = h / co.alpha[order];
-                // CVODE's rule (Hindmarsh et al. 2005, Sec. 2.1): the LU of I - c_lu J serves while
-                // c / c_lu stays within 30 % and for at most 20 steps; the Newton update is scaled by
-                // 2 / (1 + c / c_lu) for the older c
-                if cfg.reuse_lu && self.lu.is_some() && ((c / self.c_lu - 1.0).abs() > 0.3 || self.steps_lu >= 20) {
-                    self.lu = None;
-                }
-                let nw = loop {
-                    if self.lu.is_none() {
-                        self.lu = Lu::new(SMatrix::<f64, N, N>::identity() - c * self.jac);
-                        self.c_lu = c;
-                        self.steps_lu = 0;
-                        self.stats.n_lu += 1;
-                    }
-                    let gamrat = if cfg.reuse_lu { 2.0 / (1.0 + c / self.c_lu) } else { 1.0 };
-                    // a singular iteration matrix counts as a failed iteration
-                    let nw = match &self.lu {
-                        Some(lu) => Self::newton(sys, t_new, &x_predict, c, &psi, lu, gamrat, &scale_p, newton_tol, &mut self.stats),
-                        None => Newton { converged: false, n_iter: NEWTON_MAXITER, x: x_predict, d: SVector::zeros() },
-                    };
-                    if nw.converged || current_jac {
-                        break nw;
-                    }
-                    // a kept LU of an older c failed: refactor with the Jacobian first
-                    if cfg.reuse_lu && self.c_lu != c {
-                        self.lu = None;
-                        continue;
-                    }
-                    let mut f = SVector::<f64, N>::zeros();
-                    sys.rhs(t_new, &x_predict, &mut f);
-                    fd_jacobian(sys, t_new, &x_predict, &f, &mut self.jac);
-                    self.stats.n_rhs += N + 1;
-                    self.stats.n_jac += 1;
-                    self.lu = None;
-                    current_jac = true;
-                };
-                let accepted = if !nw.converged {
-                    // Newton failed with a fresh Jacobian: halve the step
-                    self.h *= 0.5;
-                    change_d(&mut self.d, order, 0.5);
-                    self.n_equal_steps = 0;
-                    self.lu = None;
-                    None
-                } else {
-                    let safety = 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + nw.n_iter) as f64;
-                    let scale = nw.x.map(|v| atol + rtol * v.abs());
-                    let err_norm = co.error_const[order] * rms_scaled(&nw.d, &scale);
-                    if StepSizeController::accepts(err_norm) {
-                        Some((nw.x, nw.d, t_new, safety, err_norm, scale))
-                    } else {
-                        let factor = if err_norm.is_finite() { MIN_FACTOR.max(safety * err_norm.powf(-1.0 / (order as f64 + 1.0))) } else { MIN_FACTOR };
-                        self.h *= factor;
-                        change_d(&mut self.d, order, factor);
-                        self.n_equal_steps = 0;
-                        // Newton converged: the LU is kept (modified Newton tolerates the older c)
-                        None
-                    }
-                };
-                if let Some(a) = accepted {
-                    self.stats.record(h);
-                    self.steps_lu += 1;
-                    break a;
-                }
-                self.stats.n_rejected += 1;
-                rejected += 1;
-                // a long run of rejections still sees interrupts
-                if rejected % 64 == 0 && !progress(t) {
-                    return Err(self.stopped(Divergence::Interrupted));
-                }
-            };
-            // the differences of the new point (scipy's update of D)
-            self.n_equal_steps += 1;
-            self.d[order + 2] = d_corr - self.d[order + 1];
-            self.d[order + 1] = d_corr;
-            for i in (0..=order).rev() {
-                let next = self.d[i + 1];
-                self.d[i] += next;
-            }
-            self.t = t_new;
-            // order and step for the next step, once order + 1 steps were taken at this size
-            if self.n_equal_steps >= order + 1 {
-                let err_m = if order > 1 { co.error_const[order - 1] * rms_scaled(&self.d[order], &scale) } else { f64::INFINITY };
-                let err_p = if order < MAX_ORDER { co.error_const[order + 1] * rms_scaled(&self.d[order + 2], &scale) } else { f64::INFINITY };
-                let norms = [err_m, err_norm, err_p];
-                let mut best = 0;
-                let mut best_factor = f64::NEG_INFINITY;
-                for (i, n) in norms.iter().enumerate() {
-                    let f = n.powf(-1.0 / (order + i) as f64);
-                    if f > best_factor {
-                        best_factor = f;
-                        best = i;
-                    }
-                }
-                let new_order = order + best - 1;
-                let factor = MAX_FACTOR.min(safety * best_factor);
-                self.order = new_order;
-                self.h *= factor;
-                change_d(&mut self.d, new_order, factor);
-                self.n_equal_steps = 0;
-                if !cfg.reuse_lu {
-                    self.lu = None;
-                }
-            }
-            // dense output on (t, t_new]: the polynomial of D (unchanged by the rescaling)
-            while *next_out < t_out.len() && (t_out[*next_out] < t_new || (observe_end && t_out[*next_out] == t_new)) {
-                let to = t_out[*next_out];
-                let xs = if to == t_new { x_new } else { self.dense(to) };
-                observe(*next_out, to, &xs);
-                *next_out += 1;
-            }
-            if let Some(reason) = stop_after_step(sys, t_new, &x_new, progress) {
-                return Err(self.stopped(reason));
-            }
+    pub fn correct<Y: OdeSystem<N>, const M: usize>(&mut self, sys: &Y, co: &Coeffs, d: &[SVector<f64, N>; M], order: usize, t_new: f64, h: f64, x_predict: &SVector<f64, N>, scale: &SVector<f64, N>, rtol: f64, reuse_lu: bool, stats: &mut Stats) -> Option<(SVector<f64, N>, SVector<f64, N>, usize)> {
+        let tol = newton_tol(rtol);
+        let mut psi = SVector::<f64, N>::zeros();
+        for k in 1..=order {
+            psi += co.gamma[k] * d[k];
         }
-        Ok(())
+        psi /= co.alpha[order];
+        let c = h / co.alpha[order];
+        // CVODE's rule (Hindmarsh et al. 2005, Sec. 2.1): the LU of I - c_lu J serves while
+        // c / c_lu stays within 30 % and for at most 20 steps; the Newton update is scaled by
+        // 2 / (1 + c / c_lu) for the older c
+        if reuse_lu && self.lu.is_some() && ((c / self.c_lu - 1.0).abs() > 0.3 || self.steps_lu >= 20) {
+            self.lu = None;
+        }
+        loop {
+            if self.lu.is_none() {
+                self.lu = Lu::new(SMatrix::<f64, N, N>::identity() - c * self.jac);
+                self.c_lu = c;
+                self.steps_lu = 0;
+                stats.n_lu += 1;
+            }
+            let gamrat = if reuse_lu { 2.0 / (1.0 + c / self.c_lu) } else { 1.0 };
+            // a singular iteration matrix counts as a failed iteration
+            let nw = match &self.lu {
+                Some(lu) => Self::newton(sys, t_new, x_predict, c, &psi, lu, gamrat, scale, tol, stats),
+                None => Newton { converged: false, n_iter: NEWTON_MAXITER, x: *x_predict, d: SVector::zeros() },
+            };
+            if nw.converged {
+                return Some((nw.x, nw.d, nw.n_iter));
+            }
+            if self.current_jac {
+                return None;
+            }
+            // a kept LU of an older c failed: refactor with the Jacobian first
+            if reuse_lu && self.c_lu != c {
+                self.lu = None;
+                continue;
+            }
+            let mut f = SVector::<f64, N>::zeros();
+            sys.rhs(t_new, x_predict, &mut f);
+            stats.n_rhs += 1;
+            self.evaluate(sys, t_new, x_predict, &f, stats);
+            self.current_jac = true;
+        }
+    }
+}
+
+impl<const N: usize> Default for Implicit<N> {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
@@ -469,7 +305,7 @@ pub fn fixed_steps<const N: usize, Y: OdeSystem<N>>(sys: &Y, t0: f64, h: f64, hi
     assert!((1..=MAX_ORDER).contains(&order), "order 1..=5");
     let co = Coeffs::new();
     // backward differences: D[j] = nabla^j x(t0)
-    let mut d = [SVector::<f64, N>::zeros(); ND];
+    let mut d = [SVector::<f64, N>::zeros(); MAX_ORDER + 3];
     let mut work: Vec<SVector<f64, N>> = history.to_vec();
     for dj in d.iter_mut().take(order + 1) {
         *dj = work[0];
@@ -494,7 +330,7 @@ pub fn fixed_steps<const N: usize, Y: OdeSystem<N>>(sys: &Y, t0: f64, h: f64, hi
         let mut corr = SVector::<f64, N>::zeros();
         for _ in 0..50 {
             sys.rhs(t_new, &x, &mut f);
-            fd_jacobian(sys, t_new, &x, &f, &mut jac);
+            sys.jacobian(t_new, &x, &f, &mut jac);
             let lu = Lu::new(SMatrix::<f64, N, N>::identity() - c * jac).expect("nonsingular");
             let dy = lu.solve(&(c * f - psi - corr));
             x += dy;
@@ -515,26 +351,3 @@ pub fn fixed_steps<const N: usize, Y: OdeSystem<N>>(sys: &Y, t0: f64, h: f64, hi
     d[0]
 }
 
-impl<const N: usize> Integrator<N> for Bdf {
-    fn integrate<Y: OdeSystem<N>>(
-        &mut self,
-        sys: &Y,
-        t0: f64,
-        x0: &SVector<f64, N>,
-        t_out: &[f64],
-        observe: &mut dyn FnMut(usize, f64, &SVector<f64, N>),
-        progress: &mut dyn FnMut(f64) -> bool,
-    ) -> Result<Stats, Stopped> {
-        let t_end = match t_out.last() {
-            Some(&t) => t,
-            None => return Ok(Stats::default()),
-        };
-        let mut next_out = observe_start(t0, x0, t_out, observe);
-        if next_out == t_out.len() {
-            return Ok(Stats::default());
-        }
-        let mut run = BdfRun::<N>::start(self, sys, t0, x0);
-        run.advance(self, sys, t_end, t_out, &mut next_out, true, observe, progress)?;
-        Ok(run.stats)
-    }
-}

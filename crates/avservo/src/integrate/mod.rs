@@ -1,21 +1,26 @@
 //! ODE integrators on fixed-size states: fixed-step RK4, adaptive explicit pairs with dense
 //! output (Dormand-Prince 5(4), Tsitouras 5(4), Dormand-Prince 8(5,3)) on one engine (`erk`), and
-//! the variable-order implicit BDF/NDF of ode15s (`bdf`). Stage buffers, differences, Jacobian
-//! and LU live on the stack; a step does no heap allocation.
+//! the variable-order multistep methods on another (`lsoda`): the implicit BDF/NDF of ode15s
+//! (`bdf`), LSODA's Adams-Moulton (`adams`) and LSODA's switching between them. Stage buffers,
+//! differences, Jacobian and LU live on the stack; a step does no heap allocation.
 //!
 //! Why not a crate: ode_solvers (DOPRI5, DOP853) allocates its output Vec per step and has no hook
 //! to stop on a singular Jacobian with the partial result; diffsol targets large/implicit problems.
 //! The engine is ~300 lines, each tableau a file; all are tested against analytic solutions.
 
+pub mod adams;
 pub mod bdf;
 mod dop853;
 mod dopri5;
 pub mod erk;
+pub mod lsoda;
 mod rk4;
 pub mod step_size;
 mod tsit5;
 
-pub use bdf::{Bdf, BdfRun};
+pub use lsoda::{Family, Multistep, MultistepRun};
+/// The BDF settings: `Bdf::new` is `Multistep` with `Family::Bdf`.
+pub type Bdf = Multistep;
 pub use dop853::{Dop853, Dop853Run, DormandPrince853};
 pub use dopri5::{Dopri5, Dopri5Run, DormandPrince54};
 pub use erk::{Erk, ErkRun, Tableau};
@@ -24,11 +29,17 @@ pub use step_size::StepSizeController;
 pub use tsit5::{Tsit5, Tsit5Run, Tsitouras54};
 
 use crate::error::Divergence;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 /// dx/dt = f(t, x).
 pub trait OdeSystem<const N: usize> {
     fn rhs(&self, t: f64, x: &SVector<f64, N>, dx: &mut SVector<f64, N>);
+    /// J = df/dx at (t, x), where f0 = f(t, x); returns the RHS evaluations it used (counted in
+    /// Stats::n_rhs). Default: forward differences (`bdf::fd_jacobian`), N evaluations.
+    fn jacobian(&self, t: f64, x: &SVector<f64, N>, f0: &SVector<f64, N>, jac: &mut SMatrix<f64, N, N>) -> usize {
+        bdf::fd_jacobian(self, t, x, f0, jac);
+        N
+    }
     /// Called after every accepted step; Some stops the integration.
     fn check(&self, _t: f64, _x: &SVector<f64, N>) -> Option<Divergence> {
         None
@@ -44,6 +55,8 @@ pub struct Stats {
     /// LU factorizations of the iteration matrix; 0 for the explicit pairs
     pub n_jac: usize,
     pub n_lu: usize,
+    /// `lsoda`: switches between Adams and BDF
+    pub n_switches: usize,
     pub h_min: f64,
     pub h_max: f64,
 }

@@ -1,0 +1,204 @@
+//! The Adams-Moulton method (`integrate::adams`) and LSODA's switching (`integrate::lsoda`) against
+//! analytic solutions: exactness and order at fixed steps, tolerance proportionality, dense
+//! output, the switch to BDF where a problem turns stiff and back where it stops being stiff, and
+//! the explicit pairs' failure behaviour.
+
+use avservo::integrate::adams::{fixed_steps, MAX_ORDER};
+use avservo::integrate::{Dopri5, Integrator, Multistep, MultistepRun, OdeSystem, Stats};
+use avservo::Divergence;
+use nalgebra::SVector;
+
+mod common;
+use common::{exact, BlowUp, Osc};
+
+/// x' = k t^(k-1): x = t^k.
+struct Power(usize);
+impl OdeSystem<1> for Power {
+    fn rhs(&self, t: f64, _x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
+        dx[0] = self.0 as f64 * t.powi(self.0 as i32 - 1);
+    }
+}
+
+/// The oscillator without the decaying mode (whose real eigenvalue -1 bounds the high orders'
+/// fixed steps by stability before their error shows above round-off).
+struct Rotation;
+impl OdeSystem<2> for Rotation {
+    fn rhs(&self, _t: f64, x: &SVector<f64, 2>, dx: &mut SVector<f64, 2>) {
+        dx[0] = x[1];
+        dx[1] = -x[0];
+    }
+}
+fn rotation(t: f64) -> SVector<f64, 2> {
+    SVector::<f64, 2>::new(t.cos(), -t.sin())
+}
+
+/// The order observed from the errors e0, e1 at steps h0, h1.
+fn observed(e0: f64, e1: f64, h0: f64, h1: f64) -> f64 {
+    (e0 / e1).ln() / (h0 / h1).ln()
+}
+
+#[test]
+fn each_order_is_exact_for_polynomials_of_its_degree_only() {
+    // order q: p' interpolates f at q points, so x = t^q is integrated exactly and t^(q+1) is not
+    let h = 0.1;
+    for q in 1..=MAX_ORDER {
+        let err = |k: usize| {
+            let hist: Vec<SVector<f64, 1>> = (0..=q).map(|j| SVector::<f64, 1>::new((-(j as f64) * h).powi(k as i32))).collect();
+            (fixed_steps(&Power(k), 0.0, h, &hist, 10)[0] - 1.0).abs()
+        };
+        assert!(err(q) < 1e-12, "order {q}: error {:e} on t^{q}", err(q));
+        assert!(err(q + 1) > 1e-9, "order {q}: error {:e} on t^{}", err(q + 1), q + 1);
+    }
+}
+
+#[test]
+fn each_order_converges_with_its_order_at_fixed_steps() {
+    let sys = Osc { w: 1.0 };
+    for q in 1..=9usize {
+        let errs: Vec<(f64, f64)> = [32usize, 64, 128]
+            .iter()
+            .map(|&n| {
+                let h = 4.0 / n as f64;
+                let hist: Vec<SVector<f64, 3>> = (0..=q).map(|j| exact(1.0, -(j as f64) * h)).collect();
+                (h, (fixed_steps(&sys, 0.0, h, &hist, n) - exact(1.0, 4.0)).abs().max())
+            })
+            .collect();
+        for w in errs.windows(2) {
+            let p = observed(w[0].1, w[1].1, w[0].0, w[1].0);
+            assert!((p - q as f64).abs() < 0.3, "order {q}: observed {p:.3}, errors {errs:?}");
+        }
+    }
+    // orders 10 and 11 reach their asymptotic rate only just above round-off (order 12: the
+    // exactness test above); 11 is still 0.6 above it at the finest steps
+    for (q, ns, tol) in [(10usize, [80usize, 96], 0.3), (11, [64, 80], 0.6)] {
+        let errs: Vec<(f64, f64)> = ns
+            .iter()
+            .map(|&n| {
+                let h = 8.0 / n as f64;
+                let hist: Vec<SVector<f64, 2>> = (0..=q).map(|j| rotation(-(j as f64) * h)).collect();
+                (h, (fixed_steps(&Rotation, 0.0, h, &hist, n) - rotation(8.0)).abs().max())
+            })
+            .collect();
+        let p = observed(errs[0].1, errs[1].1, errs[0].0, errs[1].0);
+        assert!((p - q as f64).abs() < tol, "order {q}: observed {p:.3}, errors {errs:?}");
+    }
+}
+
+fn run_osc(cfg: &mut Multistep, grid: &[f64]) -> (f64, Stats) {
+    let sys = Osc { w: 2.0 };
+    let mut err: f64 = 0.0;
+    let st = cfg
+        .integrate(&sys, 0.0, &exact(2.0, 0.0), grid, &mut |_, t, x| err = err.max((x - exact(2.0, t)).abs().max()), &mut |_| true)
+        .unwrap();
+    (err, st)
+}
+
+#[test]
+fn error_follows_tolerance() {
+    let grid: Vec<f64> = (0..=200).map(|k| k as f64 * 0.05).collect();
+    for make in [Multistep::adams, Multistep::lsoda] {
+        let mut prev = f64::INFINITY;
+        let mut rhs = vec![];
+        for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
+            let (err, st) = run_osc(&mut make(tol, tol, 10_000_000), &grid);
+            assert!(err < 1000.0 * tol && err > tol, "tol {tol:e}: error {err:e}");
+            assert!(err < prev / 10.0, "error must shrink with tolerance: {err:e} after {prev:e}");
+            assert_eq!((st.n_jac, st.n_lu, st.n_switches), (0, 0, 0), "non-stiff: Adams throughout {st:?}");
+            prev = err;
+            rhs.push(st.n_rhs as f64);
+        }
+        // orders up to 12: 100x tighter costs well under 100^(1/5) = 2.5x more RHS
+        for w in rhs.windows(2) {
+            assert!(w[1] / w[0] < 2.5, "RHS counts {rhs:?}");
+        }
+    }
+}
+
+#[test]
+fn dense_output_is_accurate_between_steps() {
+    let coarse: Vec<f64> = (0..=200).map(|k| k as f64 * 0.05).collect();
+    let fine: Vec<f64> = (0..=1000).map(|k| k as f64 * 0.01).collect();
+    let (err_coarse, st_coarse) = run_osc(&mut Multistep::adams(1e-8, 1e-8, 10_000_000), &coarse);
+    let (err, st) = run_osc(&mut Multistep::adams(1e-8, 1e-8, 10_000_000), &fine);
+    assert_eq!(st, st_coarse, "the output grid does not change the steps");
+    assert!(st.n_accepted < 1000 / 2, "steps should span several output points: {st:?}");
+    // the interpolant is as accurate as the steps
+    assert!(err < 1.5 * err_coarse, "dense output error {err:e}, at the coarse grid {err_coarse:e}");
+}
+
+/// x' = -lambda(t) (x - cos t) - sin t, x = cos t; lambda(t) = 1 + 999 exp(-((t - 5) / 1.2)^8):
+/// non-stiff up to t = 3 and after t = 7, stiff (lambda = 1000) around t = 5.
+struct TurnsStiff;
+fn lambda(t: f64) -> f64 {
+    1.0 + 999.0 * (-((t - 5.0) / 1.2).powi(8)).exp()
+}
+impl OdeSystem<1> for TurnsStiff {
+    fn rhs(&self, t: f64, x: &SVector<f64, 1>, dx: &mut SVector<f64, 1>) {
+        dx[0] = -lambda(t) * (x[0] - t.cos()) - t.sin();
+    }
+}
+
+#[test]
+fn lsoda_switches_to_bdf_where_stiff_and_back() {
+    let cfg = Multistep::lsoda(1e-6, 1e-6, 1_000_000);
+    let x0 = SVector::<f64, 1>::new(1.0);
+    let mut run = MultistepRun::start(&cfg, &TurnsStiff, 0.0, &x0);
+    let mut err: f64 = 0.0;
+    let mut next = 0;
+    let mut leg = |run: &mut MultistepRun<1>, t_end: f64, err: &mut f64| {
+        run.advance(&cfg, &TurnsStiff, t_end, &[], &mut next, false, &mut |_, _, _| {}, &mut |_| true).unwrap();
+        *err = err.max((run.x()[0] - t_end.cos()).abs());
+    };
+    leg(&mut run, 2.5, &mut err);
+    assert!(run.adams && run.stats.n_switches == 0, "non-stiff start: Adams {:?}", run.stats);
+    leg(&mut run, 5.0, &mut err);
+    // BDF: h lambda far past Adams' (< 0.6) and the explicit pairs' (< 6) stability limits
+    assert!(!run.adams && run.stats.n_switches == 1, "stiff: BDF {:?}", run.stats);
+    assert!(run.h * lambda(5.0) > 20.0, "h lambda = {}", run.h * lambda(5.0));
+    leg(&mut run, 9.5, &mut err);
+    assert!(run.adams && run.stats.n_switches == 2, "non-stiff again: Adams {:?}", run.stats);
+    assert!(err < 1e-4, "error {err:e}");
+    // Adams alone is bounded by stability in the stiff phase
+    let mut adams: Stats = Stats::default();
+    let mut a = Multistep::adams(1e-6, 1e-6, 1_000_000);
+    if let Ok(st) = a.integrate(&TurnsStiff, 0.0, &x0, &[0.0, 9.5], &mut |_, _, _| {}, &mut |_| true) {
+        adams = st;
+    }
+    assert!(2 * run.stats.n_rhs < adams.n_rhs, "lsoda {:?}, adams {adams:?}", run.stats);
+    let dp = Dopri5::new(1e-6, 1e-6, 1_000_000).integrate(&TurnsStiff, 0.0, &x0, &[0.0, 9.5], &mut |_, _, _| {}, &mut |_| true).unwrap();
+    assert!(2 * run.stats.n_rhs < dp.n_rhs, "lsoda {:?}, dopri5 {dp:?}", run.stats);
+}
+
+#[test]
+fn blow_up_budget_and_interrupt_stop_as_the_explicit_pairs() {
+    for make in [Multistep::adams, Multistep::lsoda] {
+        let x0 = SVector::<f64, 1>::new(1.0);
+        let mut seen = 0;
+        let e = make(1e-8, 1e-8, 1_000_000)
+            .integrate(&BlowUp, 0.0, &x0, &[0.0, 0.5, 2.0], &mut |_, t, x| {
+                seen += 1;
+                if t == 0.5 {
+                    assert!((x[0] - 2.0).abs() < 1e-5, "x(0.5) = 2, got {}", x[0]);
+                }
+            }, &mut |_| true)
+            .unwrap_err();
+        assert!(matches!(e.reason, Divergence::StepSizeCollapse { .. } | Divergence::NonFinite), "{:?}", e.reason);
+        assert!((e.t - 1.0).abs() < 1e-3, "stopped at t = {}", e.t);
+        assert_eq!(seen, 2, "outputs before the blow-up are kept");
+
+        let sys = Osc { w: 2.0 };
+        let e = make(1e-12, 1e-12, 10).integrate(&sys, 0.0, &exact(2.0, 0.0), &[0.0, 10.0], &mut |_, _, _| {}, &mut |_| true).unwrap_err();
+        assert!(matches!(e.reason, Divergence::MaxSteps { steps: 10 }), "{:?}", e.reason);
+        assert!(e.t > 0.0 && e.t < 10.0);
+
+        let mut calls = 0;
+        let e = make(1e-8, 1e-8, 1_000_000)
+            .integrate(&sys, 0.0, &exact(2.0, 0.0), &[0.0, 10.0], &mut |_, _, _| {}, &mut |_| {
+                calls += 1;
+                calls < 5
+            })
+            .unwrap_err();
+        assert_eq!(e.reason, Divergence::Interrupted);
+        assert!(e.t > 0.0 && e.t < 10.0 && e.stats.n_accepted == 5, "{e:?}");
+    }
+}
