@@ -178,11 +178,12 @@ def test_baseline_has_no_state_to_read():
         ctrl.state_into(np.empty(22))
 
 
-def test_bdf_runs_the_continuous_loop_and_is_refused_in_the_sampled_one():
+@pytest.mark.parametrize("method", ["bdf", "adams", "lsoda"])
+def test_multistep_runs_the_continuous_loop_and_is_refused_in_the_sampled_one(method):
     # the sampled loop's torque jumps at every tick: a multistep method would restart at order 1
-    r = avservo.simulate(_cfg(**{"solver.method": "bdf", "solver.rtol": 1e-8, "solver.atol": 1e-8}))
+    r = avservo.simulate(_cfg(**{"solver.method": method, "solver.rtol": 1e-8, "solver.atol": 1e-8}))
     ref = avservo.simulate(_cfg(**{"solver.rtol": 1e-11, "solver.atol": 1e-11}))
-    assert r.stats["method"] == "bdf" and r.stats["n_rhs"] > 0
+    assert r.stats["method"] == method and r.stats["n_rhs"] > 0
     assert np.abs(r.e_c - ref.e_c).max() < 1e-4
-    with pytest.raises(avservo.ConfigError, match="solver.method = bdf.*sampled"):
-        avservo.simulate(_cfg("sampled", **{"solver.method": "bdf"}))
+    with pytest.raises(avservo.ConfigError, match=f"solver.method = {method}.*sampled"):
+        avservo.simulate(_cfg("sampled", **{"solver.method": method}))

@@ -146,9 +146,9 @@ def test_package_matches_reference_other_integrator():
         assert rel_err(getattr(res, k), ref[k]) <= REL, k
 
 
-@pytest.mark.parametrize("method", ["dopri5", "tsit5", "dop853", "bdf"])
+@pytest.mark.parametrize("method", ["dopri5", "tsit5", "dop853", "bdf", "adams", "lsoda"])
 def test_every_adaptive_method_matches_reference(method):
-    # each pair of the core (and its BDF) against the reference loop integrated by scipy's DOP853
+    # each pair of the core (and its multistep methods) against the reference loop integrated by scipy's DOP853
     cfg = avservo.with_overrides(paper_cfg(), {"solver": {"method": method}})
     assert cfg.solver.method == method
     res = avservo.simulate(cfg)

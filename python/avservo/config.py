@@ -259,13 +259,14 @@ class Initial(_Section):
 
 
 class Solver(_Section):
-    """dopri5, tsit5, dop853 or bdf (adaptive, rtol/atol) or rk4 (fixed dt); output every output_dt or
-    at t_eval [s]."""
+    """dopri5, tsit5, dop853, bdf, adams or lsoda (adaptive, rtol/atol) or rk4 (fixed dt); output every
+    output_dt or at t_eval [s]."""
 
-    method: Literal["dopri5", "tsit5", "dop853", "rk4", "bdf"] = _field(
+    method: Literal["dopri5", "tsit5", "dop853", "rk4", "bdf", "adams", "lsoda"] = _field(
         doc="integrator: adaptive 'tsit5', 'dopri5', 'dop853', fixed-step 'rk4' (continuous loop only), or the "
-        "implicit variable-order 'bdf' (BDF/NDF orders 1-5 of ode15s; continuous loop only; docs/choices.md, "
-        "Integrator)", unit="-")
+        "variable-order multistep methods (continuous loop only): implicit 'bdf' (BDF/NDF orders 1-5 of ode15s), "
+        "'adams' (Adams-Moulton orders 1-12 of LSODA's non-stiff mode) and 'lsoda' (both, with LSODA's automatic "
+        "switching; docs/choices.md, Integrator)", unit="-")
     duration: float = _field(doc="simulated time", unit="s", limits="> 0")
     rtol: float = _field(doc="relative tolerance of the adaptive methods", unit="1", limits="> 0")
     atol: float = _field(doc="absolute tolerance of the adaptive methods (on every state, in its unit)", unit="1",

@@ -134,6 +134,17 @@ pub enum Method {
     Rk4,
     /// variable-order (1-5) BDF/NDF of ode15s, adaptive (`integrate::bdf`)
     Bdf,
+    /// variable-order (1-12) Adams-Moulton of LSODA's non-stiff mode, adaptive (`integrate::adams`)
+    Adams,
+    /// Adams and BDF with LSODA's automatic switching (`integrate::lsoda`)
+    Lsoda,
+}
+
+impl Method {
+    /// A multistep method: continuous loop only.
+    pub fn is_multistep(self) -> bool {
+        matches!(self, Method::Bdf | Method::Adams | Method::Lsoda)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -931,8 +942,13 @@ impl Config {
         if s.mode == LoopMode::Sampled && self.solver.method == Method::Rk4 {
             return Err(AvError::range("solver.method", "rk4", "dopri5, tsit5 or dop853 in sampling.mode = \"sampled\" (the plant needs dense output)"));
         }
-        if s.mode == LoopMode::Sampled && self.solver.method == Method::Bdf {
-            return Err(AvError::range("solver.method", "bdf", "dopri5, tsit5 or dop853 in sampling.mode = \"sampled\" (the torque jumps at every tick and a multistep method would restart at order 1 each time)"));
+        if s.mode == LoopMode::Sampled && self.solver.method.is_multistep() {
+            let name = match self.solver.method {
+                Method::Adams => "adams",
+                Method::Lsoda => "lsoda",
+                _ => "bdf",
+            };
+            return Err(AvError::range("solver.method", name, "dopri5, tsit5 or dop853 in sampling.mode = \"sampled\" (the torque jumps at every tick and a multistep method would restart at order 1 each time)"));
         }
         Ok(())
     }

@@ -6,7 +6,7 @@ use crate::config::{Config, ControllerKind, LoopMode, Method};
 use crate::controller_kind::{supervised_of, AnyController};
 use crate::error::{AvError, Divergence, RunError};
 use crate::hybrid_loop::{HybridLoop, Row};
-use crate::integrate::{Bdf, DormandPrince54, DormandPrince853, Erk, Integrator, Rk4, Stats, Stopped, Tableau, Tsitouras54};
+use crate::integrate::{DormandPrince54, DormandPrince853, Erk, Integrator, Multistep, Rk4, Stats, Stopped, Tableau, Tsitouras54};
 use crate::plant::{ArmPlant, Integrated};
 use crate::resolve::{resolve, Resolved};
 use crate::sensors::{CameraSensor, Encoders, Frame};
@@ -131,7 +131,7 @@ pub fn simulate_recording(cfg: &Config, sel: Selection, progress: &mut dyn FnMut
                 let lp = hybrid_loop_with(cfg, &sys, arm_plant::<DormandPrince853, 13, 10>(cfg, &sys));
                 simulate_sampled(cfg, &sys, &grid, traj, start, lp, progress)
             }
-            Method::Dopri5 | Method::Rk4 | Method::Bdf => simulate_sampled(cfg, &sys, &grid, traj, start, hybrid_loop(cfg, &sys), progress),
+            Method::Dopri5 | Method::Rk4 | Method::Bdf | Method::Adams | Method::Lsoda => simulate_sampled(cfg, &sys, &grid, traj, start, hybrid_loop(cfg, &sys), progress),
         };
     }
     let (x0, sys) = (sys.x0, ClosedLoop::of(&sys));
@@ -152,7 +152,9 @@ pub fn simulate_recording(cfg: &Config, sel: Selection, progress: &mut dyn FnMut
         Method::Dopri5 => erk::<DormandPrince54>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Tsit5 => erk::<Tsitouras54>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Dop853 => erk::<DormandPrince853>(cfg).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
-        Method::Bdf => Bdf::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Bdf => Multistep::new(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Adams => Multistep::adams(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
+        Method::Lsoda => Multistep::lsoda(cfg.solver.rtol, cfg.solver.atol, cfg.solver.max_steps).integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
         Method::Rk4 => Rk4 { dt: cfg.solver.dt, max_steps: cfg.solver.max_steps }.integrate(&sys, 0.0, &x0, &grid, &mut observe, &mut prog),
     };
     match out {
