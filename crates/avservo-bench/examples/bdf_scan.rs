@@ -1,6 +1,6 @@
-//! BDF against the explicit pairs on bench/work_precision.py's loop (preset `paper`, gamma_1 =
+//! The multistep methods (BDF, Adams, LSODA's switching) against the explicit pairs on bench/work_precision.py's loop (preset `paper`, gamma_1 =
 //! gamma_2 = 1e-5, steady-state filters, 100 s, output every 0.01 s): per tolerance the RHS
-//! evaluations, Jacobians, LU factorizations, max |e_c - e_c_ref| [px] against dopri5 at 1e-12
+//! evaluations, Jacobians, LU factorizations, method switches, max |e_c - e_c_ref| [px] against dopri5 at 1e-12
 //! (the work-precision reference) and the median thread CPU time of `simulate` over rounds that
 //! rotate the methods.
 //!
@@ -54,11 +54,11 @@ fn main() {
     rc.solver.max_steps = 100_000_000;
     let reference = e_c(&simulate(&rc, &mut |_| true).expect("reference"));
     let tols = [1e-3, 10f64.powf(-3.5), 1e-4, 10f64.powf(-4.5), 1e-5, 10f64.powf(-5.5), 1e-6, 1e-7, 1e-8, 1e-9];
-    let methods = [("dopri5", Method::Dopri5), ("tsit5", Method::Tsit5), ("bdf", Method::Bdf)];
-    println!("method tol n_rhs n_steps n_rejected n_jac n_lu max_err_e_c_px cpu_ms_median");
+    let methods = [("dopri5", Method::Dopri5), ("tsit5", Method::Tsit5), ("bdf", Method::Bdf), ("adams", Method::Adams), ("lsoda", Method::Lsoda)];
+    println!("method tol n_rhs n_steps n_rejected n_jac n_lu n_switches max_err_e_c_px cpu_ms_median");
     for tol in tols {
         let mut cpu: Vec<Vec<f64>> = vec![Vec::new(); methods.len()];
-        let mut last: Vec<Option<Trajectory>> = vec![None, None, None];
+        let mut last: Vec<Option<Trajectory>> = vec![None; methods.len()];
         for r in 0..rounds {
             for k in 0..methods.len() {
                 let i = (k + r) % methods.len();
@@ -77,13 +77,13 @@ fn main() {
             let err = e_c(tr).iter().zip(&reference).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
             cpu[i].sort_by(f64::total_cmp);
             let s = tr.stats;
-            println!("{name} {tol:.3e} {} {} {} {} {} {err:.3e} {:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu, cpu[i][cpu[i].len() / 2]);
+            println!("{name} {tol:.3e} {} {} {} {} {} {} {err:.3e} {:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu, s.n_switches, cpu[i][cpu[i].len() / 2]);
         }
         let mut c = base.clone();
         c.solver.rtol = tol;
         c.solver.atol = tol;
         let (ec, s, ms) = scipy_rule(&c);
         let err = ec.iter().zip(&reference).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
-        println!("bdf-scipy-lu-rule {tol:.3e} {} {} {} {} {} {err:.3e} {ms:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu);
+        println!("bdf-scipy-lu-rule {tol:.3e} {} {} {} {} {} {} {err:.3e} {ms:.2}", s.n_rhs, s.n_accepted, s.n_rejected, s.n_jac, s.n_lu, s.n_switches);
     }
 }

@@ -82,16 +82,18 @@ impl Default for Coeffs {
 }
 
 /// The functional iteration's estimates carried from step to step: LSODE's convergence rate
-/// `crate` and LSODA's Lipschitz estimate `pdest` (max of rate / (h l(0)) since the last reset).
+/// `crate` and LSODA's Lipschitz estimate, max of rate / (h l(0)) over one attempt's iterations
+/// (`pdest`), the last nonzero one kept in `pdlast` (an attempt that converges at once has none).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Iteration {
     pub crate_: f64,
     pub pdest: f64,
+    pub pdlast: f64,
 }
 
 impl Iteration {
     pub fn new() -> Self {
-        Iteration { crate_: 0.7, pdest: 0.0 }
+        Iteration { crate_: 0.7, pdest: 0.0, pdlast: 0.0 }
     }
 }
 
@@ -118,6 +120,7 @@ pub(super) fn correct<const N: usize, Y: OdeSystem<N>>(sys: &Y, co: &Coeffs, ord
     let mut e = SVector::<f64, N>::zeros();
     let mut f = SVector::<f64, N>::zeros();
     let mut del_prev = 0.0;
+    it.pdest = 0.0;
     for m in 0..MAXCOR {
         sys.rhs(t_new, &x, &mut f);
         stats.n_rhs += 1;
@@ -129,12 +132,19 @@ pub(super) fn correct<const N: usize, Y: OdeSystem<N>>(sys: &Y, co: &Coeffs, ord
         x += dx;
         e = e_new;
         let del = rms_scaled(&dx, scale);
+        // an update at round-off has converged and says nothing of the rate (LSODA)
+        if del <= 100.0 * f64::EPSILON * rms_scaled(x_pred, scale) {
+            return Some((x, e, m + 1));
+        }
         if m > 0 {
             let rm = if del <= 1024.0 * del_prev { del / del_prev } else { 1024.0 };
             it.crate_ = (0.2 * it.crate_).max(rm);
             it.pdest = it.pdest.max(rm / (h * l0).abs());
         }
         if del * (1.5 * it.crate_).min(1.0) * co.error_const[order] <= conit {
+            if it.pdest > 0.0 {
+                it.pdlast = it.pdest;
+            }
             return Some((x, e, m + 1));
         }
         if m > 0 && del > 2.0 * del_prev {

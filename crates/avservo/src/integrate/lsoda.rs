@@ -30,6 +30,8 @@ const ND: usize = adams::MAX_ORDER + 3;
 const RATIO: f64 = 5.0;
 /// Steps between switches (LSODA's icount).
 const STEPS_BETWEEN_SWITCHES: usize = 20;
+/// The fraction of LSODA's stability bound SM1 / L the Adams steps keep to.
+const STAB_MARGIN: f64 = 0.5;
 
 /// Which methods a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -182,12 +184,12 @@ impl<const N: usize> MultistepRun<N> {
         }
         let (c_adams, c_bdf) = (self.adams_co.error_const[q], self.bdf_co.error_const[q]);
         if self.adams {
-            let pdh = self.it.pdest * self.h;
+            let pdh = self.it.pdlast * self.h;
             if pdh == 0.0 {
                 return None;
             }
             let rh1 = safety * allowed(err, q);
-            let rh1_stab = adams::SM1[q - 1] / pdh;
+            let rh1_stab = STAB_MARGIN * adams::SM1[q - 1] / pdh;
             let rh2 = safety * allowed(err * c_bdf / c_adams, q);
             if rh1_stab >= rh1 || rh2 < RATIO * rh1_stab {
                 return None;
@@ -207,7 +209,7 @@ impl<const N: usize> MultistepRun<N> {
             let mut rh1 = safety * allowed(err * c_adams / c_bdf, q);
             let pdh = pdnorm * self.h;
             if pdh * rh1 > 1e-5 {
-                rh1 = rh1.min(adams::SM1[q - 1] / pdh);
+                rh1 = rh1.min(STAB_MARGIN * adams::SM1[q - 1] / pdh);
             }
             if rh1 < rh2 {
                 return None;
@@ -327,9 +329,10 @@ impl<const N: usize> MultistepRun<N> {
                 let mut best_factor = f64::NEG_INFINITY;
                 for (i, n) in norms.iter().enumerate() {
                     let mut f = allowed(*n, order + i - 1);
-                    // LSODA: the Adams step within its stability region
-                    if self.adams && self.it.pdest > 0.0 && i + order > 1 {
-                        f = f.min(adams::SM1[order + i - 2] / (self.it.pdest * self.h) / safety);
+                    // LSODA: the Adams step within its stability region (Adams alone, LSODE's
+                    // non-stiff mode, has no bound)
+                    if cfg.family == Family::Lsoda && self.adams && self.it.pdlast > 0.0 && i + order > 1 {
+                        f = f.min(STAB_MARGIN * adams::SM1[order + i - 2] / (self.it.pdlast * self.h) / safety);
                     }
                     if f > best_factor {
                         best_factor = f;
@@ -338,7 +341,6 @@ impl<const N: usize> MultistepRun<N> {
                 }
                 self.order = order + best - 1;
                 self.new_size(cfg, MAX_FACTOR.min(safety * best_factor));
-                self.it.pdest = 0.0;
             }
             // dense output on (t, t_new]: the polynomial of D (unchanged by the rescaling)
             while *next_out < t_out.len() && (t_out[*next_out] < t_new || (observe_end && t_out[*next_out] == t_new)) {
