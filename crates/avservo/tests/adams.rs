@@ -5,11 +5,10 @@
 
 use avservo::integrate::adams::{fixed_steps, MAX_ORDER};
 use avservo::integrate::{Dopri5, Integrator, Multistep, MultistepRun, OdeSystem, Stats};
-use avservo::Divergence;
 use nalgebra::SVector;
 
 mod common;
-use common::{exact, BlowUp, Osc};
+use common::{exact, osc_error, Osc};
 
 /// x' = k t^(k-1): x = t^k.
 struct Power(usize);
@@ -84,15 +83,6 @@ fn each_order_converges_with_its_order_at_fixed_steps() {
     }
 }
 
-fn run_osc(cfg: &mut Multistep, grid: &[f64]) -> (f64, Stats) {
-    let sys = Osc { w: 2.0 };
-    let mut err: f64 = 0.0;
-    let st = cfg
-        .integrate(&sys, 0.0, &exact(2.0, 0.0), grid, &mut |_, t, x| err = err.max((x - exact(2.0, t)).abs().max()), &mut |_| true)
-        .unwrap();
-    (err, st)
-}
-
 #[test]
 fn error_follows_tolerance() {
     let grid: Vec<f64> = (0..=200).map(|k| k as f64 * 0.05).collect();
@@ -104,7 +94,7 @@ fn error_follows_tolerance() {
         let mut prev = f64::INFINITY;
         let mut rhs = vec![];
         for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
-            let (err, st) = run_osc(&mut make(tol, tol, 10_000_000), &grid);
+            let (err, st) = osc_error(&mut make(tol, tol, 10_000_000), &grid);
             assert!(err < bound * tol && err > tol, "tol {tol:e}: error {err:e}");
             assert!(err < prev / shrink, "error must shrink with tolerance: {err:e} after {prev:e}");
             assert_eq!((st.n_jac, st.n_lu, st.n_switches), (0, 0, 0), "non-stiff: Adams throughout {st:?}");
@@ -122,8 +112,8 @@ fn error_follows_tolerance() {
 fn dense_output_is_accurate_between_steps() {
     let coarse: Vec<f64> = (0..=200).map(|k| k as f64 * 0.05).collect();
     let fine: Vec<f64> = (0..=1000).map(|k| k as f64 * 0.01).collect();
-    let (err_coarse, st_coarse) = run_osc(&mut Multistep::adams(1e-8, 1e-8, 10_000_000), &coarse);
-    let (err, st) = run_osc(&mut Multistep::adams(1e-8, 1e-8, 10_000_000), &fine);
+    let (err_coarse, st_coarse) = osc_error(&mut Multistep::adams(1e-8, 1e-8, 10_000_000), &coarse);
+    let (err, st) = osc_error(&mut Multistep::adams(1e-8, 1e-8, 10_000_000), &fine);
     assert_eq!(st, st_coarse, "the output grid does not change the steps");
     assert!(st.n_accepted < 1000 / 2, "steps should span several output points: {st:?}");
     // the interpolant is as accurate as the steps
@@ -175,34 +165,6 @@ fn lsoda_switches_to_bdf_where_stiff_and_back() {
 
 #[test]
 fn blow_up_budget_and_interrupt_stop_as_the_explicit_pairs() {
-    for make in [Multistep::adams, Multistep::lsoda] {
-        let x0 = SVector::<f64, 1>::new(1.0);
-        let mut seen = 0;
-        let e = make(1e-8, 1e-8, 1_000_000)
-            .integrate(&BlowUp, 0.0, &x0, &[0.0, 0.5, 2.0], &mut |_, t, x| {
-                seen += 1;
-                if t == 0.5 {
-                    assert!((x[0] - 2.0).abs() < 1e-5, "x(0.5) = 2, got {}", x[0]);
-                }
-            }, &mut |_| true)
-            .unwrap_err();
-        assert!(matches!(e.reason, Divergence::StepSizeCollapse { .. } | Divergence::NonFinite), "{:?}", e.reason);
-        assert!((e.t - 1.0).abs() < 1e-3, "stopped at t = {}", e.t);
-        assert_eq!(seen, 2, "outputs before the blow-up are kept");
-
-        let sys = Osc { w: 2.0 };
-        let e = make(1e-12, 1e-12, 10).integrate(&sys, 0.0, &exact(2.0, 0.0), &[0.0, 10.0], &mut |_, _, _| {}, &mut |_| true).unwrap_err();
-        assert!(matches!(e.reason, Divergence::MaxSteps { steps: 10 }), "{:?}", e.reason);
-        assert!(e.t > 0.0 && e.t < 10.0);
-
-        let mut calls = 0;
-        let e = make(1e-8, 1e-8, 1_000_000)
-            .integrate(&sys, 0.0, &exact(2.0, 0.0), &[0.0, 10.0], &mut |_, _, _| {}, &mut |_| {
-                calls += 1;
-                calls < 5
-            })
-            .unwrap_err();
-        assert_eq!(e.reason, Divergence::Interrupted);
-        assert!(e.t > 0.0 && e.t < 10.0 && e.stats.n_accepted == 5, "{e:?}");
-    }
+    common::stops_as_the_explicit_pairs(Multistep::adams);
+    common::stops_as_the_explicit_pairs(Multistep::lsoda);
 }

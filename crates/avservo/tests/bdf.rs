@@ -4,11 +4,10 @@
 
 use avservo::integrate::bdf::{fd_jacobian, fixed_steps, Lu};
 use avservo::integrate::{Bdf, Dopri5, Integrator, OdeSystem, Stats};
-use avservo::Divergence;
 use nalgebra::{SMatrix, SVector};
 
 mod common;
-use common::{exact, BlowUp, Osc, Stiff};
+use common::{exact, Osc, Stiff};
 
 /// scipy's algorithm (a new LU at every change of step size or order).
 fn scipy_bdf(tol: f64) -> Bdf {
@@ -20,12 +19,7 @@ fn run_osc(tol: f64, grid: &[f64]) -> (f64, Stats) {
 }
 
 fn run_osc_with(mut bdf: Bdf, grid: &[f64]) -> (f64, Stats) {
-    let sys = Osc { w: 2.0 };
-    let mut err: f64 = 0.0;
-    let st = bdf
-        .integrate(&sys, 0.0, &exact(2.0, 0.0), grid, &mut |_, t, x| err = err.max((x - exact(2.0, t)).abs().max()), &mut |_| true)
-        .unwrap();
-    (err, st)
+    common::osc_error(&mut bdf, grid)
 }
 
 #[test]
@@ -140,32 +134,5 @@ fn finite_difference_jacobian_and_lu_solve() {
 
 #[test]
 fn blow_up_budget_and_interrupt_stop_as_the_explicit_pairs() {
-    let x0 = SVector::<f64, 1>::new(1.0);
-    let mut seen = 0;
-    let e = Bdf::new(1e-8, 1e-8, 1_000_000)
-        .integrate(&BlowUp, 0.0, &x0, &[0.0, 0.5, 2.0], &mut |_, t, x| {
-            seen += 1;
-            if t == 0.5 {
-                assert!((x[0] - 2.0).abs() < 1e-5, "x(0.5) = 2, got {}", x[0]);
-            }
-        }, &mut |_| true)
-        .unwrap_err();
-    assert!(matches!(e.reason, Divergence::StepSizeCollapse { .. } | Divergence::NonFinite), "{:?}", e.reason);
-    assert!((e.t - 1.0).abs() < 1e-3, "stopped at t = {}", e.t);
-    assert_eq!(seen, 2, "outputs before the blow-up are kept");
-
-    let sys = Osc { w: 2.0 };
-    let e = Bdf::new(1e-12, 1e-12, 10).integrate(&sys, 0.0, &exact(2.0, 0.0), &[0.0, 10.0], &mut |_, _, _| {}, &mut |_| true).unwrap_err();
-    assert!(matches!(e.reason, Divergence::MaxSteps { steps: 10 }), "{:?}", e.reason);
-    assert!(e.t > 0.0 && e.t < 10.0);
-
-    let mut calls = 0;
-    let e = Bdf::new(1e-8, 1e-8, 1_000_000)
-        .integrate(&sys, 0.0, &exact(2.0, 0.0), &[0.0, 10.0], &mut |_, _, _| {}, &mut |_| {
-            calls += 1;
-            calls < 5
-        })
-        .unwrap_err();
-    assert_eq!(e.reason, Divergence::Interrupted);
-    assert!(e.t > 0.0 && e.t < 10.0 && e.stats.n_accepted == 5, "{e:?}");
+    common::stops_as_the_explicit_pairs(Bdf::new);
 }

@@ -51,7 +51,7 @@ pub struct Stats {
     pub n_accepted: usize,
     pub n_rejected: usize,
     pub n_rhs: usize,
-    /// implicit methods (`bdf`): Jacobian evaluations (their RHS evaluations are in n_rhs) and
+    /// implicit methods (`bdf`, the BDF phase of `lsoda`): Jacobian evaluations (their RHS evaluations are in n_rhs) and
     /// LU factorizations of the iteration matrix; 0 for the explicit pairs
     pub n_jac: usize,
     pub n_lu: usize,
