@@ -53,7 +53,7 @@ fn main() {
     rc.solver.atol = 1e-12;
     rc.solver.max_steps = 100_000_000;
     let reference = e_c(&simulate(&rc, &mut |_| true).expect("reference"));
-    let tols = [1e-3, 10f64.powf(-3.5), 1e-4, 10f64.powf(-4.5), 1e-5, 10f64.powf(-5.5), 1e-6, 1e-7, 1e-8, 1e-9];
+    let tols = [1e-3, 10f64.powf(-3.5), 1e-4, 10f64.powf(-4.5), 1e-5, 10f64.powf(-5.5), 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11];
     let methods = [("dopri5", Method::Dopri5), ("tsit5", Method::Tsit5), ("bdf", Method::Bdf), ("adams", Method::Adams), ("lsoda", Method::Lsoda)];
     println!("method tol n_rhs n_steps n_rejected n_jac n_lu n_switches max_err_e_c_px cpu_ms_median");
     for tol in tols {
