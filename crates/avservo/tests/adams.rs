@@ -88,8 +88,7 @@ fn error_follows_tolerance() {
     let grid: Vec<f64> = (0..=200).map(|k| k as f64 * 0.05).collect();
     // (settings, error bound / tol, least error reduction per 100x tolerance): the 10 s global
     // error of a local error control; lsoda's Adams steps also keep within their stability bound
-    // (LSODA's, halved), which caps the order on this oscillator: 1361x tol at 1e-10, 7.5x less
-    // error for 100x less tolerance from 1e-8
+    // (LSODA's, halved), which caps the order on this oscillator
     for (make, bound, shrink) in [(Multistep::adams as fn(f64, f64, usize) -> Multistep, 300.0, 50.0), (Multistep::lsoda, 2000.0, 5.0)] {
         let mut prev = f64::INFINITY;
         let mut rhs = vec![];
@@ -139,17 +138,25 @@ fn lsoda_switches_to_bdf_where_stiff_and_back() {
     let mut run = MultistepRun::start(&cfg, &TurnsStiff, 0.0, &x0);
     let mut err: f64 = 0.0;
     let mut next = 0;
-    let mut leg = |run: &mut MultistepRun<1>, t_end: f64, err: &mut f64| {
-        run.advance(&cfg, &TurnsStiff, t_end, &[], &mut next, false, &mut |_, _, _| {}, &mut |_| true).unwrap();
+    // the ends of the accepted steps
+    let mut ts: Vec<f64> = vec![];
+    let mut leg = |run: &mut MultistepRun<1>, t_end: f64, err: &mut f64, ts: &mut Vec<f64>| {
+        run.advance(&cfg, &TurnsStiff, t_end, &[], &mut next, false, &mut |_, _, _| {}, &mut |t| {
+            ts.push(t);
+            true
+        })
+        .unwrap();
         *err = err.max((run.x()[0] - t_end.cos()).abs());
     };
-    leg(&mut run, 2.5, &mut err);
+    leg(&mut run, 2.5, &mut err, &mut ts);
     assert!(run.adams && run.stats.n_switches == 0, "non-stiff start: Adams {:?}", run.stats);
-    leg(&mut run, 5.0, &mut err);
-    // BDF: h lambda far past Adams' (< 0.6) and the explicit pairs' (< 6) stability limits
+    leg(&mut run, 5.0, &mut err, &mut ts);
+    // BDF: on 4 < t < 5 (lambda > 790) h lambda far past Adams' (< 0.6) and the explicit pairs'
+    // (< 6) stability limits
     assert!(!run.adams && run.stats.n_switches == 1, "stiff: BDF {:?}", run.stats);
-    assert!(run.h * lambda(5.0) > 20.0, "h lambda = {}", run.h * lambda(5.0));
-    leg(&mut run, 9.5, &mut err);
+    let h_stiff = ts.windows(2).filter(|w| w[0] > 4.0 && w[1] < 5.0).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(h_stiff * lambda(4.0) > 20.0, "h lambda = {}", h_stiff * lambda(4.0));
+    leg(&mut run, 9.5, &mut err, &mut ts);
     assert!(run.adams && run.stats.n_switches == 2, "non-stiff again: Adams {:?}", run.stats);
     assert!(err < 1e-4, "error {err:e}");
     // Adams alone is bounded by stability in the stiff phase

@@ -10,7 +10,8 @@
 //! so that the new p keeps p(t_n) = x_n and p' = f at t_{n+1}, ..., t_{n-q+2}: the new value
 //! x_{n+1} = x_pred + l(0) E is Adams-Moulton of order q. E is found by functional iteration (no Jacobian, no linear
 //! algebra) with LSODE's convergence test. E ~ h^{q+1} x^{(q+1)}, so the local error is
-//! |gamma*_q| ||E||, gamma*_q the Adams-Moulton error constants (HNW I, Sec. III.1, Table 1.2).
+//! |gamma*_q| ||E||, gamma*_q the Adams-Moulton error constants (HNW I, Sec. III.1, Table 1.2);
+//! the error test uses LSODE's constant q |gamma*_q| (its tesco), q times that.
 
 use super::step_size::rms_scaled;
 use super::{finite, OdeSystem, Stats};
@@ -25,7 +26,7 @@ pub(super) const MAXCOR: usize = 3;
 pub(super) const SM1: [f64; MAX_ORDER] = [0.5, 0.575, 0.55, 0.45, 0.35, 0.25, 0.2, 0.15, 0.1, 0.075, 0.05, 0.025];
 
 /// Per order q: the corrector's differences ell[q][k] = nabla^k l(0), the harmonic numbers H_k
-/// (h p'(t_{n+1}) = sum_k H_k D_k) and the error constants |gamma*_q|.
+/// (h p'(t_{n+1}) = sum_k H_k D_k) and the error-test constants q |gamma*_q|.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Coeffs {
     pub ell: [[f64; MAX_ORDER + 1]; MAX_ORDER + 1],
@@ -45,7 +46,13 @@ impl Coeffs {
         for m in 1..MAX_ORDER + 2 {
             gs[m] = -(1..=m).map(|j| gs[m - j] / (j + 1) as f64).sum::<f64>();
         }
-        let error_const = gs.map(f64::abs);
+        // LSODE's error-test constants (cfode: 1 / tesco(2, q) = int_{-1}^{0} x prod_{i=1}^{q-1}
+        // (x + i) dx / (q - 1)!), which equal q |gamma*_q|: q times the leading term of the local
+        // error, as LSODE/LSODA test it
+        let mut error_const = [0.0; MAX_ORDER + 2];
+        for (q, c) in error_const.iter_mut().enumerate() {
+            *c = q.max(1) as f64 * gs[q].abs();
+        }
         let mut ell = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
         for (q, row) in ell.iter_mut().enumerate().skip(1) {
             // P(u) = prod_{i=1}^{q-1} (u + i), coefficients c[0..q)
@@ -109,7 +116,7 @@ pub(super) fn predict<const N: usize, const M: usize>(co: &Coeffs, d: &[SVector<
 }
 
 /// The corrector at t_new = t + h by functional iteration, at most MAXCOR evaluations; LSODE's
-/// test (stode): converged when del min(1, 1.5 crate) |gamma*_q| <= 0.5 / (q + 2), del the RMS
+/// test (stode): converged when del min(1, 1.5 crate) q |gamma*_q| <= 0.5 / (q + 2), del the RMS
 /// of the last update. Some((x_new, E, evaluations)); None: diverged, no convergence or a
 /// non-finite f.
 #[allow(clippy::too_many_arguments)]
