@@ -369,7 +369,7 @@ def figure(cs: dict, pts: dict, path_png: Path, title: str) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(10.5, 6.2))
     markers = "os^vD<>ph*Xd"
-    strong = iter(["black", "crimson", "darkorange", "purple", "saddlebrown"])
+    strong = iter(["black", "crimson", "darkorange", "purple", "saddlebrown", "teal", "olivedrab", "navy", "deeppink"])
     pale = iter(plt.cm.tab20(np.linspace(0, 1, 20)))
     for i, (n, c) in enumerate(cs.items()):
         ok = [p for p in pts.get(n, []) if not p.failed and math.isfinite(p.err) and p.err > 0]
@@ -739,6 +739,49 @@ def summary_lines(summ: dict) -> list[str]:
     return out
 
 
+@dataclass
+class _Family:
+    family: str
+
+
+def family_of(name: str) -> str:
+    """A contender's family from its name as the tables print it."""
+    if name.startswith("avservo"):
+        return "avservo"
+    if name.startswith("python-control"):
+        return "python-control"
+    if name.startswith("diffrax"):
+        return "diffrax"
+    return "scipy-python" if name.endswith("Python RHS") else "numba"
+
+
+def replot(out: Path) -> list[Path]:
+    """The figure again from the "Every scan point" table of the work_precision section in `out`."""
+    text = out.read_text()
+    sec = text[text.index("<!-- work_precision:start -->"):text.index("<!-- work_precision:end -->")]
+    loop = re.search(r"^Loop: (.*?):", sec, re.M).group(1)
+    T = float(re.search(r", ([\d.]+) s, output every", sec).group(1))
+    cs: dict = {}
+    pts: dict = {}
+    body = sec[sec.index("Every scan point"):]
+    for ln in body.splitlines():
+        cells = [c.strip() for c in ln.strip().strip("|").split("|")]
+        if len(cells) != 8 or cells[0] in ("contender", "---") or cells[0].startswith("-"):
+            continue
+        m = re.match(r"(~?)([\d.eE+-]+) s", cells[2])
+        try:
+            err = float(cells[6])
+        except ValueError:
+            continue
+        if m is None:
+            continue
+        name = cells[0]
+        cs.setdefault(name, _Family(family_of(name)))
+        pts.setdefault(name, []).append(Point(value=float(cells[1]), walls=[float(m.group(2))], err=err,
+                                              estimated=bool(m.group(1))))
+    return figure(cs, pts, out.parent / "work_precision.png", f"Work-precision, {loop}, {T:g} s")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke sizes (< 1 min)")
@@ -749,7 +792,13 @@ def main(argv=None) -> int:
     ap.add_argument("--fused-ns", type=float, default=None,
                     help="fused RHS cost [ns] (default: from section 4 of bench/results.md)")
     ap.add_argument("--no-write", action="store_true", help="print the section only")
+    ap.add_argument("--replot", action="store_true",
+                    help="only redraw the figure from the scan points of the section in --out (no runs)")
     args = ap.parse_args(argv)
+    if args.replot:
+        for p in replot(Path(args.out)):
+            print(f"wrote {p}", file=sys.stderr)
+        return 0
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.fused_ns is not None:

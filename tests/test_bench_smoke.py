@@ -94,3 +94,33 @@ def test_bench_quick_work_precision_section(quick_results):
     for name in ("work_precision.png", "work_precision.svg"):   # beside --out, not in bench/
         assert (_OUT["path"].parent / name).stat().st_size > 1000, name
     assert "avservo simulate_many, workers=2" in sec
+
+
+def test_work_precision_replot_draws_every_contender_of_the_committed_section(tmp_path):
+    """`bench/work_precision.py --replot` redraws the figure from the committed section's scan points
+    alone: one line per contender of that table, with its family."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import work_precision as W
+
+    src = (ROOT / "bench" / "results.md").read_text()
+    (tmp_path / "results.md").write_text(src)
+    sec = src[src.index("<!-- work_precision:start -->"):src.index("<!-- work_precision:end -->")]
+    names = {ln.split("|")[1].strip() for ln in sec[sec.index("Every scan point"):].splitlines()
+             if ln.startswith("| ") and not ln.startswith("| contender")}
+    captured = {}
+    real = W.figure
+
+    def spy(cs, pts, path, title):
+        captured.update(cs=cs, pts=pts)
+        return real(cs, pts, path, title)
+
+    W.figure = spy
+    try:
+        written = W.replot(tmp_path / "results.md")
+    finally:
+        W.figure = real
+    assert [p.name for p in written] == ["work_precision.png", "work_precision.svg"]
+    assert all(p.stat().st_size > 10_000 for p in written)
+    assert set(captured["cs"]) == names and len(names) >= 10
+    assert {c.family for n, c in captured["cs"].items() if n.startswith("avservo")} == {"avservo"}
+    assert all(len(captured["pts"][n]) >= 2 for n in names)
